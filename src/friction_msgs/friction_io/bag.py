@@ -1,0 +1,202 @@
+"""rosbag2 reading and writing with rosbags, friction_msgs types registered.
+
+Topic names and types the whole system uses are defined here once (``TOPICS``).
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Iterator, Mapping
+
+from .cli import UserError
+from .convert import stamp_to_ns, to_rosbags
+
+MSG_PACKAGE = 'friction_msgs'
+MSG_NAMES = (
+    'ChassisSignals', 'RoadSurfaceMeasurement', 'RoadTruth', 'TyreFrictionMeasurement',
+    'RoadClassification', 'ParticleSet', 'FrictionEstimate',
+)
+
+# Default topic -> message type of the system (README "Topics").
+TOPICS = {
+    '/vehicle/chassis': 'friction_msgs/msg/ChassisSignals',
+    '/road/surface': 'friction_msgs/msg/RoadSurfaceMeasurement',
+    '/ground_truth/road': 'friction_msgs/msg/RoadTruth',
+    '/friction/tyre': 'friction_msgs/msg/TyreFrictionMeasurement',
+    '/road/classification': 'friction_msgs/msg/RoadClassification',
+    '/road/classification_smoothed': 'friction_msgs/msg/RoadClassification',
+    '/road/particles': 'friction_msgs/msg/ParticleSet',
+    '/friction/estimate': 'friction_msgs/msg/FrictionEstimate',
+}
+
+
+def _msg_dir() -> Path:
+    """Directory holding the installed friction_msgs .msg files (ament index), or the source tree's."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        path = Path(get_package_share_directory(MSG_PACKAGE)) / 'msg'
+        if path.is_dir():
+            return path
+    except Exception:  # noqa: BLE001 - not installed: fall back to the source tree
+        pass
+    path = Path(__file__).resolve().parent.parent / 'msg'
+    if path.is_dir():
+        return path
+    raise UserError('cannot find the friction_msgs message definitions; is the workspace sourced?')
+
+
+_TYPESTORE = None
+
+
+def typestore():
+    """The ROS 2 Jazzy typestore with every friction_msgs type registered (built once)."""
+    global _TYPESTORE
+    if _TYPESTORE is None:
+        from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+        store = get_typestore(Stores.ROS2_JAZZY)
+        types = {}
+        directory = _msg_dir()
+        for name in MSG_NAMES:
+            text = (directory / f'{name}.msg').read_text()
+            types.update(get_types_from_msg(text, f'{MSG_PACKAGE}/msg/{name}'))
+        store.register(types)
+        _TYPESTORE = store
+    return _TYPESTORE
+
+
+@dataclass
+class BagMessage:
+    topic: str
+    msgtype: str
+    log_time_ns: int      # bag (receive) time
+    stamp_ns: int | None  # header stamp, None for messages without a header
+    msg: object           # decoded rosbags message
+    rawdata: bytes
+
+
+def check_input_bag(path: str | os.PathLike) -> Path:
+    path = Path(path)
+    if not path.exists():
+        raise UserError(f'bag not found: {path}')
+    return path
+
+
+def read_bag(path: str | os.PathLike, topics: Iterable[str] | None = None,
+             required: Iterable[str] = ()) -> Iterator[BagMessage]:
+    """Yield the messages of ``topics`` (all when None) in bag-time order, decoded.
+
+    Raises :class:`UserError` (one clear line) for a missing, unreadable or truncated bag, or one
+    lacking a ``required`` topic. Reads every storage rosbags reads (mcap, sqlite3) and uses the
+    message definitions stored in the bag, so bags written by other tools work.
+    """
+    from rosbags.highlevel import AnyReader
+    path = check_input_bag(path)
+    try:
+        reader = AnyReader([path], default_typestore=typestore())
+        reader.open()
+    except Exception as exc:  # noqa: BLE001 - rosbags raises several types for unreadable bags
+        raise UserError(f'cannot open bag {path}: {exc}') from None
+    try:
+        present = {c.topic for c in reader.connections}
+        missing = [t for t in required if t not in present]
+        if missing:
+            raise UserError(f'bag {path} lacks topic(s) {", ".join(missing)} '
+                            f'(it has: {", ".join(sorted(present)) or "none"})')
+        wanted = None if topics is None else set(topics)
+        conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
+        for expected_topic, expected_type in TOPICS.items():
+            for conn in conns:
+                if conn.topic == expected_topic and conn.msgtype != expected_type:
+                    raise UserError(f'bag {path}: topic {conn.topic} has type {conn.msgtype}, '
+                                    f'expected {expected_type}')
+        if not conns:
+            return
+        try:
+            for conn, log_time, raw in reader.messages(connections=conns):
+                try:
+                    msg = reader.deserialize(raw, conn.msgtype)
+                except Exception as exc:  # noqa: BLE001
+                    raise UserError(f'bag {path}: cannot decode a {conn.msgtype} message on '
+                                    f'{conn.topic}: {exc}') from None
+                header = getattr(msg, 'header', None)
+                stamp = stamp_to_ns(header.stamp) if header is not None else None
+                yield BagMessage(conn.topic, conn.msgtype, int(log_time), stamp, msg, bytes(raw))
+        except UserError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - truncated or corrupt storage
+            raise UserError(f'bag {path} is truncated or corrupt: {exc}') from None
+    finally:
+        reader.close()
+
+
+def bag_message_count(path: str | os.PathLike, topics: Iterable[str] | None = None) -> int:
+    """Number of messages on ``topics`` (for progress bars)."""
+    from rosbags.highlevel import AnyReader
+    try:
+        with AnyReader([Path(path)], default_typestore=typestore()) as reader:
+            wanted = None if topics is None else set(topics)
+            return sum(c.msgcount for c in reader.connections if wanted is None or c.topic in wanted)
+    except Exception:  # noqa: BLE001 - counting is only for display
+        return 0
+
+
+class BagWriter:
+    """Write a rosbag2 (mcap by default, as ``ros2 bag record`` on Jazzy) with rosbags.
+
+    ``write(topic, fields, stamp_ns)`` takes the same dict of fields the nodes publish; the log
+    time of each message is its header stamp unless given.
+    """
+
+    def __init__(self, path: str | os.PathLike, storage: str = 'mcap',
+                 topic_types: Mapping[str, str] | None = None):
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        self.path = Path(path)
+        if self.path.exists():
+            raise UserError(f'output {self.path} exists; remove it or choose another name')
+        plugins = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+        if storage not in plugins:
+            raise UserError(f'unknown storage {storage!r}; choose mcap or sqlite3')
+        if not self.path.parent.exists():
+            raise UserError(f'output directory {self.path.parent} does not exist')
+        self._store = typestore()
+        self._writer = Writer(self.path, version=9, storage_plugin=plugins[storage])
+        self._topic_types = dict(TOPICS)
+        if topic_types:
+            self._topic_types.update(topic_types)
+        self._connections = {}
+        self.counts: dict[str, int] = {}
+
+    def __enter__(self):
+        self._writer.open()
+        return self
+
+    def __exit__(self, *exc):
+        self._writer.close()
+        return False
+
+    def _connection(self, topic: str, msgtype: str | None = None):
+        conn = self._connections.get(topic)
+        if conn is None:
+            msgtype = msgtype or self._topic_types.get(topic)
+            if msgtype is None:
+                raise KeyError(f'no message type known for topic {topic}')
+            conn = self._writer.add_connection(topic, msgtype, typestore=self._store)
+            self._connections[topic] = conn
+        return conn
+
+    def write(self, topic: str, fields: Mapping, stamp_ns: int, log_time_ns: int | None = None,
+              msgtype: str | None = None) -> None:
+        conn = self._connection(topic, msgtype)
+        msg = to_rosbags(self._store, conn.msgtype, fields, stamp_ns)
+        self.write_message(topic, msg, log_time_ns if log_time_ns is not None else stamp_ns, conn.msgtype)
+
+    def write_message(self, topic: str, msg, log_time_ns: int, msgtype: str | None = None) -> None:
+        conn = self._connection(topic, msgtype)
+        raw = self._store.serialize_cdr(msg, conn.msgtype)
+        self.write_raw(topic, raw, log_time_ns, conn.msgtype)
+
+    def write_raw(self, topic: str, raw: bytes, log_time_ns: int, msgtype: str | None = None) -> None:
+        conn = self._connection(topic, msgtype)
+        self._writer.write(conn, int(log_time_ns), bytes(raw))
+        self.counts[topic] = self.counts.get(topic, 0) + 1

@@ -1,0 +1,38 @@
+# Vehicle-dynamics friction estimate for one chassis sample (longitudinal) or one lateral evaluation.
+# Header stamp is the stamp of the ChassisSignals sample it was computed from.
+uint8 SOURCE_LONGITUDINAL=0
+uint8 SOURCE_LATERAL=1
+
+# driving_condition values (see vehicle_dynamics_estimator README section)
+uint8 CONDITION_INVALID_INPUT=0     # sample rejected (NaN, spike, stamp backwards); nothing estimated from it
+uint8 CONDITION_STANDSTILL=1        # standstill or crawling speed
+uint8 CONDITION_FREE_ROLLING=2      # no torque, no brake, straight: rolling-radius ratio identified here
+uint8 CONDITION_TRACTION=3          # positive driveshaft torque, straight: longitudinal model holds
+uint8 CONDITION_BRAKING=4           # brake active: rear wheels not free-rolling, no slip reference
+uint8 CONDITION_CORNERING=5         # steering / yaw above threshold
+uint8 CONDITION_WHEEL_SPIN=6        # wheel-spin or traction-control event
+uint8 CONDITION_TORQUE_TRANSIENT=7  # fast torque change (gear shift), driveline not in steady state
+
+std_msgs/Header header
+uint8 source
+float64 slip                    # longitudinal slip kappa (eq. 1) or slip angle [rad] for SOURCE_LATERAL
+float64 normalized_force        # F_x / F_z (eq. 2, 3) or F_y / F_z for SOURCE_LATERAL
+float64 slip_stiffness          # normalised slip stiffness C (d F_norm / d kappa) or cornering stiffness [1/rad]
+float64 slip_stiffness_variance
+bool mu_valid                   # true only where mu is identifiable from the data (variance under threshold)
+float64 mu                      # friction potential mu_max (NaN when no fit)
+float64 mu_variance
+# --- additional outputs ---
+uint8 driving_condition
+float64 utilization             # |normalized_force| / mu, NaN without a mu
+float64 mu_lower_bound          # physical lower bound: mu_max >= utilised friction seen recently
+bool low_friction_detected      # moderate force already needs large slip
+float64 ground_speed            # [m/s], from the non-driven rear wheels
+float64 longitudinal_acceleration_used  # [m/s^2], sensor or differentiated rear wheel speed
+float64 front_axle_load         # [N], eq. 3
+float64 longitudinal_force      # [N], eq. 2 (lateral force for SOURCE_LATERAL)
+float64 rolling_radius_ratio    # identified front/rear dynamic rolling-radius ratio
+float64 rolling_radius_ratio_variance
+float64 slip_offset             # identified slip offset
+float64 yaw_rate_nominal        # [rad/s], single-track model from steering angle and speed
+float64 yaw_rate_error          # [rad/s], measured minus nominal

@@ -1,0 +1,1 @@
+"""road_classifier package."""

@@ -1,0 +1,1 @@
+"""vehicle_dynamics_estimator package."""

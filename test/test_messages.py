@@ -1,0 +1,185 @@
+"""friction_msgs builds, imports, round-trips through a rosbags bag and between two processes."""
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, run_exe, spin_until
+
+FIXED_FIELDS = {
+    'ChassisSignals': ['header', 'wheel_speed', 'driveshaft_torque', 'steering_angle', 'yaw_rate',
+                       'longitudinal_acceleration', 'lateral_acceleration', 'brake_active'],
+    'RoadSurfaceMeasurement': ['header', 'values'],
+    'RoadTruth': ['header', 'road_type', 'mu_max', 'clutter'],
+}
+LEADING_FIELDS = {
+    'TyreFrictionMeasurement': ['header', 'source', 'slip', 'normalized_force', 'slip_stiffness',
+                                'slip_stiffness_variance', 'mu_valid', 'mu', 'mu_variance'],
+    'RoadClassification': ['header', 'road_type', 'probabilities', 'type_names', 'effective_sample_size'],
+    'FrictionEstimate': ['header', 'road_type', 'mu', 'mu_variance', 'type_mu', 'type_mu_variance'],
+}
+
+
+def test_generated_messages_import_with_fixed_fields():
+    import friction_msgs.msg as m
+    for name, expected in FIXED_FIELDS.items():
+        assert list(getattr(m, name).get_fields_and_field_types()) == expected, name
+    for name, expected in LEADING_FIELDS.items():
+        fields = list(getattr(m, name).get_fields_and_field_types())
+        assert fields[:len(expected)] == expected, name
+    assert m.ChassisSignals.REAR_RIGHT == 3
+    assert m.RoadTruth.ICE == 4 and m.RoadTruth.CLUTTER == 0
+    assert m.TyreFrictionMeasurement.SOURCE_LATERAL == 1
+    assert m.ChassisSignals.get_fields_and_field_types()['wheel_speed'] == 'double[4]'
+
+
+def _sample_fields():
+    return {
+        '/vehicle/chassis': {
+            'wheel_speed': [80.1, 80.2, 79.9, 80.0], 'driveshaft_torque': 812.5, 'steering_angle': -0.01,
+            'yaw_rate': 0.002, 'longitudinal_acceleration': math.nan, 'lateral_acceleration': 0.3,
+            'brake_active': True},
+        '/road/surface': {'values': [0.51, 0.32, 0.27]},
+        '/ground_truth/road': {'road_type': 2, 'mu_max': 0.75, 'clutter': False},
+        '/road/classification': {
+            'road_type': 3, 'probabilities': [0.1, 0.2, 0.3, 0.4], 'type_names': ['clutter', 'a', 'b', 'c'],
+            'effective_sample_size': 42.0, 'dimension': 2, 'component_type': [1, 2, 3],
+            'region_means': np.arange(6.0), 'region_covariances': np.arange(12.0), 'smoothed': False},
+        '/road/particles': {'run_id': 'abc', 'step': 7, 'ancestors': [0, 0, 2], 'associations': [1, 0, 4],
+                            'weights': [0.5, 0.25, 0.25]},
+    }
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_bag_round_trip_through_rosbags(tmp_path, storage):
+    from friction_io.bag import BagWriter, read_bag
+    from friction_io.convert import message_to_fields
+    samples = _sample_fields()
+    out = tmp_path / 'bag'
+    with BagWriter(out, storage=storage) as writer:
+        for i, (topic, fields) in enumerate(samples.items()):
+            writer.write(topic, fields, stamp_ns=1_000_000_123 + i)
+    got = {item.topic: (item.stamp_ns, message_to_fields(item.msg)) for item in read_bag(out)}
+    assert set(got) == set(samples)
+    for i, (topic, fields) in enumerate(samples.items()):
+        stamp, decoded = got[topic]
+        assert stamp == 1_000_000_123 + i
+        for name, value in fields.items():
+            if isinstance(value, str) or (isinstance(value, list) and value and isinstance(value[0], str)):
+                assert list(decoded[name]) == list(value) if isinstance(value, list) else decoded[name] == value
+            else:
+                np.testing.assert_array_equal(np.asarray(decoded[name], dtype=float),
+                                              np.asarray(value, dtype=float))
+
+
+def test_bag_errors_are_one_clear_line(tmp_path):
+    from friction_io.bag import BagWriter, read_bag
+    from friction_io.cli import UserError
+    with pytest.raises(UserError, match='bag not found'):
+        list(read_bag(tmp_path / 'nope'))
+    (tmp_path / 'junk').mkdir()
+    (tmp_path / 'junk' / 'metadata.yaml').write_text('garbage: [')
+    with pytest.raises(UserError, match='cannot open bag'):
+        list(read_bag(tmp_path / 'junk'))
+    out = tmp_path / 'one'
+    with BagWriter(out) as writer:
+        writer.write('/road/surface', {'values': [1.0, 2.0, 3.0]}, stamp_ns=5)
+    with pytest.raises(UserError, match='lacks topic'):
+        list(read_bag(out, required=['/vehicle/chassis']))
+    with pytest.raises(UserError, match='exists'):
+        BagWriter(out)
+
+
+PUBLISHER = textwrap.dedent('''
+    import sys, time
+    import rclpy
+    from friction_msgs.msg import ChassisSignals
+    rclpy.init()
+    node = rclpy.create_node('test_publisher')
+    pub = node.create_publisher(ChassisSignals, '/test/chassis', 10)
+    deadline = time.monotonic() + 20
+    i = 0
+    while time.monotonic() < deadline and rclpy.ok():
+        msg = ChassisSignals()
+        msg.header.stamp.sec = 100 + i
+        msg.wheel_speed = [1.0, 2.0, 3.0, float(i)]
+        msg.driveshaft_torque = 250.0
+        msg.longitudinal_acceleration = float('nan')
+        msg.brake_active = True
+        pub.publish(msg)
+        i += 1
+        rclpy.spin_once(node, timeout_sec=0.05)
+    node.destroy_node()
+    rclpy.try_shutdown()
+''')
+
+
+def test_publish_subscribe_between_two_processes(ros_context):
+    from friction_msgs.msg import ChassisSignals
+    context, executor = ros_context
+    import rclpy
+    node = rclpy.create_node('test_subscriber', context=context)
+    executor.add_node(node)
+    received = []
+    node.create_subscription(ChassisSignals, '/test/chassis', received.append, 10)
+    proc = subprocess.Popen([sys.executable, '-c', PUBLISHER])
+    try:
+        assert spin_until(executor, lambda: len(received) >= 3, timeout=20)
+    finally:
+        proc.kill()
+        proc.wait()
+    msg = received[-1]
+    assert list(msg.wheel_speed[:3]) == [1.0, 2.0, 3.0]
+    assert msg.wheel_speed[3] == msg.header.stamp.sec - 100
+    assert msg.driveshaft_torque == 250.0 and msg.brake_active
+    assert math.isnan(msg.longitudinal_acceleration)
+
+
+def test_rosbags_bytes_reach_rclpy_and_decode():
+    from rclpy.serialization import deserialize_message
+    from friction_msgs.msg import RoadClassification
+    from friction_io.bag import typestore
+    from friction_io.convert import to_rosbags, to_rclpy
+    fields = _sample_fields()['/road/classification']
+    store = typestore()
+    raw = store.serialize_cdr(to_rosbags(store, 'friction_msgs/msg/RoadClassification', fields, 77), 
+                              'friction_msgs/msg/RoadClassification')
+    msg = deserialize_message(bytes(raw), RoadClassification)
+    direct = to_rclpy(RoadClassification, fields, 77)
+    assert msg.header.stamp.nanosec == 77 == direct.header.stamp.nanosec
+    assert list(msg.type_names) == list(direct.type_names) == ['clutter', 'a', 'b', 'c']
+    np.testing.assert_array_equal(msg.probabilities, direct.probabilities)
+    np.testing.assert_array_equal(msg.region_covariances, np.arange(12.0))
+    assert msg.road_type == direct.road_type == 3
+
+
+def test_run_script_lists_what_exists():
+    bad_pkg = subprocess.run([str(ROOT / 'run'), 'no_such_pkg', 'x'], capture_output=True, text=True)
+    assert bad_pkg.returncode == 2
+    assert 'friction_fusion' in bad_pkg.stderr and 'Traceback' not in bad_pkg.stderr
+    bad_exe = run_exe('friction_fusion', 'no_such_exe')
+    assert bad_exe.returncode == 2 and 'bag_info' in bad_exe.stderr
+
+
+def test_bag_info_on_missing_bag_is_one_line(tmp_path):
+    proc = run_exe('friction_fusion', 'bag_info', tmp_path / 'missing')
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count('\n') == 0 and 'bag not found' in proc.stderr
+
+
+def test_bag_info_counts(tmp_path):
+    from friction_io.bag import BagWriter
+    out = tmp_path / 'b'
+    with BagWriter(out) as writer:
+        for i in range(5):
+            writer.write('/road/surface', {'values': [1.0, 2.0, 3.0]}, stamp_ns=i * 50_000_000)
+    proc = run_exe('friction_fusion', 'bag_info', out, '--json', check=True)
+    import json
+    info = json.loads(proc.stdout)
+    assert info['topics']['/road/surface']['count'] == 5
+    assert info['duration_s'] == pytest.approx(0.2)
