@@ -18,6 +18,9 @@ source "$root/tools/env.sh"
 set -u
 mkdir -p "$root/log"
 echo "[setup] colcon build"
+# One build at a time in this workspace (parallel shells, helpers, tests): serialise on a lock.
+exec 9>"$root/log/.build.lock"
+flock 9
 colcon build --base-paths src \
   --cmake-args -DPython3_EXECUTABLE="$venv/bin/python" -DBUILD_TESTING=OFF > "$root/log/last_build.txt" 2>&1 \
   || { tail -n 60 "$root/log/last_build.txt"; echo "[setup] colcon build failed (full log: log/last_build.txt)"; exit 1; }
