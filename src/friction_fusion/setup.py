@@ -22,6 +22,8 @@ setup(
     entry_points={
         'console_scripts': [
             'bag_info = friction_fusion.bag_info:entry',
+            'replay = friction_fusion.replay:entry',
+            'record = friction_fusion.record:entry',
             # ENTRY POINTS
         ],
     },

@@ -146,3 +146,14 @@ def message_to_fields(msg) -> dict:
         else:
             out[name] = value
     return out
+
+
+def message_class(typename: str):
+    """'pkg/msg/Name' -> the generated rclpy message class (imports the package lazily)."""
+    import importlib
+    try:
+        package, kind, name = typename.split('/')
+        return getattr(importlib.import_module(f'{package}.{kind}'), name)
+    except (ValueError, ImportError, AttributeError):
+        from .cli import UserError
+        raise UserError(f'message type {typename} is not available in this environment') from None
