@@ -24,6 +24,7 @@ setup(
             'bag_info = friction_fusion.bag_info:entry',
             'replay = friction_fusion.replay:entry',
             'record = friction_fusion.record:entry',
+            'evaluate = friction_fusion.evaluate:entry',
             # ENTRY POINTS
         ],
     },
