@@ -1,0 +1,259 @@
+"""The composed fusion core: a mirror of the classifier's particles, each carrying a Kalman
+filter of every road type's mu, and the pipeline that feeds it both streams in stamp order.
+
+:class:`FrictionFusion` holds the per-particle state and applies one tyre measurement or one road
+step at a time. :class:`FusionPipeline` puts :class:`~.alignment.StampAligner` in front of it and
+is the one entry point of the live node and the offline tool, so the two cannot diverge.
+"""
+from __future__ import annotations
+
+import math
+from typing import Mapping
+
+import numpy as np
+
+from . import kalman
+from .alignment import StampAligner
+from .mixture import mixture_moments, mixture_quantile
+from .params import FusionParameters
+
+NS_PER_S = 1_000_000_000
+
+
+class FrictionFusion:
+    """Per-particle friction state: m, P (N, T), last non-clutter association (N,), weights (N,)."""
+
+    def __init__(self, params: FusionParameters | None = None):
+        self.params = params or FusionParameters()
+        self.type_names = list(self.params.type_names)
+        self.n_types = len(self.type_names)
+        self.prior_m = np.asarray(self.params.prior_mu, dtype=float)
+        self.prior_P = np.asarray(self.params.prior_mu_variance, dtype=float)
+        self.process_noise = np.asarray(self.params.process_noise, dtype=float)
+        self.m: np.ndarray | None = None
+        self.P: np.ndarray | None = None
+        self.road_type: np.ndarray | None = None   # last non-clutter association, 1..T, 0 = none yet
+        self.weights: np.ndarray | None = None
+        self.time_ns: int | None = None
+        self.run_id: str | None = None
+        self.step: int | None = None
+        self.synchronized = False
+        self.fused = 0                 # measurements fused into at least one particle
+        self.dropped = 0               # measurements no particle had a road type for
+        self.particle_drops = 0        # (measurement, particle) pairs skipped for lack of a road type
+        self.resyncs = 0
+
+    @property
+    def n_particles(self) -> int:
+        return 0 if self.weights is None else int(self.weights.size)
+
+    def _predict_to(self, stamp_ns: int) -> None:
+        if self.time_ns is not None and self.P is not None:
+            kalman.predict(self.P, self.process_noise, (stamp_ns - self.time_ns) / NS_PER_S)
+        if self.time_ns is None or stamp_ns > self.time_ns:
+            self.time_ns = int(stamp_ns)
+
+    def fuse_measurement(self, stamp_ns: int, mu: float, variance: float) -> int:
+        """Kalman-update each particle's current road type with one valid mu (eq. 15, 16).
+
+        Returns the number of particles updated (0 before the first road step).
+        """
+        if self.m is None:
+            self.dropped += 1
+            return 0
+        self._predict_to(stamp_ns)
+        updated = kalman.update(self.m, self.P, self.road_type - 1, float(mu), float(variance))
+        self.particle_drops += self.n_particles - updated
+        if updated:
+            self.fused += 1
+        else:
+            self.dropped += 1
+        return updated
+
+    def _reinitialise(self, n_particles: int) -> None:
+        """A fresh mirror of n particles; every type starts from the type-level mixture so far."""
+        if self.m is None:
+            mean, variance = self.prior_m, self.prior_P
+        else:
+            mean, variance = mixture_moments(self.weights, self.m, self.P)
+        self.m = np.tile(mean, (n_particles, 1))
+        self.P = np.tile(variance, (n_particles, 1))
+        self.road_type = np.zeros(n_particles, dtype=np.int64)
+        self.weights = np.full(n_particles, 1.0 / n_particles)
+
+    def apply_step(self, stamp_ns: int, run_id: str, step: int, ancestors: np.ndarray,
+                   associations: np.ndarray, weights: np.ndarray) -> dict:
+        """Mirror one classifier step (checked arrays, see :func:`check_particle_set`) and estimate.
+
+        Resampling is carried along by indexing every per-particle array with ``ancestors`` once;
+        then each particle's road type becomes its new association unless that is clutter.
+        A new run, a step gap or a particle-count change re-initialises the mirror
+        (``synchronized`` false for this step).
+        """
+        n = int(weights.size)
+        first = self.m is None
+        consistent = (not first and run_id == self.run_id and self.step is not None
+                      and step == self.step + 1 and n == self.n_particles
+                      and int(ancestors.max()) < self.n_particles)
+        self._predict_to(stamp_ns)
+        if consistent:
+            self.m = self.m[ancestors]
+            self.P = self.P[ancestors]
+            self.road_type = self.road_type[ancestors]
+            self.synchronized = True
+        else:
+            if not first:
+                self.resyncs += 1
+            self._reinitialise(n)
+            # A run observed from its first step is in sync; joined midway it is not yet.
+            self.synchronized = first and step == 0
+        self.road_type = np.where(associations > 0, associations, self.road_type)
+        self.weights = weights
+        self.run_id, self.step = run_id, int(step)
+        return self.estimate(stamp_ns)
+
+    def estimate(self, stamp_ns: int) -> dict:
+        """FrictionEstimate fields: per-type mixtures (eq. 17) and the road type under the car.
+
+        The road type is the highest-weight particle's last non-clutter association; while it has
+        none, the type with the lowest lower quantile is reported (the conservative choice) with
+        road_type 0.
+        """
+        level = self.params.quantile_level
+        type_mu, type_variance = mixture_moments(self.weights, self.m, self.P)
+        type_quantile = mixture_quantile(level, self.weights, self.m, self.P)
+        best = int(np.argmax(self.weights))
+        road_type = int(self.road_type[best])
+        column = road_type - 1 if road_type > 0 else int(np.argmin(type_quantile))
+        return {
+            'stamp_ns': int(stamp_ns),
+            'road_type': road_type,
+            'mu': float(type_mu[column]),
+            'mu_variance': float(type_variance[column]),
+            'type_mu': type_mu,
+            'type_mu_variance': type_variance,
+            'mu_lower_quantile': float(type_quantile[column]),
+            'quantile_level': float(level),
+            'mu_best_particle': float(self.m[best, column]),
+            'type_mu_lower_quantile': type_quantile,
+            'type_names': list(self.type_names),
+            'mu_measurements_fused': int(self.fused),
+            'synchronized': bool(self.synchronized),
+        }
+
+
+def check_particle_set(fields: Mapping, n_types: int):
+    """ParticleSet fields -> (stamp_ns, run_id, step, ancestors, associations, weights) or ValueError."""
+    try:
+        stamp_ns = int(fields['stamp_ns'])
+        run_id = str(fields['run_id'])
+        step = int(fields['step'])
+        ancestors = np.asarray(fields['ancestors'], dtype=np.int64).reshape(-1)
+        associations = np.asarray(fields['associations'], dtype=np.int64).reshape(-1)
+        weights = np.asarray(fields['weights'], dtype=float).reshape(-1)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f'malformed particle set: {exc}') from None
+    n = weights.size
+    if n == 0:
+        raise ValueError('empty particle set')
+    if ancestors.size != n or associations.size != n:
+        raise ValueError(f'particle set arrays differ in length: {ancestors.size} ancestors, '
+                         f'{associations.size} associations, {n} weights')
+    if ancestors.min() < 0 or associations.min() < 0 or associations.max() > n_types:
+        raise ValueError(f'particle set association outside 0..{n_types} or negative ancestor')
+    if not np.all(np.isfinite(weights)) or weights.min() < 0.0 or weights.sum() <= 0.0:
+        raise ValueError('particle set weights must be finite, non-negative, not all zero')
+    return stamp_ns, run_id, step, ancestors, associations, weights / weights.sum()
+
+
+def check_tyre(fields: Mapping):
+    """TyreFrictionMeasurement fields -> (stamp_ns, mu, variance) or (stamp_ns, None) if not valid.
+
+    Raises ValueError for a measurement flagged valid whose numbers are unusable.
+    """
+    stamp_ns = int(fields['stamp_ns'])
+    if not fields.get('mu_valid', False):
+        return stamp_ns, None
+    mu, variance = float(fields['mu']), float(fields['mu_variance'])
+    if not (math.isfinite(mu) and math.isfinite(variance) and variance > 0.0):
+        raise ValueError(f'valid mu with unusable values (mu {mu}, variance {variance})')
+    return stamp_ns, (mu, variance)
+
+
+class FusionPipeline:
+    """Both input streams in, estimates out, in the one order live and offline share.
+
+    ``add_tyre`` and ``add_particles`` take message fields (header as ``stamp_ns``, as
+    :func:`friction_io.convert.message_to_fields` gives them) and return the FrictionEstimate field
+    dicts that became ready; ``poll(force=True)`` applies the oldest pending step without waiting
+    for the tyre stream; ``flush()`` applies all of them (end of input).
+    """
+
+    def __init__(self, params: FusionParameters | None = None):
+        self.params = params or FusionParameters()
+        self.fusion = FrictionFusion(self.params)
+        self.aligner = StampAligner(round(self.params.road_sensor_delay * NS_PER_S),
+                                    self.params.max_buffered_tyre)
+        self.tyre_count = 0
+        self.valid_mu_count = 0
+        self.step_count = 0
+        self.estimate_count = 0
+        self.rejected: dict[str, int] = {}
+
+    def _reject(self, reason: str) -> None:
+        self.rejected[reason] = self.rejected.get(reason, 0) + 1
+
+    def add_tyre(self, fields: Mapping) -> list[dict]:
+        """One TyreFrictionMeasurement (valid or not: every one advances the tyre clock)."""
+        try:
+            stamp_ns, measurement = check_tyre(fields)
+        except (KeyError, TypeError, ValueError):
+            self._reject('tyre_bad_values')
+            raise
+        self.tyre_count += 1
+        if measurement is not None:
+            self.valid_mu_count += 1
+            measurement = (stamp_ns, *measurement)
+        self.aligner.add_tyre(stamp_ns, measurement)
+        return self._run(self.aligner.pop_ready())
+
+    def add_particles(self, fields: Mapping) -> list[dict]:
+        """One ParticleSet; ValueError (and no state change) for a malformed one."""
+        try:
+            checked = check_particle_set(fields, self.fusion.n_types)
+        except ValueError:
+            self._reject('particles_malformed')
+            raise
+        self.step_count += 1
+        self.aligner.add_step(checked[0], checked)
+        return self._run(self.aligner.pop_ready())
+
+    def poll(self, force: bool = False) -> list[dict]:
+        return self._run(self.aligner.pop_ready(force=force))
+
+    def flush(self) -> list[dict]:
+        return self._run(self.aligner.flush())
+
+    def _run(self, events) -> list[dict]:
+        estimates = []
+        for kind, payload in events:
+            if kind == 'tyre':
+                self.fusion.fuse_measurement(*payload)
+            else:
+                estimates.append(self.fusion.apply_step(*payload))
+        self.estimate_count += len(estimates)
+        return estimates
+
+    def counters(self) -> dict:
+        """Counts for diagnostics and summaries."""
+        fusion, aligner = self.fusion, self.aligner
+        return {
+            'tyre_messages': self.tyre_count, 'valid_mu': self.valid_mu_count,
+            'particle_sets': self.step_count, 'estimates': self.estimate_count,
+            'mu_fused': fusion.fused, 'mu_dropped_no_road_type': fusion.dropped,
+            'particle_drops_no_road_type': fusion.particle_drops, 'resyncs': fusion.resyncs,
+            'synchronized': fusion.synchronized, 'late_tyres': aligner.late_tyres,
+            'overflow_tyres': aligner.overflow_tyres, 'forced_steps': aligner.forced_steps,
+            'pending_steps': aligner.pending_steps, 'buffered_mu': aligner.buffered_tyres,
+            'rejected': dict(self.rejected),
+        }

@@ -1,0 +1,36 @@
+"""Scalar Kalman filters of every road type's friction potential, one per particle, as arrays.
+
+State: means ``m`` and variances ``P``, both shaped (N particles, T road types).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def predict(P: np.ndarray, process_noise: np.ndarray | float, dt: float) -> None:
+    """Random-walk prediction over ``dt`` seconds, in place (eq. 15).
+
+    mu_j(k) = mu_j(k-1) + q_j, q_j ~ N(0, Q_j dt): the means stay, every variance grows by Q_j dt.
+    """
+    if dt > 0.0:
+        P += np.asarray(process_noise) * dt
+
+
+def update(m: np.ndarray, P: np.ndarray, columns: np.ndarray, y: float, r: float) -> int:
+    """Kalman update of one mu measurement ``y`` with variance ``r``, in place (eq. 16).
+
+    Particle i updates only its own road type ``columns[i]`` (0-based; -1 = this particle has no
+    road type for the measurement and skips it). Returns the number of particles updated.
+    """
+    rows = np.flatnonzero(columns >= 0)
+    if rows.size == 0:
+        return 0
+    cols = columns[rows]
+    prior_m = m[rows, cols]
+    prior_P = P[rows, cols]
+    innovation_variance = prior_P + r
+    gain = prior_P / innovation_variance
+    m[rows, cols] = prior_m + gain * (y - prior_m)
+    # P r / (P + r) instead of (1 - K) P: positive by construction.
+    P[rows, cols] = prior_P * r / innovation_variance
+    return int(rows.size)

@@ -1,0 +1,102 @@
+"""Parameters of the friction fusion, their defaults, units and checks.
+
+The same names are the ``fusion_node`` ROS parameters and the ``fusion_node`` section of a
+parameter file (``config/fusion.yaml``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Mapping
+
+DEFAULT_TYPE_NAMES = ('dry_tarmac', 'wet_tarmac', 'snow', 'ice')
+
+
+@dataclass(frozen=True)
+class FusionParameters:
+    type_names: tuple = DEFAULT_TYPE_NAMES
+    prior_mu: tuple = (1.0, 0.7, 0.3, 0.1)               # prior mean of mu per type
+    prior_mu_variance: tuple = (0.1, 0.1, 0.1, 0.1)      # prior variance per type (std ~0.32)
+    process_noise: tuple = (1e-4, 1e-4, 1e-4, 1e-4)      # random-walk variance rate [1/s] (eq. 15)
+    road_sensor_delay: float = 0.0                        # [s] road sample reaches the tyres this much later
+    quantile_level: float = 0.05                          # probability of the conservative lower quantile
+    tyre_wait_timeout: float = 0.2                        # [s wall] wait for the tyre stream before a step
+    max_buffered_tyre: int = 2000                         # valid mu kept waiting for the next road step
+
+    DESCRIPTIONS = {
+        'type_names': 'road type names, type 1 first (the classifier\'s order)',
+        'prior_mu': 'prior mean of each road type\'s friction potential mu_max [-]',
+        'prior_mu_variance': 'prior variance of each road type\'s mu_max [-^2]',
+        'process_noise': 'random-walk variance growth of each type\'s mu per second [1/s] (eq. 15)',
+        'road_sensor_delay': 'time [s] after its stamp at which a road measurement applies to the tyres',
+        'quantile_level': 'probability of the reported lower quantile of mu (0 < level < 0.5)',
+        'tyre_wait_timeout': 'wall time [s] a road step waits for the tyre stream before it is fused anyway',
+        'max_buffered_tyre': 'valid mu measurements buffered while waiting for the next road step',
+    }
+
+    @property
+    def n_types(self) -> int:
+        return len(self.type_names)
+
+    @classmethod
+    def from_dict(cls, values: Mapping | None) -> 'FusionParameters':
+        """Build and check parameters; unknown keys and bad values raise ValueError saying which."""
+        values = dict(values or {})
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f'unknown fusion parameter(s): {", ".join(unknown)}')
+        kwargs = {}
+        for name in known:
+            if name in values:
+                value = values[name]
+                kwargs[name] = tuple(value) if isinstance(value, (list, tuple)) else value
+        params = cls(**kwargs)
+        params.check()
+        return params
+
+    def check(self) -> None:
+        n = len(self.type_names)
+        if n < 1 or any(not str(name) for name in self.type_names):
+            raise ValueError('type_names must list at least one non-empty name')
+        for name in ('prior_mu', 'prior_mu_variance', 'process_noise'):
+            value = getattr(self, name)
+            if len(value) != n:
+                raise ValueError(f'{name} has {len(value)} values, type_names has {n}')
+            if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in value):
+                raise ValueError(f'{name} must hold finite numbers, got {list(value)}')
+        if any(v <= 0.0 for v in self.prior_mu_variance):
+            raise ValueError(f'prior_mu_variance must be > 0, got {list(self.prior_mu_variance)}')
+        if any(v < 0.0 for v in self.process_noise):
+            raise ValueError(f'process_noise must be >= 0, got {list(self.process_noise)}')
+        if not (math.isfinite(self.road_sensor_delay) and 0.0 <= self.road_sensor_delay <= 10.0):
+            raise ValueError(f'road_sensor_delay must be in [0, 10] s, got {self.road_sensor_delay}')
+        if not 0.0 < self.quantile_level < 0.5:
+            raise ValueError(f'quantile_level must be in (0, 0.5), got {self.quantile_level}')
+        if not (math.isfinite(self.tyre_wait_timeout) and self.tyre_wait_timeout > 0.0):
+            raise ValueError(f'tyre_wait_timeout must be > 0 s, got {self.tyre_wait_timeout}')
+        if not (isinstance(self.max_buffered_tyre, int) and self.max_buffered_tyre >= 1):
+            raise ValueError(f'max_buffered_tyre must be an integer >= 1, got {self.max_buffered_tyre}')
+
+    def as_dict(self) -> dict:
+        return {f.name: (list(getattr(self, f.name)) if isinstance(getattr(self, f.name), tuple)
+                         else getattr(self, f.name)) for f in fields(self)}
+
+
+def node_section(document: Mapping | None, node_name: str) -> dict:
+    """The ``ros__parameters`` of ``node_name`` in a parameter-file document ({} when absent).
+
+    Accepts ``node_name`` and ``/node_name``; sections of other nodes are ignored.
+    """
+    document = document or {}
+    if not isinstance(document, Mapping):
+        raise ValueError('parameter file must be a mapping of node names to sections')
+    merged: dict = {}
+    for key in (node_name, '/' + node_name):
+        section = document.get(key)
+        if section is None:
+            continue
+        if not isinstance(section, Mapping) or not isinstance(section.get('ros__parameters', {}), Mapping):
+            raise ValueError(f'section {key!r} must hold a ros__parameters mapping')
+        merged.update(section.get('ros__parameters') or {})
+    return merged

@@ -1,0 +1,286 @@
+"""The friction-fusion core (friction_fusion.fusion): exactness, mixture, alignment, resync."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.stats import norm
+
+from friction_fusion.fusion import FrictionFusion, FusionParameters, FusionPipeline
+from friction_fusion.fusion.alignment import StampAligner
+from friction_fusion.fusion.mixture import mixture_cdf, mixture_moments, mixture_quantile
+
+MS = 1_000_000
+PARAMS = FusionParameters(process_noise=(1e-3, 2e-3, 3e-3, 4e-3))
+
+
+def particle_set(stamp_ns, step, associations, ancestors=None, weights=None, run_id='run'):
+    associations = np.asarray(associations)
+    n = associations.size
+    return {'stamp_ns': stamp_ns, 'run_id': run_id, 'step': step,
+            'ancestors': np.arange(n) if ancestors is None else np.asarray(ancestors),
+            'associations': associations,
+            'weights': np.full(n, 1.0 / n) if weights is None else np.asarray(weights)}
+
+
+def tyre(stamp_ns, mu=float('nan'), variance=float('nan'), valid=False):
+    return {'stamp_ns': stamp_ns, 'mu': mu, 'mu_variance': variance, 'mu_valid': valid}
+
+
+def random_drive(rng, n_steps, n_particles, resample=False):
+    """Road steps every 50 ms with random associations, tyre messages every 10 ms, some valid."""
+    steps, tyres = [], []
+    for k in range(n_steps):
+        ancestors = (np.sort(rng.integers(0, n_particles, n_particles)) if resample and k and rng.random() < 0.3
+                     else np.arange(n_particles))
+        weights = rng.random(n_particles) + 0.01
+        steps.append(particle_set(50 * MS * k, k, rng.integers(0, 5, n_particles), ancestors,
+                                  weights / weights.sum()))
+    for j in range(n_steps * 5):
+        valid = rng.random() < 0.3
+        tyres.append(tyre(10 * MS * j + 3 * MS * (j % 2), rng.uniform(0.1, 1.2), rng.uniform(0.001, 0.05), valid))
+    return steps, tyres
+
+
+def run_in_stamp_order(pipeline, steps, tyres):
+    events = [(s['stamp_ns'], 0, s) for s in steps] + [(t['stamp_ns'], 1, t) for t in tyres]
+    estimates = []
+    for _, kind, fields in sorted(events, key=lambda e: (e[0], e[1])):
+        estimates += pipeline.add_particles(fields) if kind == 0 else pipeline.add_tyre(fields)
+    return estimates + pipeline.flush()
+
+
+def reference_particle_filters(params, steps, tyres, delay_ns=0):
+    """Plain per-particle loop: lineage, zero-order hold and a scalar Kalman filter per type."""
+    n = len(steps[0]['weights'])
+    T = params.n_types
+    m = [list(params.prior_mu) for _ in range(n)]
+    P = [list(params.prior_mu_variance) for _ in range(n)]
+    road = [0] * n
+    time = steps[0]['stamp_ns']
+    valid = sorted((t for t in tyres if t['mu_valid']), key=lambda t: t['stamp_ns'])
+    out = []
+
+    def predict(to_ns):
+        nonlocal time
+        dt = (to_ns - time) / 1e9
+        for i in range(n):
+            for j in range(T):
+                P[i][j] += params.process_noise[j] * dt
+        time = to_ns
+
+    index = 0
+    for k, s in enumerate(steps):
+        start = s['stamp_ns'] + delay_ns
+        while k and index < len(valid) and valid[index]['stamp_ns'] < start:
+            t = valid[index]
+            index += 1
+            predict(t['stamp_ns'])
+            for i in range(n):
+                if road[i]:
+                    j = road[i] - 1
+                    K = P[i][j] / (P[i][j] + t['mu_variance'])
+                    m[i][j] += K * (t['mu'] - m[i][j])
+                    P[i][j] = (1 - K) * P[i][j]
+        while k == 0 and index < len(valid) and valid[index]['stamp_ns'] < start:
+            index += 1  # before the first road step: no association, dropped
+        predict(s['stamp_ns'])
+        a = s['ancestors']
+        m = [list(m[a[i]]) for i in range(n)]
+        P = [list(P[a[i]]) for i in range(n)]
+        road = [int(s['associations'][i]) or road[a[i]] for i in range(n)]
+        out.append((np.array(m), np.array(P), np.array(road)))
+    return out
+
+
+def test_one_particle_known_associations_is_an_exact_kalman_filter_per_type():
+    rng = np.random.default_rng(1)
+    steps, tyres = random_drive(rng, 200, 1)
+    estimates = run_in_stamp_order(FusionPipeline(PARAMS), steps, tyres)
+    reference = reference_particle_filters(PARAMS, steps, tyres)
+    assert len(estimates) == len(steps)
+    for estimate, (m, P, road) in zip(estimates, reference):
+        np.testing.assert_allclose(estimate['type_mu'], m[0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(estimate['type_mu_variance'], P[0], rtol=0, atol=1e-12)
+        assert estimate['road_type'] == road[0]
+    # the drive really moved every type away from its prior
+    assert np.all(np.abs(estimates[-1]['type_mu'] - np.array(PARAMS.prior_mu)) > 0.05)
+
+
+def test_vectorised_particles_with_resampling_match_a_per_particle_loop():
+    rng = np.random.default_rng(2)
+    steps, tyres = random_drive(rng, 150, 30, resample=True)
+    pipeline = FusionPipeline(PARAMS)
+    estimates = run_in_stamp_order(pipeline, steps, tyres)
+    reference = reference_particle_filters(PARAMS, steps, tyres)
+    for s, estimate, (m, P, road) in zip(steps, estimates, reference):
+        mean, variance = mixture_moments(s['weights'], m, P)
+        np.testing.assert_allclose(estimate['type_mu'], mean, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(estimate['type_mu_variance'], variance, rtol=0, atol=1e-12)
+        best = int(np.argmax(s['weights']))
+        assert estimate['road_type'] == road[best]
+        if road[best]:
+            assert estimate['mu_best_particle'] == pytest.approx(m[best, road[best] - 1], abs=1e-12)
+    np.testing.assert_allclose(pipeline.fusion.m, reference[-1][0], rtol=0, atol=1e-12)
+
+
+def test_mixture_moments_and_quantile_against_hand_computed_values():
+    w = np.array([0.25, 0.75])
+    m = np.array([[1.0], [2.0]])
+    P = np.array([[0.1], [0.2]])
+    mean, variance = mixture_moments(w, m, P)
+    assert mean[0] == pytest.approx(1.75, abs=1e-15)
+    # 0.25 (0.1 + 0.75^2) + 0.75 (0.2 + 0.25^2)
+    assert variance[0] == pytest.approx(0.3625, abs=1e-15)
+    q = mixture_quantile(0.05, w, m, P)
+    assert mixture_cdf(q, w, m, np.sqrt(P))[0] == pytest.approx(0.05, abs=1e-9)
+    # hand check: 0.25 Phi((q-1)/sqrt(.1)) + 0.75 Phi((q-2)/sqrt(.2)) = 0.05
+    cdf = 0.25 * norm.cdf((q[0] - 1) / np.sqrt(0.1)) + 0.75 * norm.cdf((q[0] - 2) / np.sqrt(0.2))
+    assert cdf == pytest.approx(0.05, abs=1e-9)
+    z = 1.6448536269514729
+    assert 1.0 - z * np.sqrt(0.1) < q[0] < 2.0 - z * np.sqrt(0.2)  # between the component quantiles
+    # one component: the Gaussian quantile; several mixtures at once
+    q1 = mixture_quantile(0.05, np.array([1.0]), np.array([[0.8, 0.2]]), np.array([[0.04, 0.01]]))
+    np.testing.assert_allclose(q1, [0.8 - 1.6448536269514729 * 0.2, 0.2 - 1.6448536269514729 * 0.1], atol=1e-9)
+    # zero-weight components do not count
+    q0 = mixture_quantile(0.05, np.array([1.0, 0.0]), np.array([[0.8], [-5.0]]), np.array([[0.04], [1.0]]))
+    assert q0[0] == pytest.approx(0.8 - 1.6448536269514729 * 0.2, abs=1e-9)
+    with pytest.raises(ValueError):
+        mixture_quantile(1.5, w, m, P)
+
+
+def test_estimate_fields_and_quantiles_are_consistent():
+    rng = np.random.default_rng(3)
+    steps, tyres = random_drive(rng, 60, 20, resample=True)
+    estimates = run_in_stamp_order(FusionPipeline(PARAMS), steps, tyres)
+    last = estimates[-1]
+    assert last['type_names'] == list(PARAMS.type_names)
+    assert last['quantile_level'] == 0.05
+    j = last['road_type'] - 1
+    assert last['mu'] == last['type_mu'][j]
+    assert last['mu_variance'] == last['type_mu_variance'][j]
+    assert last['mu_lower_quantile'] == last['type_mu_lower_quantile'][j]
+    assert np.all(last['type_mu_lower_quantile'] < last['type_mu'])
+    assert last['mu_measurements_fused'] == sum(t['mu_valid'] for t in tyres if t['stamp_ns'] < steps[-1]['stamp_ns'])
+    assert all(e['synchronized'] for e in estimates)
+
+
+def test_zero_order_hold_and_clutter_keep_the_last_road_type():
+    params = FusionParameters(process_noise=(0.0,) * 4)
+    pipeline = FusionPipeline(params)
+    # before any road step: dropped
+    assert pipeline.add_tyre(tyre(0, 0.5, 0.01, True)) == []
+    assert pipeline.add_particles(particle_set(10 * MS, 0, [2])) == []   # waits for the tyre stream
+    (e0,) = pipeline.add_tyre(tyre(10 * MS, 0.5, 0.01, True))             # stamp == s_0 -> step 0 (wet)
+    assert e0['road_type'] == 2 and e0['type_mu'][1] == 0.7                # nothing fused yet
+    assert pipeline.fusion.dropped == 1
+    (e1,) = pipeline.add_particles(particle_set(60 * MS, 1, [0])) + pipeline.add_tyre(tyre(60 * MS))
+    expected = 0.7 + 0.1 / 0.11 * (0.5 - 0.7)
+    assert e1['type_mu'][1] == pytest.approx(expected, abs=1e-12)
+    assert e1['road_type'] == 2                                            # clutter keeps wet
+    pipeline.add_tyre(tyre(70 * MS, 0.4, 0.01, True))                      # clutter step -> still wet
+    (e2,) = pipeline.add_particles(particle_set(110 * MS, 2, [4])) + pipeline.add_tyre(tyre(110 * MS))
+    assert e2['type_mu'][1] < expected and e2['type_mu'][3] == 0.1
+    assert e2['road_type'] == 4 and e2['mu'] == 0.1
+
+
+def test_road_sensor_delay_shifts_the_association():
+    def final_wet_and_ice(delay):
+        pipeline = FusionPipeline(FusionParameters(road_sensor_delay=delay, process_noise=(0.0,) * 4))
+        steps = [particle_set(0, 0, [2]), particle_set(50 * MS, 1, [4]), particle_set(100 * MS, 2, [4])]
+        tyres = [tyre(10 * MS * j) for j in range(20)] + [tyre(60 * MS, 0.3, 0.01, True)]
+        return run_in_stamp_order(pipeline, steps, tyres)[-1]['type_mu'][[1, 3]]
+    wet, ice = final_wet_and_ice(0.0)
+    assert wet == 0.7 and ice != 0.1          # 60 ms is on step 1 (ice)
+    wet, ice = final_wet_and_ice(0.02)
+    assert wet != 0.7 and ice == 0.1          # ice applies only from 70 ms: still wet
+
+
+def test_live_arrival_order_gives_exactly_the_offline_result():
+    rng = np.random.default_rng(4)
+    steps, tyres = random_drive(rng, 120, 25, resample=True)
+    offline = run_in_stamp_order(FusionPipeline(PARAMS), steps, tyres)
+    # live: each stream in its own order, but the classifier lags the tyres by a random delay
+    live = FusionPipeline(PARAMS)
+    arrivals = [(t['stamp_ns'] + rng.integers(0, 5 * MS), 1, t) for t in tyres]
+    arrivals += [(s['stamp_ns'] + rng.integers(0, 200 * MS), 0, s) for s in steps]
+    arrivals.sort(key=lambda a: a[0])
+    # each topic stays in order (one publisher, reliable): re-sort within topics
+    by_topic = {0: iter(sorted([a for a in arrivals if a[1] == 0], key=lambda a: a[2]['stamp_ns'])),
+                1: iter(sorted([a for a in arrivals if a[1] == 1], key=lambda a: a[2]['stamp_ns']))}
+    estimates = []
+    for _, kind, _ in arrivals:
+        fields = next(by_topic[kind])[2]
+        estimates += live.add_particles(fields) if kind == 0 else live.add_tyre(fields)
+    estimates += live.flush()
+    assert len(estimates) == len(offline)
+    for a, b in zip(estimates, offline):
+        for key in ('type_mu', 'type_mu_variance', 'type_mu_lower_quantile'):
+            np.testing.assert_array_equal(a[key], b[key])
+        assert a['road_type'] == b['road_type'] and a['stamp_ns'] == b['stamp_ns']
+
+
+def test_new_run_or_step_gap_resynchronises_keeping_the_type_mixture():
+    pipeline = FusionPipeline(PARAMS)
+    rng = np.random.default_rng(5)
+    steps, tyres = random_drive(rng, 40, 10)
+    before = run_in_stamp_order(pipeline, steps, tyres)[-1]
+    # a new classifier run with a different particle count
+    restart = particle_set(steps[-1]['stamp_ns'], 0, np.ones(7, dtype=int), run_id='run2')
+    (e,) = pipeline.add_particles(restart) + pipeline.flush()
+    assert e['synchronized'] is False and pipeline.fusion.resyncs == 1
+    np.testing.assert_allclose(e['type_mu'], before['type_mu'], atol=1e-12)
+    np.testing.assert_allclose(e['type_mu_variance'], before['type_mu_variance'], atol=1e-12)
+    assert pipeline.fusion.m.shape == (7, 4)
+    (e,) = pipeline.add_particles(particle_set(restart['stamp_ns'] + 50 * MS, 1, np.ones(7, dtype=int),
+                                               run_id='run2')) + pipeline.flush()
+    assert e['synchronized'] is True
+    (e,) = pipeline.add_particles(particle_set(restart['stamp_ns'] + 150 * MS, 3, np.ones(7, dtype=int),
+                                               run_id='run2')) + pipeline.flush()
+    assert e['synchronized'] is False and pipeline.fusion.resyncs == 2
+    assert pipeline.counters()['forced_steps'] == 2  # the two steps beyond the tyre stream
+
+
+def test_malformed_inputs_are_refused_without_state_change():
+    pipeline = FusionPipeline(PARAMS)
+    pipeline.add_particles(particle_set(0, 0, [1, 2]))
+    pipeline.add_tyre(tyre(MS))
+    state = pipeline.fusion.m.copy()
+    bad = [particle_set(50 * MS, 1, [1, 9]), particle_set(50 * MS, 1, [1, 2], weights=[np.nan, 1.0]),
+           particle_set(50 * MS, 1, [1, 2], ancestors=[0]), particle_set(50 * MS, 1, [], weights=[]),
+           particle_set(50 * MS, 1, [1, 2], weights=[0.0, 0.0]), {'stamp_ns': 1}]
+    for fields in bad:
+        with pytest.raises(ValueError):
+            pipeline.add_particles(fields)
+    with pytest.raises(ValueError):
+        pipeline.add_tyre(tyre(2 * MS, np.nan, 0.01, True))
+    with pytest.raises(ValueError):
+        pipeline.add_tyre(tyre(2 * MS, 0.5, -1.0, True))
+    np.testing.assert_array_equal(pipeline.fusion.m, state)
+    assert pipeline.rejected == {'particles_malformed': 6, 'tyre_bad_values': 2}
+    assert pipeline.step_count == 1
+
+
+def test_aligner_buffer_overflow_and_late_tyres_are_counted():
+    aligner = StampAligner(0, max_buffered=3)
+    aligner.add_step(0, 'a')
+    aligner.add_tyre(0, None)
+    assert [k for k, _ in aligner.pop_ready()] == ['step']
+    for j in range(5):
+        aligner.add_tyre(10 + j, j)
+    events = aligner.pop_ready()
+    assert events == [('tyre', 0), ('tyre', 1)] and aligner.overflow_tyres == 2
+    aligner.add_step(20, 'b')
+    aligner.add_tyre(20, None)
+    assert [p for _, p in aligner.pop_ready()] == [2, 3, 4, 'b']
+    aligner.add_tyre(5, 'late')
+    assert aligner.late_tyres == 1
+
+
+@pytest.mark.parametrize('changes', [
+    {'prior_mu': (1.0, 0.5)}, {'prior_mu_variance': (0.1, 0.0, 0.1, 0.1)}, {'quantile_level': 0.7},
+    {'process_noise': (-1.0, 0, 0, 0)}, {'road_sensor_delay': -0.1}, {'tyre_wait_timeout': 0.0},
+    {'type_names': ()}, {'bogus': 1}, {'max_buffered_tyre': 0}, {'prior_mu': (1.0, float('nan'), 0.3, 0.1)},
+])
+def test_invalid_parameters_are_refused_with_the_name(changes):
+    with pytest.raises(ValueError, match=next(iter(changes)) if 'bogus' not in changes else 'bogus'):
+        FusionParameters.from_dict(changes)
