@@ -1,0 +1,45 @@
+"""``friction_fusion simulate --scenario NAME|FILE.yaml [--seed S] [--storage mcap|sqlite3] -o BAG``
+
+Simulates a drive and writes /vehicle/chassis (100 Hz), /road/surface (20 Hz) and
+/ground_truth/road (stamped like each road measurement) to a rosbag2. Same seed, same bag, byte
+for byte. Prints one JSON line: counts, duration, timing.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from friction_io.cli import UserError, print_json_line, run_cli
+
+from .drive import simulate_drive, write_bag
+from .scenario import bundled_scenarios, load_scenario
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog='friction_fusion simulate', description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--scenario', required=True,
+                        help=f'bundled scenario ({", ".join(bundled_scenarios())}) or a YAML file')
+    parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
+    parser.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap',
+                        help='rosbag2 storage (default mcap, as ros2 bag record on Jazzy)')
+    parser.add_argument('-o', '--output', required=True, help='output bag directory (must not exist)')
+    args = parser.parse_args(argv)
+    if args.seed < 0:
+        raise UserError(f'--seed must be non-negative, got {args.seed}')
+    scenario = load_scenario(args.scenario)
+    start = time.perf_counter()
+    drive = simulate_drive(scenario, seed=args.seed)
+    simulated = time.perf_counter()
+    counts = write_bag(drive, args.output, storage=args.storage)
+    written = time.perf_counter()
+    print_json_line({'bag': args.output, 'scenario': scenario.name, 'seed': args.seed,
+                     'storage': args.storage, 'duration_s': round(drive.duration, 3),
+                     'counts': counts, 'clutter': int(drive.truth_clutter.sum()),
+                     'simulate_s': round(simulated - start, 3), 'write_s': round(written - simulated, 3)})
+    return 0
+
+
+def entry() -> None:
+    sys.exit(run_cli(main, prog='friction_fusion simulate'))
