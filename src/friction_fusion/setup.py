@@ -8,6 +8,7 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
+    package_data={'friction_fusion.sim': ['scenarios/*.yaml']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -25,6 +26,7 @@ setup(
             'replay = friction_fusion.replay:entry',
             'record = friction_fusion.record:entry',
             'evaluate = friction_fusion.evaluate:entry',
+            'simulate = friction_fusion.sim.cli:entry',
             # ENTRY POINTS
         ],
     },
