@@ -27,6 +27,8 @@ setup(
             'record = friction_fusion.record:entry',
             'evaluate = friction_fusion.evaluate:entry',
             'simulate = friction_fusion.sim.cli:entry',
+            'fusion_node = friction_fusion.fusion_node:entry',
+            'offline = friction_fusion.offline:entry',
             # ENTRY POINTS
         ],
     },

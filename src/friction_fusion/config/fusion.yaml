@@ -1,0 +1,15 @@
+# Default parameters of friction_fusion fusion_node (also its section in an offline --params file).
+fusion_node:
+  ros__parameters:
+    # Road types, type 1 first, in the classifier's order.
+    type_names: [dry_tarmac, wet_tarmac, snow, ice]
+    # Broad priors of mu_max per type, so there is an answer before any excitation.
+    prior_mu: [1.0, 0.7, 0.3, 0.1]
+    prior_mu_variance: [0.1, 0.1, 0.1, 0.1]        # std ~0.32
+    # Random walk of each type's mu (eq. 15): variance growth per second [1/s].
+    process_noise: [1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4]
+    road_sensor_delay: 0.0        # [s] a road sample applies to the tyres from stamp + delay
+    quantile_level: 0.05          # the conservative lower quantile reported
+    tyre_wait_timeout: 0.2        # [s wall] a road step waits this long for a silent tyre stream
+    max_buffered_tyre: 2000       # valid mu waiting for the next road step
+    queue_depth: 1000             # reliable input queues, deep so a --max-rate replay loses nothing

@@ -1,0 +1,192 @@
+"""``friction_fusion fusion_node``: the live shell around :class:`~.fusion.FusionPipeline`.
+
+Subscribes /friction/tyre (TyreFrictionMeasurement) and /road/particles (ParticleSet), publishes
+one FrictionEstimate per road step on /friction/estimate (stamp copied) and diagnostics once a
+second. Messages become field dicts, the core decides everything, estimates go back through the
+converter shared with the offline pipeline.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from collections import deque
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from friction_io.cli import run_cli
+from friction_io.convert import message_to_fields, to_rclpy
+from friction_msgs.msg import FrictionEstimate, ParticleSet, TyreFrictionMeasurement
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from .fusion import FusionParameters, FusionPipeline
+
+SILENT_AFTER_S = 2.0
+_RANGES = {
+    'road_sensor_delay': FloatingPointRange(from_value=0.0, to_value=10.0),
+    'quantile_level': FloatingPointRange(from_value=1e-6, to_value=0.5),
+    'tyre_wait_timeout': FloatingPointRange(from_value=1e-3, to_value=60.0),
+}
+
+
+class ParameterError(Exception):
+    """An invalid parameter value: the node refuses to start."""
+
+
+class _Input:
+    """Arrival bookkeeping of one input topic for diagnostics."""
+
+    def __init__(self):
+        self.count = 0
+        self.count_at_report = 0
+        self.last_wall = None
+
+    def received(self):
+        self.count += 1
+        self.last_wall = time.monotonic()
+
+    def silent(self, now):
+        return self.last_wall is not None and now - self.last_wall > SILENT_AFTER_S
+
+
+class FusionNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__('fusion_node', **kwargs)
+        defaults = FusionParameters().as_dict()
+        for name, default in defaults.items():
+            descriptor = ParameterDescriptor(description=FusionParameters.DESCRIPTIONS[name], read_only=True)
+            if name in _RANGES:
+                descriptor.floating_point_range = [_RANGES[name]]
+            if name == 'max_buffered_tyre':
+                descriptor.integer_range = [IntegerRange(from_value=1, to_value=1_000_000, step=1)]
+            self._declare(name, default, descriptor)
+        self._declare('queue_depth', 1000, ParameterDescriptor(
+            description='depth of the reliable input queues', read_only=True,
+            integer_range=[IntegerRange(from_value=1, to_value=100_000, step=1)]))
+        values = {name: self.get_parameter(name).value for name in defaults}
+        try:
+            params = FusionParameters.from_dict(values)
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from None
+        depth = int(self.get_parameter('queue_depth').value)
+        self.params = params
+        self.pipeline = FusionPipeline(params)
+        inputs = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                            reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+        outputs = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                             reliability=ReliabilityPolicy.RELIABLE)
+        self.estimate_pub = self.create_publisher(FrictionEstimate, '/friction/estimate', outputs)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(TyreFrictionMeasurement, '/friction/tyre', self.on_tyre, inputs)
+        self.create_subscription(ParticleSet, '/road/particles', self.on_particles, inputs)
+        self.inputs = {'tyre': _Input(), 'particles': _Input()}
+        self.published = 0
+        self.published_at_report = 0
+        self.step_waits = deque()      # wall arrival time of each pending road step
+        self.step_times = []           # seconds spent in the core per callback, since the last report
+        self.last_report = time.monotonic()
+        self.create_timer(min(0.05, params.tyre_wait_timeout / 2), self.on_wait_timer)
+        self.create_timer(1.0, self.publish_diagnostics)
+        self.get_logger().info(f'fusing {params.n_types} road types {list(params.type_names)}, '
+                               f'quantile {params.quantile_level}, delay {params.road_sensor_delay} s')
+
+    def _declare(self, name, default, descriptor):
+        try:
+            self.declare_parameter(name, default, descriptor)
+        except ParameterException as exc:   # wrong type or out of range in a parameter file
+            raise ParameterError(f'{name}: {exc}') from None
+
+    def _run(self, call, *args):
+        start = time.perf_counter()
+        try:
+            estimates = call(*args)
+        except (ValueError, KeyError, TypeError) as exc:
+            self.get_logger().warning(f'rejected input: {exc}', throttle_duration_sec=5.0)
+            return
+        self.step_times.append(time.perf_counter() - start)
+        for estimate in estimates:
+            self.step_waits.popleft()
+            self.estimate_pub.publish(to_rclpy(FrictionEstimate, estimate, estimate['stamp_ns']))
+            self.published += 1
+
+    def on_tyre(self, msg):
+        self.inputs['tyre'].received()
+        self._run(self.pipeline.add_tyre, message_to_fields(msg))
+
+    def on_particles(self, msg):
+        self.inputs['particles'].received()
+        before = self.pipeline.step_count
+        fields = message_to_fields(msg)
+        if self.pipeline.fusion.run_id not in (None, fields.get('run_id')):
+            self.get_logger().info(f'classifier run changed to {fields.get("run_id")!r}: re-synchronising')
+        # queue the wait before the call: the step may be applied (and popped) right away
+        self.step_waits.append(time.monotonic())
+        self._run(self.pipeline.add_particles, fields)
+        if self.pipeline.step_count == before:   # refused
+            self.step_waits.pop()
+
+    def on_wait_timer(self):
+        """The tyre stream is silent: fuse a road step that has waited tyre_wait_timeout anyway."""
+        if self.step_waits and time.monotonic() - self.step_waits[0] > self.params.tyre_wait_timeout:
+            self._run(self.pipeline.poll, True)
+
+    def publish_diagnostics(self):
+        now = time.monotonic()
+        period = max(now - self.last_report, 1e-9)
+        counters = self.pipeline.counters()
+        values = {}
+        for name, state in self.inputs.items():
+            values[f'{name}_received'] = state.count
+            values[f'{name}_rate_hz'] = f'{(state.count - state.count_at_report) / period:.1f}'
+            state.count_at_report = state.count
+        values['estimates_published'] = self.published
+        values['estimate_rate_hz'] = f'{(self.published - self.published_at_report) / period:.1f}'
+        self.published_at_report = self.published
+        for key, value in counters.items():
+            if key == 'rejected':
+                for reason, n in value.items():
+                    values[f'rejected_{reason}'] = n
+            else:
+                values[key] = value
+        if self.step_times:
+            values['step_time_mean_ms'] = f'{1e3 * sum(self.step_times) / len(self.step_times):.3f}'
+            values['step_time_max_ms'] = f'{1e3 * max(self.step_times):.3f}'
+        self.step_times = []
+        self.last_report = now
+        silent = [name for name, state in self.inputs.items() if state.silent(now)]
+        status = DiagnosticStatus(name='friction_fusion: fusion_node', hardware_id='friction_fusion')
+        status.level, status.message = DiagnosticStatus.OK, 'fusing'
+        if not counters['synchronized'] and counters['particle_sets']:
+            status.level, status.message = DiagnosticStatus.WARN, 're-synchronising with the classifier'
+        if silent:
+            status.level = DiagnosticStatus.WARN
+            status.message = f'input silent > {SILENT_AFTER_S:.0f} s: {", ".join(silent)}'
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self.diagnostics_pub.publish(array)
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = FusionNode()
+    except ParameterError as exc:
+        rclpy.logging.get_logger('fusion_node').error(f'invalid parameter: {exc}')
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def entry() -> None:
+    sys.exit(run_cli(main, prog='friction_fusion fusion_node'))

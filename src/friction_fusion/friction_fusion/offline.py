@@ -1,0 +1,306 @@
+"""``friction_fusion offline IN_BAG -o OUT_BAG [--params FILE] [--seed S] [--particles N]
+[--storage mcap|sqlite3]``: the three cores chained over a bag, as the live graph runs them.
+
+The input's /vehicle/chassis and /road/surface are processed in stamp order: the estimator core
+turns each chassis sample into TyreFrictionMeasurements, the classifier core each road sample
+into a RoadClassification and a ParticleSet, and :class:`~.fusion.FusionPipeline` (the very object
+the fusion node runs) both into FrictionEstimates. Written: /friction/tyre, /road/classification,
+/road/particles, /friction/estimate, /road/classification_smoothed (the final best particle's
+history, smoothed=True) and a copy of /ground_truth/road. One JSON line on stdout summarises
+counts, timings and, where the bag has truth, classification and friction errors.
+
+``--params FILE`` may hold a section per node, in the ROS 2 parameter-file layout::
+
+    estimator_node:   {ros__parameters: {...}}   # vehicle_dynamics_estimator parameters
+    classifier_node:  {ros__parameters: {...}}   # over road_classifier's config/default.yaml
+    fusion_node:      {ros__parameters: {...}}   # over friction_fusion's config/fusion.yaml
+
+Sections of other nodes are ignored, and so are node-only keys the cores do not know (listed in
+the summary as ``ignored_parameters``).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+from friction_io.bag import BagWriter, read_bag
+from friction_io.cli import UserError, print_json_line, progress, run_cli
+from friction_io.convert import message_to_fields
+
+from .fusion import FusionParameters, FusionPipeline
+from .fusion.params import node_section
+
+CHASSIS, ROAD, TRUTH = '/vehicle/chassis', '/road/surface', '/ground_truth/road'
+NODE_ONLY_FUSION_KEYS = ('queue_depth', 'use_sim_time')
+
+
+def package_config(package: str, name: str) -> Path:
+    """A package's installed config file, or the source tree's."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        path = Path(get_package_share_directory(package)) / 'config' / name
+        if path.exists():
+            return path
+    except Exception:  # noqa: BLE001 - not installed
+        pass
+    return Path(__file__).resolve().parents[2] / package / 'config' / name
+
+
+def read_yaml(path: Path) -> dict:
+    try:
+        document = yaml.safe_load(Path(path).read_text())
+    except OSError as exc:
+        raise UserError(f'cannot read parameter file {path}: {exc.strerror}') from None
+    except yaml.YAMLError as exc:
+        raise UserError(f'parameter file {path} is not valid YAML: {str(exc).splitlines()[0]}') from None
+    if document is not None and not isinstance(document, dict):
+        raise UserError(f'parameter file {path} must map node names to sections')
+    return document or {}
+
+
+def _flatten(tree: dict, prefix: str = '') -> dict:
+    flat = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            flat.update(_flatten(value, f'{prefix}{key}.'))
+        else:
+            flat[f'{prefix}{key}'] = value
+    return flat
+
+
+def build_cores(params_path, seed: int, particles: int | None):
+    """(estimator, classifier, fusion pipeline, ignored keys) from defaults and the --params file."""
+    from road_classifier.params import ALL_KEYS, read_parameter_file
+    from road_classifier.rbmcda import RBMCDAFilter
+    from vehicle_dynamics_estimator.estimator import VehicleDynamicsEstimator
+    from vehicle_dynamics_estimator.params import PARAMETERS
+
+    try:
+        document = read_yaml(params_path) if params_path else {}
+        sections = {name: node_section(document, name)
+                    for name in ('estimator_node', 'classifier_node', 'fusion_node')}
+    except ValueError as exc:
+        raise UserError(f'{params_path}: {exc}') from None
+    ignored = []
+
+    estimator_values = _flatten(sections['estimator_node'])
+    ignored += [f'estimator_node.{k}' for k in estimator_values if k not in PARAMETERS]
+    try:
+        estimator = VehicleDynamicsEstimator.from_params(
+            {k: v for k, v in estimator_values.items() if k in PARAMETERS})
+    except ValueError as exc:
+        raise UserError(f'estimator parameters: {exc}') from None
+
+    classifier_default = package_config('road_classifier', 'default.yaml')
+    try:
+        classifier_values = dict(read_parameter_file(classifier_default))
+    except ValueError as exc:
+        raise UserError(f'classifier defaults: {exc}') from None
+    ignored += [f'classifier_node.{k}' for k in sections['classifier_node'] if k not in ALL_KEYS]
+    classifier_values.update({k: v for k, v in sections['classifier_node'].items() if k in ALL_KEYS})
+    try:
+        classifier = RBMCDAFilter.from_params(classifier_values, n_particles=particles,
+                                              rng=np.random.default_rng(seed))
+    except ValueError as exc:
+        raise UserError(f'classifier parameters: {exc}') from None
+
+    fusion_values = node_section(read_yaml(package_config('friction_fusion', 'fusion.yaml')), 'fusion_node')
+    fusion_values.update(sections['fusion_node'])
+    for key in NODE_ONLY_FUSION_KEYS:
+        fusion_values.pop(key, None)
+    try:
+        fusion_params = FusionParameters.from_dict(fusion_values)
+    except ValueError as exc:
+        raise UserError(f'fusion parameters: {exc}') from None
+    if len(fusion_params.type_names) != len(classifier.type_names):
+        raise UserError(f'fusion has {len(fusion_params.type_names)} road types, the classifier '
+                        f'{len(classifier.type_names)} ({", ".join(classifier.type_names)})')
+    return estimator, classifier, FusionPipeline(fusion_params), ignored
+
+
+def classification_fields(result, type_names, smoothed_type: int | None = None) -> dict:
+    """RoadClassification fields of one classifier step; ``smoothed_type`` makes the smoothed one
+    (probabilities then one-hot on that type: a single particle's history is a hard decision)."""
+    probabilities = np.asarray(result.probabilities, dtype=float)
+    road_type = int(result.road_type)
+    if smoothed_type is not None:
+        road_type = int(smoothed_type)
+        probabilities = np.zeros_like(probabilities)
+        probabilities[road_type] = 1.0
+    means = np.asarray(result.means, dtype=float)
+    return {
+        'road_type': road_type, 'probabilities': probabilities,
+        'type_names': ['clutter', *type_names], 'effective_sample_size': float(result.ess),
+        'dimension': int(means.shape[-1]), 'component_type': np.asarray(result.component_type),
+        'region_means': means.ravel(), 'region_covariances': np.asarray(result.covariances).ravel(),
+        'smoothed': smoothed_type is not None,
+    }
+
+
+def particle_fields(result, run_id: str) -> dict:
+    return {'run_id': run_id, 'step': int(result.step),
+            'ancestors': np.asarray(result.ancestors, dtype=np.uint32),
+            'associations': np.asarray(result.associations, dtype=np.uint8),
+            'weights': np.asarray(result.weights, dtype=float)}
+
+
+def load_inputs(path):
+    """Chassis, road and truth messages as (stamp_ns, bag order, topic, fields, message) in stamp order."""
+    events = []
+    for order, message in enumerate(read_bag(path, (CHASSIS, ROAD, TRUTH), required=(CHASSIS, ROAD))):
+        if message.stamp_ns is None:
+            continue
+        events.append((message.stamp_ns, order, message.topic, message_to_fields(message.msg), message))
+    events.sort(key=lambda e: (e[0], e[1]))
+    return events
+
+
+def run_offline(in_bag, out_bag, params_path=None, seed: int = 0, particles: int | None = None,
+                storage: str = 'mcap', show_progress: bool | None = None) -> dict:
+    """Run the chained cores over ``in_bag`` into ``out_bag``; returns the summary dict."""
+    started = time.perf_counter()
+    estimator, classifier, pipeline, ignored = build_cores(params_path, seed, particles)
+    type_names = list(pipeline.params.type_names)
+    events = load_inputs(in_bag)
+    loaded = time.perf_counter()
+    seconds = {'estimator': 0.0, 'classifier': 0.0, 'fusion': 0.0}
+    counts = {'chassis': 0, 'road': 0, 'truth': 0, 'road_rejected': 0, 'chassis_rejected': 0}
+    run_id = f'offline-seed{seed}'
+    results, classifications, estimates, truths, valid_mu_stamps = [], [], [], [], []
+
+    with BagWriter(out_bag, storage=storage) as writer:
+        def fuse(call, fields):
+            tick = time.perf_counter()
+            ready = call(fields)
+            seconds['fusion'] += time.perf_counter() - tick
+            for estimate in ready:
+                writer.write('/friction/estimate', estimate, estimate['stamp_ns'])
+                estimates.append(estimate)
+
+        for stamp_ns, _, topic, fields, message in progress(events, total=len(events)):
+            if topic == CHASSIS:
+                counts['chassis'] += 1
+                tick = time.perf_counter()
+                try:
+                    outputs = estimator.process(fields)
+                except ValueError:
+                    counts['chassis_rejected'] += 1
+                    continue
+                finally:
+                    seconds['estimator'] += time.perf_counter() - tick
+                for output in outputs:
+                    writer.write('/friction/tyre', output, output['stamp_ns'])
+                    if output.get('mu_valid'):
+                        valid_mu_stamps.append(output['stamp_ns'])
+                    fuse(pipeline.add_tyre, output)
+            elif topic == ROAD:
+                counts['road'] += 1
+                tick = time.perf_counter()
+                try:
+                    result = classifier.step(fields['values'])
+                except ValueError:
+                    counts['road_rejected'] += 1
+                    continue
+                finally:
+                    seconds['classifier'] += time.perf_counter() - tick
+                classification = classification_fields(result, classifier.type_names)
+                writer.write('/road/classification', classification, stamp_ns)
+                writer.write('/road/particles', particle_fields(result, run_id), stamp_ns)
+                results.append((stamp_ns, result))
+                classifications.append(classification)
+                fuse(pipeline.add_particles, {**particle_fields(result, run_id), 'stamp_ns': stamp_ns})
+            else:
+                counts['truth'] += 1
+                writer.write_raw(TRUTH, message.rawdata, message.log_time_ns, message.msgtype)
+                truths.append((stamp_ns, fields))
+        tick = time.perf_counter()
+        for estimate in pipeline.flush():
+            writer.write('/friction/estimate', estimate, estimate['stamp_ns'])
+            estimates.append(estimate)
+        seconds['fusion'] += time.perf_counter() - tick
+        smoothed = classifier.best_history() if results else []
+        for (stamp_ns, result), road_type in zip(results, smoothed):
+            writer.write('/road/classification_smoothed',
+                         classification_fields(result, classifier.type_names, road_type), stamp_ns)
+        written = dict(writer.counts)
+
+    summary = {
+        'input': str(in_bag), 'output': str(out_bag), 'seed': seed,
+        'particles': int(classifier.n), 'counts': counts, 'written': written,
+        'fusion': pipeline.counters(),
+        'seconds': {**{k: round(v, 3) for k, v in seconds.items()},
+                    'read': round(loaded - started, 3), 'total': round(time.perf_counter() - started, 3)},
+    }
+    if ignored:
+        summary['ignored_parameters'] = ignored
+    if truths:
+        summary['truth'] = truth_metrics(truths, results, classifications, smoothed, estimates,
+                                         valid_mu_stamps, type_names)
+    return summary
+
+
+def truth_metrics(truths, results, classifications, smoothed, estimates, valid_mu_stamps, type_names) -> dict:
+    """Errors against /ground_truth/road (matched by stamp)."""
+    truth_by_stamp = {stamp: fields for stamp, fields in truths}
+    filtered_wrong = smoothed_wrong = non_clutter = 0
+    for (stamp, _), classification, smoothed_type in zip(results, classifications, smoothed):
+        truth = truth_by_stamp.get(stamp)
+        if truth is None or truth['clutter']:
+            continue
+        non_clutter += 1
+        filtered_wrong += classification['road_type'] != truth['road_type']
+        smoothed_wrong += int(smoothed_type) != truth['road_type']
+    matched = [(e['mu'], truth_by_stamp[e['stamp_ns']]['mu_max']) for e in estimates
+               if e['stamp_ns'] in truth_by_stamp]
+    second_half = np.array(matched[len(matched) // 2:], dtype=float).reshape(-1, 2)
+    rmse = float(np.sqrt(np.mean((second_half[:, 0] - second_half[:, 1]) ** 2))) if len(second_half) else None
+    # each valid mu is attributed to the true surface of the latest truth sample at or before it
+    stamps = np.array([s for s, _ in truths])
+    order = np.argsort(stamps, kind='stable')
+    stamps = stamps[order]
+    true_types = np.array([truths[i][1]['road_type'] for i in order])
+    index = np.searchsorted(stamps, np.asarray(valid_mu_stamps, dtype=np.int64), side='right') - 1
+    excited = np.bincount(true_types[index[index >= 0]], minlength=len(type_names) + 1)
+    final = estimates[-1] if estimates else None
+    per_type = {}
+    for j, name in enumerate(type_names, start=1):
+        truth_mu = [fields['mu_max'] for _, fields in truths if fields['road_type'] == j]
+        entry = {'valid_mu_on_type': int(excited[j]), 'truth_mu': truth_mu[-1] if truth_mu else None}
+        if final is not None:
+            entry['final_mu'] = float(final['type_mu'][j - 1])
+            entry['final_mu_std'] = float(np.sqrt(final['type_mu_variance'][j - 1]))
+            if truth_mu:
+                entry['error'] = entry['final_mu'] - truth_mu[-1]
+        per_type[name] = entry
+    return {
+        'non_clutter_measurements': non_clutter,
+        'misclassified_filtered': int(filtered_wrong), 'misclassified_smoothed': int(smoothed_wrong),
+        'estimates_with_truth': len(matched), 'rmse_mu_second_half': rmse, 'per_type': per_type,
+    }
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog='friction_fusion offline', description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('bag', help='input rosbag2 with /vehicle/chassis and /road/surface')
+    parser.add_argument('-o', '--output', required=True, help='output rosbag2 (must not exist)')
+    parser.add_argument('--params', help='parameter file with estimator_node / classifier_node / fusion_node sections')
+    parser.add_argument('--seed', type=int, default=0, help='seed of the classifier (default 0)')
+    parser.add_argument('--particles', type=int, default=None,
+                        help='classifier particles (default: the classifier parameter, 100)')
+    parser.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap', help='output storage (default mcap)')
+    args = parser.parse_args(argv)
+    if args.particles is not None and args.particles < 1:
+        raise UserError('--particles must be at least 1')
+    if args.seed < 0:
+        raise UserError('--seed must be >= 0')
+    print_json_line(run_offline(args.bag, args.output, args.params, args.seed, args.particles, args.storage))
+    return 0
+
+
+def entry() -> None:
+    sys.exit(run_cli(main, prog='friction_fusion offline'))
