@@ -1,0 +1,77 @@
+"""Small dense linear algebra over many d x d matrices at once.
+
+LAPACK's batched calls cost tens of microseconds of set-up for a few hundred 3 x 3 matrices;
+writing the Cholesky factorisation out over the d x d entries (a loop over the dimension,
+never over particles or components) makes each entry one array operation across the whole
+batch. Equal to numpy.linalg to rounding.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+LOG_2PI = math.log(2.0 * math.pi)
+
+
+def cholesky_entries(S: np.ndarray):
+    """Lower Cholesky factor of S (..., d, d) as a nested list L[i][j] (i >= j) of (...) arrays,
+    and log det S. Raises LinAlgError unless every S is positive definite."""
+    d = S.shape[-1]
+    L = [[None] * d for _ in range(d)]
+    log_det = 0.0
+    for j in range(d):
+        pivot = S[..., j, j]
+        for k in range(j):
+            pivot = pivot - L[j][k] * L[j][k]
+        L[j][j] = np.sqrt(pivot)
+        log_det = log_det + np.log(pivot)
+        for i in range(j + 1, d):
+            acc = S[..., i, j]
+            for k in range(j):
+                acc = acc - L[i][k] * L[j][k]
+            L[i][j] = acc / L[j][j]
+    if not np.isfinite(log_det).all():   # a pivot <= 0: not positive definite
+        raise np.linalg.LinAlgError('covariance not positive definite')
+    return L, log_det
+
+
+def gaussian_log_density(S: np.ndarray, residual: np.ndarray) -> np.ndarray:
+    """log N(residual; 0, S) for S (..., d, d) SPD and residual (..., d)."""
+    d = S.shape[-1]
+    L, log_det = cholesky_entries(S)
+    z = [None] * d
+    maha = 0.0
+    for j in range(d):
+        acc = residual[..., j]
+        for k in range(j):
+            acc = acc - L[j][k] * z[k]
+        z[j] = acc / L[j][j]
+        maha = maha + z[j] * z[j]
+    return -0.5 * (maha + log_det + d * LOG_2PI)
+
+
+def spd_solve(S: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """S⁻¹ B for S (n, d, d) SPD and B (n, d, r): forward and back substitution by rows."""
+    d = S.shape[-1]
+    L, _ = cholesky_entries(S)
+    z = [None] * d
+    for j in range(d):
+        acc = B[:, j]
+        for k in range(j):
+            acc = acc - L[j][k][:, None] * z[k]
+        z[j] = acc / L[j][j][:, None]
+    x = [None] * d
+    for j in range(d - 1, -1, -1):
+        acc = z[j]
+        for k in range(j + 1, d):
+            acc = acc - L[k][j][:, None] * x[k]
+        x[j] = acc / L[j][j][:, None]
+    return np.stack(x, axis=1)
+
+
+def logsumexp(x: np.ndarray, axis: int = -1) -> np.ndarray:
+    """log(sum(exp(x))) along ``axis``, stable (rows need one finite entry)."""
+    top = x.max(axis=axis, keepdims=True)
+    top[~np.isfinite(top)] = 0.0
+    return np.log(np.exp(x - top).sum(axis=axis)) + top.squeeze(axis=axis)

@@ -1,0 +1,112 @@
+"""Measurement-noise models of the road regions, R_j in y ~ N(m_j, R_j) (paper eq. 10, sec. 2.2.3).
+
+- ``FixedNoise``: R_j from training, the same in every particle.
+- ``DiagonalVBNoise``: Särkkä & Nummenmaa (2009) variational-Bayes adaptive Kalman filter,
+  R = diag(σ²), each σ_i² inverse-gamma IG(α_i, β_i).
+- ``FullVBNoise``: the full-covariance extension (paper ref. [17]), R inverse-Wishart IW(ν, V).
+
+All are vectorised over a leading axis of the particles whose component was associated.
+The VB forgetting (α ← ρα, β ← ρβ; ν ← ρν, V ← ρV) is applied to a component when it is
+updated, so a road type not seen for a long time keeps its learnt region shape; the
+fixed-point iterations then alternate the Kalman update with the noise update. The point
+estimate used in the Kalman step is E[R⁻¹]⁻¹: diag(β/α), resp. V/ν.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .linalg import spd_solve
+
+
+def symmetrise(matrices: np.ndarray) -> np.ndarray:
+    return 0.5 * (matrices + np.swapaxes(matrices, -1, -2))
+
+
+def kalman_update(m: np.ndarray, P: np.ndarray, R: np.ndarray, y: np.ndarray):
+    """Kalman update of means m (n,d), covariances P (n,d,d) with y (d,), H = I, noise R (n,d,d)."""
+    S = P + R
+    gain_t = spd_solve(S, P)                  # S⁻¹ P = Kᵀ since S and P are symmetric
+    m_new = m + np.matmul((y - m)[:, None, :], gain_t)[:, 0]
+    P_new = symmetrise(P - np.matmul(P, gain_t))
+    return m_new, P_new
+
+
+class FixedNoise:
+    name = 'fixed'
+
+    def __init__(self, R: np.ndarray, **_):
+        self.R = symmetrise(np.asarray(R, dtype=float))   # (C, d, d)
+
+    def initial_state(self, n: int) -> dict:
+        return {}
+
+    def covariance(self, state: dict) -> np.ndarray:
+        return self.R                                   # broadcasts against (N, C, d, d)
+
+    def update(self, state, rows, comps, m, P, y):
+        return kalman_update(m, P, self.R[comps], y)
+
+
+class DiagonalVBNoise:
+    name = 'vb-diag'
+
+    def __init__(self, R: np.ndarray, forgetting: float = 0.999, iterations: int = 3,
+                 prior_strength: float = 10.0):
+        self.R0 = np.asarray(R, dtype=float)
+        self.rho = float(forgetting)
+        self.iterations = int(iterations)
+        self.alpha0 = float(prior_strength)
+
+    def initial_state(self, n: int) -> dict:
+        variances = np.diagonal(self.R0, axis1=-2, axis2=-1)            # (C, d)
+        alpha = np.full((n,) + variances.shape, self.alpha0)
+        return {'alpha': alpha, 'beta': alpha * variances}
+
+    def covariance(self, state: dict) -> np.ndarray:
+        variances = state['beta'] / state['alpha']
+        return variances[..., :, None] * np.eye(variances.shape[-1])
+
+    def update(self, state, rows, comps, m, P, y):
+        alpha = self.rho * state['alpha'][rows, comps] + 0.5
+        beta_pred = self.rho * state['beta'][rows, comps]
+        beta = beta_pred
+        eye = np.eye(m.shape[-1])
+        for _ in range(self.iterations):
+            m_new, P_new = kalman_update(m, P, (beta / alpha)[..., :, None] * eye, y)
+            beta = beta_pred + 0.5 * (np.square(y - m_new) + np.diagonal(P_new, axis1=-2, axis2=-1))
+        state['alpha'][rows, comps] = alpha
+        state['beta'][rows, comps] = beta
+        return m_new, P_new
+
+
+class FullVBNoise:
+    name = 'vb-full'
+
+    def __init__(self, R: np.ndarray, forgetting: float = 0.999, iterations: int = 3,
+                 prior_strength: float = 10.0):
+        self.R0 = symmetrise(np.asarray(R, dtype=float))
+        self.rho = float(forgetting)
+        self.iterations = int(iterations)
+        self.nu0 = float(prior_strength)
+
+    def initial_state(self, n: int) -> dict:
+        nu = np.full((n, self.R0.shape[0]), self.nu0)
+        return {'nu': nu, 'V': nu[..., None, None] * self.R0}
+
+    def covariance(self, state: dict) -> np.ndarray:
+        return state['V'] / state['nu'][..., None, None]
+
+    def update(self, state, rows, comps, m, P, y):
+        nu = self.rho * state['nu'][rows, comps] + 1.0
+        V_pred = self.rho * state['V'][rows, comps]
+        V = V_pred
+        for _ in range(self.iterations):
+            m_new, P_new = kalman_update(m, P, V / nu[:, None, None], y)
+            residual = y - m_new
+            V = symmetrise(V_pred + residual[:, :, None] * residual[:, None, :] + P_new)
+        state['nu'][rows, comps] = nu
+        state['V'][rows, comps] = V
+        return m_new, P_new
+
+
+NOISE_MODELS = {'fixed': FixedNoise, 'vb-diag': DiagonalVBNoise, 'vb-full': FullVBNoise}

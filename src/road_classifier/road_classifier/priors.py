@@ -1,0 +1,129 @@
+"""Association priors p(c_k = j | c_{1:k-1}) over the road types (paper eq. 7, 13-14).
+
+A prior is a small object with three vectorised methods over all particles:
+
+- ``initial_state(n)``: dict of per-particle arrays, particles on the leading axis;
+- ``log_prior(state, step, n)``: ``(n, T)`` log-probabilities of the types (normalised over types;
+  the clutter probability p_c is applied by the filter, outside the prior);
+- ``update(state, types, step)``: the state after each particle associated ``types`` (0 clutter).
+
+Resampling indexes every array of the state with the ancestors, so a user-written prior only
+needs to keep its per-particle memory in such arrays. Register it in ``PRIORS``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.special import gammaln
+
+from .linalg import logsumexp
+
+
+class UniformPrior:
+    """Every type equally probable, whatever happened before."""
+
+    def __init__(self, n_types: int):
+        self.n_types = n_types
+
+    def initial_state(self, n: int) -> dict:
+        return {}
+
+    def log_prior(self, state: dict, step: int, n: int) -> np.ndarray:
+        return np.full((n, self.n_types), -math.log(self.n_types))
+
+    def update(self, state: dict, types: np.ndarray, step: int) -> dict:
+        return state
+
+
+class GammaPrior:
+    """Paper eq. 13-14: the time from an association of type j to its next one is Gamma(a, b).
+
+    The prior of type j at step k is the Gamma density at Δ_j, the time since type j's last
+    association (Δ_j counts from the start for a type never seen), normalised over the types:
+    p(c_k = j) ∝ Δ_j^(a-1) exp(-Δ_j / b). With the paper's a = 1 the density is proportional to
+    the survival function exp(-Δ_j / b): a type seen recently is likelier. Δ is measured in
+    road-sensor steps divided by ``rate_hz`` (seconds at the nominal rate), or in steps when
+    ``rate_hz`` is None, so a run depends on the sequence only, never on arrival jitter.
+    """
+
+    def __init__(self, n_types: int, shape: float = 1.0, scale: float = 2.0,
+                 rate_hz: float | None = 20.0):
+        self.n_types = n_types
+        self.shape = float(shape)
+        self.scale = float(scale)
+        self.time_per_step = 1.0 / rate_hz if rate_hz else 1.0
+        self._log_norm = gammaln(self.shape) + self.shape * math.log(self.scale)
+
+    def initial_state(self, n: int) -> dict:
+        return {'last_step': np.full((n, self.n_types), -1, dtype=np.int64)}
+
+    def log_prior(self, state: dict, step: int, n: int) -> np.ndarray:
+        delta = (step - state['last_step']) * self.time_per_step
+        logp = -delta / self.scale - self._log_norm
+        if self.shape != 1.0:
+            logp = logp + (self.shape - 1.0) * np.log(delta)
+        return logp - logsumexp(logp, axis=1)[:, None]
+
+    def update(self, state: dict, types: np.ndarray, step: int) -> dict:
+        last = state['last_step'].copy()
+        rows = np.nonzero(types > 0)[0]
+        last[rows, types[rows] - 1] = step
+        return {'last_step': last}
+
+
+class MarkovPrior:
+    """First-order Markov chain over the types: p(c_k = j | last type i) = A[i, j].
+
+    The last type is the last non-clutter association; before any, the types are uniform.
+    """
+
+    def __init__(self, n_types: int, transition: np.ndarray):
+        transition = np.asarray(transition, dtype=float)
+        if transition.shape != (n_types, n_types):
+            raise ValueError(f'markov_matrix: needs {n_types}x{n_types} entries')
+        if np.any(transition < 0) or not np.allclose(transition.sum(axis=1), 1.0):
+            raise ValueError('markov_matrix: rows must be non-negative and sum to 1')
+        self.n_types = n_types
+        with np.errstate(divide='ignore'):
+            uniform_row = np.full((1, n_types), -math.log(n_types))
+            self.log_table = np.vstack([uniform_row, np.log(transition)])  # row 0: no type yet
+
+    def initial_state(self, n: int) -> dict:
+        return {'last_type': np.zeros(n, dtype=np.int64)}
+
+    def log_prior(self, state: dict, step: int, n: int) -> np.ndarray:
+        return self.log_table[state['last_type']]
+
+    def update(self, state: dict, types: np.ndarray, step: int) -> dict:
+        return {'last_type': np.where(types > 0, types, state['last_type'])}
+
+
+def markov_matrix(n_types: int, stay_probability: float) -> np.ndarray:
+    """Transition matrix staying with ``stay_probability``, leaving to any other type equally."""
+    if n_types == 1:
+        return np.ones((1, 1))
+    move = (1.0 - stay_probability) / (n_types - 1)
+    return np.full((n_types, n_types), move) + np.eye(n_types) * (stay_probability - move)
+
+
+PRIORS = ('uniform', 'gamma', 'markov')
+
+
+def make_prior(params: dict, n_types: int):
+    """The association prior named by ``params['prior']``."""
+    name = params['prior']
+    if name == 'uniform':
+        return UniformPrior(n_types)
+    if name == 'gamma':
+        rate = params['nominal_rate_hz'] if params['gamma_time_unit'] == 'seconds' else None
+        return GammaPrior(n_types, params['gamma_shape'], params['gamma_scale'], rate)
+    if name == 'markov':
+        matrix = params.get('markov_matrix') or []
+        if len(matrix):
+            matrix = np.asarray(matrix, dtype=float).reshape(n_types, n_types) \
+                if len(matrix) == n_types * n_types else np.asarray(matrix)
+        else:
+            matrix = markov_matrix(n_types, params['markov_stay_probability'])
+        return MarkovPrior(n_types, matrix)
+    raise ValueError(f'prior: unknown {name!r}; choose one of {", ".join(PRIORS)}')
