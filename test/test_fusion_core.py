@@ -284,3 +284,27 @@ def test_aligner_buffer_overflow_and_late_tyres_are_counted():
 def test_invalid_parameters_are_refused_with_the_name(changes):
     with pytest.raises(ValueError, match=next(iter(changes)) if 'bogus' not in changes else 'bogus'):
         FusionParameters.from_dict(changes)
+
+
+def test_mixture_quantile_brackets_the_level_on_random_mixtures():
+    """The CDF crosses the level at the returned point, also for narrow, well-separated components."""
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        n = int(rng.integers(1, 150))
+        w = rng.random(n) * (rng.random(n) > 0.3)
+        w[0] += 1e-3
+        w /= w.sum()
+        m = rng.normal(0.7, rng.uniform(0.001, 0.5), (n, 4))
+        P = rng.uniform(1e-6, 0.1, (n, 4)) ** rng.uniform(1, 2)
+        level = rng.uniform(0.001, 0.49)
+        q = mixture_quantile(level, w, m, P)
+        sd = np.sqrt(P)
+        assert np.all(mixture_cdf(q - 1e-8, w, m, sd) <= level + 1e-9)
+        assert np.all(mixture_cdf(q + 1e-8, w, m, sd) >= level - 1e-9)
+    # the case that made plain Newton cycle: a narrow heavy component among broad ones
+    w = np.array([0.117, 0.122, 0.047, 0.202, 0.009, 0.187, 0.004, 0.121, 0.173, 0.017])
+    w /= w.sum()
+    m = np.array([0.553, 1.054, 0.866, 0.859, 0.217, 1.040, 0.965, 0.970, 0.887, 0.628])[:, None]
+    sd = np.array([0.136, 0.092, 0.035, 0.057, 0.040, 0.069, 0.060, 0.107, 0.0104, 0.136])[:, None]
+    q = mixture_quantile(0.455, w, m, sd ** 2)
+    assert mixture_cdf(q, w, m, sd)[0] == pytest.approx(0.455, abs=1e-9)

@@ -23,29 +23,45 @@ def mixture_cdf(x: np.ndarray, weights: np.ndarray, means: np.ndarray, stds: np.
 
 
 def mixture_quantile(level: float, weights: np.ndarray, means: np.ndarray, variances: np.ndarray,
-                     tolerance: float = 1e-9, max_iterations: int = 100) -> np.ndarray:
-    """The ``level`` quantile of each of K mixtures, by bisection on the mixture CDF.
+                     tolerance: float = 1e-10, max_iterations: int = 100) -> np.ndarray:
+    """The ``level`` quantile of each of K mixtures: bisection on the mixture CDF, accelerated.
 
     The quantile lies between the smallest and the largest component quantile (the mixture CDF
-    is below ``level`` at the one and above it at the other), which brackets the bisection
-    tightly; all K mixtures are bisected together.
+    is below ``level`` at the one and above it at the other). Each iteration evaluates the CDF
+    (``ndtr``) at the current point of every mixture, shrinks its bracket like a bisection, and
+    takes a Newton step (CDF slope = mixture density) when that stays inside the bracket and
+    converges fast, the bisection midpoint otherwise: the bracket guarantees convergence, Newton
+    makes it take a handful of iterations instead of thirty. All K mixtures are solved together.
     """
     if not 0.0 < level < 1.0:
         raise ValueError(f'quantile level must be in (0, 1), got {level}')
-    stds = np.sqrt(variances)
-    component_quantiles = means + ndtri(level) * stds
     active = weights > 0.0
     if not active.any():
         raise ValueError('mixture has no positive weight')
-    weights, means, stds = weights[active], means[active], stds[active]
-    component_quantiles = component_quantiles[active]
+    weights, means = weights[active], means[active]
+    stds = np.sqrt(variances[active])
+    component_quantiles = means + ndtri(level) * stds
     low = component_quantiles.min(axis=0)
     high = component_quantiles.max(axis=0)
+    x = 0.5 * (low + high)
+    density_weights = weights[:, None] / (np.sqrt(2.0 * np.pi) * stds)
+    older_step = previous_step = high - low
     for _ in range(max_iterations):
-        if np.max(high - low) <= tolerance:
+        z = (x - means) / stds
+        excess = weights @ ndtr(z) - level
+        below = excess < 0.0
+        low = np.where(below, x, low)
+        high = np.where(below, high, x)
+        density = np.sum(density_weights * np.exp(-0.5 * z * z), axis=0)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            newton = x - excess / density
+        # Newton only inside the bracket and only while it converges fast (its step at most
+        # half the step before last, as in rtsafe); a bisection otherwise.
+        newton_ok = (np.isfinite(newton) & (newton >= low) & (newton <= high)
+                     & (np.abs(newton - x) <= 0.5 * np.abs(older_step)))
+        step = np.where(newton_ok, newton, 0.5 * (low + high)) - x
+        x = x + step
+        older_step, previous_step = previous_step, step
+        if np.max(np.abs(step)) <= tolerance or np.max(high - low) <= tolerance:
             break
-        middle = 0.5 * (low + high)
-        below = mixture_cdf(middle, weights, means, stds) < level
-        low = np.where(below, middle, low)
-        high = np.where(below, high, middle)
-    return 0.5 * (low + high)
+    return x
