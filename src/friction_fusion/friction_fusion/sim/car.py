@@ -99,9 +99,9 @@ def run_car(scenario: Scenario, schedule: DriverSchedule, surface_index: np.ndar
         if v < drv.min_speed:
             brake = 0.0
         # --- engine and driveline ---
-        torque_demand = min(force_demand * r_front, car.max_driveshaft_torque,
-                            car.engine_power * r_front / max(v, 1.0))
-        torque_lag += lag * (torque_demand - torque_lag)
+        torque_limit = min(car.max_driveshaft_torque, car.engine_power * r_front / max(v, 1.0))
+        torque_lag += lag * (min(force_demand * r_front, torque_limit) - torque_lag)
+        torque_lag = min(torque_lag, torque_limit)   # the engine's limits hold for what it delivers
         brake_front, brake_rear = car.brake_front_share * brake, (1.0 - car.brake_front_share) * brake
         # --- forces, loads and radii together (fixed point; converges by a factor ~mu h / l) ---
         mu = mu_of[surface_index[k]]
@@ -131,6 +131,7 @@ def run_car(scenario: Scenario, schedule: DriverSchedule, surface_index: np.ndar
         yaw_ss = speed * steering / (l + k_us * speed * speed)
         yaw_max = car.lateral_limit * mu * g / speed
         yaw += yaw_lag * (min(max(yaw_ss, -yaw_max), yaw_max) - yaw)
+        yaw = min(max(yaw, -yaw_max), yaw_max)       # onto a slipperier surface: the car slides
 
         o = out
         o['speed'][k], o['acceleration'][k] = v, a_x

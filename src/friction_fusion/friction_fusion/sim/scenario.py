@@ -1,7 +1,7 @@
 """Scenarios: YAML files of surfaces, segment schedule, car, driver, noise and road sensor.
 
 Every scenario is ``scenarios/defaults.yaml`` with the scenario file merged over it (mappings key
-by key, everything else replaced), then checked: unknown keys, wrong types, non-positive values
+by key, except a surface's ``region`` and ``segments``; everything else replaced), then checked: unknown keys, wrong types, non-positive values
 and covariances that are not positive definite are refused with a :class:`ScenarioError` that
 names the file and the key.
 """
@@ -155,10 +155,13 @@ def _read_yaml(path: Path) -> dict:
     return data
 
 
+_REPLACED_WHOLE = {'region', 'segments'}   # mappings a scenario replaces rather than merges
+
+
 def _merge(base: dict, override: dict) -> dict:
     out = copy.deepcopy(base)
     for key, value in override.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
+        if isinstance(value, dict) and isinstance(out.get(key), dict) and key not in _REPLACED_WHOLE:
             out[key] = _merge(out[key], value)
         else:
             out[key] = copy.deepcopy(value)

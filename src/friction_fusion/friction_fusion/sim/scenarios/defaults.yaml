@@ -35,7 +35,7 @@ surfaces:
     mu: 0.75                      # paper Fig. 7
     slip_stiffness: 30.0          # stiffer than dry: cooler, stiffer tread rubber (paper 2.1, [4])
     cornering_stiffness: 11.0
-    region: {mean: [0.53, 0.51, 0.43], std: [0.045, 0.045, 0.040], correlation: 0.7}
+    region: {mean: [0.53, 0.52, 0.42], std: [0.045, 0.045, 0.040], correlation: 0.7}
   snow:
     mu: 0.30
     slip_stiffness: 12.0
@@ -45,7 +45,7 @@ surfaces:
     mu: 0.10
     slip_stiffness: 8.0
     cornering_stiffness: 4.0
-    region: {mean: [0.30, 0.42, 0.22], std: [0.030, 0.030, 0.030], correlation: 0.4}
+    region: {mean: [0.28, 0.40, 0.18], std: [0.030, 0.030, 0.030], correlation: 0.4}
 
 # Either a list of {surface, duration [s]} or {random: {surfaces: [...], duration: [min, max],
 # total: s}}: segments of uniformly random length, each on a surface other than the previous one.
