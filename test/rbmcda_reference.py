@@ -73,7 +73,8 @@ class ReferenceRBMCDA:
             delta = (self.k - part['last_step'][j]) * unit
             logs.append((a - 1) * math.log(delta) - delta / b - gammaln(a) - a * math.log(b))
         z = logsumexp(logs)
-        return [math.exp(v - z) for v in logs]
+        eps = p['gamma_floor']
+        return [(1 - eps) * math.exp(v - z) + eps / T for v in logs]
 
     def kalman(self, m, P, R, y):
         S = P + R

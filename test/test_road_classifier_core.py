@@ -84,7 +84,7 @@ def exact_posteriors(params, ys):
     p = validate_params(params)
     q, p0, pc, V = (p['process_noise'], p['initial_mean_variance'], p['clutter_probability'],
                     p['measurement_volume'])
-    a, b = p['gamma_shape'], p['gamma_scale']
+    a, b, eps = p['gamma_shape'], p['gamma_scale'], p['gamma_floor']
     T = len(p['type_names'])
     R, mu0 = p['region_covariances'], p['region_means']
     out = []
@@ -101,7 +101,7 @@ def exact_posteriors(params, ys):
                     continue
                 deltas = [(t - last[j]) * 1.0 for j in range(T)]   # steps
                 dens = [d ** (a - 1) * math.exp(-d / b) for d in deltas]
-                logp += math.log1p(-pc) + math.log(dens[c - 1] / sum(dens))
+                logp += math.log1p(-pc) + math.log((1 - eps) * dens[c - 1] / sum(dens) + eps / T)
                 S = Ps[c - 1] + R[c - 1]
                 logp += multivariate_normal.logpdf(ys[t], ms[c - 1], S)
                 K = Ps[c - 1] @ np.linalg.inv(S)
@@ -118,7 +118,7 @@ def test_association_posteriors_match_exact_enumeration():
                            clutter_probability=0.1, measurement_volume=20.0,
                            process_noise=0.01, initial_mean_variance=0.2,
                            prior='gamma', gamma_time_unit='steps', gamma_shape=1.5,
-                           gamma_scale=2.0)
+                           gamma_scale=2.0, gamma_floor=0.05)
     ys = np.array([[0.1, -0.2], [0.9, 0.6], [0.5, 0.2], [3.0, -2.5], [1.1, 0.4], [0.2, 0.1]])
     exact = exact_posteriors(params, ys)
     filt = RBMCDAFilter.from_params(params, n_particles=4000, rng=np.random.default_rng(3))
@@ -185,10 +185,10 @@ def test_ess_and_resampling_thresholds():
 
 
 CASES = [
-    dict(noise_model='fixed', prior='gamma'),
+    dict(noise_model='fixed', prior='gamma', gamma_time_unit='seconds', gamma_scale=0.2),
     dict(noise_model='fixed', prior='markov', resampling='stratified'),
     dict(noise_model='vb-diag', prior='uniform'),
-    dict(noise_model='vb-full', prior='gamma', gamma_time_unit='steps'),
+    dict(noise_model='vb-full', prior='gamma'),
 ]
 
 

@@ -44,8 +44,11 @@ SETTINGS = {
     'gamma_shape': Spec(1.0, 'shape a of the Gamma time-to-next-association prior (eq. 13)',
                         1e-3, 1e3),
     'gamma_scale': Spec(2.0, 'scale b of the Gamma prior [gamma_time_unit]', 1e-6, 1e9),
-    'gamma_time_unit': Spec('seconds', 'unit of the Gamma prior time: seconds (steps / '
-                            'nominal_rate_hz) | steps', choices=('seconds', 'steps')),
+    'gamma_time_unit': Spec('steps', 'unit of the Gamma prior time: steps (road-sensor '
+                            'measurements) | seconds (steps / nominal_rate_hz)',
+                            choices=('steps', 'seconds')),
+    'gamma_floor': Spec(0.01, 'Gamma prior: probability epsilon of a type drawn regardless of '
+                        'the history (keeps types not seen for long reachable)', 0.0, 1.0),
     'nominal_rate_hz': Spec(20.0, 'nominal road-sensor rate [Hz] turning steps into seconds',
                             1e-3, 1e6),
     'markov_stay_probability': Spec(0.99, 'Markov prior: probability of keeping the last type',

@@ -45,14 +45,21 @@ class GammaPrior:
     the survival function exp(-Δ_j / b): a type seen recently is likelier. Δ is measured in
     road-sensor steps divided by ``rate_hz`` (seconds at the nominal rate), or in steps when
     ``rate_hz`` is None, so a run depends on the sequence only, never on arrival jitter.
+
+    The density forgets a type exponentially fast (after a minute away, e^-30 with b = 2 s), so
+    a road type not driven on for a while could never be associated again; a floor ε, the
+    probability that the next measurement's type ignores the history (a road change), keeps
+    every type reachable: p_j = (1 - ε) f(Δ_j) / Σ_i f(Δ_i) + ε / T.
     """
 
     def __init__(self, n_types: int, shape: float = 1.0, scale: float = 2.0,
-                 rate_hz: float | None = 20.0):
+                 rate_hz: float | None = 20.0, floor: float = 0.01):
         self.n_types = n_types
         self.shape = float(shape)
         self.scale = float(scale)
         self.time_per_step = 1.0 / rate_hz if rate_hz else 1.0
+        self.log_floor = math.log(floor / n_types) if floor > 0 else -math.inf
+        self.log_keep = math.log1p(-floor)
         self._log_norm = gammaln(self.shape) + self.shape * math.log(self.scale)
 
     def initial_state(self, n: int) -> dict:
@@ -63,7 +70,8 @@ class GammaPrior:
         logp = -delta / self.scale - self._log_norm
         if self.shape != 1.0:
             logp = logp + (self.shape - 1.0) * np.log(delta)
-        return logp - logsumexp(logp, axis=1)[:, None]
+        logp = logp - logsumexp(logp, axis=1)[:, None] + self.log_keep
+        return np.logaddexp(logp, self.log_floor)
 
     def update(self, state: dict, types: np.ndarray, step: int) -> dict:
         last = state['last_step'].copy()
@@ -117,7 +125,8 @@ def make_prior(params: dict, n_types: int):
         return UniformPrior(n_types)
     if name == 'gamma':
         rate = params['nominal_rate_hz'] if params['gamma_time_unit'] == 'seconds' else None
-        return GammaPrior(n_types, params['gamma_shape'], params['gamma_scale'], rate)
+        return GammaPrior(n_types, params['gamma_shape'], params['gamma_scale'], rate,
+                          params['gamma_floor'])
     if name == 'markov':
         matrix = params.get('markov_matrix') or []
         if len(matrix):
