@@ -59,7 +59,8 @@ def test_normalised_force_never_exceeds_mu(drive):
     rear = np.abs(drive.true_rear_normalized_force) / drive.true_mu
     assert front.max() < 1.0 and rear.max() < 1.0
     assert front.max() <= limit + 1e-3          # traction control / ABS hold it just under mu
-    assert front.max() >= limit - 1e-3          # ...and the limit is reached somewhere
+    if drive.traction_control_active.any():     # ...the limit it is held at
+        assert np.abs(front[drive.traction_control_active] - limit).max() < 1e-3
 
 
 def test_rear_wheels_roll_freely_unless_braking(drive):
@@ -120,14 +121,33 @@ def test_driver_low_utilisation_with_strong_episodes_on_every_paper_surface(pape
     for surface_id, mu in zip(paper.surface_ids, paper.surface_mu):
         on = paper.true_surface == surface_id
         assert on.sum() > 5000
-        assert np.mean(utilisation[on] >= 0.5) > 0.01, f'surface {surface_id}: no strong excitation'
+        assert 0.01 < np.mean(utilisation[on] >= 0.5) < 0.3, f'surface {surface_id}'
         if mu > 0.5:   # on tarmac the car cruises at low utilisation most of the time
             assert np.median(utilisation[on]) < 0.15
             assert np.mean(utilisation[on] < 0.3) > 0.7
+    assert paper.traction_control_active.any()
     coasting = paper.driver_mode == COAST
     settled = coasting & (np.convolve(coasting, np.ones(50), 'full')[:coasting.size] == 50)  # 0.5 s in
     assert coasting.mean() > 0.02
     assert np.all(paper.true_driveshaft_torque[settled] < 1.0) and not paper.brake_active[coasting].any()
+
+
+def test_abs_holds_both_axles_under_mu_when_an_incautious_driver_brakes_on_ice(tmp_path):
+    scenario = load_scenario(_write_yaml(tmp_path, """
+segments: [{surface: ice, duration: 60}]
+driver:
+  caution_mu: 0.01
+  cruise_duration: [2.0, 4.0]
+  probabilities: {accelerate: 0, launch: 0, brake: 1, coast: 0}
+"""))
+    drive = simulate_drive(scenario, seed=6)
+    limit = scenario.car.abs_limit
+    assert drive.abs_active.mean() > 0.1
+    hard = drive.abs_active
+    for force in (drive.true_normalized_force, drive.true_rear_normalized_force):
+        assert np.abs(force).max() <= limit * 0.1 * (1 + 1e-3)
+        assert np.mean(np.isclose(force[hard], -limit * 0.1, rtol=2e-3)) > 0.98
+    assert np.all(drive.true_rear_slip[hard] < 0) and np.all(drive.true_front_slip[hard] < 0)
 
 
 def test_cornering_yaw_and_lateral_limits(drive):

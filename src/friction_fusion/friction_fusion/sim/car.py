@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from .driver import ACCELERATE, BRAKE, COAST, CRUISE, LAUNCH, DriverSchedule
+from .driver import ACCELERATE, BRAKE, COAST, CRUISE, LAUNCH, LAUNCH_MAX_BRAKING, DriverSchedule
 from .scenario import Scenario
 from .tyre import slip_from_force
 
@@ -67,33 +67,35 @@ def run_car(scenario: Scenario, schedule: DriverSchedule, surface_index: np.ndar
     v, torque_lag, yaw = car.initial_speed, 0.0, 0.0
     r_front, r_rear = r0_front, r0
     front_force = rear_force = 0.0
-    last_episode, launch_braking = -1, False
+    last_episode, launch_braking, episode_start = -1, False, 0
     mode_arr, level_arr, episode_arr = schedule.mode, schedule.level, schedule.episode
     lateral_arr = schedule.lateral_demand
     for k in range(n):
         mode, level = int(mode_arr[k]), float(level_arr[k])
         if episode_arr[k] != last_episode:
-            last_episode, launch_braking = episode_arr[k], True
+            last_episode, launch_braking, episode_start = episode_arr[k], True, k
         resistance = resist_const + drag * v * v
+        mu = mu_of[surface_index[k]]
+        caution = min(1.0, mu / drv.caution_mu)   # the driver sees a slippery road and goes gently
         # --- driver: force demand (>= 0: engine, < 0: brakes) ---
         force_demand, brake = 0.0, 0.0
         if mode == CRUISE:
-            a_demand = min(max(drv.speed_gain * (level - v), -drv.cruise_max_acceleration),
-                           drv.cruise_max_acceleration)
-            if a_demand < -_BRAKE_THRESHOLD:
+            a_limit = caution * drv.cruise_max_acceleration
+            a_demand = min(max(drv.speed_gain * (level - v), -a_limit), a_limit)
+            if a_demand < -caution * _BRAKE_THRESHOLD:
                 brake = max(-a_demand * m - resistance, 0.0)
             else:
                 force_demand = max(a_demand * m + resistance, 0.0)
         elif mode == ACCELERATE:
-            force_demand = level * m + resistance
+            force_demand = caution * level * m + resistance
         elif mode == LAUNCH:
-            if launch_braking and v > level:
-                brake = max(drv.launch_deceleration * m - resistance, 0.0)
+            if launch_braking and v > level and (k - episode_start) * dt < LAUNCH_MAX_BRAKING:
+                brake = max(caution * drv.launch_deceleration * m - resistance, 0.0)
             else:
                 launch_braking = False
                 force_demand = math.inf
         elif mode == BRAKE:
-            brake = max(level * m - resistance, 0.0)
+            brake = max(caution * level * m - resistance, 0.0)
         if v > drv.max_speed:
             force_demand = 0.0
         if v < drv.min_speed:
@@ -104,7 +106,6 @@ def run_car(scenario: Scenario, schedule: DriverSchedule, surface_index: np.ndar
         torque_lag = min(torque_lag, torque_limit)   # the engine's limits hold for what it delivers
         brake_front, brake_rear = car.brake_front_share * brake, (1.0 - car.brake_front_share) * brake
         # --- forces, loads and radii together (fixed point; converges by a factor ~mu h / l) ---
-        mu = mu_of[surface_index[k]]
         tc = ab = False
         for _ in range(5):
             front_load = static_front - h / l * (front_force + rear_force - resistance)
@@ -127,7 +128,7 @@ def run_car(scenario: Scenario, schedule: DriverSchedule, surface_index: np.ndar
         # --- yaw: the driver follows the road's curve through the single-track model ---
         speed = max(v, 1.0)
         k_us = k_of[surface_index[k]]
-        steering = lateral_arr[k] * (l + k_us * speed * speed) / (speed * speed)
+        steering = caution * lateral_arr[k] * (l + k_us * speed * speed) / (speed * speed)
         yaw_ss = speed * steering / (l + k_us * speed * speed)
         yaw_max = car.lateral_limit * mu * g / speed
         yaw += yaw_lag * (min(max(yaw_ss, -yaw_max), yaw_max) - yaw)

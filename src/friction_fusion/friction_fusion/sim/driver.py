@@ -18,6 +18,7 @@ from .scenario import DriverParameters
 CRUISE, ACCELERATE, LAUNCH, BRAKE, COAST = range(5)
 MODE_NAMES = ('cruise', 'accelerate', 'launch', 'brake', 'coast')
 _EPISODES = ('accelerate', 'launch', 'brake', 'coast')
+LAUNCH_MAX_BRAKING = 6.0   # [s] a launch's braking phase ends at its target speed or after this
 _MODE_OF = {'accelerate': ACCELERATE, 'launch': LAUNCH, 'brake': BRAKE, 'coast': COAST}
 
 
@@ -59,8 +60,9 @@ def plan_driver(params: DriverParameters, n: int, dt: float, segment_starts, seg
         mode[i0:i1], level[i0:i1], episode[i0:i1] = m, value, counter
 
     def launch_length(value, from_speed):
-        return max(from_speed - value, 0.0) / params.launch_deceleration + 1.0 + _uniform(
-            rng, params.launch_duration)
+        braking = min(max(from_speed - value, 0.0) / params.launch_deceleration + 1.0,
+                      LAUNCH_MAX_BRAKING)
+        return braking + _uniform(rng, params.launch_duration)
 
     t, cruise_speed = 0.0, _uniform(rng, params.cruise_speed)
     launches = []

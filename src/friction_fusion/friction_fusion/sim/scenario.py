@@ -84,6 +84,7 @@ class DriverParameters:
     curve_lateral_acceleration: tuple
     max_speed: float
     min_speed: float
+    caution_mu: float
 
 
 @dataclass(frozen=True)

@@ -71,6 +71,7 @@ driver:
   curve_lateral_acceleration: [0.5, 3.0]  # peak lateral acceleration the road's curve asks for
   max_speed: 33.0
   min_speed: 3.0
+  caution_mu: 0.8                 # on surfaces of lower mu the driver scales every demand by mu / caution_mu
 
 noise:                            # standard deviations of white CAN-signal noise
   wheel_speed: 0.03               # [rad/s] each wheel
