@@ -22,6 +22,10 @@ setup(
     entry_points={
         'console_scripts': [
             # ENTRY POINTS
+            'classifier_node = road_classifier.node:entry_point',
+            'classify = road_classifier.classify:entry_point',
+            'train = road_classifier.train:entry_point',
+            'bench = road_classifier.bench:entry_point',
         ],
     },
 )

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 import numpy as np
@@ -58,4 +59,4 @@ def main(argv=None):
 
 
 def entry_point():
-    raise SystemExit(run_cli(main, prog='road_classifier bench'))
+    sys.exit(run_cli(main, prog='road_classifier bench'))

@@ -14,6 +14,7 @@ model follows from the data on stated principles:
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -146,9 +147,9 @@ def main(argv=None):
     output.write_text(header + yaml.safe_dump(to_ros_parameters(params), sort_keys=False,
                                               default_flow_style=None, width=100))
     print_json_line({'output': str(output), 'measurements': int(len(labels)),
-                     'types': len(names), 'components': int(len(params['component_type'])),
+                     'types': len(names), 'gaussian_components': int(len(params['component_type'])),
                      'measurement_volume': params['measurement_volume']})
 
 
 def entry_point():
-    raise SystemExit(run_cli(main, prog='road_classifier train'))
+    sys.exit(run_cli(main, prog='road_classifier train'))

@@ -1,0 +1,204 @@
+"""`road_classifier classifier_node`: the RBMCDA classifier on line (a thin shell over rbmcda).
+
+Subscribes /road/surface (RoadSurfaceMeasurement); for every accepted measurement publishes
+/road/classification and /road/particles, and, `fixed_lag` steps later, the fixed-lag result on
+/road/classification_smoothed stamped like the measurement it classifies. Diagnostics on
+/diagnostics once per second. Parameters: every key of params.ALL_KEYS (defaults from the
+bundled config/default.yaml) plus `qos_depth`.
+"""
+from __future__ import annotations
+
+import secrets
+import sys
+import time
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from friction_io.cli import UserError, run_cli
+from friction_io.convert import stamp_to_ns, to_rclpy
+from friction_msgs.msg import ParticleSet, RoadClassification, RoadSurfaceMeasurement
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from .messages import classification_fields, particle_set_fields
+from .params import ALL_KEYS, default_params_path, read_parameter_file, validate_params
+from .rbmcda import RBMCDAFilter
+
+SILENCE_WARN_S = 2.0
+
+
+def _descriptor(name: str, spec, default) -> tuple[ParameterDescriptor, object]:
+    """(descriptor, value to declare) of one table entry; list types from the default."""
+    desc = ParameterDescriptor(description=spec.description, read_only=True)
+    if spec.choices:
+        desc.additional_constraints = 'one of: ' + ', '.join(spec.choices)
+    if isinstance(default, bool):
+        return desc, default
+    if isinstance(default, int):
+        if spec.low is not None:
+            desc.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
+                                               step=1)]
+        return desc, default
+    if isinstance(default, float):
+        if spec.low is not None:
+            desc.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
+                                                            to_value=float(spec.high), step=0.0)]
+        return desc, default
+    if isinstance(default, list):
+        kinds = {'type_names': ParameterType.PARAMETER_STRING_ARRAY,
+                 'component_type': ParameterType.PARAMETER_INTEGER_ARRAY}
+        desc.type = kinds.get(name, ParameterType.PARAMETER_DOUBLE_ARRAY)
+        if not default:
+            return desc, None
+        if desc.type == ParameterType.PARAMETER_DOUBLE_ARRAY:
+            default = [float(v) for v in default]
+        return desc, default
+    return desc, default
+
+
+class ClassifierNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__('classifier_node', **kwargs)
+        file_values = read_parameter_file(default_params_path())
+        values = {}
+        for name, spec in ALL_KEYS.items():
+            default = file_values.get(name, spec.default)
+            desc, value = _descriptor(name, spec, default)
+            if value is None:
+                self.declare_parameter(name, rclpy.Parameter.Type.DOUBLE_ARRAY, desc)
+            else:
+                self.declare_parameter(name, value, desc)
+            got = self.get_parameter(name).value
+            values[name] = [] if got is None else got
+        depth = self.declare_parameter('qos_depth', 1000, ParameterDescriptor(
+            description='queue depth of the input and output topics (reliable)', read_only=True,
+            integer_range=[IntegerRange(from_value=1, to_value=100000, step=1)])).value
+        try:
+            params = validate_params(values)
+            self.filter = RBMCDAFilter.from_params(params, keep_history=False)
+        except ValueError as exc:
+            raise UserError(f'invalid parameter: {exc}') from None
+        self.lag = params['fixed_lag']
+        self.lag_stamps = np.zeros(self.lag + 1, dtype=np.int64)
+        self.lag_frames = [''] * (self.lag + 1)
+        self.run_id = secrets.token_hex(8)
+        qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                         history=HistoryPolicy.KEEP_LAST)
+        self.pub_class = self.create_publisher(RoadClassification, '/road/classification', qos)
+        self.pub_smooth = self.create_publisher(RoadClassification,
+                                                '/road/classification_smoothed', qos)
+        self.pub_particles = self.create_publisher(ParticleSet, '/road/particles', qos)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(RoadSurfaceMeasurement, '/road/surface', self.on_surface, qos)
+        self.create_timer(1.0, self.publish_diagnostics)
+        self.inputs = self.outputs = 0
+        self.rejected = {'stamp_backwards': 0, 'invalid_values': 0, 'filter_error': 0}
+        self.last_stamp = None
+        self.last_input_time = None
+        self.step_times: list[float] = []
+        self.last_result = None
+        self._period_start = time.monotonic()
+        self._period_counts = (0, 0)
+        self._last_warning = 0.0
+        self.get_logger().info(
+            f'classifier_node: {self.filter.n} particles, {len(self.filter.type_names)} types '
+            f'({", ".join(self.filter.type_names)}), prior {params["prior"]}, noise '
+            f'{params["noise_model"]}, fixed lag {self.lag}, run {self.run_id}')
+
+    def _reject(self, reason: str, detail: str) -> None:
+        self.rejected[reason] += 1
+        now = time.monotonic()
+        if now - self._last_warning > 1.0:          # throttled: one warning per second at most
+            self._last_warning = now
+            self.get_logger().warning(f'rejected measurement ({reason}): {detail}; '
+                                      f'rejected so far: {self.rejected}')
+
+    def on_surface(self, msg: RoadSurfaceMeasurement) -> None:
+        self.inputs += 1
+        self.last_input_time = time.monotonic()
+        stamp = stamp_to_ns(msg.header.stamp)
+        if self.last_stamp is not None and stamp <= self.last_stamp:
+            self._reject('stamp_backwards', f'stamp {stamp} ns not after {self.last_stamp} ns')
+            return
+        started = time.perf_counter()
+        try:
+            result = self.filter.step(np.asarray(msg.values, dtype=float))
+        except ValueError as exc:
+            self._reject('invalid_values', str(exc))
+            return
+        except Exception as exc:  # noqa: BLE001 - the node must survive numerical trouble
+            self._reject('filter_error', repr(exc))
+            return
+        self.step_times.append(time.perf_counter() - started)
+        self.last_stamp = stamp
+        frame = msg.header.frame_id
+        slot = result.step % (self.lag + 1)
+        self.lag_stamps[slot] = stamp
+        self.lag_frames[slot] = frame
+        names = self.filter.type_names
+        self.pub_class.publish(to_rclpy(RoadClassification, classification_fields(result, names),
+                                        stamp, frame))
+        self.pub_particles.publish(to_rclpy(ParticleSet, particle_set_fields(result, self.run_id),
+                                            stamp, frame))
+        self.outputs += 1
+        if result.smoothed is not None:
+            step, road_type = result.smoothed
+            old = step % (self.lag + 1)
+            self.pub_smooth.publish(to_rclpy(
+                RoadClassification, classification_fields(result, names, road_type),
+                int(self.lag_stamps[old]), self.lag_frames[old]))
+        self.last_result = result
+
+    def publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        period = max(now - self._period_start, 1e-9)
+        inputs, outputs = self._period_counts
+        status = DiagnosticStatus(name='road_classifier: classifier_node', hardware_id='')
+        silent = (self.last_input_time is not None and now - self.last_input_time > SILENCE_WARN_S)
+        status.level = DiagnosticStatus.WARN if silent else DiagnosticStatus.OK
+        status.message = ('no /road/surface for %.1f s' % (now - self.last_input_time)) if silent \
+            else ('waiting for /road/surface' if self.last_input_time is None else 'classifying')
+        steps = np.array(self.step_times) if self.step_times else np.zeros(1)
+        values = {'inputs': self.inputs, 'outputs': self.outputs,
+                  'input_rate_hz': (self.inputs - inputs) / period,
+                  'output_rate_hz': (self.outputs - outputs) / period,
+                  'step_time_mean_ms': 1e3 * float(steps.mean()),
+                  'step_time_max_ms': 1e3 * float(steps.max()),
+                  'particles': self.filter.n, 'run_id': self.run_id, 'fixed_lag': self.lag}
+        values.update({f'rejected_{k}': v for k, v in self.rejected.items()})
+        if self.last_result is not None:
+            values['effective_sample_size'] = self.last_result.ess
+            values['road_type'] = self.filter.type_names[self.last_result.road_type - 1] \
+                if self.last_result.road_type else 'clutter'
+        status.values = [KeyValue(key=k, value=f'{v:.6g}' if isinstance(v, float) else str(v))
+                         for k, v in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(array)
+        self.step_times.clear()
+        self._period_start, self._period_counts = now, (self.inputs, self.outputs)
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ClassifierNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except UserError as exc:
+        rclpy.logging.get_logger('classifier_node').error(str(exc))
+        raise
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def entry_point():
+    sys.exit(run_cli(main, prog='road_classifier classifier_node'))
