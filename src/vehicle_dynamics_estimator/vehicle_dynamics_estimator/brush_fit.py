@@ -1,0 +1,150 @@
+"""Friction potential from a window of traction samples: brush model with parabolic pressure.
+
+F/F_z = mu (1 - (1 - x)^3), x = C |kappa - delta| / (3 mu), and F/F_z = mu for x >= 1
+(sign of kappa - delta). mu, C and the slip offset delta are fitted jointly with
+scipy.optimize.least_squares; mu's variance comes from the curvature (Gauss-Newton J^T J) of the
+fit, inflated for correlated residuals. A fit that is not identifiable says so: the caller then
+reports only the utilised friction as a lower bound.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+
+FIT_REJECTIONS = ('no_force_span', 'mu_at_bound', 'variance', 'stiffness_undetermined', 'saturated_plateau')
+
+
+def brush_force(slip, mu, stiffness, offset=0.0):
+    """Normalised force of the brush model with parabolic pressure distribution."""
+    s = np.asarray(slip, dtype=float) - offset
+    x = np.minimum(stiffness * np.abs(s) / (3.0 * mu), 1.0)
+    return np.sign(s) * mu * (1.0 - (1.0 - x) ** 3)
+
+
+def brush_slope(slip, mu, stiffness, offset):
+    """d F / d kappa of the brush model (zero on the plateau)."""
+    a = np.abs(np.asarray(slip, dtype=float) - offset)
+    x = stiffness * a / (3.0 * mu)
+    return np.where(x < 1.0, stiffness * (1.0 - np.minimum(x, 1.0)) ** 2, 0.0)
+
+
+def brush_jacobian(slip, mu, stiffness, offset):
+    """d F / d (mu, C, delta), columns in that order."""
+    s = np.asarray(slip, dtype=float) - offset
+    sign = np.sign(s)
+    a = np.abs(s)
+    x = stiffness * a / (3.0 * mu)
+    inside = x < 1.0
+    xi = np.where(inside, x, 1.0)
+    one_minus = 1.0 - xi
+    d_mu = np.where(inside, 1.0 - one_minus ** 3 - 3.0 * one_minus ** 2 * xi, 1.0)
+    d_c = np.where(inside, one_minus ** 2 * a, 0.0)
+    d_delta = np.where(inside, -one_minus ** 2 * stiffness, 0.0)
+    return np.column_stack((sign * d_mu, sign * d_c, d_delta))
+
+
+@dataclass
+class BrushFit:
+    mu: float
+    stiffness: float
+    offset: float
+    mu_variance: float
+    stiffness_variance: float
+    samples: int
+    identifiable: bool
+    reason: str          # why it is not identifiable ('' when it is)
+
+
+def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_prior_std: float,
+              mu_upper: float, mu_variance_max: float, stiffness_guess: float = 20.0,
+              stiffness_relative_std_max: float = 0.3, saturated_fraction_max: float = 0.1,
+              force_span: float = 0.5) -> BrushFit:
+    """Fit (mu, C, delta) to one window; decide identifiability from mu's variance.
+
+    Both coordinates are noisy: the slip carries the wheel-speed noise (``slip_noise`` per sample,
+    large at low speed), the force the torque noise and model error (``force_noise``, per sample
+    or one value). Plain least squares in F
+    would flatten the curve (errors-in-variables attenuation: a lower C, hence a higher mu, the
+    dangerous direction), so each residual is divided by its effective standard deviation
+    sqrt(sigma_F^2 + (dF/dkappa sigma_kappa)^2).
+
+    The slip offset has a Gaussian prior (from the rolling-radius identification); mu and C have
+    none, so a high slip stiffness can never raise mu by itself. mu at its upper bound, or a
+    variance over ``mu_variance_max``, means the data bound mu only from below. So does a fit
+    that leaves C undetermined or puts many samples on the plateau: one cluster of samples at
+    constant torque is matched exactly by 'mu = that force' (x >= 1), whose local curvature
+    looks sharp but whose shape was never observed.
+    """
+    slip = np.asarray(slip, dtype=float)
+    force = np.asarray(force, dtype=float)
+    slip_var = np.asarray(slip_noise, dtype=float) ** 2
+    force_var = np.asarray(force_noise, dtype=float) ** 2
+    n = slip.size
+    peak = float(np.max(np.abs(force)))
+    mu_lower = max(peak, 0.02)
+
+    def weights(theta):
+        return 1.0 / np.sqrt(force_var + brush_slope(slip, *theta) ** 2 * slip_var)
+
+    def residuals(theta):
+        mu, c, delta = theta
+        r = (brush_force(slip, mu, c, delta) - force) * weights(theta)
+        return np.append(r, (delta - offset_prior) / offset_prior_std)
+
+    def jacobian(theta):
+        # weights held fixed within a step (iteratively reweighted Gauss-Newton)
+        mu, c, delta = theta
+        J = brush_jacobian(slip, mu, c, delta) * weights(theta)[:, None]
+        prior = np.array([[0.0, 0.0, 1.0 / offset_prior_std]])
+        return np.vstack((J, prior))
+
+    lower = np.array([0.05, 1.0, offset_prior - 5 * offset_prior_std])
+    upper = np.array([mu_upper, 200.0, offset_prior + 5 * offset_prior_std])
+    # the cost has local minima along the (mu, C) ridge of two-cluster data: start from the best
+    # point of a coarse grid (mu from just above the peak force to the bound, C log-spaced)
+    mu_grid = np.unique(np.clip(mu_lower * np.array([1.02, 1.1, 1.25, 1.5, 2.0, 3.0, 5.0]), 0.05, mu_upper))
+    c_grid = np.geomspace(2.0, 100.0, 12)
+    best_cost, x0 = np.inf, None
+    for mu0 in mu_grid:
+        for c0 in c_grid:
+            cost = float(np.sum(residuals((mu0, c0, offset_prior)) ** 2))
+            if cost < best_cost:
+                best_cost, x0 = cost, (mu0, c0, offset_prior)
+    x0 = np.clip(x0, lower + 1e-9, upper - 1e-9)
+    best = least_squares(residuals, x0, jac=jacobian, bounds=(lower, upper), method='trf',
+                         x_scale=[0.1, 5.0, 0.002], max_nfev=200)
+    mu, c, delta = (float(v) for v in best.x)
+    J = best.jac
+    r = best.fun[:-1]
+    dof = max(n - 3, 1)
+    # the residuals set the noise scale, never below a tenth of the nominal variance
+    scale = max(float(np.sum(r ** 2)) / dof, 0.1)
+    if n > 2:
+        r0, r1 = r[:-1], r[1:]
+        rho = float(np.dot(r0, r1) / max(np.dot(r, r), 1e-12))
+        rho = min(max(rho, 0.0), 0.95)
+        scale *= (1 + rho) / (1 - rho)  # effective sample size of AR(1) residuals
+    try:
+        cov = np.linalg.inv(J.T @ J) * scale
+        mu_var, c_var = float(cov[0, 0]), float(cov[1, 1])
+    except np.linalg.LinAlgError:
+        mu_var = c_var = float('inf')
+    if not np.isfinite(mu_var) or mu_var < 0:
+        mu_var = float('inf')
+    if not np.isfinite(c_var) or c_var < 0:
+        c_var = float('inf')
+    saturated = float(np.mean(c * np.abs(slip - delta) >= 3.0 * mu))
+    reason = ''
+    if float(np.min(np.abs(force))) > force_span * peak:
+        reason = 'no_force_span'     # a cluster: the curve between low slip and the peak is unseen
+    elif mu >= 0.98 * mu_upper or mu <= 1.02 * lower[0]:
+        reason = 'mu_at_bound'
+    elif mu_var > mu_variance_max:
+        reason = 'variance'
+    elif not c_var ** 0.5 <= stiffness_relative_std_max * c:
+        reason = 'stiffness_undetermined'
+    elif saturated > saturated_fraction_max:
+        reason = 'saturated_plateau'
+    return BrushFit(mu, c, delta, mu_var, c_var, n, reason == '', reason)

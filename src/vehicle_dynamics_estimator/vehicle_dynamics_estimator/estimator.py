@@ -1,0 +1,331 @@
+"""The vehicle-dynamics half of Fig. 3, composed per ChassisSignals sample.
+
+``VehicleDynamicsEstimator.process(sample)`` is the one entry point of the node and the bag tool:
+validation -> ground speed and acceleration -> axle load (eq. 3), force (eq. 2), slip (eq. 1) ->
+driving condition -> rolling-radius ratio (free rolling) -> slip stiffness (low-slip traction) ->
+brush-model fit of mu over windows of new traction samples -> lower bound and low-friction flag;
+plus the lateral branch while cornering.
+
+Rule for ``mu_valid`` (the downstream Kalman filter treats each valid mu as an independent
+measurement): traction samples are collected into a window that is fitted once, when it holds
+``fit_window_samples`` samples or when the excitation episode ends (traction paused for
+``episode_gap``) with at least ``fit_min_samples``; the window is then emptied. So every sample
+enters at most one fit and each valid mu uses data no other valid mu used. ``mu_valid`` is true
+on the one output of the sample that completed an identifiable fit; afterwards ``mu`` keeps the
+last valid value for display with ``mu_valid`` false.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from . import condition as cond
+from .brush_fit import FIT_REJECTIONS, BrushFit, fit_brush
+from .condition import ConditionClassifier
+from .identification import (RadiusRatioFilter, SpeedAccelerationFilter, dynamic_radius, front_axle_load,
+                             front_slip, normalized_force, rear_axle_load)
+from .lateral import LateralEstimator
+from .params import resolve, vehicle_parameters
+from .signals import REJECTION_REASONS, SignalValidator
+from .slip_stiffness import SlipStiffnessFilter
+
+SOURCE_LONGITUDINAL = 0
+SOURCE_LATERAL = 1
+NAN = math.nan
+
+
+class VehicleDynamicsEstimator:
+    def __init__(self, params: dict):
+        p = self.p = params
+        self.vehicle = vehicle_parameters(p)
+        self.static_front = self.vehicle.static_front_axle_load
+        self.static_rear = self.vehicle.static_rear_axle_load
+        self.validator = SignalValidator(p['max_wheel_acceleration'], p['spike_reset_samples'])
+        self.speed_filter = SpeedAccelerationFilter(
+            p['vehicle.wheel_radius'] * p['wheel_speed_noise'] / math.sqrt(2.0), p['jerk_noise'])
+        self.ratio = RadiusRatioFilter(p['radius_ratio_initial'], p['radius_ratio_initial_std'],
+                                       p['radius_ratio_drift'], p['wheel_speed_noise'])
+        self.stiffness = SlipStiffnessFilter(p['stiffness_initial'], p['stiffness_initial_std'],
+                                             p['stiffness_drift'], p['force_noise'],
+                                             p['slip_offset_prior_std'])
+        self.classifier = ConditionClassifier(p)
+        self.lateral = LateralEstimator(self.vehicle, p)
+        self.counters = {'samples': 0, 'accepted': 0, 'rejected': 0,
+                         **{f'rejected_{r}': 0 for r in REJECTION_REASONS},
+                         'acceleration_from_wheels': 0, 'filter_restarts': 0,
+                         **{f'condition_{n}': 0 for n in cond.CONDITION_NAMES.values()},
+                         'fits': 0, 'fits_valid': 0,
+                         **{f'fits_rejected_{r}': 0 for r in FIT_REJECTIONS},
+                         'lateral_outputs': 0, 'lateral_mu_valid': 0, 'low_friction_samples': 0}
+        self.last_t: float | None = None
+        self.acceleration = 0.0
+        self.front_speed_prev = NAN
+        self.front_acc = 0.0
+        self.force_f = NAN
+        self.slip_f = NAN
+        self.window: deque = deque()          # (slip, F_norm) of the current excitation episode
+        self.window_peak = 0.0
+        self.pending = False                  # an episode waiting for the radius ratio
+        self.last_excited_t = -math.inf
+        self.peaks: deque = deque()          # (t, filtered F): monotonic deque for the sliding max
+        self.mu = NAN
+        self.mu_variance = NAN
+        self.last_fit: BrushFit | None = None
+        self.fitted_this_step = False
+
+    @classmethod
+    def from_params(cls, params: dict | None = None) -> 'VehicleDynamicsEstimator':
+        """Defaults overlaid with ``params`` (flat names of config/default.yaml); ValueError names a bad one."""
+        return cls(resolve(params))
+
+    # -- per sample ---------------------------------------------------------------------------
+    def process(self, sample: dict) -> list[dict]:
+        self.counters['samples'] += 1
+        self.fitted_this_step = False
+        reason, wheels = self.validator.check(sample)
+        stamp_ns = _stamp(sample)
+        if reason is not None:
+            self.counters['rejected'] += 1
+            self.counters[f'rejected_{reason}'] += 1
+            self.counters['condition_invalid_input'] += 1
+            return [self._invalid(stamp_ns)]
+        self.counters['accepted'] += 1
+        return self._estimate(stamp_ns, wheels, sample)
+
+    def _estimate(self, stamp_ns: int, wheels: tuple, sample: dict) -> list[dict]:
+        p, vehicle = self.p, self.vehicle
+        t = stamp_ns * 1e-9
+        dt = NAN if self.last_t is None else t - self.last_t
+        if not dt <= p['max_sample_gap']:
+            if self.last_t is not None:
+                self.counters['filter_restarts'] += 1
+            self._restart()
+            dt = 0.0
+        self.last_t = t
+        torque = float(sample['driveshaft_torque'])
+        steer = float(sample['steering_angle'])
+        yaw_rate = float(sample['yaw_rate'])
+        lateral_acc = float(sample['lateral_acceleration'])
+        front_sum = wheels[0] + wheels[1]
+        rear_sum = wheels[2] + wheels[3]
+
+        # ground speed from the rear wheels, their radius from the load of the last sample
+        r_rear = dynamic_radius(vehicle, rear_axle_load(vehicle, self.acceleration), self.static_rear)
+        speed, acc_filtered = self.speed_filter.update(0.5 * rear_sum * r_rear, dt)
+        acc_sensor = float(sample['longitudinal_acceleration'])
+        if math.isfinite(acc_sensor):
+            acc = acc_sensor
+        else:
+            acc = acc_filtered
+            self.counters['acceleration_from_wheels'] += 1
+        self.acceleration = acc
+        load_front = front_axle_load(vehicle, acc)                       # eq. 3
+        r_rear = dynamic_radius(vehicle, rear_axle_load(vehicle, acc), self.static_rear)
+        r_front_unit = dynamic_radius(vehicle, load_front, self.static_front)
+        r_front = self.ratio.rho * r_front_unit
+        ground_speed = 0.5 * rear_sum * r_rear
+        force = normalized_force(torque, r_front, load_front)           # eq. 2
+        moving = ground_speed >= p['standstill_speed'] and rear_sum > 0
+        slip = front_slip(front_sum, rear_sum, r_front, r_rear) if moving else NAN   # eq. 1
+
+        front_speed = 0.5 * front_sum * r_front
+        if dt > 0 and self.front_speed_prev == self.front_speed_prev:
+            alpha = dt / (0.05 + dt)
+            self.front_acc += alpha * ((front_speed - self.front_speed_prev) / dt - self.front_acc)
+        self.front_speed_prev = front_speed
+
+        condition = self.classifier.classify(t, dt, ground_speed, torque, bool(sample['brake_active']), steer,
+                                             yaw_rate, lateral_acc if math.isfinite(lateral_acc) else 0.0,
+                                             slip, self.front_acc, acc)
+        self.counters[f'condition_{cond.CONDITION_NAMES[condition]}'] += 1
+
+        # rolling-radius ratio: free rolling, steady speed
+        self.ratio.predict(dt)
+        if condition == cond.FREE_ROLLING and abs(acc) <= p['free_rolling_max_acceleration']:
+            self.ratio.update(front_sum, rear_sum, r_front_unit, r_rear)
+
+        slip_noise = (1.0 + slip) * self._relative_speed_noise(front_sum, rear_sum) if moving else NAN
+        force_noise = math.sqrt(p['force_noise'] ** 2 + (p['torque_noise_relative'] * force) ** 2
+                                + (p['torque_noise_absolute'] / (r_front * load_front)) ** 2)
+
+        # slip stiffness on the low-slip line
+        self.stiffness.predict(dt)
+        if condition == cond.FREE_ROLLING or (
+                condition == cond.TRACTION and p['low_slip_force_min'] <= force <= p['low_slip_force_max']):
+            self.stiffness.update(slip, force, force_noise ** 2, slip_noise ** 2)
+
+        # filtered force and slip for the lower bound and the low-friction detection
+        if condition in (cond.TRACTION, cond.WHEEL_SPIN) and slip == slip:
+            if self.force_f != self.force_f:
+                self.force_f, self.slip_f = force, slip
+            else:
+                beta = dt / (p['force_filter_time'] + dt) if p['force_filter_time'] > 0 else 1.0
+                self.force_f += beta * (force - self.force_f)
+                self.slip_f += beta * (slip - self.slip_f)
+        else:
+            self.force_f = self.slip_f = NAN
+        lower_bound = self._lower_bound(t, condition)
+        low_friction = self._low_friction()
+
+        mu_valid = self._collect_and_fit(t, condition, slip, force, ground_speed, slip_noise, force_noise)
+
+        nominal = self.lateral.nominal_yaw_rate(ground_speed, steer) if moving else NAN
+        out = {
+            'stamp_ns': stamp_ns, 'source': SOURCE_LONGITUDINAL, 'slip': slip, 'normalized_force': force,
+            'slip_stiffness': self.stiffness.stiffness, 'slip_stiffness_variance': self.stiffness.stiffness_variance,
+            'mu_valid': mu_valid, 'mu': self.mu, 'mu_variance': self.mu_variance,
+            'driving_condition': condition,
+            'utilization': abs(force) / self.mu if self.mu == self.mu else NAN,
+            'mu_lower_bound': lower_bound, 'low_friction_detected': low_friction,
+            'ground_speed': ground_speed, 'longitudinal_acceleration_used': acc,
+            'front_axle_load': load_front, 'longitudinal_force': torque / r_front,
+            'rolling_radius_ratio': self.ratio.rho, 'rolling_radius_ratio_variance': self.ratio.P,
+            'slip_offset': self.stiffness.slip_offset,
+            'yaw_rate_nominal': nominal, 'yaw_rate_error': yaw_rate - nominal,
+        }
+        outputs = [out]
+        if condition == cond.CORNERING and moving:
+            lateral = self.lateral.step(t, dt, ground_speed, steer, yaw_rate, lateral_acc)
+            if lateral is not None:
+                self.counters['lateral_outputs'] += 1
+                self.counters['lateral_mu_valid'] += int(lateral['mu_valid'])
+                outputs.append({**out, **lateral, 'source': SOURCE_LATERAL,
+                                'utilization': abs(lateral['normalized_force']) / lateral['mu']
+                                if lateral['mu'] == lateral['mu'] else NAN,
+                                'low_friction_detected': False})
+        return outputs
+
+    # -- blocks ---------------------------------------------------------------------------------
+    def _relative_speed_noise(self, front_sum: float, rear_sum: float) -> float:
+        """Relative noise of (omega_FL + omega_FR) / (omega_RL + omega_RR): the slip's noise."""
+        return self.p['wheel_speed_noise'] * math.sqrt(2.0 / front_sum ** 2 + 2.0 / rear_sum ** 2)
+
+    def _collect_and_fit(self, t: float, condition: int, slip: float, force: float, speed: float,
+                         slip_noise: float, force_noise: float) -> bool:
+        """Collect traction and free-rolling samples; fit the window once per excitation episode.
+
+        Free-rolling and calm-cruise samples anchor the low-slip line, the excitation shows the
+        curve bending. The episode is over when, for ``episode_gap`` seconds, no sample came within
+        ``episode_end_ratio`` of the window's peak force; a full window is fitted while its
+        episode goes on and otherwise loses its older half unused. After a fit the window is
+        emptied: no sample enters two fits.
+        """
+        p = self.p
+        window = self.window
+        if self.pending and self._ratio_known():
+            return self._fit()
+        if condition in (cond.TRACTION, cond.FREE_ROLLING) and slip == slip and speed >= p['fit_min_speed'] \
+                and not (self.pending and len(window) >= p['fit_window_samples']):
+            window.append(((slip + 1.0) / self.ratio.rho, force, slip_noise, force_noise))
+            if abs(force) > self.window_peak:
+                self.window_peak = abs(force)
+            if abs(force) >= p['episode_end_ratio'] * self.window_peak:
+                self.last_excited_t = t
+        if not window or self.pending:
+            return False
+        episode_over = t - self.last_excited_t > p['episode_gap']
+        full = len(window) >= p['fit_window_samples']
+        if not (episode_over or full):
+            return False
+        if self._excited() and len(window) >= p['fit_min_samples']:
+            if self._ratio_known():
+                return self._fit()
+            self.pending = True       # kept (slip stored ratio-free) until the ratio is identified
+        elif episode_over:
+            self._clear_window()
+        else:                         # full without an excitation: forget the older half unused
+            for _ in range(len(window) // 2):
+                window.popleft()
+            self.window_peak = max(abs(s[1]) for s in window)
+        return False
+
+    def _ratio_known(self) -> bool:
+        """A slip offset from an unidentified radius ratio would bend the fitted curve."""
+        return self.ratio.P <= self.p['radius_ratio_std_max'] ** 2
+
+    def _excited(self) -> bool:
+        """The window reaches its peak force only in part: there is a curve to see."""
+        return self.window_peak >= self.p['low_slip_force_min'] and min(
+            abs(s[1]) for s in self.window) <= self.p['fit_force_span'] * self.window_peak
+
+    def _fit(self) -> bool:
+        p = self.p
+        offset_std = math.hypot(p['slip_offset_prior_std'], math.sqrt(self.ratio.P) / self.ratio.rho)
+        speed_ratio, force, slip_noise, force_noise = (np.array(c) for c in zip(*self.window))
+        slip = self.ratio.rho * speed_ratio - 1.0
+        fit = fit_brush(slip, force, slip_noise, force_noise, 0.0, offset_std,
+                        p['mu_max_bound'], p['mu_variance_max'],
+                        stiffness_guess=min(max(self.stiffness.stiffness, 2.0), 150.0),
+                        stiffness_relative_std_max=p['stiffness_relative_std_max'],
+                        saturated_fraction_max=p['saturated_fraction_max'],
+                        force_span=p['fit_force_span'])
+        self._clear_window()
+        self.fitted_this_step = True
+        self.last_fit = fit
+        self.counters['fits'] += 1
+        if fit.identifiable:
+            self.counters['fits_valid'] += 1
+            self.mu, self.mu_variance = fit.mu, fit.mu_variance
+            return True
+        self.counters[f'fits_rejected_{fit.reason}'] += 1
+        return False
+
+    def _clear_window(self) -> None:
+        self.window.clear()
+        self.pending = False
+        self.window_peak = 0.0
+
+    def _lower_bound(self, t: float, condition: int) -> float:
+        """mu_max >= the utilised friction: sliding max of the filtered |F_norm| in traction."""
+        peaks = self.peaks
+        if condition == cond.TRACTION and self.force_f == self.force_f:
+            value = abs(self.force_f)
+            while peaks and peaks[-1][1] <= value:
+                peaks.pop()
+            peaks.append((t, value))
+        while peaks and t - peaks[0][0] > self.p['lower_bound_window']:
+            peaks.popleft()
+        return peaks[0][1] if peaks else 0.0
+
+    def _low_friction(self) -> bool:
+        """'Very slippery conditions can be detected with rather low utilisation': a moderate force
+        that already needs a slip far beyond a grippy road's linear slip (secant stiffness low)."""
+        p = self.p
+        force, slip = self.force_f, self.slip_f
+        if force != force or not p['low_friction_force_min'] <= force <= p['low_friction_force_max']:
+            return False
+        offset = self.stiffness.slip_offset if self.stiffness.updates else 0.0
+        excess = slip - (offset if offset == offset else 0.0)
+        detected = excess > 0 and force / excess < p['low_friction_secant_ratio'] * p['reference_stiffness']
+        self.counters['low_friction_samples'] += int(detected)
+        return detected
+
+    def _restart(self) -> None:
+        """After a long gap the dynamic filters start again; identified parameters are kept."""
+        self.speed_filter.reset()
+        self.classifier.reset()
+        self.front_speed_prev = NAN
+        self.front_acc = 0.0
+        self.force_f = self.slip_f = NAN
+        self._clear_window()
+
+    def _invalid(self, stamp_ns: int) -> dict:
+        return {
+            'stamp_ns': stamp_ns, 'source': SOURCE_LONGITUDINAL, 'slip': NAN, 'normalized_force': NAN,
+            'slip_stiffness': self.stiffness.stiffness, 'slip_stiffness_variance': self.stiffness.stiffness_variance,
+            'mu_valid': False, 'mu': self.mu, 'mu_variance': self.mu_variance,
+            'driving_condition': cond.INVALID_INPUT, 'utilization': NAN, 'mu_lower_bound': NAN,
+            'low_friction_detected': False, 'ground_speed': NAN, 'longitudinal_acceleration_used': NAN,
+            'front_axle_load': NAN, 'longitudinal_force': NAN,
+            'rolling_radius_ratio': self.ratio.rho, 'rolling_radius_ratio_variance': self.ratio.P,
+            'slip_offset': self.stiffness.slip_offset, 'yaw_rate_nominal': NAN, 'yaw_rate_error': NAN,
+        }
+
+
+def _stamp(sample: dict) -> int:
+    try:
+        return int(sample['stamp_ns'])
+    except (KeyError, TypeError, ValueError):
+        return 0
