@@ -6,8 +6,9 @@ fusion_node:
     # Broad priors of mu_max per type, so there is an answer before any excitation.
     prior_mu: [1.0, 0.7, 0.3, 0.1]
     prior_mu_variance: [0.1, 0.1, 0.1, 0.1]        # std ~0.32
-    # Random walk of each type's mu (eq. 15): variance growth per second [1/s].
-    process_noise: [1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4]
+    # Random walk of each type's mu (eq. 15): variance growth per second [1/s]. A road type's
+    # friction changes slowly (temperature, water film): ~0.05 (1 sigma) in 10 min -> 0.0025/600.
+    process_noise: [4.0e-6, 4.0e-6, 4.0e-6, 4.0e-6]
     road_sensor_delay: 0.0        # [s] a road sample applies to the tyres from stamp + delay
     quantile_level: 0.05          # the conservative lower quantile reported
     tyre_wait_timeout: 0.2        # [s wall] a road step waits this long for a silent tyre stream

@@ -17,7 +17,8 @@ class FusionParameters:
     type_names: tuple = DEFAULT_TYPE_NAMES
     prior_mu: tuple = (1.0, 0.7, 0.3, 0.1)               # prior mean of mu per type
     prior_mu_variance: tuple = (0.1, 0.1, 0.1, 0.1)      # prior variance per type (std ~0.32)
-    process_noise: tuple = (1e-4, 1e-4, 1e-4, 1e-4)      # random-walk variance rate [1/s] (eq. 15)
+    # random-walk variance rate [1/s] (eq. 15): a type's mu drifts by ~0.05 (1 sigma) in 10 min
+    process_noise: tuple = (4e-6, 4e-6, 4e-6, 4e-6)
     road_sensor_delay: float = 0.0                        # [s] road sample reaches the tyres this much later
     quantile_level: float = 0.05                          # probability of the conservative lower quantile
     tyre_wait_timeout: float = 0.2                        # [s wall] wait for the tyre stream before a step
