@@ -126,6 +126,8 @@ def test_driver_low_utilisation_with_strong_episodes_on_every_paper_surface(pape
             assert np.median(utilisation[on]) < 0.15
             assert np.mean(utilisation[on] < 0.3) > 0.7
     assert paper.traction_control_active.any()
+    free_rolling = (paper.true_driveshaft_torque < 1.0) & ~paper.brake_active
+    assert free_rolling.mean() > 0.05      # the estimator identifies the radius ratio there
     coasting = paper.driver_mode == COAST
     settled = coasting & (np.convolve(coasting, np.ones(50), 'full')[:coasting.size] == 50)  # 0.5 s in
     assert coasting.mean() > 0.02
