@@ -173,7 +173,7 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     """Load a bundled scenario by name (``paper``, ``calibration``, ``winter``) or a YAML file."""
     text = str(name_or_path)
     path = Path(text)
-    if path.suffix in ('.yaml', '.yml') or os.sep in text or path.exists():
+    if path.suffix in ('.yaml', '.yml') or os.sep in text or path.is_file():
         if not path.is_file():
             raise ScenarioError(f'scenario file not found: {path}')
         name = path.stem
