@@ -22,6 +22,8 @@ setup(
     entry_points={
         'console_scripts': [
             # ENTRY POINTS
+            'estimator_node = vehicle_dynamics_estimator.node:entry_point',
+            'estimate = vehicle_dynamics_estimator.estimate:entry_point',
         ],
     },
 )

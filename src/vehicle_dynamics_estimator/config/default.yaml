@@ -19,7 +19,7 @@
     radius_ratio_initial: 1.0   # [-] initial front/rear dynamic rolling-radius ratio
     radius_ratio_initial_std: 0.01   # [-] initial standard deviation of the ratio
     radius_ratio_std_max: 0.0005   # [-] no mu is fitted before the ratio is known to this standard deviation
-    radius_ratio_drift: 1e-05   # [1/sqrt(s)] random-walk drift of the ratio
+    radius_ratio_drift: 1.0e-05   # [1/sqrt(s)] random-walk drift of the ratio
     standstill_speed: 2.0   # [m/s] below this ground speed nothing is estimated
     free_rolling_torque: 20.0   # [N m] |driveshaft torque| under which the car rolls freely
     free_rolling_max_acceleration: 0.5   # [m/s^2] |a_x| above which a torque-free sample is not used for the ratio

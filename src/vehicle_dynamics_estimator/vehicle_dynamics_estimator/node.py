@@ -1,0 +1,132 @@
+"""``vehicle_dynamics_estimator estimator_node``: ChassisSignals in, TyreFrictionMeasurement out.
+
+A thin shell around :class:`VehicleDynamicsEstimator`: message -> dict -> core -> dict -> message,
+one output per processed sample (stamp and frame copied), plus a lateral one while cornering;
+diagnostics on /diagnostics once per second.
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from friction_io.cli import run_cli
+from friction_io.convert import message_to_fields, to_rclpy
+from friction_msgs.msg import ChassisSignals, TyreFrictionMeasurement
+
+from .estimator import VehicleDynamicsEstimator
+from .params import PARAMETERS
+
+SILENT_AFTER_S = 2.0
+
+
+class EstimatorNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__('vehicle_dynamics_estimator', **kwargs)
+        self.declare_parameter('input_queue_depth', 1000, ParameterDescriptor(
+            description='depth of the reliable chassis subscription queue (a --max-rate replay loses nothing)',
+            read_only=True, integer_range=[IntegerRange(from_value=1, to_value=100000, step=1)]))
+        values = {}
+        for name, spec in PARAMETERS.items():
+            descriptor = ParameterDescriptor(description=f'{spec.description} [{spec.unit}]', read_only=True)
+            if isinstance(spec.default, int):
+                descriptor.integer_range = [IntegerRange(from_value=int(spec.minimum), to_value=int(spec.maximum), step=1)]
+            else:
+                descriptor.floating_point_range = [FloatingPointRange(from_value=float(spec.minimum),
+                                                                      to_value=float(spec.maximum), step=0.0)]
+            values[name] = self.declare_parameter(name, spec.default, descriptor).value
+        # raises ValueError naming the bad parameter (main turns it into a message and exit 1)
+        self.estimator = VehicleDynamicsEstimator.from_params(values)
+        depth = self.get_parameter('input_queue_depth').value
+        qos_in = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE)
+        qos_out = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self.publisher = self.create_publisher(TyreFrictionMeasurement, '/friction/tyre', qos_out)
+        self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.subscription = self.create_subscription(ChassisSignals, '/vehicle/chassis', self.on_chassis, qos_in)
+        self.inputs = self.outputs = self.errors = 0
+        self.window_inputs = self.window_outputs = 0
+        self.step_time_sum = 0.0
+        self.step_time_max = 0.0
+        self.step_count = 0
+        self.last_input = None
+        self.last_diagnostics = time.monotonic()
+        self.timer = self.create_timer(1.0, self.publish_diagnostics)
+
+    def on_chassis(self, msg: ChassisSignals) -> None:
+        self.inputs += 1
+        self.window_inputs += 1
+        self.last_input = time.monotonic()
+        start = time.perf_counter()
+        try:
+            results = self.estimator.process(message_to_fields(msg))
+        except Exception as exc:  # noqa: BLE001 - a malformed message must never kill the node
+            self.errors += 1
+            self.get_logger().error(f'chassis sample not processed: {exc}', throttle_duration_sec=5.0)
+            return
+        elapsed = time.perf_counter() - start
+        self.step_time_sum += elapsed
+        self.step_time_max = max(self.step_time_max, elapsed)
+        self.step_count += 1
+        for out in results:
+            self.publisher.publish(to_rclpy(TyreFrictionMeasurement, out, out['stamp_ns'], msg.header.frame_id))
+            self.outputs += 1
+            self.window_outputs += 1
+
+    def publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        span = max(now - self.last_diagnostics, 1e-6)
+        self.last_diagnostics = now
+        est = self.estimator
+        status = DiagnosticStatus(name='vehicle_dynamics_estimator: estimator', hardware_id='chassis')
+        silent = self.last_input is not None and now - self.last_input > SILENT_AFTER_S
+        if silent:
+            status.level, status.message = DiagnosticStatus.WARN, f'no chassis input for {now - self.last_input:.1f} s'
+        elif self.last_input is None:
+            status.level, status.message = DiagnosticStatus.OK, 'waiting for chassis input'
+        else:
+            status.level, status.message = DiagnosticStatus.OK, 'running'
+        fields = {
+            'inputs': self.inputs, 'input_rate_hz': self.window_inputs / span,
+            'outputs': self.outputs, 'output_rate_hz': self.window_outputs / span,
+            'processing_errors': self.errors,
+            'mean_step_us': 1e6 * self.step_time_sum / self.step_count if self.step_count else float('nan'),
+            'max_step_us': 1e6 * self.step_time_max,
+            'mu': est.mu, 'mu_variance': est.mu_variance,
+            'rolling_radius_ratio': est.ratio.rho, 'slip_stiffness': est.stiffness.stiffness,
+            **est.counters,
+        }
+        status.values = [KeyValue(key=k, value=f'{v:.6g}' if isinstance(v, float) else str(v)) for k, v in fields.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self.diagnostics.publish(array)
+        self.window_inputs = self.window_outputs = 0
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    node = None
+    try:
+        try:
+            node = EstimatorNode()
+        except (ValueError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
+            rclpy.logging.get_logger('vehicle_dynamics_estimator').error(f'invalid parameter: {exc}')
+            return 1
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def entry_point() -> None:
+    sys.exit(run_cli(main, prog='vehicle_dynamics_estimator estimator_node'))
