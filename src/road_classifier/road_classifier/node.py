@@ -20,6 +20,8 @@ from friction_io.convert import stamp_to_ns, to_rclpy
 from friction_msgs.msg import ParticleSet, RoadClassification, RoadSurfaceMeasurement
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                               ParameterUninitializedException)
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -68,15 +70,25 @@ class ClassifierNode(Node):
         for name, spec in ALL_KEYS.items():
             default = file_values.get(name, spec.default)
             desc, value = _descriptor(name, spec, default)
-            if value is None:
-                self.declare_parameter(name, rclpy.Parameter.Type.DOUBLE_ARRAY, desc)
-            else:
-                self.declare_parameter(name, value, desc)
-            got = self.get_parameter(name).value
+            try:
+                if value is None:
+                    self.declare_parameter(name, rclpy.Parameter.Type.DOUBLE_ARRAY, desc)
+                else:
+                    self.declare_parameter(name, value, desc)
+            except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
+                raise UserError(f'invalid parameter {name}: {exc}') from None
+            try:
+                got = self.get_parameter(name).value
+            except ParameterUninitializedException:   # an empty list left unset
+                got = None
             values[name] = [] if got is None else got
-        depth = self.declare_parameter('qos_depth', 1000, ParameterDescriptor(
-            description='queue depth of the input and output topics (reliable)', read_only=True,
-            integer_range=[IntegerRange(from_value=1, to_value=100000, step=1)])).value
+        try:
+            depth = self.declare_parameter('qos_depth', 1000, ParameterDescriptor(
+                description='queue depth of the input and output topics (reliable)',
+                read_only=True,
+                integer_range=[IntegerRange(from_value=1, to_value=100000, step=1)])).value
+        except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
+            raise UserError(f'invalid parameter qos_depth: {exc}') from None
         try:
             params = validate_params(values)
             self.filter = RBMCDAFilter.from_params(params, keep_history=False)

@@ -1,0 +1,115 @@
+"""road_classifier classifier_node: the live shell gives the core's results (same seed, same
+numbers), stamps copied, the fixed-lag output stamped with the measurement it classifies,
+bad input rejected and counted while the node keeps running, diagnostics, bad parameters."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import run_exe, spin_until
+
+from road_classifier.params import default_params_path, load_params
+from road_classifier.rbmcda import RBMCDAFilter
+
+LAG = 4
+N = 20
+
+
+@pytest.fixture
+def graph(ros_context):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from friction_msgs.msg import ParticleSet, RoadClassification, RoadSurfaceMeasurement
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from road_classifier.node import ClassifierNode
+    context, executor = ros_context
+    node = ClassifierNode(context=context, parameter_overrides=[
+        Parameter('particles', value=N), Parameter('fixed_lag', value=LAG),
+        Parameter('seed', value=5)])
+    probe = Node('classifier_probe', context=context)
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    got = {'classification': [], 'smoothed': [], 'particles': [], 'diagnostics': []}
+    pub = probe.create_publisher(RoadSurfaceMeasurement, '/road/surface', qos)
+    probe.create_subscription(RoadClassification, '/road/classification',
+                              got['classification'].append, qos)
+    probe.create_subscription(RoadClassification, '/road/classification_smoothed',
+                              got['smoothed'].append, qos)
+    probe.create_subscription(ParticleSet, '/road/particles', got['particles'].append, qos)
+    probe.create_subscription(DiagnosticArray, '/diagnostics', got['diagnostics'].append, 10)
+    executor.add_node(node)
+    executor.add_node(probe)
+    assert spin_until(executor, lambda: pub.get_subscription_count() > 0
+                      and node.pub_class.get_subscription_count() > 0)
+    return executor, node, pub, got
+
+
+def surface(stamp_ns, values):
+    from friction_io.convert import to_rclpy
+    from friction_msgs.msg import RoadSurfaceMeasurement
+    return to_rclpy(RoadSurfaceMeasurement, {'values': np.asarray(values, float)}, stamp_ns,
+                    frame_id='road_sensor')
+
+
+def test_node_matches_the_core_and_survives_bad_input(graph):
+    executor, node, pub, got = graph
+    params = load_params(default_params_path())
+    means = params['region_means']
+    rng = np.random.default_rng(9)
+    truth = np.repeat([1, 2, 3, 4], 8)
+    ys = means[truth - 1] + rng.normal(0, 0.03, (len(truth), 3))
+    stamps = [2_000_000_000 + k * 50_000_000 for k in range(len(ys))]
+    for k, (stamp, y) in enumerate(zip(stamps, ys)):
+        pub.publish(surface(stamp, y))
+        if k == 10:   # bad ones in between: NaN, wrong dimension, stamp going backwards
+            pub.publish(surface(stamp + 1, [np.nan, 0.5, 0.5]))
+            pub.publish(surface(stamp + 2, [0.5, 0.5]))
+            pub.publish(surface(stamp - 10, [0.5, 0.5, 0.5]))
+    assert spin_until(executor, lambda: len(got['classification']) == len(ys)
+                      and len(got['smoothed']) == len(ys) - LAG
+                      and len(got['diagnostics']) >= 1, timeout=15)
+    assert node.rejected == {'stamp_backwards': 1, 'invalid_values': 2, 'filter_error': 0}
+    core = RBMCDAFilter.from_params(params, n_particles=N, rng=np.random.default_rng(5),
+                                    fixed_lag=LAG)
+    from friction_io.convert import stamp_to_ns
+    for k, (msg, parts) in enumerate(zip(got['classification'], got['particles'])):
+        res = core.step(ys[k])
+        assert stamp_to_ns(msg.header.stamp) == stamps[k] and msg.header.frame_id == 'road_sensor'
+        assert msg.road_type == res.road_type and not msg.smoothed
+        np.testing.assert_allclose(msg.probabilities, res.probabilities, rtol=0, atol=1e-12)
+        assert msg.effective_sample_size == pytest.approx(res.ess, abs=1e-9)
+        assert parts.step == k and stamp_to_ns(parts.header.stamp) == stamps[k]
+        np.testing.assert_array_equal(parts.ancestors, res.ancestors)
+        np.testing.assert_array_equal(parts.associations, res.associations)
+        np.testing.assert_allclose(parts.weights, res.weights, rtol=0, atol=1e-15)
+        if k >= LAG:
+            smoothed = got['smoothed'][k - LAG]
+            assert stamp_to_ns(smoothed.header.stamp) == stamps[res.smoothed[0]]
+            assert smoothed.smoothed and smoothed.road_type == res.smoothed[1]
+    assert len({p.run_id for p in got['particles']}) == 1
+    assert [m.road_type for m in got['smoothed']] == truth[:-LAG].tolist()
+    # diagnostics carry the counts; the node keeps classifying after bad input
+    assert spin_until(executor, lambda: any(
+        {kv.key: kv.value for kv in d.status[0].values}.get('outputs') == str(len(ys))
+        for d in got['diagnostics']), timeout=3)
+    last = {kv.key: kv.value for kv in got['diagnostics'][-1].status[0].values}
+    assert last['rejected_invalid_values'] == '2' and last['rejected_stamp_backwards'] == '1'
+    assert float(last['effective_sample_size']) > 0
+
+
+def test_node_warns_when_the_input_falls_silent(graph):
+    from diagnostic_msgs.msg import DiagnosticStatus
+    executor, node, pub, got = graph
+    pub.publish(surface(1_000_000_000, [0.6, 0.55, 0.5]))
+    assert spin_until(executor, lambda: len(got['classification']) == 1)
+    got['diagnostics'].clear()
+    assert spin_until(executor, lambda: any(d.status[0].level == DiagnosticStatus.WARN
+                                            for d in got['diagnostics']), timeout=5)
+
+
+@pytest.mark.parametrize('override, needle', [('particles:=0', 'particles'),
+                                              ('prior:=sometimes', 'prior')])
+def test_node_refuses_bad_parameters(override, needle):
+    out = run_exe('road_classifier', 'classifier_node', '--ros-args', '-p', override, timeout=30)
+    assert out.returncode != 0
+    assert needle in out.stderr and 'Traceback' not in out.stderr
