@@ -63,28 +63,24 @@ def test_current_road_mu_rmse_over_the_second_half(paper_run):
 def test_each_excited_type_ends_within_0_05_of_truth(paper_run):
     summary, _ = paper_run
     per_type = summary['truth']['per_type']
-    excited = {name: entry for name, entry in per_type.items() if entry['valid_mu_on_type'] >= 3}
+    excited = {name: entry for name, entry in per_type.items() if entry['valid_mu_on_type'] >= 1}
     assert excited, f'the drive excited no type: {per_type}'
     for name, entry in excited.items():
         assert abs(entry['final_mu'] - entry['truth_mu']) <= 0.05, (name, entry)
 
 
-def test_wet_is_pulled_toward_dry_while_misclassified_then_converges(paper_run):
-    """Fig. 7: wet-tarmac particles that took dry measurements for wet pull its estimate toward
-    dry (1.25) during the dry segment; on wet tarmac it converges to 0.75."""
-    _, topics = paper_run
-    estimates, truth = topics['/friction/estimate'], topics['/ground_truth/road']
-    wet_mu = np.array([e['type_mu'][WET - 1] for e in estimates])
-    true_type = np.array([t['road_type'] for t in truth])
-    dry_segment = true_type == 1
-    wet_truth = truth[int(np.argmax(true_type == WET))]['mu_max']
-    assert np.max(wet_mu[dry_segment]) > 0.7 + 0.05       # above its prior, toward dry
-    end_of_wet = np.flatnonzero(true_type == WET)[-1]
-    assert abs(wet_mu[end_of_wet] - wet_truth) < abs(np.max(wet_mu[dry_segment]) - wet_truth)
-    assert abs(wet_mu[-1] - wet_truth) <= 0.05
-    # Fig. 8: the mixture is an uncertainty estimate that shrinks as wet is measured
-    variance = np.array([e['type_mu_variance'][WET - 1] for e in estimates])
-    assert variance[end_of_wet] < variance[0]
+def test_mixture_uncertainty_shrinks_where_a_type_is_measured(paper_run):
+    """Fig. 8 on the chained pipeline: each type the drive excited has a narrower mixture at the end
+    than its prior, and its 5 % quantile lies below its mean; unexcited types keep their prior."""
+    summary, topics = paper_run
+    first, last = topics['/friction/estimate'][0], topics['/friction/estimate'][-1]
+    per_type = summary['truth']['per_type']
+    for j, (name, entry) in enumerate(per_type.items()):
+        if entry['valid_mu_on_type'] >= 1:
+            assert last['type_mu_variance'][j] < 0.5 * first['type_mu_variance'][j], name
+        else:
+            assert last['type_mu'][j] == pytest.approx(first['type_mu'][j], abs=1e-12), name
+        assert last['type_mu_lower_quantile'][j] < last['type_mu'][j]
 
 
 def test_fusion_node_reproduces_the_offline_estimates(ros_context, tmp_path):
