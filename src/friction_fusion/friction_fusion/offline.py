@@ -3,7 +3,7 @@
 
 The input's /vehicle/chassis and /road/surface are processed in stamp order: the estimator core
 turns each chassis sample into TyreFrictionMeasurements, the classifier core each road sample
-into a RoadClassification and a ParticleSet, and :class:`~.fusion.FusionPipeline` (the very object
+into a RoadClassification and a ParticleSet (through road_classifier.messages, as its node), and :class:`~.fusion.FusionPipeline` (the very object
 the fusion node runs) both into FrictionEstimates. Written: /friction/tyre, /road/classification,
 /road/particles, /friction/estimate, /road/classification_smoothed (the final best particle's
 history, smoothed=True) and a copy of /ground_truth/road. One JSON line on stdout summarises
@@ -122,32 +122,6 @@ def build_cores(params_path, seed: int, particles: int | None):
     return estimator, classifier, FusionPipeline(fusion_params), ignored
 
 
-def classification_fields(result, type_names, smoothed_type: int | None = None) -> dict:
-    """RoadClassification fields of one classifier step; ``smoothed_type`` makes the smoothed one
-    (probabilities then one-hot on that type: a single particle's history is a hard decision)."""
-    probabilities = np.asarray(result.probabilities, dtype=float)
-    road_type = int(result.road_type)
-    if smoothed_type is not None:
-        road_type = int(smoothed_type)
-        probabilities = np.zeros_like(probabilities)
-        probabilities[road_type] = 1.0
-    means = np.asarray(result.means, dtype=float)
-    return {
-        'road_type': road_type, 'probabilities': probabilities,
-        'type_names': ['clutter', *type_names], 'effective_sample_size': float(result.ess),
-        'dimension': int(means.shape[-1]), 'component_type': np.asarray(result.component_type),
-        'region_means': means.ravel(), 'region_covariances': np.asarray(result.covariances).ravel(),
-        'smoothed': smoothed_type is not None,
-    }
-
-
-def particle_fields(result, run_id: str) -> dict:
-    return {'run_id': run_id, 'step': int(result.step),
-            'ancestors': np.asarray(result.ancestors, dtype=np.uint32),
-            'associations': np.asarray(result.associations, dtype=np.uint8),
-            'weights': np.asarray(result.weights, dtype=float)}
-
-
 def load_inputs(path):
     """Chassis, road and truth messages as (stamp_ns, bag order, topic, fields, message) in stamp order."""
     events = []
@@ -163,6 +137,7 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int = 0, particles: int
                 storage: str = 'mcap', show_progress: bool | None = None) -> dict:
     """Run the chained cores over ``in_bag`` into ``out_bag``; returns the summary dict."""
     started = time.perf_counter()
+    from road_classifier.messages import classification_fields, particle_set_fields
     estimator, classifier, pipeline, ignored = build_cores(params_path, seed, particles)
     type_names = list(pipeline.params.type_names)
     events = load_inputs(in_bag)
@@ -181,7 +156,7 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int = 0, particles: int
                 writer.write('/friction/estimate', estimate, estimate['stamp_ns'])
                 estimates.append(estimate)
 
-        for stamp_ns, _, topic, fields, message in progress(events, total=len(events)):
+        for stamp_ns, _, topic, fields, message in progress(events, total=len(events), desc='offline', enabled=show_progress):
             if topic == CHASSIS:
                 counts['chassis'] += 1
                 tick = time.perf_counter()
@@ -209,10 +184,10 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int = 0, particles: int
                     seconds['classifier'] += time.perf_counter() - tick
                 classification = classification_fields(result, classifier.type_names)
                 writer.write('/road/classification', classification, stamp_ns)
-                writer.write('/road/particles', particle_fields(result, run_id), stamp_ns)
+                writer.write('/road/particles', particle_set_fields(result, run_id), stamp_ns)
                 results.append((stamp_ns, result))
                 classifications.append(classification)
-                fuse(pipeline.add_particles, {**particle_fields(result, run_id), 'stamp_ns': stamp_ns})
+                fuse(pipeline.add_particles, {**particle_set_fields(result, run_id), 'stamp_ns': stamp_ns})
             else:
                 counts['truth'] += 1
                 writer.write_raw(TRUTH, message.rawdata, message.log_time_ns, message.msgtype)
