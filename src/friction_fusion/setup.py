@@ -26,9 +26,11 @@ setup(
             'replay = friction_fusion.replay:entry',
             'record = friction_fusion.record:entry',
             'evaluate = friction_fusion.evaluate:entry',
-            'simulate = friction_fusion.sim.cli:entry',
+            'plot = friction_fusion.plot:entry',
             'fusion_node = friction_fusion.fusion_node:entry',
             'offline = friction_fusion.offline:entry',
+            'simulate = friction_fusion.sim.cli:entry',
+            'bench_graph = friction_fusion.bench_graph:entry',
             # ENTRY POINTS
         ],
     },

@@ -1,0 +1,196 @@
+"""``friction_fusion bench_graph IN_BAG [--particles N] [--rate R | --max-rate] [--params FILE]``.
+
+A benchmark of the live graph, not a test: starts the three nodes as separate processes (the
+installed executables, as ``ros2 run`` would), publishes the bag's chassis and road messages
+itself, and prints one JSON line with
+- ``latency_ms``: p50/p99/max from publishing a road measurement to receiving its
+  FrictionEstimate (matched by stamp), the whole graph in between;
+- ``messages_per_s``: input messages published per wall second (with ``--max-rate`` the graph's
+  throughput: the window keeps at most ``--window`` road measurements unanswered);
+- ``lost``: road measurements without an estimate at the end;
+- ``rss_mb``: resident memory of each node sampled every ``--rss-every`` seconds (first, last, max),
+  to show it stays flat over a long drive.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from friction_io.cli import UserError, print_json_line, progress, run_cli
+from friction_io.convert import NS_PER_S, message_class
+
+from .replay import ROAD_TOPIC, load_messages, reliable_qos
+
+NODES = (('vehicle_dynamics_estimator', 'estimator_node'), ('road_classifier', 'classifier_node'),
+         ('friction_fusion', 'fusion_node'))
+
+
+def executable(package: str, name: str) -> str:
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+    try:
+        path = Path(get_package_prefix(package)) / 'lib' / package / name
+    except PackageNotFoundError:
+        raise UserError(f'package {package} is not installed; build the workspace first') from None
+    if not path.exists():
+        raise UserError(f'{package} has no executable {name}')
+    return str(path)
+
+
+def rss_mb(pid: int) -> float:
+    try:
+        for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+            if line.startswith('VmRSS:'):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return float('nan')
+
+
+def start_nodes(params: str | None, particles: int, seed: int, log_dir: Path):
+    procs = {}
+    for package, name in NODES:
+        ros_args = ['--ros-args']
+        if params:
+            ros_args += ['--params-file', params]
+        if name == 'classifier_node':
+            ros_args += ['-p', f'particles:={particles}', '-p', f'seed:={seed}']
+        log = open(log_dir / f'{name}.log', 'w')
+        procs[name] = subprocess.Popen([executable(package, name), *ros_args], stdout=log, stderr=subprocess.STDOUT,
+                                       stdin=subprocess.DEVNULL, start_new_session=True)
+    return procs
+
+
+def stop_nodes(procs) -> dict:
+    codes = {}
+    for proc in procs.values():
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGINT)
+    for name, proc in procs.items():
+        try:
+            codes[name] = proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            codes[name] = proc.wait()
+    return codes
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog='friction_fusion bench_graph', description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('bag', help='input drive (chassis and road surface)')
+    parser.add_argument('--particles', type=int, default=100)
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--params', default=None, help='parameter file for the three nodes')
+    speed = parser.add_mutually_exclusive_group()
+    speed.add_argument('--rate', type=float, default=1.0, help='time scale of the recorded timing')
+    speed.add_argument('--max-rate', action='store_true')
+    parser.add_argument('--window', type=int, default=20)
+    parser.add_argument('--rss-every', type=float, default=5.0)
+    parser.add_argument('--log-dir', default=None, help='directory for node logs (default: a temporary one)')
+    args = parser.parse_args(argv)
+    if args.rate <= 0 or args.particles < 1:
+        raise UserError('--rate and --particles must be positive')
+    messages = load_messages(args.bag, ('/vehicle/chassis', ROAD_TOPIC))
+    if not messages:
+        raise UserError(f'bag {args.bag} has no chassis or road messages')
+    import tempfile
+    log_dir = Path(args.log_dir or tempfile.mkdtemp(prefix='bench_graph_'))
+    log_dir.mkdir(parents=True, exist_ok=True)
+    procs = start_nodes(args.params, args.particles, args.seed, log_dir)
+    try:
+        result = run(messages, args, procs)
+    finally:
+        codes = stop_nodes(procs)
+    result['exit_codes'] = codes
+    result['logs'] = str(log_dir)
+    print_json_line(result)
+    return 0
+
+
+def run(messages, args, procs) -> dict:
+    import rclpy
+    from friction_msgs.msg import FrictionEstimate
+    rclpy.init()
+    node = rclpy.create_node('bench_graph')
+    qos = reliable_qos()
+    pubs = {topic: node.create_publisher(message_class(t), topic, qos)
+            for topic, t, *_ in {(m[0], m[1]): m for m in messages}.values()}
+    sent_at: dict[int, float] = {}
+    latency: list[float] = []
+    node.create_subscription(FrictionEstimate, '/friction/estimate',
+                             lambda msg: _answer(msg, sent_at, latency), qos)
+    rss = {name: [] for name in procs}
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and not (
+                all(p.get_subscription_count() > 0 for p in pubs.values())
+                and node.count_publishers('/friction/estimate') > 0):
+            rclpy.spin_once(node, timeout_sec=0.1)
+        time.sleep(1.0)  # let every node finish matching with its neighbours
+        t0_bag, t0 = messages[0][2], time.monotonic()
+        next_rss = t0
+        road_sent = 0
+        for topic, _type, log_time, stamp, raw in progress(messages, total=len(messages), desc='bench'):
+            now = time.monotonic()
+            if now >= next_rss:
+                for name, proc in procs.items():
+                    rss[name].append(rss_mb(proc.pid))
+                next_rss = now + args.rss_every
+            if args.max_rate:
+                if topic == ROAD_TOPIC:
+                    limit = time.monotonic() + 10
+                    while road_sent - len(latency) >= args.window and time.monotonic() < limit:
+                        rclpy.spin_once(node, timeout_sec=0.005)
+                    road_sent += 1
+            else:
+                delay = t0 + (log_time - t0_bag) / NS_PER_S / args.rate - time.monotonic()
+                while delay > 0:
+                    rclpy.spin_once(node, timeout_sec=min(delay, 0.002))
+                    delay = t0 + (log_time - t0_bag) / NS_PER_S / args.rate - time.monotonic()
+            if topic == ROAD_TOPIC:
+                sent_at[stamp] = time.monotonic()
+            pubs[topic].publish(raw)
+            rclpy.spin_once(node, timeout_sec=0)
+        wall = time.monotonic() - t0
+        limit = time.monotonic() + 10
+        while len(latency) < len(sent_at) and time.monotonic() < limit:
+            rclpy.spin_once(node, timeout_sec=0.01)
+        for name, proc in procs.items():
+            rss[name].append(rss_mb(proc.pid))
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    lat = np.array(latency) * 1e3
+    return {
+        'bag': str(args.bag), 'particles': args.particles, 'mode': 'max-rate' if args.max_rate else f'rate {args.rate}',
+        'messages': len(messages), 'road_measurements': len(sent_at), 'estimates': len(latency),
+        'lost': len(sent_at) - len(latency), 'wall_s': round(wall, 3),
+        'messages_per_s': round(len(messages) / wall, 1),
+        'latency_ms': {'p50': _pct(lat, 50), 'p99': _pct(lat, 99), 'max': _pct(lat, 100)},
+        'rss_mb': {name: {'first': round(v[0], 1), 'last': round(v[-1], 1), 'max': round(max(v), 1),
+                          'samples': len(v)} for name, v in rss.items() if v},
+    }
+
+
+def _pct(values, q):
+    return round(float(np.percentile(values, q)), 3) if values.size else None
+
+
+def _answer(msg, sent_at, latency) -> None:
+    stamp = msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
+    sent = sent_at.pop(stamp, None)
+    if sent is not None:
+        latency.append(time.monotonic() - sent)
+        sent_at[stamp] = None  # keep the key so 'lost' counts only unanswered ones
+
+
+def entry() -> None:
+    sys.exit(run_cli(main, prog='friction_fusion bench_graph'))
