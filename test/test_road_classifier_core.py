@@ -179,9 +179,13 @@ def test_ess_and_resampling_thresholds():
                 np.testing.assert_array_equal(r.ancestors, np.arange(20))
             else:
                 assert np.all(np.diff(r.ancestors) >= 0)
-    # threshold 1: the first two steps leave identical particles with equal weights (no
-    # resampling); afterwards the weights differ and every step resamples
-    assert not any(flags[:2]) and all(flags[2:])
+    # threshold 1: a step resamples exactly when the previous ESS fell below N (beyond
+    # rounding), so never after equal weights
+    for previous, current in zip(results, results[1:]):
+        assert current.resampled == (previous.ess < 20 - 1e-9)
+        if np.ptp(previous.weights) == 0:
+            assert not current.resampled
+    assert sum(flags) > 20
 
 
 CASES = [

@@ -36,8 +36,9 @@ def cholesky_entries(S: np.ndarray):
     return L, log_det
 
 
-def gaussian_log_density(S: np.ndarray, residual: np.ndarray) -> np.ndarray:
-    """log N(residual; 0, S) for S (..., d, d) SPD and residual (..., d)."""
+def gaussian_log_density(S: np.ndarray, residual: np.ndarray):
+    """log N(residual; 0, S) for S (..., d, d) SPD and residual (..., d), with the factor:
+    returns (log density, L entries, z entries) where z = L⁻¹ residual."""
     d = S.shape[-1]
     L, log_det = cholesky_entries(S)
     z = [None] * d
@@ -48,7 +49,24 @@ def gaussian_log_density(S: np.ndarray, residual: np.ndarray) -> np.ndarray:
             acc = acc - L[j][k] * z[k]
         z[j] = acc / L[j][j]
         maha = maha + z[j] * z[j]
-    return -0.5 * (maha + log_det + d * LOG_2PI)
+    return -0.5 * (maha + log_det) - 0.5 * d * LOG_2PI, L, z
+
+
+def factored_kalman_update(m, P, L, z):
+    """Kalman update (H = I) given the Cholesky factor L of S = P + R and z = L⁻¹ (y - m), all
+    for n rows: with W = L⁻¹ P, m + Wᵀ z and P - Wᵀ W (no second factorisation)."""
+    d = m.shape[-1]
+    W = [None] * d
+    for j in range(d):
+        acc = P[:, j]
+        for k in range(j):
+            acc = acc - L[j][k][:, None] * W[k]
+        W[j] = acc / L[j][j][:, None]
+    W = np.stack(W, axis=1)                                         # (n, d, d)
+    Z = np.stack(z, axis=1)                                         # (n, d)
+    m_new = m + np.matmul(Z[:, None, :], W)[:, 0]
+    P_new = P - np.matmul(np.swapaxes(W, 1, 2), W)
+    return m_new, 0.5 * (P_new + np.swapaxes(P_new, 1, 2))
 
 
 def spd_solve(S: np.ndarray, B: np.ndarray) -> np.ndarray:
@@ -71,7 +89,7 @@ def spd_solve(S: np.ndarray, B: np.ndarray) -> np.ndarray:
 
 
 def logsumexp(x: np.ndarray, axis: int = -1) -> np.ndarray:
-    """log(sum(exp(x))) along ``axis``, stable (rows need one finite entry)."""
+    """log(sum(exp(x))) along ``axis``, stable; every row needs one finite entry (the callers'
+    rows always have one: a Gaussian log-likelihood or a normalised log-weight)."""
     top = x.max(axis=axis, keepdims=True)
-    top[~np.isfinite(top)] = 0.0
     return np.log(np.exp(x - top).sum(axis=axis)) + top.squeeze(axis=axis)

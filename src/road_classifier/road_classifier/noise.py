@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .linalg import spd_solve
+from .linalg import factored_kalman_update, spd_solve
 
 
 def symmetrise(matrices: np.ndarray) -> np.ndarray:
@@ -43,8 +43,9 @@ class FixedNoise:
     def covariance(self, state: dict) -> np.ndarray:
         return self.R                                   # broadcasts against (N, C, d, d)
 
-    def update(self, state, rows, comps, m, P, y):
-        return kalman_update(m, P, self.R[comps], y)
+    def update(self, state, rows, comps, m, P, y, factor=None):
+        # R is the one of the predictive likelihood: reuse its Cholesky factor
+        return factored_kalman_update(m, P, *factor)
 
 
 class DiagonalVBNoise:
@@ -66,7 +67,7 @@ class DiagonalVBNoise:
         variances = state['beta'] / state['alpha']
         return variances[..., :, None] * np.eye(variances.shape[-1])
 
-    def update(self, state, rows, comps, m, P, y):
+    def update(self, state, rows, comps, m, P, y, factor=None):
         alpha = self.rho * state['alpha'][rows, comps] + 0.5
         beta_pred = self.rho * state['beta'][rows, comps]
         beta = beta_pred
@@ -96,7 +97,7 @@ class FullVBNoise:
     def covariance(self, state: dict) -> np.ndarray:
         return state['V'] / state['nu'][..., None, None]
 
-    def update(self, state, rows, comps, m, P, y):
+    def update(self, state, rows, comps, m, P, y, factor=None):
         nu = self.rho * state['nu'][rows, comps] + 1.0
         V_pred = self.rho * state['V'][rows, comps]
         V = V_pred

@@ -15,8 +15,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.special import gammaln
-
 from .linalg import logsumexp
 
 
@@ -60,17 +58,17 @@ class GammaPrior:
         self.time_per_step = 1.0 / rate_hz if rate_hz else 1.0
         self.log_floor = math.log(floor / n_types) if floor > 0 else -math.inf
         self.log_keep = math.log1p(-floor)
-        self._log_norm = gammaln(self.shape) + self.shape * math.log(self.scale)
+        self.rate = self.time_per_step / self.scale      # the Gamma normaliser cancels
 
     def initial_state(self, n: int) -> dict:
         return {'last_step': np.full((n, self.n_types), -1, dtype=np.int64)}
 
     def log_prior(self, state: dict, step: int, n: int) -> np.ndarray:
-        delta = (step - state['last_step']) * self.time_per_step
-        logp = -delta / self.scale - self._log_norm
+        steps = state['last_step'] - step                      # -Δ in steps
+        logp = steps * self.rate
         if self.shape != 1.0:
-            logp = logp + (self.shape - 1.0) * np.log(delta)
-        logp = logp - logsumexp(logp, axis=1)[:, None] + self.log_keep
+            logp = logp + (self.shape - 1.0) * np.log(-steps * self.time_per_step)
+        logp = logp - (logsumexp(logp, axis=1) - self.log_keep)[:, None]
         return np.logaddexp(logp, self.log_floor)
 
     def update(self, state: dict, types: np.ndarray, step: int) -> dict:

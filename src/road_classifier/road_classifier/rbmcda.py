@@ -72,6 +72,7 @@ class RBMCDAFilter:
         self.ring = np.zeros((n, self.lag + 1), dtype=np.uint8)   # last lag+1 associations
         self._ancestry: list[np.ndarray] = []      # per step (ancestors, associations), offline
         self._log_comp_weight = model.log_component_weight()
+        self._log_clutter = model.log_clutter()
         self._comp_index = model.component_type - 1
         self._indicator = model.type_indicator()
         self._choice_type = np.concatenate([[0], model.component_type]).astype(np.int64)
@@ -117,7 +118,8 @@ class RBMCDAFilter:
 
     def _resample_if_needed(self) -> tuple[np.ndarray, bool]:
         weights = self._weights
-        if self.k == 0 or effective_sample_size(weights) >= self.threshold * self.n:
+        # the tolerance keeps equal weights (ESS = N up to rounding) from resampling at threshold 1
+        if self.k == 0 or effective_sample_size(weights) >= self.threshold * self.n - 1e-9:
             return np.arange(self.n), False
         idx = self.resample(weights, self.rng)
         self.m, self.P, self.ring = self.m[idx], self.P[idx], self.ring[idx]
@@ -135,38 +137,45 @@ class RBMCDAFilter:
 
         self.P = self.P + self.Q
         S = self.P + self.noise.covariance(self.noise_state)                   # (N,C,d,d)
-        log_lik = gaussian_log_density(S, y - self.m)                          # (N,C)
+        log_lik, L, z = gaussian_log_density(S, y - self.m)                   # (N,C)
 
         log_type_prior = self.prior.log_prior(self.prior_state, k, n)          # (N,T)
         log_joint = np.empty((n, self.model.n_components + 1))
-        log_joint[:, 0] = self.model.log_clutter()
+        log_joint[:, 0] = self._log_clutter
         log_joint[:, 1:] = log_lik + log_type_prior[:, self._comp_index] + self._log_comp_weight
         log_norm = logsumexp(log_joint, axis=1)                                 # (N,)
         choice_prob = np.exp(log_joint - log_norm[:, None])
 
         u = self.rng.random(n)
-        cdf = np.cumsum(choice_prob, axis=1)
-        choice = np.minimum((cdf < u[:, None]).sum(axis=1), self.model.n_components)
+        choice = (choice_prob.cumsum(axis=1) < u[:, None]).sum(axis=1)
+        choice[choice > self.model.n_components] = self.model.n_components   # rounding
         types = self._choice_type[choice]
 
         logw = self.logw + log_norm
         logw[np.isnan(logw)] = -np.inf
-        self.logw = logw - logsumexp(logw, axis=0)
-        weights = np.exp(self.logw)
-        weights /= weights.sum()
+        top = logw.max()
+        if not np.isfinite(top):                   # every particle failed: start afresh
+            logw[:] = 0.0
+            top = 0.0
+        weights = np.exp(logw - top)
+        total = weights.sum()
+        self.logw = logw - (top + math.log(total))
+        weights /= total
         self._weights = weights
 
-        rows = np.nonzero(choice > 0)[0]
+        rows = np.flatnonzero(choice)
         comps = choice[rows] - 1
+        factor = ([[None if e is None else e[rows, comps] for e in row] for row in L],
+                  [e[rows, comps] for e in z]) if self.noise.name == 'fixed' else None
         m_new, P_new = self.noise.update(self.noise_state, rows, comps, self.m[rows, comps],
-                                         self.P[rows, comps], y)
+                                         self.P[rows, comps], y, factor)
         self.m[rows, comps] = m_new
         self.P[rows, comps] = P_new
         self.prior_state = self.prior.update(self.prior_state, types, k)
 
         self.ring[:, k % (self.lag + 1)] = types
         if self.keep_history:
-            self._ancestry.append((ancestors.astype(np.int64), types.astype(np.uint8)))
+            self._ancestry.append((ancestors, types.astype(np.uint8)))
         self.k += 1
         best = int(np.argmax(weights))
         smoothed = None
