@@ -1,0 +1,84 @@
+"""The live graph (estimator_node, classifier_node, fusion_node as separate processes) gives
+exactly the offline pipeline's estimates, and the fusion re-synchronises when the classifier
+restarts."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from conftest import ROOT, run_exe, start_exe, stop_process
+
+CALIBRATION = ROOT / 'bags' / 'calibration'
+CLASSIFIER_PARAMS = ROOT / 'src' / 'road_classifier' / 'config' / 'default.yaml'
+INPUTS = ('/vehicle/chassis', '/road/surface', '/ground_truth/road')
+# a domain of its own: other suites' graphs on the default test domain must not mix in
+ENV = {'ROS_DOMAIN_ID': '87'}
+
+
+def cut_bag(source, target, start_s, end_s):
+    """The messages of ``source`` stamped in [start, end) seconds after its first stamp."""
+    from friction_io.bag import BagWriter, read_bag
+    messages = list(read_bag(source, INPUTS))
+    t0 = min(m.stamp_ns for m in messages)
+    with BagWriter(target) as writer:
+        for m in messages:
+            if t0 + start_s * 1e9 <= m.stamp_ns < t0 + end_s * 1e9:
+                writer.write_raw(m.topic, m.rawdata, m.log_time_ns, m.msgtype)
+
+
+def read_sorted(path, topic):
+    from friction_io.bag import read_bag
+    from friction_io.convert import message_to_fields
+    return sorted((message_to_fields(m.msg) for m in read_bag(path, [topic])), key=lambda f: f['stamp_ns'])
+
+
+def replay(bag):
+    proc = run_exe('friction_fusion', 'replay', bag, '--max-rate', '--topics', '/vehicle/chassis',
+                   '/road/surface', '--wait-subscribers', '10', timeout=120, env=ENV)
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_live_graph_equals_offline_and_survives_a_classifier_restart(tmp_path):
+    first, second = tmp_path / 'first', tmp_path / 'second'
+    cut_bag(CALIBRATION, first, 0.0, 15.0)     # 300 road steps, dry tarmac
+    cut_bag(CALIBRATION, second, 15.0, 25.0)   # 200 more, into wet tarmac
+    offline = run_exe('friction_fusion', 'offline', first, '-o', tmp_path / 'offline', timeout=120)
+    assert offline.returncode == 0, offline.stderr
+
+    classifier_args = ('road_classifier', 'classifier_node', '--ros-args', '--params-file', CLASSIFIER_PARAMS)
+    processes = {'estimator': start_exe('vehicle_dynamics_estimator', 'estimator_node', env=ENV),
+                 'classifier': start_exe(*classifier_args, env=ENV),
+                 'fusion': start_exe('friction_fusion', 'fusion_node', env=ENV),
+                 'record': start_exe('friction_fusion', 'record', '-o', tmp_path / 'live',
+                                     '/friction/estimate', '/diagnostics', env=ENV)}
+    try:
+        time.sleep(2.0)
+        replay(first)
+        stop_process(processes['classifier'])
+        processes['classifier'] = start_exe(*classifier_args, env=ENV)
+        time.sleep(1.0)
+        replay(second)
+        time.sleep(1.5)   # a diagnostics period after the last estimate
+    finally:
+        outputs = {name: stop_process(proc) for name, proc in reversed(list(processes.items()))}
+    for name in ('estimator', 'classifier', 'fusion'):
+        assert 'Traceback' not in outputs[name][1], (name, outputs[name][1])
+
+    live = read_sorted(tmp_path / 'live', '/friction/estimate')
+    expected = read_sorted(tmp_path / 'offline', '/friction/estimate')
+    assert len(expected) == 300 and len(live) == 500
+    for got, want in zip(live[:300], expected):
+        assert got['stamp_ns'] == want['stamp_ns']
+        for key in ('type_mu', 'type_mu_variance', 'type_mu_lower_quantile'):
+            np.testing.assert_array_equal(got[key], want[key])
+        for key in ('road_type', 'mu', 'mu_best_particle', 'mu_measurements_fused', 'synchronized'):
+            assert got[key] == want[key], key
+    # the restarted classifier is a new run: one unsynchronised estimate, then in sync again,
+    # with what was learnt kept as the new prior
+    assert [e['synchronized'] for e in live[299:303]] == [True, False, True, True]
+    np.testing.assert_allclose(live[300]['type_mu'], live[299]['type_mu'], atol=0.02)
+    statuses = [s for array in read_sorted(tmp_path / 'live', '/diagnostics') for s in array['status']
+                if s.name == 'friction_fusion: fusion_node']
+    values = {kv.key: kv.value for kv in statuses[-1].values}
+    assert values['resyncs'] == '1' and values['estimates_published'] == '500'
