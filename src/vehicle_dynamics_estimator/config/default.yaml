@@ -39,7 +39,7 @@
     force_noise: 0.003   # [-] model error of one F_norm sample about the tyre curve (std), besides the torque noise
     torque_noise_relative: 0.02   # [-] relative noise of the driveshaft torque signal (std)
     torque_noise_absolute: 5.0   # [N m] absolute noise of the driveshaft torque signal (std)
-    fit_window_samples: 1000   # [samples] new traction samples per brush-model fit
+    fit_window_samples: 1500   # [samples] new traction samples per brush-model fit
     fit_min_samples: 60   # [samples] fewest samples an episode-end fit uses
     fit_min_speed: 3.0   # [m/s] slowest ground speed whose samples enter a fit
     episode_gap: 0.5   # [s] time without a traction sample near the peak force that ends an excitation episode
@@ -49,6 +49,7 @@
     slip_offset_prior_std: 0.001   # [-] prior standard deviation of the slip offset in the fit
     stiffness_relative_std_max: 0.3   # [-] a fit whose slip stiffness is this uncertain (std / C) does not identify mu
     saturated_fraction_max: 0.1   # [-] a fit placing more of its samples on the saturated plateau (x >= 1) is refused
+    fit_residual_scale_max: 1.5   # [-] residual variance (x AR(1) inflation) over the noise model above which the brush model does not describe the window
     mu_variance_max: 0.005   # [-] mu is valid only when its fit variance is under this
     lower_bound_window: 2.0   # [s] window of the utilised-friction lower bound
     force_filter_time: 0.1   # [s] low-pass time constant of F_norm for the lower bound

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-FIT_REJECTIONS = ('no_force_span', 'mu_at_bound', 'variance', 'stiffness_undetermined', 'saturated_plateau')
+FIT_REJECTIONS = ('no_force_span', 'mu_at_bound', 'variance', 'stiffness_undetermined', 'saturated_plateau',
+                  'misfit', 'profile_low', 'profile_high')
 
 
 def brush_force(slip, mu, stiffness, offset=0.0):
@@ -55,12 +56,15 @@ class BrushFit:
     samples: int
     identifiable: bool
     reason: str          # why it is not identifiable ('' when it is)
+    residual_scale: float = 1.0          # variance inflation from the residuals (>= 1)
+    profile_rise_low: float = float('nan')   # cost rise with mu held lower by the step [sigma^2]
+    profile_rise_high: float = float('nan')  # cost rise with mu held higher by the step [sigma^2]
 
 
 def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_prior_std: float,
               mu_upper: float, mu_variance_max: float, stiffness_guess: float = 20.0,
               stiffness_relative_std_max: float = 0.3, saturated_fraction_max: float = 0.1,
-              force_span: float = 0.5) -> BrushFit:
+              force_span: float = 0.5, residual_scale_max: float = 1.5) -> BrushFit:
     """Fit (mu, C, delta) to one window; decide identifiability from mu's variance.
 
     Both coordinates are noisy: the slip carries the wheel-speed noise (``slip_noise`` per sample,
@@ -119,8 +123,8 @@ def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_
     J = best.jac
     r = best.fun[:-1]
     dof = max(n - 3, 1)
-    # the residuals set the noise scale, never below a tenth of the nominal variance
-    scale = max(float(np.sum(r ** 2)) / dof, 0.1)
+    # residuals wider than the noise model widen the error; narrower ones never shrink it
+    scale = max(float(np.sum(r ** 2)) / dof, 1.0)
     if n > 2:
         r0, r1 = r[:-1], r[1:]
         rho = float(np.dot(r0, r1) / max(np.dot(r, r), 1e-12))
@@ -147,4 +151,36 @@ def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_
         reason = 'stiffness_undetermined'
     elif saturated > saturated_fraction_max:
         reason = 'saturated_plateau'
-    return BrushFit(mu, c, delta, mu_var, c_var, n, reason == '', reason)
+    elif scale > residual_scale_max:
+        reason = 'misfit'            # residuals too wide or correlated: e.g. two surfaces in one window
+    rise_low, rise_high = profile_rises(residuals, best, lower, upper, mu, c, delta, mu_lower,
+                                        2.0 * np.sqrt(mu_variance_max), scale)
+    if not reason and rise_low < 4.0:
+        reason = 'profile_low'
+    elif not reason and rise_high < 4.0:
+        reason = 'profile_high'
+    return BrushFit(mu, c, delta, mu_var, c_var, n, reason == '', reason, scale, rise_low, rise_high)
+
+
+def profile_rises(residuals, best, lower, upper, mu, c, delta, mu_lower, step, scale):
+    """Cost rise (in sigma^2) when mu is held at mu - step and at mu + step and C, delta refitted.
+
+    The variance is a local (linearised) figure at the optimum; this checks it over a finite
+    step. A rise under 4 (2 sigma) means the data do not exclude that mu. A held mu below the
+    utilised friction is excluded physically (rise inf).
+    """
+    rises = []
+    for mu_test in (mu - step, mu + step):
+        if mu_test < mu_lower or mu_test <= lower[0]:
+            rises.append(float('inf'))
+            continue
+        if mu_test >= upper[0]:
+            rises.append(0.0)     # the data cannot exclude friction beyond the bound
+            continue
+
+        def held(theta2, mu_test=mu_test):
+            return residuals((mu_test, theta2[0], theta2[1]))
+        res = least_squares(held, np.clip([c, delta], lower[1:] + 1e-9, upper[1:] - 1e-9),
+                            bounds=(lower[1:], upper[1:]), method='trf', x_scale=[5.0, 0.002], max_nfev=100)
+        rises.append((2.0 * res.cost - 2.0 * best.cost) / scale)
+    return rises[0], rises[1]

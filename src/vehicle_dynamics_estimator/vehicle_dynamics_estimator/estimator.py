@@ -60,7 +60,6 @@ class VehicleDynamicsEstimator:
                          **{f'fits_rejected_{r}': 0 for r in FIT_REJECTIONS},
                          'lateral_outputs': 0, 'lateral_mu_valid': 0, 'low_friction_samples': 0}
         self.last_t: float | None = None
-        self.acceleration = 0.0
         self.front_speed_prev = NAN
         self.front_acc = 0.0
         self.force_f = NAN
@@ -111,16 +110,18 @@ class VehicleDynamicsEstimator:
         front_sum = wheels[0] + wheels[1]
         rear_sum = wheels[2] + wheels[3]
 
-        # ground speed from the rear wheels, their radius from the load of the last sample
-        r_rear = dynamic_radius(vehicle, rear_axle_load(vehicle, self.acceleration), self.static_rear)
-        speed, acc_filtered = self.speed_filter.update(0.5 * rear_sum * r_rear, dt)
+        # acceleration differentiated from the rear wheels at their nominal radius: feeding the
+        # load-compensated radius back from the acceleration it produces would close an unstable loop
+        speed_filtered, acc_filtered = self.speed_filter.update(0.5 * rear_sum * vehicle.wheel_radius, dt)
+        # the rear wheels roll with the car's inertia: their filtered speed is the slip reference,
+        # with a fraction of the raw wheel-speed noise
+        rear_reference = 2.0 * speed_filtered / vehicle.wheel_radius
         acc_sensor = float(sample['longitudinal_acceleration'])
         if math.isfinite(acc_sensor):
             acc = acc_sensor
         else:
             acc = acc_filtered
             self.counters['acceleration_from_wheels'] += 1
-        self.acceleration = acc
         load_front = front_axle_load(vehicle, acc)                       # eq. 3
         r_rear = dynamic_radius(vehicle, rear_axle_load(vehicle, acc), self.static_rear)
         r_front_unit = dynamic_radius(vehicle, load_front, self.static_front)
@@ -128,7 +129,7 @@ class VehicleDynamicsEstimator:
         ground_speed = 0.5 * rear_sum * r_rear
         force = normalized_force(torque, r_front, load_front)           # eq. 2
         moving = ground_speed >= p['standstill_speed'] and rear_sum > 0
-        slip = front_slip(front_sum, rear_sum, r_front, r_rear) if moving else NAN   # eq. 1
+        slip = front_slip(front_sum, rear_reference, r_front, r_rear) if moving else NAN   # eq. 1
 
         front_speed = 0.5 * front_sum * r_front
         if dt > 0 and self.front_speed_prev == self.front_speed_prev:
@@ -146,14 +147,14 @@ class VehicleDynamicsEstimator:
         if condition == cond.FREE_ROLLING and abs(acc) <= p['free_rolling_max_acceleration']:
             self.ratio.update(front_sum, rear_sum, r_front_unit, r_rear)
 
-        slip_noise = (1.0 + slip) * self._relative_speed_noise(front_sum, rear_sum) if moving else NAN
+        slip_noise = (1.0 + slip) * self._relative_slip_noise(front_sum, speed_filtered) if moving else NAN
         force_noise = math.sqrt(p['force_noise'] ** 2 + (p['torque_noise_relative'] * force) ** 2
                                 + (p['torque_noise_absolute'] / (r_front * load_front)) ** 2)
 
         # slip stiffness on the low-slip line
         self.stiffness.predict(dt)
-        if condition == cond.FREE_ROLLING or (
-                condition == cond.TRACTION and p['low_slip_force_min'] <= force <= p['low_slip_force_max']):
+        # (free rolling carries no slope, and its slip noise alone would pull C towards zero)
+        if condition == cond.TRACTION and p['low_slip_force_min'] <= force <= p['low_slip_force_max']:
             self.stiffness.update(slip, force, force_noise ** 2, slip_noise ** 2)
 
         # filtered force and slip for the lower bound and the low-friction detection
@@ -198,9 +199,11 @@ class VehicleDynamicsEstimator:
         return outputs
 
     # -- blocks ---------------------------------------------------------------------------------
-    def _relative_speed_noise(self, front_sum: float, rear_sum: float) -> float:
-        """Relative noise of (omega_FL + omega_FR) / (omega_RL + omega_RR): the slip's noise."""
-        return self.p['wheel_speed_noise'] * math.sqrt(2.0 / front_sum ** 2 + 2.0 / rear_sum ** 2)
+    def _relative_slip_noise(self, front_sum: float, speed_filtered: float) -> float:
+        """Relative noise of the front/rear speed ratio of eq. 1: raw front wheels over the
+        filtered rear reference (its Kalman variance)."""
+        return math.sqrt(2.0 * self.p['wheel_speed_noise'] ** 2 / front_sum ** 2
+                         + self.speed_filter.P[0][0] / max(speed_filtered, 0.1) ** 2)
 
     def _collect_and_fit(self, t: float, condition: int, slip: float, force: float, speed: float,
                          slip_noise: float, force_noise: float) -> bool:
@@ -260,7 +263,7 @@ class VehicleDynamicsEstimator:
                         stiffness_guess=min(max(self.stiffness.stiffness, 2.0), 150.0),
                         stiffness_relative_std_max=p['stiffness_relative_std_max'],
                         saturated_fraction_max=p['saturated_fraction_max'],
-                        force_span=p['fit_force_span'])
+                        force_span=p['fit_force_span'], residual_scale_max=p['fit_residual_scale_max'])
         self._clear_window()
         self.fitted_this_step = True
         self.last_fit = fit

@@ -75,7 +75,7 @@ PARAMETERS: dict[str, Parameter] = {
     'torque_noise_relative': Parameter(0.02, '-', 0.0, 1.0, 'relative noise of the driveshaft torque signal (std)'),
     'torque_noise_absolute': Parameter(5.0, 'N m', 0.0, 1000.0, 'absolute noise of the driveshaft torque signal (std)'),
     # friction potential (brush-model fit)
-    'fit_window_samples': Parameter(1000, 'samples', 20, 10000, 'new traction samples per brush-model fit'),
+    'fit_window_samples': Parameter(1500, 'samples', 20, 10000, 'new traction samples per brush-model fit'),
     'fit_min_samples': Parameter(60, 'samples', 10, 10000, 'fewest samples an episode-end fit uses'),
     'fit_min_speed': Parameter(3.0, 'm/s', 0.5, 50.0, 'slowest ground speed whose samples enter a fit'),
     'episode_gap': Parameter(0.5, 's', 0.0, 10.0,
@@ -90,6 +90,9 @@ PARAMETERS: dict[str, Parameter] = {
                                             'a fit whose slip stiffness is this uncertain (std / C) does not identify mu'),
     'saturated_fraction_max': Parameter(0.1, '-', 0.0, 1.0,
                                         'a fit placing more of its samples on the saturated plateau (x >= 1) is refused'),
+    'fit_residual_scale_max': Parameter(1.5, '-', 1.0, 100.0,
+                                        'residual variance (x AR(1) inflation) over the noise model above which the '
+                                        'brush model does not describe the window'),
     'mu_variance_max': Parameter(0.005, '-', 1e-6, 1.0, 'mu is valid only when its fit variance is under this'),
     'lower_bound_window': Parameter(2.0, 's', 0.05, 60.0, 'window of the utilised-friction lower bound'),
     'force_filter_time': Parameter(0.1, 's', 0.0, 5.0, 'low-pass time constant of F_norm for the lower bound'),

@@ -1,5 +1,7 @@
 """Synthetic straight-line drives for the vehicle_dynamics_estimator tests (brush model, eq. 1-3).
 
+Helpers only (no tests here); the test modules import them.
+
 Not a simulator of the project: just enough physics, built from the same equations the
 estimator inverts, to give known slip, force, mu and C.
 """
@@ -17,13 +19,15 @@ def slip_for_force(force, mu, stiffness):
     return np.sign(force) * 3.0 * mu * (1.0 - np.cbrt(1.0 - u)) / stiffness
 
 
-def traction_drive(rng, mu=1.25, stiffness=25.0, utilisations=(0.6,), ratio=1.0, v0=12.0,
+def traction_drive(rng, mu=1.25, stiffness=25.0, utilisations=(0.6,), forces=None, ratio=1.0, v0=12.0,
                    cruise=3.0, ramp=1.0, hold=1.5, wheel_noise=0.03, torque_noise=5.0,
                    acc_noise=0.05, acceleration_signal=True, dt=0.01):
-    """Free rolling, then for each target utilisation a torque ramp, a hold and a release."""
+    """Free rolling, then for each target utilisation (or normalised force) a torque ramp, a hold
+    and a release; rows are estimator samples plus true_* values."""
     vehicle = VehicleParameters()
     targets = []
-    for u in utilisations:
+    levels = [f / mu for f in forces] if forces is not None else utilisations
+    for u in levels:
         targets += [(cruise, 0.0, 0.0), (ramp, 0.0, u), (hold, u, u), (0.3, u, 0.0)]
     targets.append((cruise, 0.0, 0.0))
     rows = []
