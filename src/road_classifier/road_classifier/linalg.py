@@ -41,14 +41,10 @@ def gaussian_log_density(S: np.ndarray, residual: np.ndarray):
     returns (log density, L entries, z entries) where z = L⁻¹ residual."""
     d = S.shape[-1]
     L, log_det = cholesky_entries(S)
-    z = [None] * d
+    z = lower_solve(L, residual)
     maha = 0.0
-    for j in range(d):
-        acc = residual[..., j]
-        for k in range(j):
-            acc = acc - L[j][k] * z[k]
-        z[j] = acc / L[j][j]
-        maha = maha + z[j] * z[j]
+    for zj in z:
+        maha = maha + zj * zj
     return -0.5 * (maha + log_det) - 0.5 * d * LOG_2PI, L, z
 
 
@@ -69,23 +65,16 @@ def factored_kalman_update(m, P, L, z):
     return m_new, 0.5 * (P_new + np.swapaxes(P_new, 1, 2))
 
 
-def spd_solve(S: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """S⁻¹ B for S (n, d, d) SPD and B (n, d, r): forward and back substitution by rows."""
-    d = S.shape[-1]
-    L, _ = cholesky_entries(S)
+def lower_solve(L, b: np.ndarray) -> list:
+    """Entries of L⁻¹ b for b (..., d), by forward substitution with the factor entries."""
+    d = b.shape[-1]
     z = [None] * d
     for j in range(d):
-        acc = B[:, j]
+        acc = b[..., j]
         for k in range(j):
-            acc = acc - L[j][k][:, None] * z[k]
-        z[j] = acc / L[j][j][:, None]
-    x = [None] * d
-    for j in range(d - 1, -1, -1):
-        acc = z[j]
-        for k in range(j + 1, d):
-            acc = acc - L[k][j][:, None] * x[k]
-        x[j] = acc / L[j][j][:, None]
-    return np.stack(x, axis=1)
+            acc = acc - L[j][k] * z[k]
+        z[j] = acc / L[j][j]
+    return z
 
 
 def logsumexp(x: np.ndarray, axis: int = -1) -> np.ndarray:

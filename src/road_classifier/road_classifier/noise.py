@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .linalg import factored_kalman_update, spd_solve
+from .linalg import cholesky_entries, factored_kalman_update, lower_solve
 
 
 def symmetrise(matrices: np.ndarray) -> np.ndarray:
@@ -24,11 +24,8 @@ def symmetrise(matrices: np.ndarray) -> np.ndarray:
 
 def kalman_update(m: np.ndarray, P: np.ndarray, R: np.ndarray, y: np.ndarray):
     """Kalman update of means m (n,d), covariances P (n,d,d) with y (d,), H = I, noise R (n,d,d)."""
-    S = P + R
-    gain_t = spd_solve(S, P)                  # S⁻¹ P = Kᵀ since S and P are symmetric
-    m_new = m + np.matmul((y - m)[:, None, :], gain_t)[:, 0]
-    P_new = symmetrise(P - np.matmul(P, gain_t))
-    return m_new, P_new
+    L, _ = cholesky_entries(P + R)
+    return factored_kalman_update(m, P, L, lower_solve(L, y - m))
 
 
 class FixedNoise:

@@ -165,12 +165,15 @@ class RBMCDAFilter:
 
         rows = np.flatnonzero(choice)
         comps = choice[rows] - 1
-        factor = ([[None if e is None else e[rows, comps] for e in row] for row in L],
-                  [e[rows, comps] for e in z]) if self.noise.name == 'fixed' else None
-        m_new, P_new = self.noise.update(self.noise_state, rows, comps, self.m[rows, comps],
-                                         self.P[rows, comps], y, factor)
-        self.m[rows, comps] = m_new
-        self.P[rows, comps] = P_new
+        flat = rows * self.model.n_components + comps     # (particle, component) in (N*C)
+        factor = ([[None if e is None else e.take(flat) for e in row] for row in L],
+                  [e.take(flat) for e in z]) if self.noise.name == 'fixed' else None
+        d = self.model.dimension
+        m_flat, P_flat = self.m.reshape(-1, d), self.P.reshape(-1, d, d)
+        m_new, P_new = self.noise.update(self.noise_state, rows, comps, m_flat[flat],
+                                         P_flat[flat], y, factor)
+        m_flat[flat] = m_new
+        P_flat[flat] = P_new
         self.prior_state = self.prior.update(self.prior_state, types, k)
 
         self.ring[:, k % (self.lag + 1)] = types
