@@ -308,3 +308,31 @@ def test_mixture_quantile_brackets_the_level_on_random_mixtures():
     sd = np.array([0.136, 0.092, 0.035, 0.057, 0.040, 0.069, 0.060, 0.107, 0.0104, 0.136])[:, None]
     q = mixture_quantile(0.455, w, m, sd ** 2)
     assert mixture_cdf(q, w, m, sd)[0] == pytest.approx(0.455, abs=1e-9)
+
+
+def test_a_bag_replayed_again_starts_a_new_timeline():
+    """Stamps jumping back (same drive replayed into running nodes, new classifier run): the old
+    timeline is finished, the clocks restart, every measurement is fused on its own step."""
+    rng = np.random.default_rng(9)
+    steps, tyres = random_drive(rng, 40, 8)
+    pipeline = FusionPipeline(PARAMS)
+    first = run_in_stamp_order(pipeline, steps, tyres[:-3])   # the old timeline ends mid-step
+    again = [dict(s, run_id='run2') for s in steps]
+    fused_before = pipeline.fusion.fused
+    second = []
+    for s in again[:5]:   # the classifier's first steps reach the node before any tyre message
+        second += pipeline.add_particles(s)
+    assert second == [] and pipeline.counters()['time_jumps'] == 1
+    # the old timeline's buffered measurements were applied on its last step, none lost
+    assert pipeline.fusion.fused == sum(t['mu_valid'] for t in tyres[:-3])
+    second += run_in_stamp_order(pipeline, again[5:], tyres)
+    assert len(first) == len(second) == 40
+    assert [e['stamp_ns'] for e in second] == [s['stamp_ns'] for s in steps]
+    counters = pipeline.counters()
+    assert counters['late_tyres'] == 0 and counters['resyncs'] == 1
+    assert pipeline.fusion.fused - fused_before == sum(t['mu_valid'] for t in tyres
+                                                       if t['stamp_ns'] < steps[-1]['stamp_ns'])
+    assert not second[0]['synchronized'] and second[1]['synchronized']
+    # no prediction across the jump: at most one step's (50 ms) random walk since the old timeline's end
+    growth = second[0]['type_mu_variance'] - first[-1]['type_mu_variance']
+    assert np.all(growth <= 0.05 * np.array(PARAMS.process_noise) + 1e-15)

@@ -13,6 +13,10 @@ Consequences for the order of work, identical live and offline:
   wall-time wait on a silent chassis stream, the offline pipeline at the end of the bag);
 - a tyre measurement stamped in [s_k + delay, s_k+1 + delay) waits in a buffer until step k+1 is
   known, because only then is it certain that it does not belong to step k+1.
+
+Time jumping back (a bag replayed again into running nodes) by more than ``JUMP_BACK_NS`` on
+either stream ends the old timeline: its pending steps and buffered measurements are applied as at
+the end of a bag, and the tyre clock starts again (counted: ``time_jumps``).
 """
 from __future__ import annotations
 
@@ -20,6 +24,8 @@ import heapq
 from collections import deque
 from itertools import count
 from typing import Any
+
+JUMP_BACK_NS = 1_000_000_000
 
 
 class StampAligner:
@@ -36,10 +42,15 @@ class StampAligner:
         self.late_tyres = 0               # arrived after the step they belong to was applied
         self.overflow_tyres = 0           # fused before their step was known (buffer full)
         self.forced_steps = 0             # applied without the tyre stream having caught up
+        self.time_jumps = 0               # a stream's stamps went back: a new timeline began
+        self._last_step_ns: int | None = None
+        self._carried: list = []          # events of an ended timeline, returned by pop_ready
 
     def add_tyre(self, stamp_ns: int, payload: Any = None) -> None:
         """Note a tyre message; ``payload`` None = carries no valid mu, only advances the tyre clock."""
         stamp_ns = int(stamp_ns)
+        if self.latest_tyre_ns is not None and stamp_ns < self.latest_tyre_ns - JUMP_BACK_NS:
+            self._new_timeline()
         if self.latest_tyre_ns is None or stamp_ns > self.latest_tyre_ns:
             self.latest_tyre_ns = stamp_ns
         if payload is None:
@@ -49,7 +60,22 @@ class StampAligner:
         heapq.heappush(self._tyres, (stamp_ns, next(self._arrival), payload))
 
     def add_step(self, stamp_ns: int, payload: Any) -> None:
-        self._steps.append((int(stamp_ns) + self.delay_ns, payload))
+        stamp_ns = int(stamp_ns)
+        if self._last_step_ns is not None and stamp_ns < self._last_step_ns - JUMP_BACK_NS:
+            self._new_timeline()
+        self._last_step_ns = stamp_ns
+        self._steps.append((stamp_ns + self.delay_ns, payload))
+
+    def _new_timeline(self) -> None:
+        """Stamps went back: finish the old timeline now, restart the clocks."""
+        self.time_jumps += 1
+        events = self.flush()
+        while self._tyres:
+            events.append(('tyre', heapq.heappop(self._tyres)[2]))
+        self._carried = events
+        self.latest_tyre_ns = None
+        self.last_step_effective_ns = None
+        self._last_step_ns = None
 
     @property
     def pending_steps(self) -> int:
@@ -64,7 +90,7 @@ class StampAligner:
 
         ``force`` applies the oldest pending step even if the tyre stream has not reached it.
         """
-        events: list[tuple[str, Any]] = []
+        events, self._carried = self._carried, []
         while self._steps:
             effective_ns, payload = self._steps[0]
             caught_up = self.latest_tyre_ns is not None and self.latest_tyre_ns >= effective_ns
@@ -85,7 +111,7 @@ class StampAligner:
 
     def flush(self) -> list[tuple[str, Any]]:
         """Apply every pending step (end of input), keeping tyres that follow the last step buffered."""
-        events: list[tuple[str, Any]] = []
+        events, self._carried = self._carried, []
         while self._steps:
             events.extend(self.pop_ready(force=True))
         return events

@@ -48,9 +48,11 @@ class FrictionFusion:
         return 0 if self.weights is None else int(self.weights.size)
 
     def _predict_to(self, stamp_ns: int) -> None:
+        """Random walk up to stamp_ns; never backwards, and a jump back of over a second (a new
+        timeline, e.g. a bag replayed again) restarts the clock without a prediction."""
         if self.time_ns is not None and self.P is not None:
             kalman.predict(self.P, self.process_noise, (stamp_ns - self.time_ns) / NS_PER_S)
-        if self.time_ns is None or stamp_ns > self.time_ns:
+        if self.time_ns is None or stamp_ns > self.time_ns or stamp_ns < self.time_ns - NS_PER_S:
             self.time_ns = int(stamp_ns)
 
     def fuse_measurement(self, stamp_ns: int, mu: float, variance: float) -> int:
@@ -254,6 +256,7 @@ class FusionPipeline:
             'particle_drops_no_road_type': fusion.particle_drops, 'resyncs': fusion.resyncs,
             'synchronized': fusion.synchronized, 'late_tyres': aligner.late_tyres,
             'overflow_tyres': aligner.overflow_tyres, 'forced_steps': aligner.forced_steps,
+            'time_jumps': aligner.time_jumps,
             'pending_steps': aligner.pending_steps, 'buffered_mu': aligner.buffered_tyres,
             'rejected': dict(self.rejected),
         }
