@@ -126,3 +126,20 @@ def test_invalid_parameters_refuse_to_start_without_traceback():
     proc = run_exe('friction_fusion', 'fusion_node', '--ros-args', '-p', 'prior_mu:=[1.0, 0.5]', timeout=60)
     assert proc.returncode == 2
     assert 'prior_mu has 2 values' in proc.stderr and 'Traceback' not in proc.stderr
+
+
+def test_classifier_with_other_road_types_is_an_error_in_diagnostics(graph):
+    from friction_msgs.msg import RoadClassification
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    executor, node, pubs, received = graph
+    probe = [n for n in executor.get_nodes() if n.get_name() == 'fusion_probe'][0]
+    pub = probe.create_publisher(RoadClassification, '/road/classification',
+                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    assert spin_until(executor, lambda: pub.get_subscription_count() > 0)
+    msg = RoadClassification(type_names=['clutter', 'dry', 'wet', 'snow'])
+    pub.publish(msg)
+    assert spin_until(executor, lambda: node.classifier_types is not None)
+    received['diagnostics'].clear()
+    assert spin_until(executor, lambda: received['diagnostics'], timeout=3)
+    status, _ = diagnostic_values(received)
+    assert status.level == status.ERROR and 'differ' in status.message

@@ -15,7 +15,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from friction_io.cli import run_cli
 from friction_io.convert import message_to_fields, to_rclpy
-from friction_msgs.msg import FrictionEstimate, ParticleSet, TyreFrictionMeasurement
+from friction_msgs.msg import FrictionEstimate, ParticleSet, RoadClassification, TyreFrictionMeasurement
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
@@ -82,6 +82,9 @@ class FusionNode(Node):
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(TyreFrictionMeasurement, '/friction/tyre', self.on_tyre, inputs)
         self.create_subscription(ParticleSet, '/road/particles', self.on_particles, inputs)
+        # only to check that the classifier's road types are the ones fused here
+        self.create_subscription(RoadClassification, '/road/classification', self.on_classification, inputs)
+        self.classifier_types: list | None = None
         self.inputs = {'tyre': _Input(), 'particles': _Input()}
         self.published = 0
         self.published_at_report = 0
@@ -124,9 +127,21 @@ class FusionNode(Node):
             self.get_logger().info(f'classifier run changed to {fields.get("run_id")!r}: re-synchronising')
         # queue the wait before the call: the step may be applied (and popped) right away
         self.step_waits.append(time.monotonic())
+        resyncs = self.pipeline.fusion.resyncs
         self._run(self.pipeline.add_particles, fields)
         if self.pipeline.step_count == before:   # refused
             self.step_waits.pop()
+        if self.pipeline.fusion.resyncs != resyncs:
+            self.get_logger().info(f'particle set of run {fields.get("run_id")!r} step {fields.get("step")} '
+                                   'does not continue the mirrored one: re-synchronised')
+
+    def on_classification(self, msg):
+        names = list(msg.type_names)[1:]
+        if names != self.classifier_types:
+            self.classifier_types = names
+            if names != list(self.params.type_names):
+                self.get_logger().error(f'classifier road types {names} differ from the fused ones '
+                                        f'{list(self.params.type_names)}: set type_names')
 
     def on_wait_timer(self):
         """The tyre stream is silent: fuse a road step that has waited tyre_wait_timeout anyway."""
@@ -161,7 +176,10 @@ class FusionNode(Node):
         status.level, status.message = DiagnosticStatus.OK, 'fusing'
         if not counters['synchronized'] and counters['particle_sets']:
             status.level, status.message = DiagnosticStatus.WARN, 're-synchronising with the classifier'
-        if silent:
+        if self.classifier_types is not None and self.classifier_types != list(self.params.type_names):
+            status.level = DiagnosticStatus.ERROR
+            status.message = f'classifier road types {self.classifier_types} differ from type_names'
+        elif silent:
             status.level = DiagnosticStatus.WARN
             status.message = f'input silent > {SILENT_AFTER_S:.0f} s: {", ".join(silent)}'
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
