@@ -43,7 +43,10 @@ def mixture_quantile(level: float, weights: np.ndarray, means: np.ndarray, varia
     component_quantiles = means + ndtri(level) * stds
     low = component_quantiles.min(axis=0)
     high = component_quantiles.max(axis=0)
-    x = 0.5 * (low + high)
+    # start from the quantile of the moment-matched Gaussian: near the answer when the
+    # components agree, which is most of the time
+    mean, variance = mixture_moments(weights, means, stds ** 2)
+    x = np.clip(mean + ndtri(level) * np.sqrt(variance), low, high)
     density_weights = weights[:, None] / (np.sqrt(2.0 * np.pi) * stds)
     older_step = previous_step = high - low
     for _ in range(max_iterations):
