@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .linalg import gaussian_log_density, logsumexp
+from .linalg import gaussian_log_density
 from .model import RoadModel
 from .noise import NOISE_MODELS
 from .params import validate_params
@@ -143,8 +143,11 @@ class RBMCDAFilter:
         log_joint = np.empty((n, self.model.n_components + 1))
         log_joint[:, 0] = self._log_clutter
         log_joint[:, 1:] = log_lik + log_type_prior[:, self._comp_index] + self._log_comp_weight
-        log_norm = logsumexp(log_joint, axis=1)                                 # (N,)
-        choice_prob = np.exp(log_joint - log_norm[:, None])
+        top = log_joint.max(axis=1, keepdims=True)          # log-sum-exp, exp kept for reuse
+        joint = np.exp(log_joint - top)
+        norm = joint.sum(axis=1)
+        choice_prob = joint / norm[:, None]
+        log_norm = np.log(norm) + top[:, 0]                                   # (N,)
 
         u = self.rng.random(n)
         choice = (choice_prob.cumsum(axis=1) < u[:, None]).sum(axis=1)
