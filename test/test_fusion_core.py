@@ -336,3 +336,13 @@ def test_a_bag_replayed_again_starts_a_new_timeline():
     # no prediction across the jump: at most one step's (50 ms) random walk since the old timeline's end
     growth = second[0]['type_mu_variance'] - first[-1]['type_mu_variance']
     assert np.all(growth <= 0.05 * np.array(PARAMS.process_noise) + 1e-15)
+
+
+def test_the_default_parameter_file_section_builds_the_core_parameters():
+    import yaml
+
+    from friction_fusion.fusion.params import node_section
+    from friction_fusion.offline import package_config
+    document = yaml.safe_load(package_config('friction_fusion', 'fusion.yaml').read_text())
+    params = FusionParameters.from_dict(node_section(document, 'fusion_node'))   # queue_depth ignored
+    assert params == FusionParameters()

@@ -35,7 +35,6 @@ from .fusion import FusionParameters, FusionPipeline
 from .fusion.params import node_section
 
 CHASSIS, ROAD, TRUTH = '/vehicle/chassis', '/road/surface', '/ground_truth/road'
-NODE_ONLY_FUSION_KEYS = ('queue_depth', 'use_sim_time')
 
 
 def package_config(package: str, name: str) -> Path:
@@ -110,8 +109,6 @@ def build_cores(params_path, seed: int, particles: int | None):
 
     fusion_values = node_section(read_yaml(package_config('friction_fusion', 'fusion.yaml')), 'fusion_node')
     fusion_values.update(sections['fusion_node'])
-    for key in NODE_ONLY_FUSION_KEYS:
-        fusion_values.pop(key, None)
     try:
         fusion_params = FusionParameters.from_dict(fusion_values)
     except ValueError as exc:

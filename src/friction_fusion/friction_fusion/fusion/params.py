@@ -10,6 +10,8 @@ from dataclasses import dataclass, fields
 from typing import Mapping
 
 DEFAULT_TYPE_NAMES = ('dry_tarmac', 'wet_tarmac', 'snow', 'ice')
+# keys of a fusion_node section that concern only the node, not the core (ignored here)
+NODE_ONLY_KEYS = ('queue_depth', 'use_sim_time')
 
 
 @dataclass(frozen=True)
@@ -41,8 +43,11 @@ class FusionParameters:
 
     @classmethod
     def from_dict(cls, values: Mapping | None) -> 'FusionParameters':
-        """Build and check parameters; unknown keys and bad values raise ValueError saying which."""
-        values = dict(values or {})
+        """Build and check parameters; unknown keys and bad values raise ValueError saying which.
+
+        Accepts a whole ``fusion_node`` section: its node-only keys (NODE_ONLY_KEYS) are ignored.
+        """
+        values = {k: v for k, v in (values or {}).items() if k not in NODE_ONLY_KEYS}
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(values) - known)
         if unknown:
