@@ -194,3 +194,25 @@ def test_paper_experiment_simulated_mu_measurements(paper_run):
     assert np.max(wet_mu[dry]) > 0.85                        # pulled toward dry (1.25) while misclassified
     first_wet = np.flatnonzero(true_type == WET)[0]
     assert abs(wet_mu[first_wet + 400] - wet_truth) <= 0.05   # converged 20 s into wet tarmac
+
+
+def test_bags_without_truth_or_without_an_input(tmp_path):
+    from friction_io.bag import BagWriter, read_bag
+
+    from friction_fusion.offline import run_offline
+    from friction_io.cli import UserError
+    no_truth, chassis_only = tmp_path / 'no_truth', tmp_path / 'chassis_only'
+    messages = [m for m in read_bag(CALIBRATION, ['/vehicle/chassis', '/road/surface'])][:600]
+    with BagWriter(no_truth) as writer:
+        for m in messages:
+            writer.write_raw(m.topic, m.rawdata, m.log_time_ns, m.msgtype)
+    with BagWriter(chassis_only) as writer:
+        for m in messages:
+            if m.topic == '/vehicle/chassis':
+                writer.write_raw(m.topic, m.rawdata, m.log_time_ns, m.msgtype)
+    summary = run_offline(no_truth, tmp_path / 'out', particles=10, show_progress=False)
+    assert 'truth' not in summary and '/ground_truth/road' not in summary['written']
+    roads = sum(m.topic == '/road/surface' for m in messages)
+    assert summary['written']['/friction/estimate'] == roads == summary['fusion']['estimates']
+    with pytest.raises(UserError, match='lacks topic'):
+        run_offline(chassis_only, tmp_path / 'out2', particles=10, show_progress=False)

@@ -206,6 +206,7 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int = 0, particles: int
         'fusion': pipeline.counters(),
         'seconds': {**{k: round(v, 3) for k, v in seconds.items()},
                     'read': round(loaded - started, 3), 'total': round(time.perf_counter() - started, 3)},
+        'fusion_us_per_road_step': round(1e6 * seconds['fusion'] / max(len(results), 1), 1),
     }
     if ignored:
         summary['ignored_parameters'] = ignored
