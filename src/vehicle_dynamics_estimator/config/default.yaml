@@ -15,7 +15,8 @@
     spike_reset_samples: 5   # [samples] after this many consecutive spike rejections the new level is accepted
     max_sample_gap: 0.5   # [s] a gap longer than this between samples restarts the filters
     wheel_speed_noise: 0.05   # [rad/s] standard deviation of one wheel-speed reading
-    jerk_noise: 20.0   # [m/s^3] spectral density (as std over 1 s) of the jerk in the speed/acceleration filter
+    jerk_noise: 5.0   # [m/s^3] spectral density (as std over 1 s) of the jerk in the speed/acceleration filter
+    acceleration_noise: 0.05   # [m/s^2] standard deviation of the acceleration signal
     radius_ratio_initial: 1.0   # [-] initial front/rear dynamic rolling-radius ratio
     radius_ratio_initial_std: 0.01   # [-] initial standard deviation of the ratio
     radius_ratio_std_max: 0.0005   # [-] no mu is fitted before the ratio is known to this standard deviation

@@ -60,6 +60,7 @@ class VehicleDynamicsEstimator:
                          **{f'fits_rejected_{r}': 0 for r in FIT_REJECTIONS},
                          'lateral_outputs': 0, 'lateral_mu_valid': 0, 'low_friction_samples': 0}
         self.last_t: float | None = None
+        self.rear_braked = False
         self.front_speed_prev = NAN
         self.front_acc = 0.0
         self.force_f = NAN
@@ -110,18 +111,28 @@ class VehicleDynamicsEstimator:
         front_sum = wheels[0] + wheels[1]
         rear_sum = wheels[2] + wheels[3]
 
-        # acceleration differentiated from the rear wheels at their nominal radius: feeding the
-        # load-compensated radius back from the acceleration it produces would close an unstable loop
-        speed_filtered, acc_filtered = self.speed_filter.update(0.5 * rear_sum * vehicle.wheel_radius, dt)
         # the rear wheels roll with the car's inertia: their filtered speed is the slip reference,
-        # with a fraction of the raw wheel-speed noise
-        rear_reference = 2.0 * speed_filtered / vehicle.wheel_radius
+        # with a fraction of the raw wheel-speed noise. With an acceleration signal the rear radius
+        # is load-compensated first and the signal fused; without one the acceleration is
+        # differentiated from the wheels at their nominal radius (feeding the compensated radius
+        # back from the acceleration it produces would close an unstable loop).
+        braking = bool(sample['brake_active']) or torque < -p['free_rolling_torque']
+        if self.rear_braked and not braking:
+            # braked rear wheels slip: their speed was no ground speed, start the filter afresh
+            self.speed_filter.reset()
+        self.rear_braked = braking
         acc_sensor = float(sample['longitudinal_acceleration'])
         if math.isfinite(acc_sensor):
             acc = acc_sensor
+            r_input = dynamic_radius(vehicle, rear_axle_load(vehicle, acc), self.static_rear)
+            self.speed_filter.update(0.5 * rear_sum * r_input, dt)
+            self.speed_filter.update_acceleration(acc_sensor, p['acceleration_noise'] ** 2)
         else:
-            acc = acc_filtered
+            r_input = vehicle.wheel_radius
+            acc = self.speed_filter.update(0.5 * rear_sum * r_input, dt)[1]
             self.counters['acceleration_from_wheels'] += 1
+        speed_filtered = self.speed_filter.v
+        rear_reference = 2.0 * speed_filtered / r_input        # filtered omega_RL + omega_RR
         load_front = front_axle_load(vehicle, acc)                       # eq. 3
         r_rear = dynamic_radius(vehicle, rear_axle_load(vehicle, acc), self.static_rear)
         r_front_unit = dynamic_radius(vehicle, load_front, self.static_front)

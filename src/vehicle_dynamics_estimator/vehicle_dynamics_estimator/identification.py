@@ -65,7 +65,7 @@ class SpeedAccelerationFilter:
     def update(self, speed: float, dt: float) -> tuple[float, float]:
         if self.v != self.v:  # first sample: speed known, acceleration unknown
             self.v, self.a = speed, 0.0
-            self.P = [[self.R, 0.0], [0.0, 4.0]]
+            self.P = [[self.R, 0.0], [0.0, 25.0]]
             return self.v, self.a
         (p00, p01), (_, p11) = self.P
         q = self.q
@@ -82,6 +82,16 @@ class SpeedAccelerationFilter:
         self.v, self.a = v + k0 * innovation, a + k1 * innovation
         self.P = [[(1 - k0) * p00, (1 - k0) * p01], [(1 - k0) * p01, p11 - k1 * p01]]
         return self.v, self.a
+
+    def update_acceleration(self, acceleration: float, variance: float) -> None:
+        """Fuse an accelerometer reading: the speed then follows torque steps without lag."""
+        (p00, p01), (_, p11) = self.P
+        s = p11 + variance
+        k0, k1 = p01 / s, p11 / s
+        innovation = acceleration - self.a
+        self.v += k0 * innovation
+        self.a += k1 * innovation
+        self.P = [[p00 - k0 * p01, p01 - k0 * p11], [p01 - k0 * p11, p11 - k1 * p11]]
 
 
 class RadiusRatioFilter:

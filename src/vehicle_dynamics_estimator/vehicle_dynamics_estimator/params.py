@@ -42,8 +42,9 @@ PARAMETERS: dict[str, Parameter] = {
                                 'a gap longer than this between samples restarts the filters'),
     # speed / acceleration filter
     'wheel_speed_noise': Parameter(0.05, 'rad/s', 1e-4, 10.0, 'standard deviation of one wheel-speed reading'),
-    'jerk_noise': Parameter(20.0, 'm/s^3', 0.01, 1000.0,
+    'jerk_noise': Parameter(5.0, 'm/s^3', 0.01, 1000.0,
                             'spectral density (as std over 1 s) of the jerk in the speed/acceleration filter'),
+    'acceleration_noise': Parameter(0.05, 'm/s^2', 1e-4, 10.0, 'standard deviation of the acceleration signal'),
     # rolling-radius ratio
     'radius_ratio_initial': Parameter(1.0, '-', 0.8, 1.2, 'initial front/rear dynamic rolling-radius ratio'),
     'radius_ratio_initial_std': Parameter(0.01, '-', 1e-6, 0.2, 'initial standard deviation of the ratio'),

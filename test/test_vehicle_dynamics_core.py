@@ -1,0 +1,334 @@
+"""vehicle_dynamics_estimator core: eq. 1-3, identification, the brush fit and bad input (no ROS)."""
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from test_vehicle_dynamics_synthetic import run, traction_drive
+from vehicle_dynamics_estimator import condition as cond
+from vehicle_dynamics_estimator.brush_fit import brush_force, brush_jacobian, fit_brush
+from vehicle_dynamics_estimator.estimator import SOURCE_LATERAL, SOURCE_LONGITUDINAL, VehicleDynamicsEstimator
+from vehicle_dynamics_estimator.identification import (RadiusRatioFilter, dynamic_radius, front_axle_load,
+                                                       front_slip, normalized_force, rear_axle_load)
+from vehicle_dynamics_estimator.params import PARAMETERS, defaults, load_params_file, resolve
+from vehicle_dynamics_estimator.vehicle import VehicleParameters
+
+ROOT = Path(__file__).resolve().parent.parent
+PKG = ROOT / 'src' / 'vehicle_dynamics_estimator'
+
+
+def message_fields(name: str) -> list[str]:
+    names = []
+    for line in (ROOT / 'src' / 'friction_msgs' / 'msg' / f'{name}.msg').read_text().splitlines():
+        line = line.split('#')[0].strip()
+        if line and '=' not in line:
+            names.append(line.split()[1])
+    return [n for n in names if n != 'header']
+
+
+# --- eq. 1-3 against hand-computed values ---------------------------------------------------
+
+def test_eq3_front_axle_load_hand_computed():
+    v = VehicleParameters()
+    # m (g l_r - a h) / l = 1500 (9.81 * 1.6 - 2 * 0.55) / 2.6
+    assert front_axle_load(v, 2.0) == pytest.approx(1500 * (15.696 - 1.1) / 2.6, rel=1e-12)
+    assert front_axle_load(v, 2.0) == pytest.approx(8420.769230769, rel=1e-9)
+    assert front_axle_load(v, 0.0) == pytest.approx(v.static_front_axle_load, rel=1e-12)
+    assert front_axle_load(v, 2.0) + rear_axle_load(v, 2.0) == pytest.approx(1500 * 9.81, rel=1e-12)
+
+
+def test_eq2_normalized_force_hand_computed():
+    assert normalized_force(1000.0, 0.31, 8420.769230769) == pytest.approx(0.383075, rel=1e-5)
+    assert normalized_force(0.0, 0.31, 9000.0) == 0.0
+
+
+def test_eq1_slip_hand_computed():
+    assert front_slip(130.0, 128.0, 0.31, 0.31) == pytest.approx(0.015625, rel=1e-12)
+    # radii enter as the ratio of circumferential speeds: 130*0.312 / (128*0.309) - 1
+    assert front_slip(130.0, 128.0, 0.312, 0.309) == pytest.approx(0.0254854, rel=1e-5)
+
+
+def test_dynamic_radius_shrinks_with_load():
+    v = VehicleParameters()
+    # 1000 N more on the axle = 500 N per wheel: 0.31 - 1.5e-6 * 500
+    assert dynamic_radius(v, 10000.0, 9000.0) == pytest.approx(0.30925, rel=1e-12)
+    assert dynamic_radius(v, 8000.0, 9000.0) == pytest.approx(0.31075, rel=1e-12)
+
+
+# --- brush model -----------------------------------------------------------------------------
+
+def test_brush_force_saturates_and_jacobian_matches_finite_differences():
+    slip = np.linspace(-0.1, 0.1, 41)
+    f = brush_force(slip, 1.0, 30.0)
+    assert np.max(np.abs(f)) == pytest.approx(1.0)
+    assert brush_force(0.001, 1.0, 30.0) == pytest.approx(30.0 * 0.001, rel=0.02)  # slope C at 0
+    theta = np.array([0.8, 25.0, 0.001])
+    J = brush_jacobian(slip, *theta)
+    for j in range(3):
+        h = np.zeros(3)
+        h[j] = 1e-7 * max(1.0, abs(theta[j]))
+        fd = (brush_force(slip, *(theta + h)) - brush_force(slip, *(theta - h))) / (2 * h[j])
+        inside = np.abs(25.0 * np.abs(slip - 0.001) / (3 * 0.8) - 1.0) > 1e-3
+        np.testing.assert_allclose(J[inside, j], fd[inside], rtol=1e-5, atol=1e-7)
+
+
+def test_fit_recovers_known_curve_and_refuses_linear_data():
+    rng = np.random.default_rng(3)
+    slip = np.concatenate([rng.uniform(0.0, 0.002, 200), np.linspace(0.0, 0.06, 300)])
+    force = brush_force(slip, 1.0, 25.0) + rng.normal(0, 0.004, slip.size)
+    slip_obs = slip + rng.normal(0, 0.0005, slip.size)
+    fit = fit_brush(slip_obs, force, np.full(slip.size, 0.0005), np.full(slip.size, 0.004), 0.0, 0.001, 2.0, 0.005)
+    assert fit.identifiable, fit
+    assert fit.mu == pytest.approx(1.0, abs=0.03)
+    assert fit.stiffness == pytest.approx(25.0, rel=0.05)
+    # the same tyre seen only up to 15 % utilisation: mu must not be claimed
+    low = slip < 0.006
+    fit = fit_brush(slip_obs[low], force[low], np.full(low.sum(), 0.0005), np.full(low.sum(), 0.004),
+                    0.0, 0.001, 2.0, 0.005)
+    assert not fit.identifiable
+
+
+# --- synthetic traction drives (brush model, known mu and C) -----------------------------------
+
+def valid_mu(outputs):
+    return [o['mu'] for o in outputs if o['source'] == SOURCE_LONGITUDINAL and o['mu_valid']]
+
+
+@pytest.mark.parametrize('seed', [0, 1, 2])
+def test_fit_recovers_mu_within_005_at_high_utilisation(seed):
+    rows = traction_drive(np.random.default_rng(seed), mu=1.25, stiffness=25.0,
+                          utilisations=(0.5, 0.6, 0.75, 0.9), ratio=1.004, hold=2.0)
+    est = VehicleDynamicsEstimator.from_params(None)
+    mus = valid_mu(run(est, rows))
+    assert len(mus) >= 2
+    assert all(abs(m - 1.25) <= 0.05 for m in mus), mus
+
+
+@pytest.mark.parametrize('seed', [0, 1, 2])
+def test_no_mu_claimed_at_low_utilisation_on_dry(seed):
+    rows = traction_drive(np.random.default_rng(seed), mu=1.25, stiffness=25.0,
+                          utilisations=(0.1, 0.2, 0.2, 0.15), ratio=1.004)
+    est = VehicleDynamicsEstimator.from_params(None)
+    outputs = run(est, rows)
+    assert valid_mu(outputs) == []
+    assert est.counters['fits'] >= 1            # it tried, and refused
+    lower = [o['mu_lower_bound'] for o in outputs if o['driving_condition'] == cond.TRACTION]
+    assert 0.2 <= max(lower) <= 1.25            # the utilised friction is still published
+
+
+def test_wet_stiffer_than_dry_never_gives_higher_mu():
+    forces = (0.2, 0.4, 0.6, 0.7)                # the same driver on both roads
+    results = {}
+    for name, mu, stiffness in (('dry', 1.25, 25.0), ('wet', 0.75, 30.0)):
+        mus = []
+        for seed in range(2):
+            rows = traction_drive(np.random.default_rng(seed), mu=mu, stiffness=stiffness, forces=forces, ratio=1.004)
+            mus += valid_mu(run(VehicleDynamicsEstimator.from_params(None), rows))
+        results[name] = mus
+    assert results['dry'] and results['wet']
+    assert max(results['wet']) < min(results['dry'])
+    assert max(results['wet']) < 0.75 + 0.05
+
+
+def test_rolling_radius_ratio_converges_to_simulated_offset():
+    rows = traction_drive(np.random.default_rng(5), utilisations=(0.3,), ratio=1.006, cruise=4.0)
+    est = VehicleDynamicsEstimator.from_params(None)
+    outputs = run(est, rows)
+    last = outputs[-1]
+    assert last['rolling_radius_ratio'] == pytest.approx(1.006, abs=2e-4)
+    assert 0 < last['rolling_radius_ratio_variance'] < (5e-4) ** 2
+    assert est.ratio.updates > 300
+
+
+def test_radius_ratio_filter_variance_shrinks_like_one_over_n():
+    f = RadiusRatioFilter(1.0, 0.01, 0.0, 0.05)
+    rng = np.random.default_rng(0)
+    for _ in range(400):
+        front = 2 * 40.0 / 1.003 + rng.normal(0, 0.05 * math.sqrt(2))
+        rear = 2 * 40.0 + rng.normal(0, 0.05 * math.sqrt(2))
+        f.update(front, rear, 0.31, 0.31)
+    assert f.rho == pytest.approx(1.003, abs=1e-4)
+    rel = 0.05 * math.sqrt(2 / 80.0 ** 2 + 2 / 80.0 ** 2)
+    assert f.P == pytest.approx(rel ** 2 / 400, rel=0.1)
+
+
+def test_acceleration_from_wheels_when_the_signal_is_missing():
+    rows = traction_drive(np.random.default_rng(2), utilisations=(0.7, 0.85), ratio=1.004, acceleration_signal=False)
+    est = VehicleDynamicsEstimator.from_params(None)
+    outputs = run(est, rows)
+    assert est.counters['acceleration_from_wheels'] == len(rows)
+    true_acc = np.diff([r['true_speed'] for r in rows]) / 0.01
+    used = np.array([o['longitudinal_acceleration_used'] for o in outputs[1:]])
+    steady = slice(150, len(used))
+    assert np.sqrt(np.mean((used[steady] - true_acc[steady]) ** 2)) < 0.3
+    # the filter's lag during torque ramps costs some accuracy, never the safety margin
+    assert all(abs(m - 1.25) <= 0.08 for m in valid_mu(outputs)) and valid_mu(outputs)
+
+
+def test_slip_stiffness_filter_finds_the_low_slip_slope():
+    rows = traction_drive(np.random.default_rng(4), mu=1.25, stiffness=25.0, utilisations=(0.15, 0.2, 0.15),
+                          ratio=1.004)
+    est = VehicleDynamicsEstimator.from_params(None)
+    out = run(est, rows)[-1]
+    # secant of the brush curve over the low-slip region lies a few % under C; noise attenuates
+    assert 20.0 <= out['slip_stiffness'] <= 26.0
+    assert 0 < out['slip_stiffness_variance'] < 4.0
+    assert abs(out['slip_offset']) < 0.001
+
+
+def test_valid_mu_outputs_never_share_data():
+    rows = traction_drive(np.random.default_rng(1), utilisations=(0.8, 0.85, 0.9), ratio=1.004, hold=1.0, cruise=1.5)
+    est = VehicleDynamicsEstimator.from_params(None)
+    outputs = [o for o in run(est, rows) if o['source'] == SOURCE_LONGITUDINAL]
+    valid_idx = [i for i, o in enumerate(outputs) if o['mu_valid']]
+    assert len(valid_idx) >= 2
+    assert est.counters['fits_valid'] == len(valid_idx) <= est.counters['fits']
+    assert min(np.diff(valid_idx)) >= PARAMETERS['fit_min_samples'].default
+    # between fits mu is kept for display, but not valid
+    after = outputs[valid_idx[0] + 1]
+    assert not after['mu_valid'] and after['mu'] == outputs[valid_idx[0]]['mu']
+
+
+def test_low_friction_detected_on_ice_at_low_utilisation_not_on_dry():
+    flags = {}
+    for name, mu, stiffness, forces in (('ice', 0.1, 8.0, (0.06, 0.08)), ('dry', 1.25, 25.0, (0.3, 0.4))):
+        rows = traction_drive(np.random.default_rng(0), mu=mu, stiffness=stiffness, forces=forces, ratio=1.004)
+        outputs = run(VehicleDynamicsEstimator.from_params(None), rows)
+        traction = [o for o in outputs if o['driving_condition'] == cond.TRACTION]
+        flags[name] = np.mean([o['low_friction_detected'] for o in traction])
+    assert flags['ice'] > 0.5
+    assert flags['dry'] == 0.0
+
+
+# --- the output contract -------------------------------------------------------------------------
+
+def test_every_output_has_every_message_field():
+    names = set(message_fields('TyreFrictionMeasurement'))
+    rows = traction_drive(np.random.default_rng(0), utilisations=(0.8,), ratio=1.004)
+    rows[10] = {**rows[10], 'driveshaft_torque': float('nan')}
+    est = VehicleDynamicsEstimator.from_params(None)
+    outputs = run(est, rows)
+    for out in outputs:
+        assert names <= set(out), names - set(out)
+        assert 'stamp_ns' in out
+    assert [o['stamp_ns'] for o in outputs] == [r['stamp_ns'] for r in rows]
+    assert outputs[10]['driving_condition'] == cond.INVALID_INPUT and not outputs[10]['mu_valid']
+
+
+def test_lateral_branch_estimates_cornering_stiffness():
+    v = VehicleParameters()
+    c_alpha, ratio, speed = 10.0, 1.3, 20.0
+    K = (1 - 1 / ratio) / (v.gravity * c_alpha)
+    rng = np.random.default_rng(0)
+    est = VehicleDynamicsEstimator.from_params({'rear_cornering_stiffness_ratio': ratio})
+    lateral = []
+    for k in range(600):
+        ay = 2.0 + 1.0 * math.sin(k / 100)
+        yaw = ay / speed
+        steer = yaw * (v.wheelbase + K * speed ** 2) / speed
+        w_r = speed / v.wheel_radius
+        sample = dict(stamp_ns=1_000_000_000 + k * 10_000_000, wheel_speed=np.full(4, w_r) + rng.normal(0, 0.03, 4),
+                      driveshaft_torque=30.0, steering_angle=steer + rng.normal(0, 0.001),
+                      yaw_rate=yaw + rng.normal(0, 0.005), longitudinal_acceleration=0.0,
+                      lateral_acceleration=ay + rng.normal(0, 0.05), brake_active=False)
+        lateral += [o for o in est.process(sample) if o['source'] == SOURCE_LATERAL]
+    assert len(lateral) > 500
+    assert lateral[-1]['slip_stiffness'] == pytest.approx(c_alpha, rel=0.15)
+    assert abs(lateral[-1]['yaw_rate_error']) < 0.02
+    assert not any(o['mu_valid'] for o in lateral)      # no saturation, no mu_lat claimed
+
+
+# --- bad input -------------------------------------------------------------------------------------
+
+def base_sample(k, **changes):
+    sample = dict(stamp_ns=1_000_000_000 + k * 10_000_000, wheel_speed=np.full(4, 40.0), driveshaft_torque=100.0,
+                  steering_angle=0.0, yaw_rate=0.0, longitudinal_acceleration=0.2, lateral_acceleration=0.0,
+                  brake_active=False)
+    sample.update(changes)
+    return sample
+
+
+def test_standstill_and_crawling_give_no_slip_and_no_crash():
+    est = VehicleDynamicsEstimator.from_params(None)
+    for k in range(50):
+        w = 0.0 if k < 25 else 3.0      # standstill, then 0.9 m/s crawling
+        out = est.process(base_sample(k, wheel_speed=np.full(4, w)))[0]
+        assert out['driving_condition'] == cond.STANDSTILL
+        assert math.isnan(out['slip']) and not out['mu_valid']
+        assert math.isfinite(out['normalized_force'])
+    assert est.counters['condition_standstill'] == 50
+
+
+@pytest.mark.parametrize('change, reason', [
+    ({'driveshaft_torque': float('nan')}, 'nan_torque'),
+    ({'wheel_speed': np.array([40.0, float('nan'), 40.0, 40.0])}, 'nan_wheel_speed'),
+    ({'yaw_rate': float('nan')}, 'nan_steering_or_yaw'),
+    ({'wheel_speed': np.array([40.0, 40.0, 55.0, 40.0])}, 'wheel_speed_spike'),
+    ({'wheel_speed': [1.0, 2.0]}, 'malformed'),
+    ({'driveshaft_torque': 'x'}, 'malformed'),
+])
+def test_bad_samples_are_rejected_counted_and_harmless(change, reason):
+    est = VehicleDynamicsEstimator.from_params(None)
+    for k in range(20):
+        est.process(base_sample(k))
+    out = est.process(base_sample(20, **change))
+    assert len(out) == 1 and out[0]['driving_condition'] == cond.INVALID_INPUT and not out[0]['mu_valid']
+    assert est.counters[f'rejected_{reason}'] == 1
+    follow = est.process(base_sample(21))[0]
+    assert follow['driving_condition'] != cond.INVALID_INPUT
+    assert follow['ground_speed'] == pytest.approx(40.0 * 0.31, rel=0.01)
+
+
+def test_stamps_going_backwards_are_rejected():
+    est = VehicleDynamicsEstimator.from_params(None)
+    for k in range(10):
+        est.process(base_sample(k))
+    assert est.process(base_sample(5))[0]['driving_condition'] == cond.INVALID_INPUT
+    assert est.process(base_sample(9))[0]['driving_condition'] == cond.INVALID_INPUT   # duplicate
+    assert est.counters['rejected_stamp_not_increasing'] == 2
+    assert est.process(base_sample(10))[0]['driving_condition'] != cond.INVALID_INPUT
+
+
+def test_a_real_wheel_speed_step_is_accepted_after_a_few_samples():
+    est = VehicleDynamicsEstimator.from_params(None)
+    for k in range(10):
+        est.process(base_sample(k))
+    conditions = [est.process(base_sample(10 + k, wheel_speed=np.full(4, 60.0)))[0]['driving_condition']
+                  for k in range(8)]
+    n = PARAMETERS['spike_reset_samples'].default
+    assert conditions[:n - 1] == [cond.INVALID_INPUT] * (n - 1)
+    assert cond.INVALID_INPUT not in conditions[n - 1:]
+
+
+# --- parameters -----------------------------------------------------------------------------------
+
+def test_parameters_refuse_bad_values_naming_them():
+    with pytest.raises(ValueError, match='vehicle.mass'):
+        VehicleDynamicsEstimator.from_params({'vehicle.mass': -5.0})
+    with pytest.raises(ValueError, match='no_such'):
+        VehicleDynamicsEstimator.from_params({'no_such': 1.0})
+    with pytest.raises(ValueError, match='fit_window_samples'):
+        VehicleDynamicsEstimator.from_params({'fit_window_samples': 'many'})
+    with pytest.raises(ValueError, match='cg_to_front_axle'):
+        VehicleDynamicsEstimator.from_params({'vehicle.cg_to_front_axle': 3.0})
+
+
+def test_default_yaml_is_the_parameter_table(tmp_path):
+    assert resolve(load_params_file(PKG / 'config' / 'default.yaml')) == defaults()
+    custom = tmp_path / 'p.yaml'
+    custom.write_text('vehicle_dynamics_estimator:\n  ros__parameters:\n    vehicle:\n      mass: 1800.0\n')
+    assert resolve(load_params_file(custom))['vehicle.mass'] == 1800.0
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('a: [1, 2\n')
+    with pytest.raises(ValueError, match='YAML'):
+        load_params_file(bad)
+
+
+def test_readme_documents_every_parameter():
+    readme = (PKG / 'README.md').read_text()
+    missing = [n for n in PARAMETERS if not re.search(rf'`{re.escape(n)}`', readme)]
+    assert not missing

@@ -1,0 +1,109 @@
+"""vehicle_dynamics_estimator on the simulator's paper-like drive: the goals of issue 5.
+
+One simulated drive (seed 0, dry -> wet -> snow -> ice, 250 s at 100 Hz) through the core,
+module-scoped; every assertion reads the same run.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from friction_fusion.sim import load_scenario, simulate_drive
+from vehicle_dynamics_estimator import condition as cond
+from vehicle_dynamics_estimator.estimator import SOURCE_LONGITUDINAL, VehicleDynamicsEstimator
+
+
+@pytest.fixture(scope='module')
+def paper_run():
+    drive = simulate_drive(load_scenario('paper'), seed=0)
+    est = VehicleDynamicsEstimator.from_params(None)
+    n = len(drive.chassis_stamp_ns)
+    longitudinal = []
+    for k in range(n):
+        sample = dict(stamp_ns=int(drive.chassis_stamp_ns[k]), wheel_speed=drive.wheel_speed[k],
+                      driveshaft_torque=float(drive.driveshaft_torque[k]),
+                      steering_angle=float(drive.steering_angle[k]), yaw_rate=float(drive.yaw_rate[k]),
+                      longitudinal_acceleration=float(drive.longitudinal_acceleration[k]),
+                      lateral_acceleration=float(drive.lateral_acceleration[k]),
+                      brake_active=bool(drive.brake_active[k]))
+        outputs = est.process(sample)
+        assert outputs[0]['source'] == SOURCE_LONGITUDINAL and outputs[0]['stamp_ns'] == sample['stamp_ns']
+        longitudinal.append(outputs[0])
+    valid = np.array([k for k, o in enumerate(longitudinal) if o['mu_valid']])
+    return drive, est, longitudinal, valid
+
+
+def acceleration_episodes(drive, threshold=0.5, merge_samples=100):
+    """Spans where the true front utilisation in traction reaches ``threshold`` (gaps < 1 s merged)."""
+    utilisation = np.maximum(drive.true_normalized_force, 0.0) / drive.true_mu
+    episodes = []
+    for k in np.flatnonzero(utilisation >= threshold):
+        if episodes and k - episodes[-1][1] <= merge_samples:
+            episodes[-1][1] = k
+        else:
+            episodes.append([k, k])
+    return episodes
+
+
+def test_valid_mu_median_error_and_overestimates(paper_run):
+    drive, est, outputs, valid = paper_run
+    assert len(valid) >= 5
+    errors = np.array([outputs[k]['mu'] for k in valid]) - drive.true_mu[valid]
+    assert np.median(np.abs(errors)) <= 0.08
+    assert np.sum(errors > 0.2) <= 0.01 * len(valid)
+    assert all(outputs[k]['mu_variance'] <= est.p['mu_variance_max'] for k in valid)
+
+
+def test_valid_mu_in_most_acceleration_episodes_reaching_half_utilisation(paper_run):
+    drive, _, _, valid = paper_run
+    episodes = acceleration_episodes(drive)
+    assert len(episodes) >= 5
+    starts = [a for a, _ in episodes] + [len(drive.true_mu)]
+    # an episode's fit comes when it ends (or once the radius ratio is known): until the next one
+    covered = [np.any((valid >= a) & (valid < starts[i + 1])) for i, (a, _) in enumerate(episodes)]
+    assert np.mean(covered) >= 0.8, covered
+
+
+def test_wet_never_gets_a_higher_mu_than_dry(paper_run):
+    drive, _, outputs, valid = paper_run
+    by_surface = {}
+    for k in valid:
+        by_surface.setdefault(int(drive.true_surface[k]), []).append(outputs[k]['mu'])
+    dry, wet = by_surface.get(1, []), by_surface.get(2, [])
+    assert dry and wet
+    assert max(wet) < min(dry)
+
+
+def test_rolling_radius_ratio_converges_to_the_simulated_mismatch(paper_run):
+    drive, _, outputs, _ = paper_run
+    assert outputs[-1]['rolling_radius_ratio'] == pytest.approx(drive.radius_ratio, abs=3e-4)
+    assert outputs[-1]['rolling_radius_ratio_variance'] < (3e-4) ** 2
+
+
+def test_slip_force_and_load_follow_the_truth_in_traction(paper_run):
+    drive, _, outputs, _ = paper_run
+    half = len(outputs) // 4                    # after the ratio is identified
+    traction = [k for k in range(half, len(outputs)) if outputs[k]['driving_condition'] == cond.TRACTION]
+    assert len(traction) > 3000
+    slip = np.array([outputs[k]['slip'] for k in traction])
+    force = np.array([outputs[k]['normalized_force'] for k in traction])
+    load = np.array([outputs[k]['front_axle_load'] for k in traction])
+    assert abs(np.mean(slip - drive.true_kappa[traction])) < 3e-4
+    assert np.std(slip - drive.true_kappa[traction]) < 1.5e-3
+    assert np.std(force - drive.true_normalized_force[traction]) < 0.02
+    assert np.max(np.abs(load - drive.true_front_axle_load[traction])) < 200.0
+
+
+def test_no_mu_from_braking_or_cornering_and_the_lower_bound_holds(paper_run):
+    drive, est, outputs, valid = paper_run
+    assert est.counters['condition_braking'] > 1000
+    assert all(outputs[k]['driving_condition'] not in (cond.BRAKING, cond.INVALID_INPUT) for k in valid)
+    lower = np.array([o['mu_lower_bound'] for o in outputs])
+    # physically a lower bound, except within its window after the road changed under the car
+    hold = int(est.p['lower_bound_window'] * 100)
+    changes = np.flatnonzero(np.diff(drive.true_surface) != 0) + 1
+    fresh = np.ones(len(lower), dtype=bool)
+    for c in changes:
+        fresh[c:c + hold] = False
+    assert np.mean(lower[fresh] <= drive.true_mu[fresh] + 0.03) > 0.999
+    assert np.mean(lower[fresh] <= drive.true_mu[fresh]) > 0.99
