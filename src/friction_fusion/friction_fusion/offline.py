@@ -71,8 +71,9 @@ def _flatten(tree: dict, prefix: str = '') -> dict:
     return flat
 
 
-def build_cores(params_path, seed: int, particles: int | None):
-    """(estimator, classifier, fusion pipeline, ignored keys) from defaults and the --params file."""
+def build_cores(params_path, seed: int | None, particles: int | None):
+    """(estimator, classifier, fusion pipeline, ignored keys, classifier seed) from the defaults,
+    the --params file and the command line."""
     from road_classifier.params import ALL_KEYS, read_parameter_file
     from road_classifier.rbmcda import RBMCDAFilter
     from vehicle_dynamics_estimator.estimator import VehicleDynamicsEstimator
@@ -101,9 +102,11 @@ def build_cores(params_path, seed: int, particles: int | None):
         raise UserError(f'classifier defaults: {exc}') from None
     ignored += [f'classifier_node.{k}' for k in sections['classifier_node'] if k not in ALL_KEYS]
     classifier_values.update({k: v for k, v in sections['classifier_node'].items() if k in ALL_KEYS})
+    if seed is not None:
+        classifier_values['seed'] = seed
     try:
-        classifier = RBMCDAFilter.from_params(classifier_values, n_particles=particles,
-                                              rng=np.random.default_rng(seed))
+        # the classifier seeds its generator from its `seed` parameter, as its node does
+        classifier = RBMCDAFilter.from_params(classifier_values, n_particles=particles)
     except ValueError as exc:
         raise UserError(f'classifier parameters: {exc}') from None
 
@@ -116,7 +119,7 @@ def build_cores(params_path, seed: int, particles: int | None):
     if len(fusion_params.type_names) != len(classifier.type_names):
         raise UserError(f'fusion has {len(fusion_params.type_names)} road types, the classifier '
                         f'{len(classifier.type_names)} ({", ".join(classifier.type_names)})')
-    return estimator, classifier, FusionPipeline(fusion_params), ignored
+    return estimator, classifier, FusionPipeline(fusion_params), ignored, classifier_values.get('seed', 0)
 
 
 def load_inputs(path):
@@ -130,12 +133,12 @@ def load_inputs(path):
     return events
 
 
-def run_offline(in_bag, out_bag, params_path=None, seed: int = 0, particles: int | None = None,
+def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, particles: int | None = None,
                 storage: str = 'mcap', show_progress: bool | None = None) -> dict:
     """Run the chained cores over ``in_bag`` into ``out_bag``; returns the summary dict."""
     started = time.perf_counter()
     from road_classifier.messages import classification_fields, particle_set_fields
-    estimator, classifier, pipeline, ignored = build_cores(params_path, seed, particles)
+    estimator, classifier, pipeline, ignored, seed = build_cores(params_path, seed, particles)
     type_names = list(pipeline.params.type_names)
     events = load_inputs(in_bag)
     loaded = time.perf_counter()
@@ -262,14 +265,15 @@ def main(argv=None) -> int:
     parser.add_argument('bag', help='input rosbag2 with /vehicle/chassis and /road/surface')
     parser.add_argument('-o', '--output', required=True, help='output rosbag2 (must not exist)')
     parser.add_argument('--params', help='parameter file with estimator_node / classifier_node / fusion_node sections')
-    parser.add_argument('--seed', type=int, default=0, help='seed of the classifier (default 0)')
+    parser.add_argument('--seed', type=int, default=None,
+                        help="seed of the classifier (default: its `seed` parameter, 0, as the node)")
     parser.add_argument('--particles', type=int, default=None,
                         help='classifier particles (default: the classifier parameter, 100)')
     parser.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap', help='output storage (default mcap)')
     args = parser.parse_args(argv)
     if args.particles is not None and args.particles < 1:
         raise UserError('--particles must be at least 1')
-    if args.seed < 0:
+    if args.seed is not None and args.seed < 0:
         raise UserError('--seed must be >= 0')
     print_json_line(run_offline(args.bag, args.output, args.params, args.seed, args.particles, args.storage))
     return 0
