@@ -3,7 +3,8 @@
 LAPACK's batched calls cost tens of microseconds of set-up for a few hundred 3 x 3 matrices;
 writing the Cholesky factorisation out over the d x d entries (a loop over the dimension,
 never over particles or components) makes each entry one array operation across the whole
-batch. Equal to numpy.linalg to rounding.
+batch. Matrices are entry-major, (d, d, ...), so that each entry is one contiguous batch.
+Equal to numpy.linalg to rounding.
 """
 from __future__ import annotations
 
@@ -15,19 +16,20 @@ LOG_2PI = math.log(2.0 * math.pi)
 
 
 def cholesky_entries(S: np.ndarray):
-    """Lower Cholesky factor of S (..., d, d) as a nested list L[i][j] (i >= j) of (...) arrays,
-    and log det S. Raises LinAlgError unless every S is positive definite."""
-    d = S.shape[-1]
+    """Lower Cholesky factor of S, given entry-major (d, d, ...) so that each S[i, j] is one
+    contiguous batch, as a nested list L[i][j] (i >= j) of (...) arrays, and log det S.
+    Raises LinAlgError unless every S is positive definite."""
+    d = S.shape[0]
     L = [[None] * d for _ in range(d)]
     log_det = 0.0
     for j in range(d):
-        pivot = S[..., j, j]
+        pivot = S[j, j]
         for k in range(j):
             pivot = pivot - L[j][k] * L[j][k]
         L[j][j] = np.sqrt(pivot)
         log_det = log_det + np.log(pivot)
         for i in range(j + 1, d):
-            acc = S[..., i, j]
+            acc = S[i, j]
             for k in range(j):
                 acc = acc - L[i][k] * L[j][k]
             L[i][j] = acc / L[j][j]
@@ -37,9 +39,9 @@ def cholesky_entries(S: np.ndarray):
 
 
 def gaussian_log_density(S: np.ndarray, residual: np.ndarray):
-    """log N(residual; 0, S) for S (..., d, d) SPD and residual (..., d), with the factor:
-    returns (log density, L entries, z entries) where z = L⁻¹ residual."""
-    d = S.shape[-1]
+    """log N(residual; 0, S) for S entry-major (d, d, ...) SPD and residual (d, ...), with the
+    factor: returns (log density, L entries, z entries) where z = L⁻¹ residual."""
+    d = S.shape[0]
     L, log_det = cholesky_entries(S)
     z = lower_solve(L, residual)
     maha = 0.0
@@ -49,28 +51,28 @@ def gaussian_log_density(S: np.ndarray, residual: np.ndarray):
 
 
 def factored_kalman_update(m, P, L, z):
-    """Kalman update (H = I) given the Cholesky factor L of S = P + R and z = L⁻¹ (y - m), all
-    for n rows: with W = L⁻¹ P, m + Wᵀ z and P - Wᵀ W (no second factorisation)."""
-    d = m.shape[-1]
+    """Kalman update (H = I) of n rows, entry-major: m (d, n), P (d, d, n), given the Cholesky
+    entries L of S = P + R and z = L⁻¹ (y - m): with W = L⁻¹ P, m + Wᵀ z and P - Wᵀ W (no
+    second factorisation). Returns (m, P) in the same layout, P symmetrised."""
+    d = m.shape[0]
     W = [None] * d
     for j in range(d):
-        acc = P[:, j]
+        acc = P[j]                                                  # row j, (d, n)
         for k in range(j):
-            acc = acc - L[j][k][:, None] * W[k]
-        W[j] = acc / L[j][j][:, None]
-    W = np.stack(W, axis=1)                                         # (n, d, d)
-    Z = np.stack(z, axis=1)                                         # (n, d)
-    m_new = m + np.matmul(Z[:, None, :], W)[:, 0]
-    P_new = P - np.matmul(np.swapaxes(W, 1, 2), W)
-    return m_new, 0.5 * (P_new + np.swapaxes(P_new, 1, 2))
+            acc = acc - L[j][k] * W[k]
+        W[j] = acc / L[j][j]
+    W = np.stack(W)                                                 # (d, d, n)
+    m_new = m + (np.stack(z)[:, None, :] * W).sum(axis=0)
+    P_new = P - (W[:, :, None, :] * W[:, None, :, :]).sum(axis=0)
+    return m_new, 0.5 * (P_new + P_new.transpose(1, 0, 2))
 
 
 def lower_solve(L, b: np.ndarray) -> list:
-    """Entries of L⁻¹ b for b (..., d), by forward substitution with the factor entries."""
-    d = b.shape[-1]
+    """Entries of L⁻¹ b for b entry-major (d, ...), by forward substitution."""
+    d = b.shape[0]
     z = [None] * d
     for j in range(d):
-        acc = b[..., j]
+        acc = b[j]
         for k in range(j):
             acc = acc - L[j][k] * z[k]
         z[j] = acc / L[j][j]

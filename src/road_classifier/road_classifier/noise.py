@@ -5,7 +5,9 @@
   R = diag(σ²), each σ_i² inverse-gamma IG(α_i, β_i).
 - ``FullVBNoise``: the full-covariance extension (paper ref. [17]), R inverse-Wishart IW(ν, V).
 
-All are vectorised over a leading axis of the particles whose component was associated.
+``covariance(state)`` gives R per component, (C, d, d) or (N, C, d, d); ``entries(state)``
+the same entry-major, broadcastable to (d, d, N, C); ``update`` works on the entry-major means
+(d, n) and covariances (d, d, n) of the n particles whose component c was associated.
 The VB forgetting (α ← ρα, β ← ρβ; ν ← ρν, V ← ρV) is applied to a component when it is
 updated, so a road type not seen for a long time keeps its learnt region shape; the
 fixed-point iterations then alternate the Kalman update with the noise update. The point
@@ -23,9 +25,9 @@ def symmetrise(matrices: np.ndarray) -> np.ndarray:
 
 
 def kalman_update(m: np.ndarray, P: np.ndarray, R: np.ndarray, y: np.ndarray):
-    """Kalman update of means m (n,d), covariances P (n,d,d) with y (d,), H = I, noise R (n,d,d)."""
+    """Kalman update, H = I, entry-major: m (d, n), P and R (d, d, n), y (d,)."""
     L, _ = cholesky_entries(P + R)
-    return factored_kalman_update(m, P, L, lower_solve(L, y - m))
+    return factored_kalman_update(m, P, L, lower_solve(L, y[:, None] - m))
 
 
 class FixedNoise:
@@ -33,12 +35,16 @@ class FixedNoise:
 
     def __init__(self, R: np.ndarray, **_):
         self.R = symmetrise(np.asarray(R, dtype=float))   # (C, d, d)
+        self.R_entries = np.ascontiguousarray(self.R.transpose(1, 2, 0)[:, :, None])
 
     def initial_state(self, n: int) -> dict:
         return {}
 
     def covariance(self, state: dict) -> np.ndarray:
-        return self.R                                   # broadcasts against (N, C, d, d)
+        return self.R
+
+    def entries(self, state: dict) -> np.ndarray:
+        return self.R_entries                           # (d, d, 1, C)
 
     def update(self, state, rows, comps, m, P, y, factor=None):
         # R is the one of the predictive likelihood: reuse its Cholesky factor
@@ -64,14 +70,19 @@ class DiagonalVBNoise:
         variances = state['beta'] / state['alpha']
         return variances[..., :, None] * np.eye(variances.shape[-1])
 
+    def entries(self, state: dict) -> np.ndarray:
+        variances = (state['beta'] / state['alpha']).transpose(2, 0, 1)          # (d, N, C)
+        return np.eye(len(variances))[:, :, None, None] * variances[:, None]
+
     def update(self, state, rows, comps, m, P, y, factor=None):
         alpha = self.rho * state['alpha'][rows, comps] + 0.5
         beta_pred = self.rho * state['beta'][rows, comps]
         beta = beta_pred
-        eye = np.eye(m.shape[-1])
+        eye = np.eye(m.shape[0])[:, :, None]
         for _ in range(self.iterations):
-            m_new, P_new = kalman_update(m, P, (beta / alpha)[..., :, None] * eye, y)
-            beta = beta_pred + 0.5 * (np.square(y - m_new) + np.diagonal(P_new, axis1=-2, axis2=-1))
+            m_new, P_new = kalman_update(m, P, eye * (beta / alpha).T[:, None, :], y)
+            beta = beta_pred + 0.5 * (np.square(y[:, None] - m_new).T
+                                      + np.diagonal(P_new, axis1=0, axis2=1))
         state['alpha'][rows, comps] = alpha
         state['beta'][rows, comps] = beta
         return m_new, P_new
@@ -94,16 +105,20 @@ class FullVBNoise:
     def covariance(self, state: dict) -> np.ndarray:
         return state['V'] / state['nu'][..., None, None]
 
+    def entries(self, state: dict) -> np.ndarray:
+        return state['V'].transpose(2, 3, 0, 1) / state['nu']
+
     def update(self, state, rows, comps, m, P, y, factor=None):
         nu = self.rho * state['nu'][rows, comps] + 1.0
-        V_pred = self.rho * state['V'][rows, comps]
+        V_pred = self.rho * state['V'][rows, comps].transpose(1, 2, 0)           # (d, d, n)
         V = V_pred
         for _ in range(self.iterations):
-            m_new, P_new = kalman_update(m, P, V / nu[:, None, None], y)
-            residual = y - m_new
-            V = symmetrise(V_pred + residual[:, :, None] * residual[:, None, :] + P_new)
+            m_new, P_new = kalman_update(m, P, V / nu, y)
+            residual = y[:, None] - m_new
+            V = V_pred + residual[:, None] * residual[None, :] + P_new
+            V = 0.5 * (V + V.transpose(1, 0, 2))
         state['nu'][rows, comps] = nu
-        state['V'][rows, comps] = V
+        state['V'][rows, comps] = V.transpose(2, 0, 1)
         return m_new, P_new
 
 

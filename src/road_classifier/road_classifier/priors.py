@@ -56,8 +56,9 @@ class GammaPrior:
         self.shape = float(shape)
         self.scale = float(scale)
         self.time_per_step = 1.0 / rate_hz if rate_hz else 1.0
-        self.log_floor = math.log(floor / n_types) if floor > 0 else -math.inf
-        self.log_keep = math.log1p(-floor)
+        self.floor = float(floor)
+        self.floor_share = self.floor / n_types
+        self.keep = 1.0 - self.floor
         self.rate = self.time_per_step / self.scale      # the Gamma normaliser cancels
 
     def initial_state(self, n: int) -> dict:
@@ -68,8 +69,10 @@ class GammaPrior:
         logp = steps * self.rate
         if self.shape != 1.0:
             logp = logp + (self.shape - 1.0) * np.log(-steps * self.time_per_step)
-        logp = logp - (logsumexp(logp, axis=1) - self.log_keep)[:, None]
-        return np.logaddexp(logp, self.log_floor)
+        if self.floor == 0.0:
+            return logp - logsumexp(logp, axis=1)[:, None]
+        density = np.exp(logp - logp.max(axis=1, keepdims=True))
+        return np.log(density * (self.keep / density.sum(axis=1, keepdims=True)) + self.floor_share)
 
     def update(self, state: dict, types: np.ndarray, step: int) -> dict:
         last = state['last_step'].copy()

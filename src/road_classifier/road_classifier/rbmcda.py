@@ -60,10 +60,14 @@ class RBMCDAFilter:
         self.lag = int(fixed_lag)
         self.keep_history = keep_history
         n, d = self.n, model.dimension
-        self.m = np.broadcast_to(model.means, (n,) + model.means.shape).copy()      # (N,C,d)
-        self.P = np.broadcast_to(model.initial_mean_variance * np.eye(d),
-                                 (n, model.n_components, d, d)).copy()              # (N,C,d,d)
-        self.Q = model.process_noise * np.eye(d)
+        # Kalman means and covariances, stored entry-major, (d, N, C) and (d, d, N, C), so that
+        # each matrix entry is one contiguous batch (see linalg); .m and .P are the
+        # particle-first views (N, C, d) and (N, C, d, d).
+        C = model.n_components
+        self.m_entries = np.broadcast_to(model.means.T[:, None, :], (d, n, C)).copy()
+        self.P_entries = np.broadcast_to(
+            model.initial_mean_variance * np.eye(d)[:, :, None, None], (d, d, n, C)).copy()
+        self.q = model.process_noise
         self.logw = np.full(n, -math.log(n))
         self._weights = np.full(n, 1.0 / n)
         self.prior_state = prior.initial_state(n)
@@ -73,7 +77,12 @@ class RBMCDAFilter:
         self._ancestry: list[np.ndarray] = []      # per step (ancestors, associations), offline
         self._log_comp_weight = model.log_component_weight()
         self._log_clutter = model.log_clutter()
-        self._comp_index = model.component_type - 1
+        # one component per type in type order: the type prior needs no reindexing
+        self._comp_index = None if np.array_equal(model.component_type,
+                                                  np.arange(1, model.n_types + 1)) \
+            else model.component_type - 1
+        self._identity = np.arange(self.n)
+        self._identity.flags.writeable = False     # shared by every non-resampling step
         self._indicator = model.type_indicator()
         self._choice_type = np.concatenate([[0], model.component_type]).astype(np.int64)
 
@@ -99,6 +108,16 @@ class RBMCDAFilter:
                    keep_history)
 
     @property
+    def m(self) -> np.ndarray:
+        """(N, C, d) Kalman means of the region means (a view)."""
+        return self.m_entries.transpose(1, 2, 0)
+
+    @property
+    def P(self) -> np.ndarray:
+        """(N, C, d, d) their covariances (a view)."""
+        return self.P_entries.transpose(2, 3, 0, 1)
+
+    @property
     def type_names(self) -> list:
         return self.model.type_names
 
@@ -120,9 +139,12 @@ class RBMCDAFilter:
         weights = self._weights
         # the tolerance keeps equal weights (ESS = N up to rounding) from resampling at threshold 1
         if self.k == 0 or effective_sample_size(weights) >= self.threshold * self.n - 1e-9:
-            return np.arange(self.n), False
+            return self._identity, False
         idx = self.resample(weights, self.rng)
-        self.m, self.P, self.ring = self.m[idx], self.P[idx], self.ring[idx]
+        # take() keeps them C-contiguous, which the in-place scatter of the update relies on
+        self.m_entries = self.m_entries.take(idx, axis=1)
+        self.P_entries = self.P_entries.take(idx, axis=2)
+        self.ring = self.ring[idx]
         self.prior_state = {k: v[idx] for k, v in self.prior_state.items()}
         self.noise_state = {k: v[idx] for k, v in self.noise_state.items()}
         self.logw = np.full(self.n, -math.log(self.n))
@@ -135,14 +157,19 @@ class RBMCDAFilter:
         ancestors, resampled = self._resample_if_needed()
         n, k = self.n, self.k
 
-        self.P = self.P + self.Q
-        S = self.P + self.noise.covariance(self.noise_state)                   # (N,C,d,d)
-        log_lik, L, z = gaussian_log_density(S, y - self.m)                   # (N,C)
+        if self.q > 0:
+            for i in range(self.model.dimension):                 # P <- P + q I
+                self.P_entries[i, i] += self.q
+        S = self.P_entries + self.noise.entries(self.noise_state)             # (d,d,N,C)
+        residual = y[:, None, None] - self.m_entries                          # (d,N,C)
+        log_lik, L, z = gaussian_log_density(S, residual)                     # (N,C)
 
         log_type_prior = self.prior.log_prior(self.prior_state, k, n)          # (N,T)
         log_joint = np.empty((n, self.model.n_components + 1))
         log_joint[:, 0] = self._log_clutter
-        log_joint[:, 1:] = log_lik + log_type_prior[:, self._comp_index] + self._log_comp_weight
+        if self._comp_index is not None:
+            log_type_prior = log_type_prior[:, self._comp_index]
+        log_joint[:, 1:] = log_lik + log_type_prior + self._log_comp_weight
         top = log_joint.max(axis=1, keepdims=True)          # log-sum-exp, exp kept for reuse
         joint = np.exp(log_joint - top)
         norm = joint.sum(axis=1)
@@ -172,18 +199,18 @@ class RBMCDAFilter:
         factor = ([[None if e is None else e.take(flat) for e in row] for row in L],
                   [e.take(flat) for e in z]) if self.noise.name == 'fixed' else None
         d = self.model.dimension
-        m_flat, P_flat = self.m.reshape(-1, d), self.P.reshape(-1, d, d)
-        m_new, P_new = self.noise.update(self.noise_state, rows, comps, m_flat[flat],
-                                         P_flat[flat], y, factor)
-        m_flat[flat] = m_new
-        P_flat[flat] = P_new
+        m_flat, P_flat = self.m_entries.reshape(d, -1), self.P_entries.reshape(d, d, -1)
+        m_new, P_new = self.noise.update(self.noise_state, rows, comps, m_flat.take(flat, axis=1),
+                                         P_flat.take(flat, axis=2), y, factor)
+        m_flat[:, flat] = m_new
+        P_flat[:, :, flat] = P_new
         self.prior_state = self.prior.update(self.prior_state, types, k)
 
         self.ring[:, k % (self.lag + 1)] = types
         if self.keep_history:
             self._ancestry.append((ancestors, types.astype(np.uint8)))
         self.k += 1
-        best = int(np.argmax(weights))
+        best = int(weights.argmax())
         smoothed = None
         if k >= self.lag:
             smoothed = (k - self.lag, int(self.ring[best, (k - self.lag) % (self.lag + 1)]))
@@ -192,7 +219,7 @@ class RBMCDAFilter:
             step=k, road_type=int(types[best]),
             probabilities=weights @ (choice_prob @ self._indicator),
             ess=effective_sample_size(weights), ancestors=ancestors, associations=types,
-            weights=weights, means=(weights @ self.m.reshape(n, -1)).reshape(self.m.shape[1:]),
+            weights=weights, means=(self.m_entries.transpose(0, 2, 1) @ weights).T,
             covariances=R if R.ndim == 3 else (weights @ R.reshape(n, -1)).reshape(R.shape[1:]),
             component_type=self.model.component_type.copy(), resampled=resampled,
             smoothed=smoothed)
@@ -203,7 +230,7 @@ class RBMCDAFilter:
         if not self.keep_history:
             raise RuntimeError('best_history needs keep_history=True')
         out = np.zeros(len(self._ancestry), dtype=np.int64)
-        particle = int(np.argmax(self.logw))
+        particle = int(self.logw.argmax())
         for step in range(len(self._ancestry) - 1, -1, -1):
             ancestors, types = self._ancestry[step]
             out[step] = types[particle]
@@ -213,6 +240,6 @@ class RBMCDAFilter:
     def fixed_lag(self) -> list[tuple[int, int]]:
         """The remaining fixed-lag results at the end of a run: (step, road type) of the
         highest-weight particle for each step not yet emitted by ``step().smoothed``."""
-        best = int(np.argmax(self.logw))
+        best = int(self.logw.argmax())
         first = max(0, self.k - self.lag)
         return [(j, int(self.ring[best, j % (self.lag + 1)])) for j in range(first, self.k)]
