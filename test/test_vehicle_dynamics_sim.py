@@ -107,3 +107,13 @@ def test_no_mu_from_braking_or_cornering_and_the_lower_bound_holds(paper_run):
         fresh[c:c + hold] = False
     assert np.mean(lower[fresh] <= drive.true_mu[fresh] + 0.03) > 0.999
     assert np.mean(lower[fresh] <= drive.true_mu[fresh]) > 0.99
+
+
+def test_low_friction_detected_on_snow_and_ice_never_on_tarmac(paper_run):
+    drive, _, outputs, _ = paper_run
+    flags = {}
+    for k, o in enumerate(outputs):
+        if o['driving_condition'] == cond.TRACTION:
+            flags.setdefault(int(drive.true_surface[k]), []).append(o['low_friction_detected'])
+    assert not any(flags[1]) and not any(flags[2])          # dry and wet tarmac
+    assert np.mean(flags[3]) > 0.4 and np.mean(flags[4]) > 0.4

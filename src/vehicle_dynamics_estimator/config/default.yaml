@@ -58,10 +58,10 @@
     low_friction_force_min: 0.04   # [-] smallest F_norm for the low-friction detection
     low_friction_secant_ratio: 0.5   # [-] secant stiffness F/kappa under this fraction of the reference: large slip
     reference_stiffness: 20.0   # [-] slip stiffness of a grippy road, reference of the detection
-    rear_cornering_stiffness_ratio: 1.4   # [-] rear / front normalised cornering stiffness of the car
+    rear_cornering_stiffness_ratio: 1.3   # [-] rear / front normalised cornering stiffness of the car
     nominal_cornering_stiffness: 15.0   # [1/rad] initial normalised front cornering stiffness C_alpha (F_y/F_z per rad)
     lateral_linear_acceleration: 4.0   # [m/s^2] |a_y| under which the tyres are in their linear range (C_alpha updates)
     lateral_saturation_time: 0.3   # [s] time the yaw-rate deficit must last before mu_lat is claimed
     lateral_mu_model_std: 0.05   # [-] model error of mu_lat = |a_y|/g at front-axle saturation (std)
-    lateral_min_acceleration: 1.0   # [m/s^2] |a_y| above which the lateral branch estimates
+    lateral_min_acceleration: 0.5   # [m/s^2] |a_y| above which the lateral branch estimates
     yaw_rate_error_saturation: 0.3   # [-] relative yaw-rate deficit that marks lateral saturation

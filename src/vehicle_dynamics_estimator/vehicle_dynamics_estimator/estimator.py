@@ -310,9 +310,11 @@ class VehicleDynamicsEstimator:
         force, slip = self.force_f, self.slip_f
         if force != force or not p['low_friction_force_min'] <= force <= p['low_friction_force_max']:
             return False
-        offset = self.stiffness.slip_offset if self.stiffness.updates else 0.0
-        excess = slip - (offset if offset == offset else 0.0)
-        detected = excess > 0 and force / excess < p['low_friction_secant_ratio'] * p['reference_stiffness']
+        # the slip is only trusted once the radius ratio is known: before, its offset (and the
+        # stiffness filter's offset, which absorbs it) would pass for slip
+        if not self._ratio_known():
+            return False
+        detected = slip > 0 and force / slip < p['low_friction_secant_ratio'] * p['reference_stiffness']
         self.counters['low_friction_samples'] += int(detected)
         return detected
 

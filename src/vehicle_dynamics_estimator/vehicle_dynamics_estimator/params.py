@@ -103,7 +103,7 @@ PARAMETERS: dict[str, Parameter] = {
                                            'secant stiffness F/kappa under this fraction of the reference: large slip'),
     'reference_stiffness': Parameter(20.0, '-', 1.0, 500.0, 'slip stiffness of a grippy road, reference of the detection'),
     # lateral branch
-    'rear_cornering_stiffness_ratio': Parameter(1.4, '-', 1.01, 10.0,
+    'rear_cornering_stiffness_ratio': Parameter(1.3, '-', 1.01, 10.0,
                                                 'rear / front normalised cornering stiffness of the car'),
     'nominal_cornering_stiffness': Parameter(15.0, '1/rad', 1.0, 100.0,
                                              'initial normalised front cornering stiffness C_alpha (F_y/F_z per rad)'),
@@ -113,7 +113,7 @@ PARAMETERS: dict[str, Parameter] = {
                                          'time the yaw-rate deficit must last before mu_lat is claimed'),
     'lateral_mu_model_std': Parameter(0.05, '-', 0.0, 1.0,
                                       'model error of mu_lat = |a_y|/g at front-axle saturation (std)'),
-    'lateral_min_acceleration': Parameter(1.0, 'm/s^2', 0.1, 20.0, '|a_y| above which the lateral branch estimates'),
+    'lateral_min_acceleration': Parameter(0.5, 'm/s^2', 0.1, 20.0, '|a_y| above which the lateral branch estimates'),
     'yaw_rate_error_saturation': Parameter(0.3, '-', 0.01, 1.0,
                                            'relative yaw-rate deficit that marks lateral saturation'),
 }
