@@ -65,13 +65,16 @@ class GammaPrior:
         return {'last_step': np.full((n, self.n_types), -1, dtype=np.int64)}
 
     def log_prior(self, state: dict, step: int, n: int) -> np.ndarray:
-        steps = state['last_step'] - step                      # -Δ in steps
-        logp = steps * self.rate
-        if self.shape != 1.0:
-            logp = logp + (self.shape - 1.0) * np.log(-steps * self.time_per_step)
+        last = state['last_step']
+        if self.shape == 1.0:                 # -Δ_j / b up to a constant, which cancels
+            logp = (last - last.max(axis=1, keepdims=True)) * self.rate
+        else:
+            logp = (last - step) * self.rate + (self.shape - 1.0) * np.log(
+                (step - last) * self.time_per_step)
+            logp = logp - logp.max(axis=1, keepdims=True)
         if self.floor == 0.0:
             return logp - logsumexp(logp, axis=1)[:, None]
-        density = np.exp(logp - logp.max(axis=1, keepdims=True))
+        density = np.exp(logp)
         return np.log(density * (self.keep / density.sum(axis=1, keepdims=True)) + self.floor_share)
 
     def update(self, state: dict, types: np.ndarray, step: int) -> dict:

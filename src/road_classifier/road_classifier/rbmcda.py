@@ -177,8 +177,9 @@ class RBMCDAFilter:
         log_norm = np.log(norm) + top[:, 0]                                   # (N,)
 
         u = self.rng.random(n)
-        choice = (choice_prob.cumsum(axis=1) < u[:, None]).sum(axis=1)
-        choice[choice > self.model.n_components] = self.model.n_components   # rounding
+        cdf = choice_prob.cumsum(axis=1)
+        cdf[:, -1] = 1.0                          # rounding must never leave u beyond the last
+        choice = (cdf < u[:, None]).sum(axis=1)
         types = self._choice_type[choice]
 
         logw = self.logw + log_norm
