@@ -8,6 +8,27 @@ import pytest
 from conftest import run_exe, spin_until
 
 MS = 1_000_000
+# in-process graphs on a domain of their own: other suites' nodes on the shared test domain
+# must not publish into these topics
+DOMAIN_ID = 88
+
+
+@pytest.fixture
+def fusion_context():
+    """Like conftest's ros_context, on DOMAIN_ID: yields (context, executor)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=DOMAIN_ID)
+    executor = SingleThreadedExecutor(context=context)
+    try:
+        yield context, executor
+    finally:
+        for node in list(executor.get_nodes()):
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown(context=context)
 
 
 def particle_fields(stamp_ns, step, n, rng, run_id='run-a'):
@@ -29,14 +50,14 @@ def tyre_fields(stamp_ns, rng):
 
 
 @pytest.fixture
-def graph(ros_context):
+def graph(fusion_context):
     from diagnostic_msgs.msg import DiagnosticArray
     from friction_msgs.msg import FrictionEstimate, ParticleSet, TyreFrictionMeasurement
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     from friction_fusion.fusion_node import FusionNode
-    context, executor = ros_context
+    context, executor = fusion_context
     node = FusionNode(context=context)
     probe = Node('fusion_probe', context=context)
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, run_exe, spin_until
+from test_fusion_node import fusion_context  # noqa: F401 - fixture: in-process graph on its own domain
 
 PAPER = ROOT / 'bags' / 'paper'
 CALIBRATION = ROOT / 'bags' / 'calibration'
@@ -83,7 +84,7 @@ def test_mixture_uncertainty_shrinks_where_a_type_is_measured(paper_run):
         assert last['type_mu_lower_quantile'][j] < last['type_mu'][j]
 
 
-def test_fusion_node_reproduces_the_offline_estimates(ros_context, tmp_path):
+def test_fusion_node_reproduces_the_offline_estimates(fusion_context, tmp_path):
     """The offline bag's /friction/tyre and /road/particles through the live node, with the
     classifier lagging the tyre stream, give the offline /friction/estimate exactly."""
     from friction_io.convert import message_to_fields, to_rclpy
@@ -101,7 +102,7 @@ def test_fusion_node_reproduces_the_offline_estimates(ros_context, tmp_path):
     tyres = [t for t in topics['/friction/tyre'] if t['stamp_ns'] <= last]
     offline = topics['/friction/estimate'][:300]
 
-    context, executor = ros_context
+    context, executor = fusion_context
     node = FusionNode(context=context)
     probe = Node('offline_probe', context=context)
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)

@@ -144,8 +144,16 @@ class FusionNode(Node):
                                         f'{list(self.params.type_names)}: set type_names')
 
     def on_wait_timer(self):
-        """The tyre stream is silent: fuse a road step that has waited tyre_wait_timeout anyway."""
-        if self.step_waits and time.monotonic() - self.step_waits[0] > self.params.tyre_wait_timeout:
+        """Fuse the oldest waiting road step without the tyre stream having reached its stamp when
+        that stream is silent (no message for tyre_wait_timeout), or when the step has waited ten
+        times that long anyway (a tyre stream stuck behind: bounded latency)."""
+        if not self.step_waits:
+            return
+        now, timeout = time.monotonic(), self.params.tyre_wait_timeout
+        waited = now - self.step_waits[0]
+        last_tyre = self.inputs['tyre'].last_wall
+        tyre_silent = last_tyre is None or now - last_tyre > timeout
+        if (waited > timeout and tyre_silent) or waited > 10.0 * timeout:
             self._run(self.pipeline.poll, True)
 
     def publish_diagnostics(self):
