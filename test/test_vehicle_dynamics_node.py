@@ -107,3 +107,27 @@ def test_estimate_tool_errors_are_one_line(small_bag, tmp_path):
     (tmp_path / 'o3').mkdir()
     exists = run_exe('vehicle_dynamics_estimator', 'estimate', bag, '-o', tmp_path / 'o3')
     assert exists.returncode == 2 and 'exists' in exists.stderr
+
+
+def test_diagnostics_warn_when_the_chassis_input_falls_silent(ros_context):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from friction_msgs.msg import ChassisSignals
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from vehicle_dynamics_estimator.node import EstimatorNode
+
+    context, executor = ros_context
+    node = EstimatorNode(context=context)
+    probe = Node('probe_silent', context=context)
+    executor.add_node(node)
+    executor.add_node(probe)
+    pub = probe.create_publisher(ChassisSignals, '/vehicle/chassis',
+                                 QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    levels = []
+    probe.create_subscription(DiagnosticArray, '/diagnostics',
+                              lambda m: levels.append(m.status[0].level), 10)
+    assert spin_until(executor, lambda: pub.get_subscription_count() > 0, 5.0)
+    for row in traction_drive(np.random.default_rng(0), utilisations=(0.5,), cruise=0.5)[:20]:
+        pub.publish(chassis_msg(row))
+    assert spin_until(executor, lambda: node.inputs == 20, 5.0)
+    assert spin_until(executor, lambda: levels and levels[-1] == DiagnosticStatus.WARN, 6.0)

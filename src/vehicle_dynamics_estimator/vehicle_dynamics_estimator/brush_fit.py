@@ -69,8 +69,7 @@ def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_
 
     Both coordinates are noisy: the slip carries the wheel-speed noise (``slip_noise`` per sample,
     large at low speed), the force the torque noise and model error (``force_noise``, per sample
-    or one value). Plain least squares in F
-    would flatten the curve (errors-in-variables attenuation: a lower C, hence a higher mu, the
+    or one value). Plain least squares in F would flatten the curve (errors-in-variables attenuation: a lower C, hence a higher mu, the
     dangerous direction), so each residual is divided by its effective standard deviation
     sqrt(sigma_F^2 + (dF/dkappa sigma_kappa)^2).
 
@@ -109,7 +108,7 @@ def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_
     # the cost has local minima along the (mu, C) ridge of two-cluster data: start from the best
     # point of a coarse grid (mu from just above the peak force to the bound, C log-spaced)
     mu_grid = np.unique(np.clip(mu_lower * np.array([1.02, 1.1, 1.25, 1.5, 2.0, 3.0, 5.0]), 0.05, mu_upper))
-    c_grid = np.geomspace(2.0, 100.0, 12)
+    c_grid = np.append(np.geomspace(2.0, 100.0, 12), stiffness_guess)
     best_cost, x0 = np.inf, None
     for mu0 in mu_grid:
         for c0 in c_grid:
@@ -153,21 +152,24 @@ def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_
         reason = 'saturated_plateau'
     elif scale > residual_scale_max:
         reason = 'misfit'            # residuals too wide or correlated: e.g. two surfaces in one window
-    rise_low, rise_high = profile_rises(residuals, best, lower, upper, mu, c, delta, mu_lower,
-                                        2.0 * np.sqrt(mu_variance_max), scale)
-    if not reason and rise_low < 4.0:
-        reason = 'profile_low'
-    elif not reason and rise_high < 4.0:
-        reason = 'profile_high'
+    rise_low = rise_high = float('nan')
+    if not reason:
+        rise_low, rise_high = profile_rises(residuals, best.cost, lower, upper, mu, delta, mu_lower,
+                                            2.0 * np.sqrt(mu_variance_max), scale, c_grid)
+        if rise_low < 4.0:
+            reason = 'profile_low'
+        elif rise_high < 4.0:
+            reason = 'profile_high'
     return BrushFit(mu, c, delta, mu_var, c_var, n, reason == '', reason, scale, rise_low, rise_high)
 
 
-def profile_rises(residuals, best, lower, upper, mu, c, delta, mu_lower, step, scale):
+def profile_rises(residuals, best_cost, lower, upper, mu, delta, mu_lower, step, scale, c_grid):
     """Cost rise (in sigma^2) when mu is held at mu - step and at mu + step and C, delta refitted.
 
     The variance is a local (linearised) figure at the optimum; this checks it over a finite
     step. A rise under 4 (2 sigma) means the data do not exclude that mu. A held mu below the
-    utilised friction is excluded physically (rise inf).
+    utilised friction is excluded physically (rise inf). Each refit starts from the best C of
+    the grid: a refit stuck far from its minimum would overstate the rise, i.e. the certainty.
     """
     rises = []
     for mu_test in (mu - step, mu + step):
@@ -180,7 +182,8 @@ def profile_rises(residuals, best, lower, upper, mu, c, delta, mu_lower, step, s
 
         def held(theta2, mu_test=mu_test):
             return residuals((mu_test, theta2[0], theta2[1]))
-        res = least_squares(held, np.clip([c, delta], lower[1:] + 1e-9, upper[1:] - 1e-9),
+        c0 = min(c_grid, key=lambda c: float(np.sum(held((c, delta)) ** 2)))
+        res = least_squares(held, np.clip([c0, delta], lower[1:] + 1e-9, upper[1:] - 1e-9),
                             bounds=(lower[1:], upper[1:]), method='trf', x_scale=[5.0, 0.002], max_nfev=100)
-        rises.append((2.0 * res.cost - 2.0 * best.cost) / scale)
+        rises.append((2.0 * res.cost - 2.0 * best_cost) / scale)
     return rises[0], rises[1]
