@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from vehicle_dynamics_estimator.brush_fit import brush_force
 from vehicle_dynamics_estimator.identification import dynamic_radius, front_axle_load, rear_axle_load
 from vehicle_dynamics_estimator.vehicle import VehicleParameters
 

@@ -139,7 +139,7 @@ class VehicleDynamicsEstimator:
         r_front = self.ratio.rho * r_front_unit
         ground_speed = 0.5 * rear_sum * r_rear
         force = normalized_force(torque, r_front, load_front)           # eq. 2
-        moving = ground_speed >= p['standstill_speed'] and rear_sum > 0
+        moving = ground_speed >= p['standstill_speed'] and speed_filtered >= 0.5 * p['standstill_speed']
         slip = front_slip(front_sum, rear_reference, r_front, r_rear) if moving else NAN   # eq. 1
 
         front_speed = 0.5 * front_sum * r_front
