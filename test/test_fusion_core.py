@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.stats import norm
 
-from friction_fusion.fusion import FrictionFusion, FusionParameters, FusionPipeline
+from friction_fusion.fusion import FusionParameters, FusionPipeline
 from friction_fusion.fusion.alignment import StampAligner
 from friction_fusion.fusion.mixture import mixture_cdf, mixture_moments, mixture_quantile
 

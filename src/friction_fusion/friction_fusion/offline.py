@@ -3,8 +3,9 @@
 
 The input's /vehicle/chassis and /road/surface are processed in stamp order: the estimator core
 turns each chassis sample into TyreFrictionMeasurements, the classifier core each road sample
-into a RoadClassification and a ParticleSet (through road_classifier.messages, as its node), and :class:`~.fusion.FusionPipeline` (the very object
-the fusion node runs) both into FrictionEstimates. Written: /friction/tyre, /road/classification,
+into a RoadClassification and a ParticleSet (through road_classifier.messages, as its node),
+and :class:`~.fusion.FusionPipeline` (the very object the fusion node runs) both into
+FrictionEstimates. Written: /friction/tyre, /road/classification,
 /road/particles, /friction/estimate, /road/classification_smoothed (the final best particle's
 history, smoothed=True) and a copy of /ground_truth/road. One JSON line on stdout summarises
 counts, timings and, where the bag has truth, classification and friction errors.
@@ -156,7 +157,8 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
                 writer.write('/friction/estimate', estimate, estimate['stamp_ns'])
                 estimates.append(estimate)
 
-        for stamp_ns, _, topic, fields, message in progress(events, total=len(events), desc='offline', enabled=show_progress):
+        bar = progress(events, total=len(events), desc='offline', enabled=show_progress)
+        for stamp_ns, _, topic, fields, message in bar:
             if topic == CHASSIS:
                 counts['chassis'] += 1
                 tick = time.perf_counter()

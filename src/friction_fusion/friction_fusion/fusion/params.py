@@ -33,7 +33,8 @@ class FusionParameters:
         'process_noise': 'random-walk variance growth of each type\'s mu per second [1/s] (eq. 15)',
         'road_sensor_delay': 'time [s] after its stamp at which a road measurement applies to the tyres',
         'quantile_level': 'probability of the reported lower quantile of mu (0 < level < 0.5)',
-        'tyre_wait_timeout': 'wall time [s] of tyre-stream silence after which a waiting road step is fused anyway (it waits 10x this at most)',
+        'tyre_wait_timeout': ('wall time [s] of tyre-stream silence after which a waiting road step '
+                              'is fused anyway (it waits 10x this at most)'),
         'max_buffered_tyre': 'valid mu measurements buffered while waiting for the next road step',
     }
 
