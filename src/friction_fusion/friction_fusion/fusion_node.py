@@ -123,8 +123,6 @@ class FusionNode(Node):
         self.inputs['particles'].received()
         before = self.pipeline.step_count
         fields = message_to_fields(msg)
-        if self.pipeline.fusion.run_id not in (None, fields.get('run_id')):
-            self.get_logger().info(f'classifier run changed to {fields.get("run_id")!r}: re-synchronising')
         # queue the wait before the call: the step may be applied (and popped) right away
         self.step_waits.append(time.monotonic())
         resyncs = self.pipeline.fusion.resyncs
@@ -132,8 +130,9 @@ class FusionNode(Node):
         if self.pipeline.step_count == before:   # refused
             self.step_waits.pop()
         if self.pipeline.fusion.resyncs != resyncs:
-            self.get_logger().info(f'particle set of run {fields.get("run_id")!r} step {fields.get("step")} '
-                                   'does not continue the mirrored one: re-synchronised')
+            self.get_logger().warning(f'particle sets of run {self.pipeline.fusion.run_id!r} step '
+                                      f'{self.pipeline.fusion.step} do not continue the mirrored run: '
+                                      're-synchronised')
 
     def on_classification(self, msg):
         names = list(msg.type_names)[1:]
