@@ -1,6 +1,6 @@
 """The live graph (estimator_node, classifier_node, fusion_node as separate processes) gives
-exactly the offline pipeline's estimates, and the fusion re-synchronises when the classifier
-restarts."""
+exactly the offline pipeline's estimates, and the fusion node carries on through a restart of
+both neighbours, re-synchronising with the classifier."""
 from __future__ import annotations
 
 import time
@@ -39,7 +39,7 @@ def replay(bag):
     assert proc.returncode == 0, proc.stderr
 
 
-def test_live_graph_equals_offline_and_survives_a_classifier_restart(tmp_path):
+def test_live_graph_equals_offline_and_survives_restarts_of_its_neighbours(tmp_path):
     first, second = tmp_path / 'first', tmp_path / 'second'
     cut_bag(CALIBRATION, first, 0.0, 15.0)     # 300 road steps, dry tarmac
     cut_bag(CALIBRATION, second, 15.0, 25.0)   # 200 more, into wet tarmac
@@ -55,8 +55,11 @@ def test_live_graph_equals_offline_and_survives_a_classifier_restart(tmp_path):
     try:
         time.sleep(2.0)
         replay(first)
+        # both neighbours restart
         stop_process(processes['classifier'])
+        stop_process(processes['estimator'])
         processes['classifier'] = start_exe(*classifier_args, env=ENV)
+        processes['estimator'] = start_exe('vehicle_dynamics_estimator', 'estimator_node', env=ENV)
         time.sleep(1.0)
         replay(second)
         time.sleep(1.5)   # a diagnostics period after the last estimate
