@@ -275,3 +275,16 @@ def test_params_errors_name_the_key():
             validate_params({**base, key: value})
     with pytest.raises(ValueError, match='unknown'):
         validate_params({**base, 'no_such_key': 1})
+
+
+def test_cholesky_refuses_matrices_that_are_not_positive_definite():
+    from road_classifier.linalg import cholesky_entries
+    bad = [np.diag([-1.0, -1.0, 1.0]), np.diag([1.0, 1.0, 0.0]), np.diag([0.0, 1.0, 1.0]),
+           np.array([[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]])]
+    with np.errstate(all='ignore'):
+        for S in bad:
+            with pytest.raises(np.linalg.LinAlgError):
+                cholesky_entries(S[:, :, None])
+    L, log_det = cholesky_entries(np.array([[4.0, 2.0], [2.0, 3.0]])[:, :, None])
+    np.testing.assert_allclose([L[0][0][0], L[1][0][0], L[1][1][0]], [2.0, 1.0, math.sqrt(2.0)])
+    assert log_det[0] == pytest.approx(math.log(8.0))

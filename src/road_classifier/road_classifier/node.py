@@ -65,7 +65,10 @@ def _descriptor(name: str, spec, default) -> tuple[ParameterDescriptor, object]:
 class ClassifierNode(Node):
     def __init__(self, **kwargs):
         super().__init__('classifier_node', **kwargs)
-        file_values = read_parameter_file(default_params_path())
+        try:
+            file_values = read_parameter_file(default_params_path())
+        except ValueError as exc:
+            raise UserError(f'bundled defaults: {exc}') from None
         values = {}
         for name, spec in ALL_KEYS.items():
             default = file_values.get(name, spec.default)
