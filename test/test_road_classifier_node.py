@@ -113,3 +113,17 @@ def test_node_refuses_bad_parameters(override, needle):
     out = run_exe('road_classifier', 'classifier_node', '--ros-args', '-p', override, timeout=30)
     assert out.returncode != 0
     assert needle in out.stderr and 'Traceback' not in out.stderr
+
+
+def test_node_takes_a_parameter_file_with_params(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/**:\n  ros__parameters:\n    particles: 0\n')
+    out = run_exe('road_classifier', 'classifier_node', '--params', bad, timeout=30)
+    assert out.returncode == 2 and 'particles' in out.stderr and 'Traceback' not in out.stderr
+    out = run_exe('road_classifier', 'classifier_node', '--params', tmp_path / 'none.yaml',
+                  timeout=30)
+    assert out.returncode == 2 and 'not found' in out.stderr and 'Traceback' not in out.stderr
+    shape = tmp_path / 'shape.yaml'    # a valid ROS value the road model refuses
+    shape.write_text('/**:\n  ros__parameters:\n    region_means: [0.1, 0.2]\n')
+    out = run_exe('road_classifier', 'classifier_node', '--params', shape, timeout=30)
+    assert out.returncode == 2 and 'region_means' in out.stderr and 'Traceback' not in out.stderr

@@ -4,13 +4,15 @@ Subscribes /road/surface (RoadSurfaceMeasurement); for every accepted measuremen
 /road/classification and /road/particles, and, `fixed_lag` steps later, the fixed-lag result on
 /road/classification_smoothed stamped like the measurement it classifies. Diagnostics on
 /diagnostics once per second. Parameters: every key of params.ALL_KEYS (defaults from the
-bundled config/default.yaml) plus `qos_depth`.
+bundled config/default.yaml) plus `qos_depth`; `--params FILE` is short for
+`--ros-args --params-file FILE`.
 """
 from __future__ import annotations
 
 import secrets
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import rclpy
@@ -198,7 +200,26 @@ class ClassifierNode(Node):
         self._period_start, self._period_counts = now, (self.inputs, self.outputs)
 
 
+def ros_arguments(args: list) -> list:
+    """Let `--params FILE` (as the offline tools take it) stand for `--ros-args --params-file
+    FILE`; everything else is passed to rclpy as it is."""
+    out = []
+    items = iter(args)
+    for item in items:
+        if item == '--params' or item.startswith('--params='):
+            path = item.split('=', 1)[1] if '=' in item else next(items, None)
+            if not path:
+                raise UserError('--params needs a parameter file')
+            if not Path(path).is_file():
+                raise UserError(f'parameter file not found: {path}')
+            out += ['--ros-args', '--params-file', path]
+        else:
+            out.append(item)
+    return out
+
+
 def main(args=None):
+    args = ros_arguments(list(sys.argv if args is None else args))
     rclpy.init(args=args)
     node = None
     try:
