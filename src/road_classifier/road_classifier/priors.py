@@ -42,7 +42,9 @@ class GammaPrior:
     p(c_k = j) ∝ Δ_j^(a-1) exp(-Δ_j / b). With the paper's a = 1 the density is proportional to
     the survival function exp(-Δ_j / b): a type seen recently is likelier. Δ is measured in
     road-sensor steps divided by ``rate_hz`` (seconds at the nominal rate), or in steps when
-    ``rate_hz`` is None, so a run depends on the sequence only, never on arrival jitter.
+    ``rate_hz`` is None, so a run depends on the sequence only, never on arrival jitter. The
+    parameter defaults count steps (b = 2 steps, 0.1 s at 20 Hz): with b = 2 s the prior is
+    nearly flat over the sub-second flicker between overlapping types (README, measured).
 
     The density forgets a type exponentially fast (after a minute away, e^-30 with b = 2 s), so
     a road type not driven on for a while could never be associated again; a floor ε, the
