@@ -30,12 +30,44 @@ def run_exe(package: str, executable: str, *args, timeout: float = 300, check: b
     return proc
 
 
-def start_exe(package: str, executable: str, *args, env: dict | None = None) -> subprocess.Popen:
-    """Start an installed executable as a separate process (multi-process tests)."""
-    return subprocess.Popen([str(ROOT / 'run'), package, executable, *map(str, args)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+def start_exe(package: str, executable: str, *args, env: dict | None = None,
+              pipe: bool = True) -> subprocess.Popen:
+    """Start an installed executable as a separate process (multi-process tests).
+
+    ``pipe=False`` sends its output to a temporary file (``proc.log_path``) instead of pipes, for
+    long-running nodes whose output nobody reads (a full pipe would block them).
+    """
+    if pipe:
+        out = err = subprocess.PIPE
+        log_path = None
+    else:
+        import tempfile
+        handle = tempfile.NamedTemporaryFile('w', prefix=f'{executable}_', suffix='.log', delete=False)
+        out, err, log_path = handle, subprocess.STDOUT, handle.name
+    proc = subprocess.Popen([str(ROOT / 'run'), package, executable, *map(str, args)],
+                            stdout=out, stderr=err, text=True,
                             env={**os.environ, **(env or {})}, stdin=subprocess.DEVNULL,
                             start_new_session=True)
+    proc.log_path = log_path
+    return proc
+
+
+def wait_for_line(stream, text: str, timeout: float = 30.0) -> str:
+    """Read lines of a child's pipe until one contains ``text``; AssertionError on timeout/EOF."""
+    import select
+    deadline = time.monotonic() + timeout
+    seen = []
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([stream], [], [], max(0.0, deadline - time.monotonic()))
+        if not ready:
+            break
+        line = stream.readline()
+        if not line:
+            break
+        seen.append(line)
+        if text in line:
+            return line
+    raise AssertionError(f'no line with {text!r} within {timeout} s; got: {"".join(seen)[-2000:]}')
 
 
 def stop_process(proc: subprocess.Popen, timeout: float = 10.0) -> tuple[str, str]:

@@ -36,11 +36,12 @@ echo "== 2. start the graph: estimator_node, classifier_node ($particles particl
 start estimator vehicle_dynamics_estimator estimator_node
 start classifier road_classifier classifier_node --ros-args --params-file "$out/params.yaml" -p "particles:=$particles"
 start fusion friction_fusion fusion_node
-setsid ./run friction_fusion record -o "$out/live" --idle 5 \
+setsid ./run friction_fusion record -o "$out/live" --idle 5 --discover 20 \
   /friction/tyre /road/classification /road/classification_smoothed /road/particles /friction/estimate \
   > "$out/record.log" 2>&1 &
 recorder=$!
 pids+=("$recorder")
+for _ in $(seq 300); do grep -q 'record: ready' "$out/record.log" 2>/dev/null && break; sleep 0.1; done
 
 echo "== 3. replay $drive as fast as the graph takes it (no message lost)"
 ./run friction_fusion replay "$drive" --max-rate --topics /vehicle/chassis /road/surface

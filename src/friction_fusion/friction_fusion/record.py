@@ -61,6 +61,7 @@ def record(writer: BagWriter, topics, args, ros_args) -> int:
         for topic in topics:
             node.create_subscription(message_class(types[topic]), topic, callback_for(topic, types[topic]),
                                      qos, raw=True)
+        _wait_for_publishers(node, executor, topics, args.discover)
         start = time.monotonic()
         try:
             while not stop[0]:
@@ -85,6 +86,22 @@ def record(writer: BagWriter, topics, args, ros_args) -> int:
     print_json_line({'output': str(writer.path), 'counts': writer.counts,
                      'messages': sum(writer.counts.values())})
     return status
+
+
+def _wait_for_publishers(node, executor, topics, timeout) -> None:
+    """Spin until every topic has a publisher (or timeout), then say 'ready' on stderr.
+
+    Scripts start the recorder, wait for that line, then start the data: nothing is lost to
+    discovery.
+    """
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and any(node.count_publishers(t) == 0 for t in topics):
+        executor.spin_once(timeout_sec=0.05)
+    for _ in range(10):   # let the reliable reader-writer matching complete
+        executor.spin_once(timeout_sec=0.02)
+    without = [t for t in topics if node.count_publishers(t) == 0]
+    note = f' (no publisher yet on {", ".join(without)})' if without else ''
+    print(f'record: ready, recording {len(topics)} topics{note}', file=sys.stderr, flush=True)
 
 
 def _resolve_types(node, topics, discover_s):
