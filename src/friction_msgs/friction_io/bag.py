@@ -171,8 +171,13 @@ class BagWriter:
         self._writer.open()
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, exc_type, exc, tb):
         self._writer.close()
+        if exc_type is not None:
+            # A run that failed (bad input found midway, Ctrl-C) leaves no half-written bag that
+            # could be mistaken for a complete one.
+            import shutil
+            shutil.rmtree(self.path, ignore_errors=True)
         return False
 
     def _connection(self, topic: str, msgtype: str | None = None):
