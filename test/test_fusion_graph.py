@@ -3,6 +3,7 @@ exactly the offline pipeline's estimates, and the fusion node carries on through
 both neighbours, re-synchronising with the classifier."""
 from __future__ import annotations
 
+import threading
 import time
 
 import numpy as np
@@ -33,6 +34,40 @@ def read_sorted(path, topic):
     return sorted((message_to_fields(m.msg) for m in read_bag(path, [topic])), key=lambda f: f['stamp_ns'])
 
 
+class Listener:
+    """Collects /friction/estimate and /diagnostics on the test's domain, spinning in a thread."""
+
+    def __init__(self):
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from friction_msgs.msg import FrictionEstimate
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=int(ENV['ROS_DOMAIN_ID']))
+        self.node = rclpy.create_node('graph_listener', context=self.context)
+        self.estimates, self.diagnostics = [], []
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self.node.create_subscription(FrictionEstimate, '/friction/estimate', self.estimates.append, qos)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append, qos)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def wait_for(self, count, timeout):
+        deadline = time.monotonic() + timeout
+        while len(self.estimates) < count and time.monotonic() < deadline:
+            time.sleep(0.05)
+
+    def close(self):
+        import rclpy
+        self.executor.shutdown()
+        self.thread.join(timeout=5)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
 def replay(bag):
     proc = run_exe('friction_fusion', 'replay', bag, '--max-rate', '--topics', '/vehicle/chassis',
                    '/road/surface', '--wait-subscribers', '10', timeout=120, env=ENV)
@@ -40,6 +75,7 @@ def replay(bag):
 
 
 def test_live_graph_equals_offline_and_survives_restarts_of_its_neighbours(tmp_path):
+    from friction_io.convert import message_to_fields
     first, second = tmp_path / 'first', tmp_path / 'second'
     cut_bag(CALIBRATION, first, 0.0, 15.0)     # 300 road steps, dry tarmac
     cut_bag(CALIBRATION, second, 15.0, 25.0)   # 200 more, into wet tarmac
@@ -49,9 +85,10 @@ def test_live_graph_equals_offline_and_survives_restarts_of_its_neighbours(tmp_p
     classifier_args = ('road_classifier', 'classifier_node', '--ros-args', '--params-file', CLASSIFIER_PARAMS)
     processes = {'estimator': start_exe('vehicle_dynamics_estimator', 'estimator_node', env=ENV),
                  'classifier': start_exe(*classifier_args, env=ENV),
-                 'fusion': start_exe('friction_fusion', 'fusion_node', env=ENV),
-                 'record': start_exe('friction_fusion', 'record', '-o', tmp_path / 'live',
-                                     '/friction/estimate', '/diagnostics', env=ENV)}
+                 # a long wait for the tyre stream: the result must not depend on the machine's load
+                 'fusion': start_exe('friction_fusion', 'fusion_node', '--ros-args', '-p',
+                                     'tyre_wait_timeout:=2.0', env=ENV)}
+    listener = Listener()
     try:
         time.sleep(2.0)
         replay(first)
@@ -62,13 +99,15 @@ def test_live_graph_equals_offline_and_survives_restarts_of_its_neighbours(tmp_p
         processes['estimator'] = start_exe('vehicle_dynamics_estimator', 'estimator_node', env=ENV)
         time.sleep(1.0)
         replay(second)
+        listener.wait_for(500, timeout=10)
         time.sleep(1.5)   # a diagnostics period after the last estimate
     finally:
+        listener.close()
         outputs = {name: stop_process(proc) for name, proc in reversed(list(processes.items()))}
     for name in ('estimator', 'classifier', 'fusion'):
         assert 'Traceback' not in outputs[name][1], (name, outputs[name][1])
 
-    live = read_sorted(tmp_path / 'live', '/friction/estimate')
+    live = sorted((message_to_fields(m) for m in listener.estimates), key=lambda f: f['stamp_ns'])
     expected = read_sorted(tmp_path / 'offline', '/friction/estimate')
     assert len(expected) == 300 and len(live) == 500
     for got, want in zip(live[:300], expected):
@@ -81,7 +120,7 @@ def test_live_graph_equals_offline_and_survives_restarts_of_its_neighbours(tmp_p
     # with what was learnt kept as the new prior
     assert [e['synchronized'] for e in live[299:303]] == [True, False, True, True]
     np.testing.assert_allclose(live[300]['type_mu'], live[299]['type_mu'], atol=0.02)
-    statuses = [s for array in read_sorted(tmp_path / 'live', '/diagnostics') for s in array['status']
+    statuses = [s for array in listener.diagnostics for s in array.status
                 if s.name == 'friction_fusion: fusion_node']
     values = {kv.key: kv.value for kv in statuses[-1].values}
     assert values['resyncs'] == '1' and values['estimates_published'] == '500'

@@ -2,6 +2,8 @@
 input and classifier restarts, and reports it in diagnostics."""
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -11,6 +13,16 @@ MS = 1_000_000
 # in-process graphs on a domain of their own: other suites' nodes on the shared test domain
 # must not publish into these topics
 DOMAIN_ID = 88
+# equality tests must not depend on the machine's load: a long wait for the tyre stream, so a
+# starved executor never releases a road step early (that rule has its own test)
+PATIENT = 2.0
+
+
+def patient_fusion_node(context):
+    from rclpy.parameter import Parameter
+
+    from friction_fusion.fusion_node import FusionNode
+    return FusionNode(context=context, parameter_overrides=[Parameter('tyre_wait_timeout', value=PATIENT)])
 
 
 @pytest.fixture
@@ -56,9 +68,8 @@ def graph(fusion_context):
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    from friction_fusion.fusion_node import FusionNode
     context, executor = fusion_context
-    node = FusionNode(context=context)
+    node = patient_fusion_node(context)
     probe = Node('fusion_probe', context=context)
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     received = {'estimates': [], 'diagnostics': []}
@@ -134,9 +145,11 @@ def test_node_estimates_equal_the_core_and_restarts_resynchronise(graph):
 def test_a_silent_tyre_stream_releases_the_step_after_the_wait(graph):
     executor, node, pubs, received = graph
     rng = np.random.default_rng(12)
+    start = time.monotonic()
     publish(pubs, 'particles', particle_fields(0, 0, 10, rng))
-    # no tyre message at all: the step is fused after tyre_wait_timeout (0.2 s) anyway
-    assert spin_until(executor, lambda: received['estimates'], timeout=3)
+    # no tyre message at all: the step is fused after tyre_wait_timeout anyway
+    assert spin_until(executor, lambda: received['estimates'], timeout=PATIENT + 3)
+    assert time.monotonic() - start > PATIENT
     estimate = received['estimates'][0]
     assert estimate.header.stamp.sec == 0 and estimate.header.stamp.nanosec == 0
     np.testing.assert_allclose(estimate.type_mu, [1.0, 0.7, 0.3, 0.1])

@@ -9,6 +9,7 @@ import pytest
 
 from conftest import ROOT, run_exe, spin_until
 from test_fusion_node import fusion_context  # noqa: F401 - fixture: in-process graph on its own domain
+from test_fusion_node import patient_fusion_node
 
 PAPER = ROOT / 'bags' / 'paper'
 CALIBRATION = ROOT / 'bags' / 'calibration'
@@ -92,7 +93,6 @@ def test_fusion_node_reproduces_the_offline_estimates(fusion_context, tmp_path):
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    from friction_fusion.fusion_node import FusionNode
     from friction_fusion.offline import run_offline
     out = tmp_path / 'calib_out'
     run_offline(CALIBRATION, out, seed=3, particles=20, show_progress=False)
@@ -103,7 +103,7 @@ def test_fusion_node_reproduces_the_offline_estimates(fusion_context, tmp_path):
     offline = topics['/friction/estimate'][:300]
 
     context, executor = fusion_context
-    node = FusionNode(context=context)
+    node = patient_fusion_node(context)
     probe = Node('offline_probe', context=context)
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     tyre_pub = probe.create_publisher(TyreFrictionMeasurement, '/friction/tyre', qos)
