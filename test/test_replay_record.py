@@ -83,3 +83,26 @@ def test_record_refuses_existing_output(tmp_path):
     (tmp_path / 'exists').mkdir()
     proc = run_exe('friction_fusion', 'record', '-o', tmp_path / 'exists')
     assert proc.returncode == 2 and 'exists' in proc.stderr and 'Traceback' not in proc.stderr
+
+
+def test_record_stopped_by_sigint_closes_a_readable_bag(tmp_path):
+    import os
+    import signal
+    from conftest import wait_for_line
+    bag = _small_bag(tmp_path / 'in', n_road=10)
+    out = tmp_path / 'out'
+    recorder = start_exe('friction_fusion', 'record', '-o', out, '/road/surface', '--discover', '0')
+    try:
+        wait_for_line(recorder.stderr, 'record: ready', timeout=30)
+        proc = run_exe('friction_fusion', 'replay', bag, '--rate', '10', '--topics', '/road/surface', timeout=60)
+        assert proc.returncode == 0, proc.stderr
+        import time
+        time.sleep(0.5)
+        os.killpg(recorder.pid, signal.SIGINT)
+        stdout, stderr = recorder.communicate(timeout=30)
+    finally:
+        stop_process(recorder)
+    assert recorder.returncode == 0, stderr
+    assert 'Traceback' not in stderr
+    assert json.loads(stdout.strip().splitlines()[-1])['counts'] == {'/road/surface': 10}
+    assert len(_decoded(out, '/road/surface')) == 10

@@ -40,10 +40,14 @@ def main(argv=None) -> int:
 def record(writer: BagWriter, topics, args, ros_args) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    rclpy.init(args=ros_args)
+    from rclpy.signals import SignalHandlerOptions
+    # Our own SIGINT/SIGTERM handling: rclpy's would invalidate the context mid-spin, and the
+    # bag must be drained and closed cleanly whatever stops the recorder.
+    rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('record')
     stop = [False]
-    signal.signal(signal.SIGTERM, lambda *_: stop.__setitem__(0, True))
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.__setitem__(0, True))
     types = _resolve_types(node, topics, args.discover)
     last_rx = [None]
     qos = reliable_qos(depth=5000)
