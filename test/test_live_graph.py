@@ -121,7 +121,6 @@ class Probe:
         from diagnostic_msgs.msg import DiagnosticArray
         from friction_msgs.msg import (ChassisSignals, FrictionEstimate, RoadClassification,
                                        RoadSurfaceMeasurement)
-        from friction_io.bag import read_bag  # noqa: F401 - the types registered for replays
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self.node = rclpy.create_node('probe', context=context)

@@ -320,8 +320,9 @@ def test_parameters_refuse_bad_values_naming_them():
 def test_default_yaml_is_the_parameter_table(tmp_path):
     assert resolve(load_params_file(PKG / 'config' / 'default.yaml')) == defaults()
     custom = tmp_path / 'p.yaml'
-    custom.write_text('vehicle_dynamics_estimator:\n  ros__parameters:\n    vehicle:\n      mass: 1800.0\n')
-    assert resolve(load_params_file(custom))['vehicle.mass'] == 1800.0
+    custom.write_text('estimator_node:\n  ros__parameters:\n    vehicle:\n      mass: 1800.0\n'
+                      'classifier_node:\n  ros__parameters:\n    vehicle:\n      mass: 900.0\n')
+    assert resolve(load_params_file(custom))['vehicle.mass'] == 1800.0   # other nodes' sections ignored
     bad = tmp_path / 'bad.yaml'
     bad.write_text('a: [1, 2\n')
     with pytest.raises(ValueError, match='YAML'):

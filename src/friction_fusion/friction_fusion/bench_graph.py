@@ -14,7 +14,6 @@ itself, and prints one JSON line with
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import signal
 import subprocess

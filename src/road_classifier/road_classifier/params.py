@@ -12,7 +12,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 
 @dataclass(frozen=True)
@@ -147,19 +146,9 @@ def _validate_model(params: dict) -> None:
 
 
 def read_parameter_file(path: str | Path) -> dict:
-    """The raw ros__parameters mapping of a parameter file (the first node entry)."""
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ValueError(f'cannot read parameter file {path}: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        raise ValueError(f'parameter file {path} is not valid YAML: {exc}') from None
-    if isinstance(data, dict):
-        for entry in data.values():
-            if isinstance(entry, dict) and isinstance(entry.get('ros__parameters'), dict):
-                return entry['ros__parameters']
-    raise ValueError(f'parameter file {path}: no `<node>: ros__parameters:` mapping')
+    """The classifier's ros__parameters in a parameter file: ``/**`` then ``classifier_node``."""
+    from friction_io.params import load_node_parameters
+    return load_node_parameters(path, 'classifier_node')
 
 
 def load_params(path: str | Path) -> dict:

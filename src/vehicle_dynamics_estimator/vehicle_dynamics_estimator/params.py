@@ -150,35 +150,11 @@ def vehicle_parameters(values: dict) -> VehicleParameters:
                                 if name.startswith('vehicle.')})
 
 
-def _flatten(tree: dict, prefix: str = '') -> dict:
-    flat = {}
-    for key, value in tree.items():
-        if isinstance(value, dict):
-            flat.update(_flatten(value, f'{prefix}{key}.'))
-        else:
-            flat[f'{prefix}{key}'] = value
-    return flat
-
-
 def load_params_file(path: str | Path) -> dict:
-    """Parameters from a ROS 2 parameter file (``<node>: ros__parameters: {...}``), flattened.
+    """Parameters of ``estimator_node`` from a ROS 2 parameter file, flattened to dotted names.
 
-    Every node section (including ``/**``) is merged; nested keys become dotted names.
+    The ``/**`` section then the ``estimator_node`` one (see :mod:`friction_io.params`).
     Raises ValueError with a clear message for a missing or malformed file.
     """
-    import yaml
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f'parameter file not found: {path}')
-    try:
-        tree = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ValueError(f'parameter file {path} is not valid YAML: {exc}') from None
-    if not isinstance(tree, dict):
-        raise ValueError(f'parameter file {path} holds no node sections')
-    params = {}
-    for node, section in tree.items():
-        if not isinstance(section, dict) or 'ros__parameters' not in section:
-            raise ValueError(f'parameter file {path}: section {node!r} has no ros__parameters')
-        params.update(_flatten(section['ros__parameters'] or {}))
-    return params
+    from friction_io.params import load_node_parameters
+    return load_node_parameters(path, 'estimator_node')

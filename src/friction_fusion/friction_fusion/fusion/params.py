@@ -91,19 +91,12 @@ class FusionParameters:
 
 
 def node_section(document: Mapping | None, node_name: str) -> dict:
-    """The ``ros__parameters`` of ``node_name`` in a parameter-file document ({} when absent).
+    """The ``ros__parameters`` a node called ``node_name`` gets from a parameter-file document.
 
-    Accepts ``node_name`` and ``/node_name``; sections of other nodes are ignored.
+    ROS 2's rule (see :mod:`friction_io.params`): ``/**`` first, then ``node_name`` or
+    ``/node_name``; sections of other nodes are ignored.
     """
-    document = document or {}
-    if not isinstance(document, Mapping):
+    if document is not None and not isinstance(document, Mapping):
         raise ValueError('parameter file must be a mapping of node names to sections')
-    merged: dict = {}
-    for key in (node_name, '/' + node_name):
-        section = document.get(key)
-        if section is None:
-            continue
-        if not isinstance(section, Mapping) or not isinstance(section.get('ros__parameters', {}), Mapping):
-            raise ValueError(f'section {key!r} must hold a ros__parameters mapping')
-        merged.update(section.get('ros__parameters') or {})
-    return merged
+    from friction_io.params import node_parameters
+    return node_parameters(document, node_name)

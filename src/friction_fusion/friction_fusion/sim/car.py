@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from .driver import ACCELERATE, BRAKE, COAST, CRUISE, LAUNCH, LAUNCH_MAX_BRAKING, DriverSchedule
+from .driver import ACCELERATE, BRAKE, CRUISE, LAUNCH, LAUNCH_MAX_BRAKING, DriverSchedule
 from .scenario import Scenario
 from .tyre import slip_from_force
 
