@@ -53,9 +53,7 @@ _NUMPY_DTYPE = {
 def to_rosbags(typestore, typename: str, fields: Mapping[str, Any], stamp_ns: int | None = None,
                frame_id: str = ''):
     """Build a rosbags message of ``typename`` from ``fields``; a missing header comes from ``stamp_ns``."""
-    msgdef = typestore.fielddefs[typename]
-    field_list = msgdef[1]
-    cls = typestore.types[typename]
+    cls, field_list = _field_plan(typestore, typename)
     kwargs = {}
     for name, ftype in field_list:
         if name == 'header' and 'header' not in fields:
@@ -66,9 +64,22 @@ def to_rosbags(typestore, typename: str, fields: Mapping[str, Any], stamp_ns: in
             continue
         if name not in fields:
             raise KeyError(f'{typename}: field {name!r} missing from core output')
-        # ftype is (nodetype, detail) in rosbags; nodetype 1 = base, 2 = name, 3 = array, 4 = sequence
-        kwargs[name] = _rosbags_value(_normalise_ftype(ftype), fields[name])
+        kwargs[name] = _rosbags_value(ftype, fields[name])
     return cls(**kwargs)
+
+
+_PLANS: dict = {}
+
+
+def _field_plan(typestore, typename: str):
+    """(message class, [(field name, normalised field type)]) of a type, computed once."""
+    key = (id(typestore), typename)
+    plan = _PLANS.get(key)
+    if plan is None:
+        # rosbags field type: (nodetype, detail); nodetype 1 base, 2 name, 3 array, 4 sequence
+        fields = [(name, _normalise_ftype(ftype)) for name, ftype in typestore.fielddefs[typename][1]]
+        plan = _PLANS[key] = (typestore.types[typename], fields)
+    return plan
 
 
 def _normalise_ftype(ftype):
