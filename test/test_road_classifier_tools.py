@@ -48,7 +48,7 @@ def test_train_writes_a_loadable_parameter_file(trained):
     np.testing.assert_allclose(np.sqrt(np.diagonal(params['region_covariances'], axis1=1,
                                                    axis2=2)), STD, rtol=0.2)
     doc = yaml.safe_load((tmp / 'params.yaml').read_text())
-    assert 'ros__parameters' in doc['/**']
+    assert 'ros__parameters' in doc['classifier_node']
 
 
 def test_train_with_two_components_per_type(trained, tmp_path):

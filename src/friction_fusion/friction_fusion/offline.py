@@ -27,10 +27,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-import yaml
 from friction_io.bag import BagWriter, read_bag
 from friction_io.cli import UserError, print_json_line, progress, run_cli
 from friction_io.convert import message_to_fields
+from friction_io.params import read_parameter_document
 
 from .fusion import FusionParameters, FusionPipeline
 from .fusion.params import node_section
@@ -51,25 +51,11 @@ def package_config(package: str, name: str) -> Path:
 
 
 def read_yaml(path: Path) -> dict:
+    """A parameter-file document; UserError (one line) when it cannot be read."""
     try:
-        document = yaml.safe_load(Path(path).read_text())
-    except OSError as exc:
-        raise UserError(f'cannot read parameter file {path}: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        raise UserError(f'parameter file {path} is not valid YAML: {str(exc).splitlines()[0]}') from None
-    if document is not None and not isinstance(document, dict):
-        raise UserError(f'parameter file {path} must map node names to sections')
-    return document or {}
-
-
-def _flatten(tree: dict, prefix: str = '') -> dict:
-    flat = {}
-    for key, value in tree.items():
-        if isinstance(value, dict):
-            flat.update(_flatten(value, f'{prefix}{key}.'))
-        else:
-            flat[f'{prefix}{key}'] = value
-    return flat
+        return read_parameter_document(path)
+    except ValueError as exc:
+        raise UserError(str(exc).splitlines()[0]) from None
 
 
 def build_cores(params_path, seed: int | None, particles: int | None):
@@ -88,7 +74,7 @@ def build_cores(params_path, seed: int | None, particles: int | None):
         raise UserError(f'{params_path}: {exc}') from None
     ignored = []
 
-    estimator_values = _flatten(sections['estimator_node'])
+    estimator_values = sections['estimator_node']
     ignored += [f'estimator_node.{k}' for k in estimator_values if k not in PARAMETERS]
     try:
         estimator = VehicleDynamicsEstimator.from_params(

@@ -158,17 +158,20 @@ def particle_history(out_bag, params_path, type_name):
 
     Returns (type index, steps (K,), per-step particle means (K, N), variances (K, N), weights (K, N)).
     """
-    import yaml
     from friction_io.convert import message_to_fields
+    from friction_io.params import read_parameter_document
     from .fusion import FusionParameters, FusionPipeline
     from .fusion.params import node_section
-    document = None
-    if params_path:
-        try:
-            document = yaml.safe_load(Path(params_path).read_text())
-        except (OSError, yaml.YAMLError) as exc:
-            raise UserError(f'cannot read parameter file {params_path}: {exc}') from None
-    pipeline = FusionPipeline(FusionParameters.from_dict(node_section(document, 'fusion_node')))
+    from .offline import package_config
+    try:
+        values = node_section(read_parameter_document(package_config('friction_fusion', 'fusion.yaml')),
+                              'fusion_node')
+        if params_path:
+            values.update(node_section(read_parameter_document(params_path), 'fusion_node'))
+        params = FusionParameters.from_dict(values)
+    except ValueError as exc:
+        raise UserError(str(exc).splitlines()[0]) from None
+    pipeline = FusionPipeline(params)
     names = list(pipeline.fusion.type_names)
     if type_name not in names:
         raise UserError(f'unknown road type {type_name!r}; the fusion knows {", ".join(names)}')

@@ -40,8 +40,13 @@ def _flatten(tree: Mapping, prefix: str = '') -> dict:
     return flat
 
 
-def node_parameters(document: Mapping | None, node_name: str) -> dict:
-    """The parameters a node called ``node_name`` gets from a parameter-file document."""
+def node_parameters(document: Mapping | None, node_name: str, known=None) -> dict:
+    """The parameters a node called ``node_name`` gets from a parameter-file document.
+
+    With ``known`` (the names the node declares), keys of the ``/**`` section outside it are
+    dropped, as a ROS 2 node ignores overrides of parameters it does not declare; the node's
+    own section is kept whole, so a misspelt key there still reaches the node's checks.
+    """
     merged: dict = {}
     for key in (*WILDCARDS, node_name, '/' + node_name):
         section = (document or {}).get(key)
@@ -49,7 +54,10 @@ def node_parameters(document: Mapping | None, node_name: str) -> dict:
             continue
         if not isinstance(section, Mapping) or not isinstance(section.get('ros__parameters'), (Mapping, type(None))):
             raise ValueError(f'section {key!r} of the parameter file must hold a ros__parameters mapping')
-        merged.update(_flatten(section.get('ros__parameters') or {}))
+        values = _flatten(section.get('ros__parameters') or {})
+        if known is not None and key in WILDCARDS:
+            values = {k: v for k, v in values.items() if k in known}
+        merged.update(values)
     return merged
 
 

@@ -1,6 +1,6 @@
 # Bundled default: road_classifier parameters trained by `road_classifier train` from calibration
 # (1569 labelled measurements, 1 component(s) per type). Every filter setting is listed.
-/**:
+classifier_node:
   ros__parameters:
     particles: 100
     seed: 0

@@ -171,7 +171,7 @@ def default_params_path() -> Path:
     return Path(__file__).resolve().parent.parent / 'config' / 'default.yaml'
 
 
-def to_ros_parameters(params: dict, node_name: str = '/**') -> dict:
+def to_ros_parameters(params: dict, node_name: str = 'classifier_node') -> dict:
     """Validated params -> the YAML mapping of a ROS 2 parameter file (plain lists, flat arrays)."""
     out = {}
     for key in ALL_KEYS:

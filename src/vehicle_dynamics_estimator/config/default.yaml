@@ -1,7 +1,7 @@
 # Defaults of vehicle_dynamics_estimator (estimator_node and the estimate tool).
 # ROS 2 parameter-file layout; every key is also a node parameter. Units in the comments;
 # ranges and meaning: vehicle_dynamics_estimator/params.py and the package README.
-/**:
+estimator_node:
   ros__parameters:
     vehicle:
       mass: 1500.0   # [kg] vehicle mass m

@@ -68,6 +68,8 @@ class FusionParameters:
             raise ValueError('type_names must list at least one non-empty name')
         for name in ('prior_mu', 'prior_mu_variance', 'process_noise'):
             value = getattr(self, name)
+            if not isinstance(value, (list, tuple)):
+                raise ValueError(f'{name} must be a list of one value per road type, got {value!r}')
             if len(value) != n:
                 raise ValueError(f'{name} has {len(value)} values, type_names has {n}')
             if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in value):
@@ -99,4 +101,5 @@ def node_section(document: Mapping | None, node_name: str) -> dict:
     if document is not None and not isinstance(document, Mapping):
         raise ValueError('parameter file must be a mapping of node names to sections')
     from friction_io.params import node_parameters
-    return node_parameters(document, node_name)
+    known = {f.name for f in fields(FusionParameters)} | set(NODE_ONLY_KEYS)
+    return node_parameters(document, node_name, known=known)
