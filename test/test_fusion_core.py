@@ -10,7 +10,8 @@ from friction_fusion.fusion.alignment import StampAligner
 from friction_fusion.fusion.mixture import mixture_cdf, mixture_moments, mixture_quantile
 
 MS = 1_000_000
-PARAMS = FusionParameters(process_noise=(1e-3, 2e-3, 3e-3, 4e-3))
+# no innovation gate: the random drives below jump mu across 0.1-1.2 to test the filter itself
+PARAMS = FusionParameters(process_noise=(1e-3, 2e-3, 3e-3, 4e-3), innovation_gate=0.0)
 
 
 def particle_set(stamp_ns, step, associations, ancestors=None, weights=None, run_id='run'):
@@ -22,12 +23,16 @@ def particle_set(stamp_ns, step, associations, ancestors=None, weights=None, run
             'weights': np.full(n, 1.0 / n) if weights is None else np.asarray(weights)}
 
 
-def tyre(stamp_ns, mu=float('nan'), variance=float('nan'), valid=False):
-    return {'stamp_ns': stamp_ns, 'mu': mu, 'mu_variance': variance, 'mu_valid': valid}
+def tyre(stamp_ns, mu=float('nan'), variance=float('nan'), valid=False, span=None):
+    fields = {'stamp_ns': stamp_ns, 'mu': mu, 'mu_variance': variance, 'mu_valid': valid}
+    if span is not None:
+        fields['excitation_start_ns'], fields['excitation_end_ns'] = span
+    return fields
 
 
-def random_drive(rng, n_steps, n_particles, resample=False):
-    """Road steps every 50 ms with random associations, tyre messages every 10 ms, some valid."""
+def random_drive(rng, n_steps, n_particles, resample=False, spans=False):
+    """Road steps every 50 ms with random associations, tyre messages every 10 ms, some valid
+    (with ``spans``: each valid one with an excitation span of up to 2 s before its stamp)."""
     steps, tyres = [], []
     for k in range(n_steps):
         ancestors = (np.sort(rng.integers(0, n_particles, n_particles)) if resample and k and rng.random() < 0.3
@@ -37,7 +42,12 @@ def random_drive(rng, n_steps, n_particles, resample=False):
                                   weights / weights.sum()))
     for j in range(n_steps * 5):
         valid = rng.random() < 0.3
-        tyres.append(tyre(10 * MS * j + 3 * MS * (j % 2), rng.uniform(0.1, 1.2), rng.uniform(0.001, 0.05), valid))
+        stamp = 10 * MS * j + 3 * MS * (j % 2)
+        span = None
+        if spans:
+            start = max(1, stamp - int(rng.uniform(0.0, 2.0) * 1e9))
+            span = (start, start + int(rng.uniform(0.0, 1.0) * (stamp - start)))
+        tyres.append(tyre(stamp, rng.uniform(0.1, 1.2), rng.uniform(0.001, 0.05), valid, span))
     return steps, tyres
 
 
@@ -50,12 +60,17 @@ def run_in_stamp_order(pipeline, steps, tyres):
 
 
 def reference_particle_filters(params, steps, tyres, delay_ns=0):
-    """Plain per-particle loop: lineage, zero-order hold and a scalar Kalman filter per type."""
+    """Plain per-particle loop: lineage, zero-order hold, attribution by excitation span over each
+    particle's own list of past road types, innovation gate and a scalar Kalman filter per type."""
     n = len(steps[0]['weights'])
     T = params.n_types
     m = [list(params.prior_mu) for _ in range(n)]
     P = [list(params.prior_mu_variance) for _ in range(n)]
     road = [0] * n
+    history = [[] for _ in range(n)]     # road type of particle i at each step so far
+    effective = []                       # effective stamps of the steps
+    horizon_ns = params.attribution_horizon * 1e9
+    gate = params.innovation_gate
     time = steps[0]['stamp_ns']
     valid = sorted((t for t in tyres if t['mu_valid']), key=lambda t: t['stamp_ns'])
     out = []
@@ -75,9 +90,20 @@ def reference_particle_filters(params, steps, tyres, delay_ns=0):
             t = valid[index]
             index += 1
             predict(t['stamp_ns'])
+            span_start, span_end = t.get('excitation_start_ns', 0), t.get('excitation_end_ns', 0)
+            covering = None
+            if span_start > 0 and horizon_ns > 0:
+                if span_start < effective[-1] - horizon_ns or span_start < effective[0]:
+                    continue
+                first = max(h for h, e in enumerate(effective) if e <= span_start)
+                last = max(h for h, e in enumerate(effective) if e <= span_end)
+                covering = range(first, last + 1)
             for i in range(n):
-                if road[i]:
-                    j = road[i] - 1
+                types = {road[i]} if covering is None else {history[i][h] for h in covering}
+                if len(types) == 1 and types != {0}:
+                    j = types.pop() - 1
+                    if gate > 0 and abs(t['mu'] - m[i][j]) > gate * (P[i][j] + t['mu_variance']) ** 0.5:
+                        continue
                     K = P[i][j] / (P[i][j] + t['mu_variance'])
                     m[i][j] += K * (t['mu'] - m[i][j])
                     P[i][j] = (1 - K) * P[i][j]
@@ -88,6 +114,8 @@ def reference_particle_filters(params, steps, tyres, delay_ns=0):
         m = [list(m[a[i]]) for i in range(n)]
         P = [list(P[a[i]]) for i in range(n)]
         road = [int(s['associations'][i]) or road[a[i]] for i in range(n)]
+        history = [history[a[i]] + [road[i]] for i in range(n)]
+        effective.append(start)
         out.append((np.array(m), np.array(P), np.array(road)))
     return out
 
@@ -121,6 +149,132 @@ def test_vectorised_particles_with_resampling_match_a_per_particle_loop():
         if road[best]:
             assert estimate['mu_best_particle'] == pytest.approx(m[best, road[best] - 1], abs=1e-12)
     np.testing.assert_allclose(pipeline.fusion.m, reference[-1][0], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize('horizon, gate', [(1.0, 0.0), (5.0, 2.0), (0.0, 0.0)])
+def test_attribution_by_span_and_gate_match_a_per_particle_loop(horizon, gate):
+    """Random spans over resampled particles: the ring (wrapping at 1 s, growing at 5 s) and the
+    gate equal a plain loop over each particle's own list of road types; horizon 0 = stamp rule."""
+    rng = np.random.default_rng(12)
+    steps, tyres = random_drive(rng, 200, 20, resample=True, spans=True)
+    params = FusionParameters(process_noise=(1e-3, 2e-3, 3e-3, 4e-3), attribution_horizon=horizon,
+                              innovation_gate=gate)
+    pipeline = FusionPipeline(params)
+    estimates = run_in_stamp_order(pipeline, steps, tyres)
+    reference = reference_particle_filters(params, steps, tyres)
+    if horizon == 0.0:
+        reference = reference_particle_filters(PARAMS, steps, [{k: v for k, v in t.items()
+                                                                if not k.startswith('excitation')}
+                                                               for t in tyres])
+    for s, estimate, (m, P, _) in zip(steps, estimates, reference):
+        mean, variance = mixture_moments(s['weights'], m, P)
+        np.testing.assert_allclose(estimate['type_mu'], mean, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(estimate['type_mu_variance'], variance, rtol=0, atol=1e-12)
+    counters = pipeline.counters()
+    if horizon == 1.0:
+        assert counters['mu_dropped_outside_horizon'] > 0 and pipeline.fusion.history.capacity == 64
+    if horizon == 5.0:
+        assert counters['particle_gated'] > 0 and pipeline.fusion.history.capacity == 128
+    if horizon:
+        assert counters['mu_skipped_type_change'] > 0 and counters['particle_skips_type_change'] > 0
+    else:
+        assert counters['mu_skipped_type_change'] == counters['mu_dropped_outside_horizon'] == 0
+
+
+def three_particle_drive():
+    """Steps every 50 ms. Particle 0: dry, wet from step 10 (clutter at 12), snow from 25.
+    Particle 1: dry throughout. Particle 2: ice until step 20, where it is resampled from
+    particle 0 (ancestors [0, 1, 0]) and inherits its past."""
+    steps = []
+    for k in range(40):
+        p0 = 1 if k < 10 else 2 if k < 25 else 3
+        p0 = 0 if k == 12 else p0
+        ancestors = [0, 1, 0] if k == 20 else [0, 1, 2]
+        steps.append(particle_set(50 * MS * k, k, [p0, 1, 4 if k < 20 else p0], ancestors))
+    return steps
+
+
+def test_mu_goes_to_the_road_type_of_its_excitation_span():
+    params = FusionParameters(process_noise=(0.0,) * 4, innovation_gate=0.0)
+    pipeline = FusionPipeline(params)
+    tyres = [tyre(10 * MS * j) for j in range(200)]
+    tyres += [tyre(1200 * MS, 0.9, 0.01, True, (200 * MS, 700 * MS)),    # across dry -> wet (step 10)
+              tyre(1400 * MS, 0.55, 0.01, True, (600 * MS, 900 * MS)),   # within wet, stamped on snow
+              tyre(1500 * MS, 0.25, 0.01, True)]                         # no span: type at the stamp
+    estimates = run_in_stamp_order(pipeline, three_particle_drive(), tyres)
+    m = pipeline.fusion.m
+    # straddling the change: particles 0 and 2 (same past) skip it, particle 1 (dry) takes it
+    dry, P_dry = 1.0, 0.1
+    for value in (0.9, 0.55, 0.25):                                        # particle 1 is dry for all three
+        dry += P_dry / (P_dry + 0.01) * (value - dry)
+        P_dry = P_dry * 0.01 / (P_dry + 0.01)
+    assert m[1, 0] == pytest.approx(dry, abs=1e-12)
+    assert m[0, 0] == m[2, 0] == 1.0
+    # within wet: particles 0 and 2 update wet, not snow, their type at the message stamp
+    wet = 0.7 + 0.1 / 0.11 * (0.55 - 0.7)
+    assert m[0, 1] == pytest.approx(wet, abs=1e-12) and m[2, 1] == pytest.approx(wet, abs=1e-12)
+    # without a span the stamp rule: snow for particles 0 and 2, dry for particle 1
+    snow = 0.3 + 0.1 / 0.11 * (0.25 - 0.3)
+    assert m[0, 2] == pytest.approx(snow, abs=1e-12) and m[2, 2] == pytest.approx(snow, abs=1e-12)
+    assert m[1, 2] == 0.3 and m[1, 1] == 0.7 and np.all(m[:, 3] == 0.1)
+    counters = pipeline.counters()
+    assert counters['mu_fused'] == 3 and estimates[-1]['mu_measurements_fused'] == 3
+    assert counters['mu_skipped_type_change'] == 1 and counters['particle_skips_type_change'] == 2
+    assert counters['mu_dropped_outside_horizon'] == counters['mu_gated'] == 0
+
+
+def test_spans_before_the_history_or_the_horizon_are_dropped():
+    params = FusionParameters(process_noise=(0.0,) * 4, attribution_horizon=1.0)
+    pipeline = FusionPipeline(params)
+    steps = [particle_set(100 * MS + 50 * MS * k, k, [2]) for k in range(60)]
+    tyres = [tyre(10 * MS * j) for j in range(320)]
+    tyres += [tyre(500 * MS, 0.6, 0.01, True, (50 * MS, 400 * MS)),      # begins before the first step
+              tyre(2900 * MS, 0.6, 0.01, True, (1850 * MS, 2000 * MS)),  # 1.05 s before the latest step
+              tyre(2900 * MS, 0.6, 0.01, True, (1950 * MS, 2000 * MS))]  # within the horizon: fused
+    run_in_stamp_order(pipeline, steps, tyres)
+    counters = pipeline.counters()
+    assert counters['mu_dropped_outside_horizon'] == 2 and counters['mu_fused'] == 1
+    with pytest.raises(ValueError, match='excitation span'):
+        pipeline.add_tyre(tyre(3100 * MS, 0.6, 0.01, True, (3000 * MS, 3200 * MS)))   # ends after its stamp
+
+
+def test_the_history_grows_to_the_horizon_and_survives_a_resync():
+    params = FusionParameters(process_noise=(0.0,) * 4)                # 20 s horizon
+    pipeline = FusionPipeline(params)
+    steps = [particle_set(50 * MS * k, k, [1 if k < 100 else 4]) for k in range(500)]   # ice from 5 s
+    tyres = [tyre(10 * MS * j) for j in range(2500)]
+    tyres += [tyre(24_000 * MS, 1.1, 0.01, True, (4100 * MS, 4800 * MS))]   # dry, 19.9 s before: fused
+    run_in_stamp_order(pipeline, steps, tyres)
+    assert pipeline.fusion.history.capacity == 512 and pipeline.fusion.m[0, 0] != 1.0
+    assert pipeline.fusion.m[0, 3] == 0.1
+    # a new run re-initialises the mirror: its particles have no past before the resync
+    pipeline.add_particles(particle_set(25_000 * MS, 0, [4], run_id='other'))
+    pipeline.add_tyre(tyre(25_100 * MS, 0.1, 0.01, True, (24_500 * MS, 24_900 * MS)))
+    pipeline.add_particles(particle_set(25_200 * MS, 1, [4], run_id='other'))
+    pipeline.add_tyre(tyre(25_200 * MS))
+    assert pipeline.counters()['mu_dropped_outside_horizon'] == 1
+
+
+def test_innovation_gate_stops_an_outlier_but_not_the_first_measurement():
+    def final_dry(gate, values):
+        pipeline = FusionPipeline(FusionParameters(process_noise=(0.0,) * 4, innovation_gate=gate))
+        steps = [particle_set(50 * MS * k, k, [1]) for k in range(10)]
+        tyres = [tyre(10 * MS * j) for j in range(50)]
+        tyres += [tyre((100 + 50 * i) * MS, value, 0.001, True) for i, value in enumerate(values)]
+        run_in_stamp_order(pipeline, steps, tyres)
+        return pipeline.fusion.m[0, 0], pipeline.counters()
+    # the first value, 0.88 from the prior 1.0, is inside 5 sqrt(0.1 + 0.001) = 1.59: fused
+    first, counters = final_dry(5.0, [0.12])
+    assert first == pytest.approx(1.0 + 0.1 / 0.101 * (0.12 - 1.0), abs=1e-12) and counters['mu_gated'] == 0
+    # converged on 1.2, a cross-surface 0.12 is 24 sigma off: gated, the estimate keeps 1.2
+    gated, counters = final_dry(5.0, [1.2, 0.12])
+    assert gated == pytest.approx(1.0 + 0.1 / 0.101 * 0.2, abs=1e-12)
+    assert counters['mu_gated'] == counters['particle_gated'] == 1 and counters['mu_fused'] == 1
+    # a value within the gate passes, and gate 0 lets the outlier through
+    near, counters = final_dry(5.0, [1.2, 1.25])
+    assert near > gated and counters['mu_gated'] == 0 and counters['mu_fused'] == 2
+    ungated, counters = final_dry(0.0, [1.2, 0.12])
+    assert ungated < 0.7 and counters['mu_gated'] == 0
 
 
 def test_mixture_moments_and_quantile_against_hand_computed_values():
@@ -280,6 +434,7 @@ def test_aligner_buffer_overflow_and_late_tyres_are_counted():
     {'prior_mu': (1.0, 0.5)}, {'prior_mu_variance': (0.1, 0.0, 0.1, 0.1)}, {'quantile_level': 0.7},
     {'process_noise': (-1.0, 0, 0, 0)}, {'road_sensor_delay': -0.1}, {'tyre_wait_timeout': 0.0},
     {'type_names': ()}, {'bogus': 1}, {'max_buffered_tyre': 0}, {'prior_mu': (1.0, float('nan'), 0.3, 0.1)},
+    {'attribution_horizon': -1.0}, {'innovation_gate': float('nan')}, {'innovation_gate': 101.0},
 ])
 def test_invalid_parameters_are_refused_with_the_name(changes):
     with pytest.raises(ValueError, match=next(iter(changes)) if 'bogus' not in changes else 'bogus'):

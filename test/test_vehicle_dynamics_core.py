@@ -193,6 +193,27 @@ def test_valid_mu_outputs_never_share_data():
     assert not after['mu_valid'] and after['mu'] == outputs[valid_idx[0]]['mu']
 
 
+def test_valid_mu_names_the_excitation_that_identified_it():
+    rows = traction_drive(np.random.default_rng(1), utilisations=(0.8, 0.85, 0.9), ratio=1.004, hold=1.0, cruise=1.5)
+    est = VehicleDynamicsEstimator.from_params(None)
+    outputs = run(est, rows)
+    assert all({'excitation_start_ns', 'excitation_end_ns'} <= set(o) for o in outputs)
+    assert all(o['excitation_start_ns'] == o['excitation_end_ns'] == 0 for o in outputs if not o['mu_valid'])
+    stamps = np.array([o['stamp_ns'] for o in outputs])
+    forces = np.array([o['normalized_force'] for o in outputs])
+    valid = [o for o in outputs if o['mu_valid']]
+    assert len(valid) >= 2
+    previous_stamp = 0
+    for o in valid:
+        start, end = o['excitation_start_ns'], o['excitation_end_ns']
+        # the high-force part of this fit's data: after the previous fit, ended an episode gap before the stamp
+        assert previous_stamp < start < end < o['stamp_ns'] - 0.4e9
+        inside = (stamps >= start) & (stamps <= end)
+        assert forces[stamps == start][0] >= 0.5 * np.nanmax(forces[inside]) - 1e-12
+        assert np.nanmax(forces[inside]) >= 0.7 * o['mu']            # the excitation reaches the curve
+        previous_stamp = o['stamp_ns']
+
+
 def test_low_friction_detected_on_ice_at_low_utilisation_not_on_dry():
     flags = {}
     for name, mu, stiffness, forces in (('ice', 0.1, 8.0, (0.06, 0.08)), ('dry', 1.25, 25.0, (0.3, 0.4))):
@@ -240,6 +261,28 @@ def test_lateral_branch_estimates_cornering_stiffness():
     assert lateral[-1]['slip_stiffness'] == pytest.approx(c_alpha, rel=0.15)
     assert abs(lateral[-1]['yaw_rate_error']) < 0.02
     assert not any(o['mu_valid'] for o in lateral)      # no saturation, no mu_lat claimed
+
+
+def test_lateral_mu_names_its_saturated_stretch():
+    v = VehicleParameters()
+    K = (1 - 1 / 1.3) / (v.gravity * 15.0)
+    speed, saturation_from = 20.0, 300
+    est = VehicleDynamicsEstimator.from_params(None)
+    lateral = []
+    for k in range(400):
+        ay = 2.0 if k < saturation_from else 6.0
+        steer = ay / speed * (v.wheelbase + K * speed ** 2) / speed
+        yaw = ay / speed if k < saturation_from else 0.4 * ay / speed     # the front axle slides
+        sample = dict(stamp_ns=1_000_000_000 + k * 10_000_000, wheel_speed=np.full(4, speed / v.wheel_radius),
+                      driveshaft_torque=30.0, steering_angle=steer, yaw_rate=yaw, longitudinal_acceleration=0.0,
+                      lateral_acceleration=ay, brake_active=False)
+        lateral += [o for o in est.process(sample) if o['source'] == SOURCE_LATERAL]
+    (claimed,) = [o for o in lateral if o['mu_valid']]
+    assert claimed['mu'] == pytest.approx(6.0 / v.gravity)
+    assert claimed['excitation_start_ns'] == 1_000_000_000 + saturation_from * 10_000_000
+    assert claimed['excitation_end_ns'] == claimed['stamp_ns']
+    assert claimed['stamp_ns'] - claimed['excitation_start_ns'] >= PARAMETERS['lateral_saturation_time'].default * 1e9
+    assert all(o['excitation_start_ns'] == o['excitation_end_ns'] == 0 for o in lateral if not o['mu_valid'])
 
 
 # --- bad input -------------------------------------------------------------------------------------

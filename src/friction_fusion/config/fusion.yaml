@@ -13,4 +13,11 @@ fusion_node:
     quantile_level: 0.05          # the conservative lower quantile reported
     tyre_wait_timeout: 0.2        # [s wall] a road step waits this long for a silent tyre stream
     max_buffered_tyre: 2000       # valid mu waiting for the next road step
+    # A valid mu goes to the road type each particle held over the mu's excitation span (the data
+    # that identified it), looked up in a per-particle history of this many seconds; a particle
+    # whose type changed inside the span skips it. 0: the road type at the message stamp.
+    attribution_horizon: 20.0     # [s]
+    # A particle skips a mu more than this many innovation standard deviations, sqrt(P + R), from
+    # its estimate (stops single cross-surface outliers; can lock in a wrong first value). 0: off.
+    innovation_gate: 5.0
     queue_depth: 1000             # reliable input queues, deep so a --max-rate replay loses nothing

@@ -29,6 +29,8 @@ _RANGES = {
     'road_sensor_delay': FloatingPointRange(from_value=0.0, to_value=10.0),
     'quantile_level': FloatingPointRange(from_value=1e-6, to_value=0.5),
     'tyre_wait_timeout': FloatingPointRange(from_value=1e-3, to_value=60.0),
+    'attribution_horizon': FloatingPointRange(from_value=0.0, to_value=3600.0),
+    'innovation_gate': FloatingPointRange(from_value=0.0, to_value=100.0),
 }
 
 

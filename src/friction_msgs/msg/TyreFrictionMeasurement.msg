@@ -36,3 +36,6 @@ float64 rolling_radius_ratio_variance
 float64 slip_offset             # identified slip offset
 float64 yaw_rate_nominal        # [rad/s], single-track model from steering angle and speed
 float64 yaw_rate_error          # [rad/s], measured minus nominal
+# --- the data that identified mu (read by the fusion to attribute mu to a road type) ---
+int64 excitation_start_ns       # header-clock stamp [ns] of the first chassis sample of the excitation
+int64 excitation_end_ns         # ... and of its last one; both 0 when mu_valid is false

@@ -46,6 +46,7 @@ estimator_node:
     episode_gap: 0.5   # [s] time without a traction sample near the peak force that ends an excitation episode
     episode_end_ratio: 0.7   # [-] a traction sample above this fraction of the window peak force keeps the episode going
     fit_force_span: 0.5   # [-] a window must reach down to this fraction of its peak force: it has to show the curve
+    excitation_force_ratio: 0.5   # [-] samples of a fit window above this fraction of its peak force are the excitation that identifies mu (its stamps: excitation_start_ns, excitation_end_ns)
     mu_max_bound: 2.0   # [-] largest mu the fit may return; a fit at the bound only bounds mu
     slip_offset_prior_std: 0.001   # [-] prior standard deviation of the slip offset in the fit
     stiffness_relative_std_max: 0.3   # [-] a fit whose slip stiffness is this uncertain (std / C) does not identify mu

@@ -13,6 +13,12 @@ measurement): traction samples are collected into a window that is fitted once, 
 enters at most one fit and each valid mu uses data no other valid mu used. ``mu_valid`` is true
 on the one output of the sample that completed an identifiable fit; afterwards ``mu`` keeps the
 last valid value for display with ``mu_valid`` false.
+
+Every valid mu names the data that identified it: ``excitation_start_ns`` .. ``excitation_end_ns``,
+the stamps of the first and last window sample above ``excitation_force_ratio`` of the window's
+peak force (the bent part of the curve; the low-force samples only anchor the slope), or the
+saturated stretch of a lateral mu. The fusion attributes mu to the road under the car over that
+span, not to the road at the stamp of the output (``episode_gap`` later). Both are 0 otherwise.
 """
 from __future__ import annotations
 
@@ -65,7 +71,7 @@ class VehicleDynamicsEstimator:
         self.front_acc = 0.0
         self.force_f = NAN
         self.slip_f = NAN
-        self.window: deque = deque()          # (slip, F_norm) of the current excitation episode
+        self.window: deque = deque()          # (speed ratio, F_norm, noises, stamp) of the current episode
         self.window_peak = 0.0
         self.pending = False                  # an episode waiting for the radius ratio
         self.last_excited_t = -math.inf
@@ -74,6 +80,7 @@ class VehicleDynamicsEstimator:
         self.mu_variance = NAN
         self.last_fit: BrushFit | None = None
         self.fitted_this_step = False
+        self.excitation_ns = (0, 0)           # span of the data behind the last valid mu
 
     @classmethod
     def from_params(cls, params: dict | None = None) -> 'VehicleDynamicsEstimator':
@@ -181,13 +188,16 @@ class VehicleDynamicsEstimator:
         lower_bound = self._lower_bound(t, condition)
         low_friction = self._low_friction()
 
-        mu_valid = self._collect_and_fit(t, condition, slip, force, ground_speed, slip_noise, force_noise)
+        mu_valid = self._collect_and_fit(stamp_ns, t, condition, slip, force, ground_speed, slip_noise,
+                                         force_noise)
+        excitation_start_ns, excitation_end_ns = self.excitation_ns if mu_valid else (0, 0)
 
         nominal = self.lateral.nominal_yaw_rate(ground_speed, steer) if moving else NAN
         out = {
             'stamp_ns': stamp_ns, 'source': SOURCE_LONGITUDINAL, 'slip': slip, 'normalized_force': force,
             'slip_stiffness': self.stiffness.stiffness, 'slip_stiffness_variance': self.stiffness.stiffness_variance,
             'mu_valid': mu_valid, 'mu': self.mu, 'mu_variance': self.mu_variance,
+            'excitation_start_ns': excitation_start_ns, 'excitation_end_ns': excitation_end_ns,
             'driving_condition': condition,
             'utilization': abs(force) / self.mu if self.mu == self.mu else NAN,
             'mu_lower_bound': lower_bound, 'low_friction_detected': low_friction,
@@ -199,7 +209,7 @@ class VehicleDynamicsEstimator:
         }
         outputs = [out]
         if condition == cond.CORNERING and moving:
-            lateral = self.lateral.step(t, dt, ground_speed, steer, yaw_rate, lateral_acc)
+            lateral = self.lateral.step(stamp_ns, dt, ground_speed, steer, yaw_rate, lateral_acc)
             if lateral is not None:
                 self.counters['lateral_outputs'] += 1
                 self.counters['lateral_mu_valid'] += int(lateral['mu_valid'])
@@ -216,7 +226,7 @@ class VehicleDynamicsEstimator:
         return math.sqrt(2.0 * self.p['wheel_speed_noise'] ** 2 / front_sum ** 2
                          + self.speed_filter.P[0][0] / max(speed_filtered, 0.1) ** 2)
 
-    def _collect_and_fit(self, t: float, condition: int, slip: float, force: float, speed: float,
+    def _collect_and_fit(self, stamp_ns: int, t: float, condition: int, slip: float, force: float, speed: float,
                          slip_noise: float, force_noise: float) -> bool:
         """Collect traction and free-rolling samples; fit the window once per excitation episode.
 
@@ -232,7 +242,7 @@ class VehicleDynamicsEstimator:
             return self._fit()
         if condition in (cond.TRACTION, cond.FREE_ROLLING) and slip == slip and speed >= p['fit_min_speed'] \
                 and not (self.pending and len(window) >= p['fit_window_samples']):
-            window.append(((slip + 1.0) / self.ratio.rho, force, slip_noise, force_noise))
+            window.append(((slip + 1.0) / self.ratio.rho, force, slip_noise, force_noise, stamp_ns))
             if abs(force) > self.window_peak:
                 self.window_peak = abs(force)
             if abs(force) >= p['episode_end_ratio'] * self.window_peak:
@@ -267,8 +277,9 @@ class VehicleDynamicsEstimator:
     def _fit(self) -> bool:
         p = self.p
         offset_std = math.hypot(p['slip_offset_prior_std'], math.sqrt(self.ratio.P) / self.ratio.rho)
-        speed_ratio, force, slip_noise, force_noise = (np.array(c) for c in zip(*self.window))
+        speed_ratio, force, slip_noise, force_noise, stamps = (np.array(c) for c in zip(*self.window))
         slip = self.ratio.rho * speed_ratio - 1.0
+        excited = stamps[np.abs(force) >= p['excitation_force_ratio'] * self.window_peak]
         fit = fit_brush(slip, force, slip_noise, force_noise, 0.0, offset_std,
                         p['mu_max_bound'], p['mu_variance_max'],
                         stiffness_guess=min(max(self.stiffness.stiffness, 2.0), 150.0),
@@ -282,6 +293,7 @@ class VehicleDynamicsEstimator:
         if fit.identifiable:
             self.counters['fits_valid'] += 1
             self.mu, self.mu_variance = fit.mu, fit.mu_variance
+            self.excitation_ns = (int(excited[0]), int(excited[-1]))
             return True
         self.counters[f'fits_rejected_{fit.reason}'] += 1
         return False
@@ -332,6 +344,7 @@ class VehicleDynamicsEstimator:
             'stamp_ns': stamp_ns, 'source': SOURCE_LONGITUDINAL, 'slip': NAN, 'normalized_force': NAN,
             'slip_stiffness': self.stiffness.stiffness, 'slip_stiffness_variance': self.stiffness.stiffness_variance,
             'mu_valid': False, 'mu': self.mu, 'mu_variance': self.mu_variance,
+            'excitation_start_ns': 0, 'excitation_end_ns': 0,
             'driving_condition': cond.INVALID_INPUT, 'utilization': NAN, 'mu_lower_bound': NAN,
             'low_friction_detected': False, 'ground_speed': NAN, 'longitudinal_acceleration_used': NAN,
             'front_axle_load': NAN, 'longitudinal_force': NAN,

@@ -8,7 +8,8 @@ C_r = ratio * C_alpha (F_y/F_z per rad), lateral forces from a_y with static loa
     r_nominal = v delta / (l + K v^2)                                  (nominal yaw rate)
 1/C_alpha is estimated by a scalar Kalman filter on the first line. When the measured yaw rate
 falls clearly short of the nominal one (the ESC-style comparison the paper names), the front axle
-saturates and mu_lat ~ |a_y| / g; it is claimed once per saturated stretch.
+saturates and mu_lat ~ |a_y| / g; it is claimed once per saturated stretch, and the stretch so far
+(its first and current sample) is the excitation span of that mu.
 """
 from __future__ import annotations
 
@@ -29,7 +30,7 @@ class LateralEstimator:
         self.mu = math.nan
         self.mu_variance = math.nan
         self._saturated: list[float] = []
-        self._saturated_since = None
+        self._saturated_since = None                          # stamp [ns] of the stretch's first sample
         self._claimed = False
         self.peak = 0.0
         self.peak_time = -math.inf
@@ -47,10 +48,11 @@ class LateralEstimator:
         K = (1.0 - 1.0 / self.ratio) * self.w / g
         return speed * steer / (self.vehicle.wheelbase + K * speed * speed)
 
-    def step(self, t: float, dt: float, speed: float, steer: float, yaw_rate: float,
+    def step(self, stamp_ns: int, dt: float, speed: float, steer: float, yaw_rate: float,
              lateral_acceleration: float) -> dict | None:
-        """One cornering sample; returns the SOURCE_LATERAL fields it has, or None."""
+        """One cornering sample (header stamp in ns); returns the SOURCE_LATERAL fields it has, or None."""
         p, v = self.p, self.vehicle
+        t = stamp_ns * 1e-9
         ay = lateral_acceleration
         if not math.isfinite(ay) or abs(ay) < p['lateral_min_acceleration']:
             self._end_stretch()
@@ -74,10 +76,10 @@ class LateralEstimator:
         mu_valid = False
         if saturated:
             if self._saturated_since is None:
-                self._saturated_since = t
+                self._saturated_since = stamp_ns
             self._saturated.append(abs(force))
             n = len(self._saturated)
-            if not self._claimed and t - self._saturated_since >= p['lateral_saturation_time'] and n >= 5:
+            if not self._claimed and (stamp_ns - self._saturated_since) * 1e-9 >= p['lateral_saturation_time'] and n >= 5:
                 mean = sum(self._saturated) / n
                 var = sum((f - mean) ** 2 for f in self._saturated) / (n - 1)
                 self.mu = mean
@@ -93,6 +95,8 @@ class LateralEstimator:
             'mu_valid': mu_valid,
             'mu': self.mu,
             'mu_variance': self.mu_variance,
+            'excitation_start_ns': self._saturated_since if mu_valid else 0,
+            'excitation_end_ns': stamp_ns if mu_valid else 0,
             'mu_lower_bound': self.peak,
             'longitudinal_force': v.mass * ay * v.cg_to_rear_axle / v.wheelbase,  # front-axle F_y
             'yaw_rate_nominal': nominal,

@@ -85,6 +85,9 @@ PARAMETERS: dict[str, Parameter] = {
                                    'a traction sample above this fraction of the window peak force keeps the episode going'),
     'fit_force_span': Parameter(0.5, '-', 0.0, 1.0,
                                 'a window must reach down to this fraction of its peak force: it has to show the curve'),
+    'excitation_force_ratio': Parameter(0.5, '-', 0.0, 1.0,
+                                        'samples of a fit window above this fraction of its peak force are the excitation '
+                                        'that identifies mu (its stamps: excitation_start_ns, excitation_end_ns)'),
     'mu_max_bound': Parameter(2.0, '-', 0.3, 5.0, 'largest mu the fit may return; a fit at the bound only bounds mu'),
     'slip_offset_prior_std': Parameter(0.001, '-', 1e-5, 0.1, 'prior standard deviation of the slip offset in the fit'),
     'stiffness_relative_std_max': Parameter(0.3, '-', 0.01, 10.0,

@@ -14,6 +14,7 @@ import numpy as np
 
 from . import kalman
 from .alignment import StampAligner
+from .history import RoadTypeHistory
 from .mixture import mixture_moments, mixture_quantile
 from .params import FusionParameters
 
@@ -21,7 +22,8 @@ NS_PER_S = 1_000_000_000
 
 
 class FrictionFusion:
-    """Per-particle friction state: m, P (N, T), last non-clutter association (N,), weights (N,)."""
+    """Per-particle friction state: m, P (N, T), last non-clutter association (N,), weights (N,),
+    and the road-type history (N, steps) that attributes a mu to the road of its excitation."""
 
     def __init__(self, params: FusionParameters | None = None):
         self.params = params or FusionParameters()
@@ -30,6 +32,9 @@ class FrictionFusion:
         self.prior_m = np.asarray(self.params.prior_mu, dtype=float)
         self.prior_P = np.asarray(self.params.prior_mu_variance, dtype=float)
         self.process_noise = np.asarray(self.params.process_noise, dtype=float)
+        self.delay_ns = round(self.params.road_sensor_delay * NS_PER_S)
+        self.horizon_ns = round(self.params.attribution_horizon * NS_PER_S)
+        self.history: RoadTypeHistory | None = None
         self.m: np.ndarray | None = None
         self.P: np.ndarray | None = None
         self.road_type: np.ndarray | None = None   # last non-clutter association, 1..T, 0 = none yet
@@ -41,6 +46,11 @@ class FrictionFusion:
         self.fused = 0                 # measurements fused into at least one particle
         self.dropped = 0               # measurements no particle had a road type for
         self.particle_drops = 0        # (measurement, particle) pairs skipped for lack of a road type
+        self.dropped_outside_horizon = 0   # spans before the oldest step held / older than the horizon
+        self.skipped_type_change = 0   # measurements at least one particle skipped: type changed in the span
+        self.particle_skips_type_change = 0
+        self.gated = 0                 # measurements at least one particle gated out
+        self.particle_gated = 0
         self.resyncs = 0
 
     @property
@@ -55,20 +65,42 @@ class FrictionFusion:
         if self.time_ns is None or stamp_ns > self.time_ns or stamp_ns < self.time_ns - NS_PER_S:
             self.time_ns = int(stamp_ns)
 
-    def fuse_measurement(self, stamp_ns: int, mu: float, variance: float) -> int:
-        """Kalman-update each particle's current road type with one valid mu (eq. 15, 16).
+    def fuse_measurement(self, stamp_ns: int, mu: float, variance: float,
+                         excitation_start_ns: int = 0, excitation_end_ns: int = 0) -> int:
+        """Kalman-update each particle's road type with one valid mu (eq. 15, 16).
 
-        Returns the number of particles updated (0 before the first road step).
+        The road type is the one the particle held over the steps covering the excitation span
+        [excitation_start_ns, excitation_end_ns], the data that identified mu; a particle whose
+        type changed inside the span skips the measurement, and a span older than the horizon is
+        dropped. Without a span (0) it is the particle's road type at ``stamp_ns``. Particles whose
+        innovation exceeds the gate skip it too. Returns the number of particles updated.
         """
         if self.m is None:
             self.dropped += 1
             return 0
         self._predict_to(stamp_ns)
-        updated = kalman.update(self.m, self.P, self.road_type - 1, float(mu), float(variance))
-        self.particle_drops += self.n_particles - updated
+        columns = self.road_type - 1
+        type_change = None
+        if excitation_start_ns > 0 and self.history is not None:
+            span = self.history.span_types(excitation_start_ns, excitation_end_ns)
+            if span is None:
+                self.dropped_outside_horizon += 1
+                return 0
+            lowest, highest = span
+            type_change = lowest != highest
+            columns = np.where(type_change, -1, lowest.astype(np.int64) - 1)
+            changed = int(np.count_nonzero(type_change))
+            self.particle_skips_type_change += changed
+            self.skipped_type_change += int(changed > 0)
+        no_type = columns < 0 if type_change is None else (columns < 0) & ~type_change
+        self.particle_drops += int(np.count_nonzero(no_type))
+        updated, gated = kalman.update(self.m, self.P, columns, float(mu), float(variance),
+                                       self.params.innovation_gate)
+        self.particle_gated += gated
+        self.gated += int(gated > 0)
         if updated:
             self.fused += 1
-        else:
+        elif no_type.all():
             self.dropped += 1
         return updated
 
@@ -82,13 +114,16 @@ class FrictionFusion:
         self.P = np.tile(variance, (n_particles, 1))
         self.road_type = np.zeros(n_particles, dtype=np.int64)
         self.weights = np.full(n_particles, 1.0 / n_particles)
+        # the new particles have no past: spans before this step are dropped
+        self.history = RoadTypeHistory(n_particles, self.horizon_ns) if self.horizon_ns > 0 else None
 
     def apply_step(self, stamp_ns: int, run_id: str, step: int, ancestors: np.ndarray,
                    associations: np.ndarray, weights: np.ndarray) -> dict:
         """Mirror one classifier step (checked arrays, see :func:`check_particle_set`) and estimate.
 
         Resampling is carried along by indexing every per-particle array with ``ancestors`` once;
-        then each particle's road type becomes its new association unless that is clutter.
+        then each particle's road type becomes its new association unless that is clutter, and is
+        recorded in the history from the step's effective stamp (s_k + road_sensor_delay).
         A new run, a step gap or a particle-count change re-initialises the mirror
         (``synchronized`` false for this step).
         """
@@ -102,6 +137,8 @@ class FrictionFusion:
             self.m = self.m[ancestors]
             self.P = self.P[ancestors]
             self.road_type = self.road_type[ancestors]
+            if self.history is not None:
+                self.history.resample(ancestors)
             self.synchronized = True
         else:
             if not first:
@@ -110,6 +147,8 @@ class FrictionFusion:
             # A run observed from its first step is in sync; joined midway it is not yet.
             self.synchronized = first and step == 0
         self.road_type = np.where(associations > 0, associations, self.road_type)
+        if self.history is not None:
+            self.history.append(stamp_ns + self.delay_ns, self.road_type)
         self.weights = weights
         self.run_id, self.step = run_id, int(step)
         return self.estimate(stamp_ns)
@@ -169,7 +208,8 @@ def check_particle_set(fields: Mapping, n_types: int):
 
 
 def check_tyre(fields: Mapping):
-    """TyreFrictionMeasurement fields -> (stamp_ns, mu, variance) or (stamp_ns, None) if not valid.
+    """TyreFrictionMeasurement fields -> (stamp_ns, (mu, variance, excitation_start_ns,
+    excitation_end_ns)) or (stamp_ns, None) if not valid. A missing span (older messages) is (0, 0).
 
     Raises ValueError for a measurement flagged valid whose numbers are unusable.
     """
@@ -179,7 +219,13 @@ def check_tyre(fields: Mapping):
     mu, variance = float(fields['mu']), float(fields['mu_variance'])
     if not (math.isfinite(mu) and math.isfinite(variance) and variance > 0.0):
         raise ValueError(f'valid mu with unusable values (mu {mu}, variance {variance})')
-    return stamp_ns, (mu, variance)
+    start_ns = int(fields.get('excitation_start_ns', 0))
+    end_ns = int(fields.get('excitation_end_ns', 0))
+    if start_ns > 0 and not start_ns <= end_ns <= stamp_ns:
+        raise ValueError(f'excitation span {start_ns}..{end_ns} is not an interval before the stamp {stamp_ns}')
+    if start_ns <= 0:
+        start_ns = end_ns = 0
+    return stamp_ns, (mu, variance, start_ns, end_ns)
 
 
 class FusionPipeline:
@@ -253,7 +299,12 @@ class FusionPipeline:
             'tyre_messages': self.tyre_count, 'valid_mu': self.valid_mu_count,
             'particle_sets': self.step_count, 'estimates': self.estimate_count,
             'mu_fused': fusion.fused, 'mu_dropped_no_road_type': fusion.dropped,
-            'particle_drops_no_road_type': fusion.particle_drops, 'resyncs': fusion.resyncs,
+            'particle_drops_no_road_type': fusion.particle_drops,
+            'mu_dropped_outside_horizon': fusion.dropped_outside_horizon,
+            'mu_skipped_type_change': fusion.skipped_type_change,
+            'particle_skips_type_change': fusion.particle_skips_type_change,
+            'mu_gated': fusion.gated, 'particle_gated': fusion.particle_gated,
+            'resyncs': fusion.resyncs,
             'synchronized': fusion.synchronized, 'late_tyres': aligner.late_tyres,
             'overflow_tyres': aligner.overflow_tyres, 'forced_steps': aligner.forced_steps,
             'time_jumps': aligner.time_jumps,

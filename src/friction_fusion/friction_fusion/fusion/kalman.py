@@ -16,21 +16,33 @@ def predict(P: np.ndarray, process_noise: np.ndarray | float, dt: float) -> None
         P += np.asarray(process_noise) * dt
 
 
-def update(m: np.ndarray, P: np.ndarray, columns: np.ndarray, y: float, r: float) -> int:
+def update(m: np.ndarray, P: np.ndarray, columns: np.ndarray, y: float, r: float,
+           gate: float = 0.0) -> tuple[int, int]:
     """Kalman update of one mu measurement ``y`` with variance ``r``, in place (eq. 16).
 
     Particle i updates only its own road type ``columns[i]`` (0-based; -1 = this particle has no
-    road type for the measurement and skips it). Returns the number of particles updated.
+    road type for the measurement and skips it). ``gate`` > 0 is an innovation gate: a particle
+    whose innovation exceeds ``gate`` standard deviations, |y - m| > gate sqrt(P + r), skips the
+    measurement too. Returns (particles updated, particles gated).
     """
     rows = np.flatnonzero(columns >= 0)
     if rows.size == 0:
-        return 0
+        return 0, 0
     cols = columns[rows]
     prior_m = m[rows, cols]
     prior_P = P[rows, cols]
     innovation_variance = prior_P + r
+    innovation = y - prior_m
+    gated = 0
+    if gate > 0.0:
+        inside = innovation * innovation <= gate * gate * innovation_variance
+        gated = int(rows.size - np.count_nonzero(inside))
+        if gated:
+            rows, cols = rows[inside], cols[inside]
+            prior_m, prior_P = prior_m[inside], prior_P[inside]
+            innovation_variance, innovation = innovation_variance[inside], innovation[inside]
     gain = prior_P / innovation_variance
-    m[rows, cols] = prior_m + gain * (y - prior_m)
+    m[rows, cols] = prior_m + gain * innovation
     # P r / (P + r) instead of (1 - K) P: positive by construction.
     P[rows, cols] = prior_P * r / innovation_variance
-    return int(rows.size)
+    return int(rows.size), gated

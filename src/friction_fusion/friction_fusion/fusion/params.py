@@ -25,6 +25,8 @@ class FusionParameters:
     quantile_level: float = 0.05                          # probability of the conservative lower quantile
     tyre_wait_timeout: float = 0.2                        # [s wall] wait for the tyre stream before a step
     max_buffered_tyre: int = 2000                         # valid mu kept waiting for the next road step
+    attribution_horizon: float = 20.0                     # [s] road-type history for excitation spans (0: off)
+    innovation_gate: float = 5.0                          # |mu - m| > gate sqrt(P + R) skips a particle (0: off)
 
     DESCRIPTIONS = {
         'type_names': 'road type names, type 1 first (the classifier\'s order)',
@@ -36,6 +38,11 @@ class FusionParameters:
         'tyre_wait_timeout': ('wall time [s] of tyre-stream silence after which a waiting road step '
                               'is fused anyway (it waits 10x this at most)'),
         'max_buffered_tyre': 'valid mu measurements buffered while waiting for the next road step',
+        'attribution_horizon': ('time [s] of road-type history per particle: a valid mu is attributed to '
+                                'the road type over its excitation span if that began within this time '
+                                'of the latest road step (0: to the road type at its stamp)'),
+        'innovation_gate': ('a particle skips a valid mu whose innovation exceeds this many standard '
+                            'deviations, |mu - m| > gate sqrt(P + R) (0: no gate)'),
     }
 
     @property
@@ -86,6 +93,10 @@ class FusionParameters:
             raise ValueError(f'tyre_wait_timeout must be > 0 s, got {self.tyre_wait_timeout}')
         if not (isinstance(self.max_buffered_tyre, int) and self.max_buffered_tyre >= 1):
             raise ValueError(f'max_buffered_tyre must be an integer >= 1, got {self.max_buffered_tyre}')
+        for name, upper in (('attribution_horizon', 3600.0), ('innovation_gate', 100.0)):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and 0.0 <= value <= upper):
+                raise ValueError(f'{name} must be in [0, {upper:g}], got {value!r}')
 
     def as_dict(self) -> dict:
         return {f.name: (list(getattr(self, f.name)) if isinstance(getattr(self, f.name), tuple)

@@ -1,0 +1,83 @@
+"""Per-particle history of the road type under the car, for attributing a mu to the road its data
+came from.
+
+A valid mu is identified from an excitation that can end seconds before the estimator publishes it
+(a fit completes ``episode_gap`` after the episode, over a window of up to 15 s). The road type a
+particle has at the message stamp may already be the next surface's. So each particle keeps the
+road type (last non-clutter association) it held at each of the last road steps, and a mu is
+attributed over the steps covering its excitation span.
+
+State: ``stamps`` (capacity,) the effective stamps s_k + road_sensor_delay of the steps held, and
+``types`` (N particles, capacity) their road types, both rings over the same slots. ``types`` is
+resampled with the classifier's ancestors in one indexing pass, like m and P. The ring holds at
+least ``horizon`` of steps: when it is full and its oldest step still covers a time within the
+horizon, it doubles, so its size follows the measured road step times.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+INITIAL_CAPACITY = 64
+
+
+class RoadTypeHistory:
+    def __init__(self, n_particles: int, horizon_ns: int):
+        self.horizon_ns = int(horizon_ns)
+        self.stamps = np.zeros(INITIAL_CAPACITY, dtype=np.int64)
+        self.types = np.zeros((n_particles, INITIAL_CAPACITY), dtype=np.int16)
+        self.start = 0       # slot of the oldest step held
+        self.size = 0
+
+    @property
+    def capacity(self) -> int:
+        return int(self.stamps.size)
+
+    def _slots(self, first: int, stop: int) -> np.ndarray:
+        """Ring slots of the chronological positions first..stop-1 (0 = oldest)."""
+        return (self.start + np.arange(first, stop)) % self.capacity
+
+    def resample(self, ancestors: np.ndarray) -> None:
+        self.types = self.types[ancestors]
+
+    def append(self, effective_ns: int, road_type: np.ndarray) -> None:
+        """Record the road type (N,) each particle holds from ``effective_ns`` on.
+
+        A stamp before the newest one held (a new timeline) empties the history first: spans are
+        only looked up within one timeline.
+        """
+        effective_ns = int(effective_ns)
+        if self.size and effective_ns < self.stamps[self._slots(self.size - 1, self.size)[0]]:
+            self.size = 0
+        if self.size == self.capacity:
+            second_oldest = self.stamps[(self.start + 1) % self.capacity]
+            if second_oldest > effective_ns - self.horizon_ns:   # the oldest still covers the horizon
+                order = self._slots(0, self.size)
+                self.stamps = np.concatenate([self.stamps[order], np.zeros_like(self.stamps)])
+                self.types = np.concatenate([self.types[:, order], np.zeros_like(self.types)], axis=1)
+                self.start = 0
+            else:                                                # overwrite the oldest
+                self.start = (self.start + 1) % self.capacity
+                self.size -= 1
+        slot = (self.start + self.size) % self.capacity
+        self.stamps[slot] = effective_ns
+        self.types[:, slot] = road_type
+        self.size += 1
+
+    def span_types(self, start_ns: int, end_ns: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """Smallest and largest road type (N,) each particle held over the steps covering
+        [start_ns, end_ns] (a step covers the time from its effective stamp to the next one's).
+
+        None when the span begins before the oldest step held or more than the horizon before the
+        newest one (before the first step, after a re-initialisation, or too old).
+        """
+        if self.size == 0:
+            return None
+        chronological = self.stamps[self._slots(0, self.size)]
+        if start_ns < chronological[-1] - self.horizon_ns:
+            return None
+        first = int(np.searchsorted(chronological, start_ns, side='right')) - 1
+        if first < 0:
+            return None
+        last = max(first, int(np.searchsorted(chronological, end_ns, side='right')) - 1)
+        covered = self.types[:, self._slots(first, last + 1)]
+        return covered.min(axis=1), covered.max(axis=1)
