@@ -15,14 +15,12 @@ within 0.011 of truth; RMSE of the road under the car over the second half 0.041
 100 %. Seed 1: 6 / 63 misclassified, 9 valid μ (median error 0.0047), final errors ≤ 0.011,
 second-half RMSE 0.051.
 
-NOT asserted because it fails (reported to the lead, not weakened): the reported 5 % lower
-quantile `mu_lower_quantile` should exceed the true μ on at most ~5 % of road measurements; on this
-drive it does on 17.5 % (841 of 4800: 52.4-94.0 s, the whole wet segment after its first valid μ).
-Cause: the estimator's fit window straddled the dry -> wet change at 50 s; the fit (μ 0.723, truth
-0.55, error < 0.2 so no "overestimate") completed on wet tarmac and was marked valid (the
-residual-scale check did not see two surfaces); the fusion attributes it to the road under the car
-at the fit's stamp and, with its small variance, wet's lower quantile jumps to 0.68 > 0.55 until
-the next valid μ on wet at 94 s.
+The reported 5 % lower quantile `mu_lower_quantile` exceeds the true μ on at most 5 % of road
+measurements: measured 0.5 % (was 17.5 % before the fusion attributed a μ by its excitation span:
+the estimator's fit window straddled the dry -> wet change at 50 s, its μ 0.723 (truth 0.55)
+completed on wet tarmac and, attributed to the road at the fit's stamp, lifted wet's lower
+quantile to 0.68 from 52.4 s to 94.0 s. Now the particles that saw the change inside the
+excitation skip that μ.)
 """
 from __future__ import annotations
 
@@ -110,4 +108,12 @@ def test_friction_of_the_road_under_the_car(unseen_run):
     friction = figures['friction']
     assert friction['rmse_second_half'] == pytest.approx(summary['truth']['rmse_mu_second_half'], abs=1e-12)
     assert friction['rmse_second_half'] <= 0.1, friction              # measured 0.051
-    assert friction['rmse'] <= 0.15, friction                         # measured 0.096
+    assert friction['rmse'] <= 0.15, friction                         # measured 0.090
+
+
+def test_lower_quantile_is_conservative_on_the_unseen_drive(unseen_run):
+    """Goal: the 5 % lower quantile lies above the true μ on at most 5 % of road measurements."""
+    _, summary, figures, _ = unseen_run
+    friction = figures['friction']
+    assert friction['quantile_above_truth_fraction'] <= 0.05, friction   # measured 0.0048 (was 0.175)
+    assert summary['fusion']['mu_skipped_type_change'] >= 1, summary['fusion']
