@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# The benchmarks behind README's "Measured figures" (not tests: they print figures).
+#   tools/bench.sh classifier   road_classifier bench, N = 10..10000, each noise model
+#   tools/bench.sh offline      friction_fusion offline over bags/paper (100 particles)
+#   tools/bench.sh graph        live graph: --max-rate throughput, latency at 100 and 1000 particles
+#   tools/bench.sh memory       live graph over a one-hour drive at full rate: node memory
+# Run on a quiet machine; each prints JSON lines.
+set -euo pipefail
+root="$(cd "$(dirname "$0")/.." && pwd)"
+cd "$root"
+set +u
+source "$root/tools/env.sh"
+set -u
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-61}"
+work="${BENCH_OUT:-/tmp/friction_bench}"
+mkdir -p "$work"
+what="${1:-all}"
+
+if [[ $what == classifier || $what == all ]]; then
+  for noise in fixed vb-diag vb-full; do
+    for n in 10 100 1000 10000; do
+      steps=2000; [[ $n == 10000 ]] && steps=300
+      ./run road_classifier bench --particles "$n" --steps "$steps" --noise "$noise"
+    done
+  done
+fi
+if [[ $what == offline || $what == all ]]; then
+  rm -rf "$work/offline"
+  /usr/bin/time -f '{"offline_wall_s": %e, "offline_max_rss_mb": %M}' \
+    ./run friction_fusion offline bags/paper -o "$work/offline" --particles 100 2>&1 >/dev/null | tail -n 1
+fi
+if [[ $what == graph || $what == all ]]; then
+  ./run friction_fusion bench_graph bags/paper --max-rate --particles 100
+  ./run friction_fusion bench_graph bags/paper --rate 1 --particles 100
+  ./run friction_fusion bench_graph bags/paper --rate 1 --particles 1000
+fi
+if [[ $what == memory || $what == all ]]; then
+  [ -d "$work/hour" ] || ./run friction_fusion simulate --scenario tools/bench/hour.yaml --seed 1 -o "$work/hour" >/dev/null
+  ./run friction_fusion bench_graph "$work/hour" --max-rate --particles 100 --rss-every 30
+fi
