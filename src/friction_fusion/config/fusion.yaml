@@ -18,6 +18,7 @@ fusion_node:
     # whose type changed inside the span skips it. 0: the road type at the message stamp.
     attribution_horizon: 20.0     # [s]
     # A particle skips a mu more than this many innovation standard deviations, sqrt(P + R), from
-    # its estimate (stops single cross-surface outliers; can lock in a wrong first value). 0: off.
-    innovation_gate: 5.0
+    # its estimate (stops single cross-surface outliers; can lock in a wrong first value, and
+    # measured no benefit with the attribution above). 0: off.
+    innovation_gate: 0.0
     queue_depth: 1000             # reliable input queues, deep so a --max-rate replay loses nothing

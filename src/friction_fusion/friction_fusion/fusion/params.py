@@ -26,7 +26,7 @@ class FusionParameters:
     tyre_wait_timeout: float = 0.2                        # [s wall] wait for the tyre stream before a step
     max_buffered_tyre: int = 2000                         # valid mu kept waiting for the next road step
     attribution_horizon: float = 20.0                     # [s] road-type history for excitation spans (0: off)
-    innovation_gate: float = 5.0                          # |mu - m| > gate sqrt(P + R) skips a particle (0: off)
+    innovation_gate: float = 0.0                          # |mu - m| > gate sqrt(P + R) skips a particle (0: off)
 
     DESCRIPTIONS = {
         'type_names': 'road type names, type 1 first (the classifier\'s order)',
