@@ -42,6 +42,56 @@ def cholesky_entries(S: np.ndarray):
     return L, log_det
 
 
+def cholesky_columns(K: np.ndarray, diag: np.ndarray):
+    """In-place Cholesky factorisation with forward substitution of extra rows, right-looking,
+    over M matrices at once, stored by columns.
+
+    K is (d, d + e, M), K[j, i] = A[i, j] for the (d + e) x d matrix A = [S; B]: the M
+    symmetric d x d matrices S over e extra rows B (right-hand sides bᵀ). Afterwards
+    K[j, i] = L[i, j] (i > j), K[j, d + r] = (L⁻¹ b_r)_j, K[j, j] the pivots and
+    diag[j] = L[j, j] (diag (d, M)). Column j is four array operations over all its rows (each
+    a contiguous block), and every entry receives exactly the operations of
+    :func:`cholesky_entries` and :func:`lower_solve`, in the same order: equal bit for bit.
+    Returns log det S (M,); raises LinAlgError unless every S is positive definite."""
+    d = K.shape[0]
+    log_det = chunk = None
+    for j in range(d):
+        pivot = K[j, j]
+        root = np.sqrt(pivot, out=diag[j])
+        col = K[j, j + 1:]                                      # L[i, j], i > j, and the b rows
+        np.divide(col, root, out=col)
+        if j + 1 < d:                                           # A[i, l] -= L[i, j] L[l, j]
+            rest = K[j + 1:, j + 1:]
+            np.subtract(rest, col[None, :] * col[:d - j - 1, None], out=rest)
+        chunk = pivot if j % 8 == 0 else chunk * pivot      # as cholesky_entries
+        if j % 8 == 7 or j == d - 1:
+            chunk = np.log(chunk)
+            log_det = chunk if log_det is None else log_det + chunk
+    if not diag[d - 1].min() > 0:                 # NaN or a pivot <= 0 (see cholesky_entries)
+        raise np.linalg.LinAlgError('covariance not positive definite')
+    return log_det
+
+
+def kalman_update_columns(G: np.ndarray, d: int) -> None:
+    """Kalman update (H = I) in place of n gathered columns G (rows, n) laid out as the filter's
+    store: m (d) | P (d*d) | K (d x (2d + 1)) | ..., K as left by :func:`cholesky_columns` from
+    [S; m - y; P]: K[j] = (L[:, j], -z_j, W[j]) with z = L⁻¹ (y - m), W = L⁻¹ P. Then
+    m ← m + Wᵀ z and P ← P - Wᵀ W (exactly symmetric when P is): the operations of
+    :func:`factored_kalman_update` in the same order, bit for bit (its symmetrisation is the
+    identity on that exactly symmetric result)."""
+    n = G.shape[1]
+    dd = d * d
+    X = G[d + dd:d + dd + d * (2 * d + 1)].reshape(d, 2 * d + 1, n)[:, d:]   # (d, d+1, n)
+    outer = X[:, :, None] * X[:, None, 1:]       # (d, d+1, d, n): -z_j W[j], W[j] W[j]ᵀ
+    total = outer[0]
+    if d > 1:
+        total = np.add(total, outer[1])
+    for j in range(2, d):
+        np.add(total, outer[j], out=total)
+    update = G[:d + dd]
+    np.subtract(update, total.reshape(d + dd, n), out=update)   # m - (-Wᵀz), P - WᵀW
+
+
 def gaussian_log_density(S: np.ndarray, residual: np.ndarray):
     """log N(residual; 0, S) for S entry-major (d, d, ...) SPD and residual (d, ...), with the
     factor: returns (log density, L entries, z entries) where z = L⁻¹ residual."""

@@ -7,7 +7,10 @@
 
 ``covariance(state)`` gives R per component, (C, d, d) or (N, C, d, d); ``entries(state)``
 the same entry-major, broadcastable to (d, d, N, C); ``update`` works on the entry-major means
-(d, n) and covariances (d, d, n) of the n particles whose component c was associated.
+(d, n) and covariances (d, d, n) of the n particles whose component c was associated. A model
+with ``reuses_factor`` (fixed R) leaves the update to the filter, which takes the gain from the
+Cholesky factor of the predictive likelihood (linalg.kalman_update_columns); its ``update``
+does the same for a caller holding that factor.
 The VB forgetting (α ← ρα, β ← ρβ; ν ← ρν, V ← ρV) is applied to a component when it is
 updated, so a road type not seen for a long time keeps its learnt region shape; the
 fixed-point iterations then alternate the Kalman update with the noise update. The point
@@ -32,6 +35,7 @@ def kalman_update(m: np.ndarray, P: np.ndarray, R: np.ndarray, y: np.ndarray):
 
 class FixedNoise:
     name = 'fixed'
+    reuses_factor = True     # the filter updates with the factor of the predictive likelihood
 
     def __init__(self, R: np.ndarray, **_):
         self.R = symmetrise(np.asarray(R, dtype=float))   # (C, d, d)

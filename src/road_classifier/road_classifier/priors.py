@@ -23,12 +23,16 @@ class UniformPrior:
 
     def __init__(self, n_types: int):
         self.n_types = n_types
+        self._cache = None
 
     def initial_state(self, n: int) -> dict:
         return {}
 
     def log_prior(self, state: dict, step: int, n: int) -> np.ndarray:
-        return np.full((n, self.n_types), -math.log(self.n_types))
+        if self._cache is None or len(self._cache) != n:
+            self._cache = np.full((n, self.n_types), -math.log(self.n_types))
+            self._cache.flags.writeable = False        # the same every step: built once
+        return self._cache
 
     def update(self, state: dict, types: np.ndarray, step: int) -> dict:
         return state
@@ -62,13 +66,53 @@ class GammaPrior:
         self.floor_share = self.floor / n_types
         self.keep = 1.0 - self.floor
         self.rate = self.time_per_step / self.scale      # the Gamma normaliser cancels
+        self._table = self._exp_table() if self.shape == 1.0 else None
+        self._type_ids = np.arange(1, n_types + 1)[:, None]               # (T, 1)
 
     def initial_state(self, n: int) -> dict:
-        return {'last_step': np.full((n, self.n_types), -1, dtype=np.int64)}
+        # kept type-major in memory (an F-ordered (n, T) array, so last.T is contiguous): every
+        # reduction over the types then runs over whole particle rows; the numbers are the same
+        # in any layout (resampling hands back C order, which update() turns back)
+        return {'last_step': np.asfortranarray(np.full((n, self.n_types), -1, dtype=np.int64))}
+
+    def _exp_table(self):
+        """exp(-i * rate) for i = 0 .. until it underflows to 0 (the density of a type unseen
+        for i steps, bit for bit what np.exp gives), or None when that table would be large."""
+        if not self.rate > 0:
+            return None
+        size = math.ceil(746.0 / self.rate) + 2                  # exp(-746) == 0.0
+        if size > 1 << 20:
+            return None
+        table = np.exp(-np.arange(size) * self.rate)
+        return table if table[-1] == 0.0 else None
 
     def log_prior(self, state: dict, step: int, n: int) -> np.ndarray:
         last = state['last_step']
+        if self.n_types > 8:            # numpy sums rows of more than 8 pairwise: keep row order
+            return self._log_prior_rows(np.ascontiguousarray(last), step)
+        last = last.T                                                        # (T, n)
         if self.shape == 1.0:                 # -Δ_j / b up to a constant, which cancels
+            top = last.max(axis=0)
+            if self.floor != 0.0 and self._table is not None:
+                density = self._table.take(top - last, mode='clip')         # exp((last - top) rate)
+            else:
+                logp = np.subtract(last, top) * self.rate
+        else:
+            logp = (last - step) * self.rate + (self.shape - 1.0) * np.log(
+                (step - last) * self.time_per_step)
+            logp -= logp.max(axis=0)
+        if self.floor == 0.0:
+            return (logp - logsumexp(logp, axis=0)).T
+        if self.shape != 1.0 or self._table is None:
+            density = np.exp(logp, out=logp)
+        scale = density.sum(axis=0)             # left to right over at most 8 types, as by rows
+        np.divide(self.keep, scale, out=scale)
+        density *= scale
+        density += self.floor_share
+        return np.log(density, out=density).T                               # (n, T)
+
+    def _log_prior_rows(self, last: np.ndarray, step: int) -> np.ndarray:
+        if self.shape == 1.0:
             logp = (last - last.max(axis=1, keepdims=True)) * self.rate
         else:
             logp = (last - step) * self.rate + (self.shape - 1.0) * np.log(
@@ -80,9 +124,11 @@ class GammaPrior:
         return np.log(density * (self.keep / density.sum(axis=1, keepdims=True)) + self.floor_share)
 
     def update(self, state: dict, types: np.ndarray, step: int) -> dict:
-        last = state['last_step'].copy()
-        rows = np.nonzero(types > 0)[0]
-        last[rows, types[rows] - 1] = step
+        """In place: last_step of the associated type of every non-clutter particle = step."""
+        last = state['last_step']
+        if not last.flags.f_contiguous:
+            last = np.asfortranarray(last)
+        np.putmask(last.T, self._type_ids == types, step)
         return {'last_step': last}
 
 
