@@ -376,3 +376,16 @@ def test_readme_documents_every_parameter():
     readme = (PKG / 'README.md').read_text()
     missing = [n for n in PARAMETERS if not re.search(rf'`{re.escape(n)}`', readme)]
     assert not missing
+
+
+def test_mu_errors_judge_a_valid_mu_on_the_road_of_its_excitation():
+    from vehicle_dynamics_estimator.truth import mu_errors
+    truth_stamps = [0, 100, 200, 300]          # dry 1.25 until 200, then ice 0.1
+    truth_mu = [1.25, 1.25, 0.1, 0.1]
+    # a dry fit completed on ice: its excitation [50, 150] was on dry -> no overestimate
+    # a fit with a span straddling the change [150, 250]: highest truth 1.25 -> no overestimate
+    # a 0.5 claimed on ice inside [210, 290]: overestimate 0.4; no span: judged at its stamp
+    err, excess = mu_errors([1.2, 1.2, 0.5, 0.5], [250, 260, 295, 295], [50, 150, 210, 0], [150, 250, 290, 0],
+                            truth_stamps, truth_mu)
+    np.testing.assert_allclose(err, [-0.05, 1.1, 0.4, 0.4])   # the middle of [150, 250] is on ice
+    np.testing.assert_allclose(excess, [-0.05, -0.05, 0.4, 0.4])

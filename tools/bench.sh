@@ -27,7 +27,7 @@ if [[ $what == classifier || $what == all ]]; then
 fi
 if [[ $what == offline || $what == all ]]; then
   rm -rf "$work/offline"
-  /usr/bin/time -f '{"offline_wall_s": %e, "offline_max_rss_mb": %M}' \
+  /usr/bin/time -f '{"offline_wall_s": %e, "offline_max_rss_kb": %M}' \
     ./run friction_fusion offline bags/paper -o "$work/offline" --particles 100 2>&1 >/dev/null | tail -n 1
 fi
 if [[ $what == graph || $what == all ]]; then

@@ -4,7 +4,8 @@ Inputs are arrays read from two bags: the input drive (``/ground_truth/road``) a
 (``/road/classification``, ``/road/classification_smoothed``, ``/friction/estimate``,
 ``/friction/tyre``). Outputs are matched to truth by header stamp, exactly (every output carries
 the stamp of the measurement it belongs to); a tyre measurement is compared with the truth of the
-most recent road measurement at or before its stamp (the road under the car).
+most recent road measurement at or before its stamp (the road under the car); a valid μ with
+an excitation span is judged on the road of its excitation (vehicle_dynamics_estimator.truth).
 """
 from __future__ import annotations
 
@@ -49,6 +50,7 @@ class Outputs:
     tyre_slip: list = field(default_factory=list)
     tyre_force: list = field(default_factory=list)
     tyre_condition: list = field(default_factory=list)
+    tyre_span: list = field(default_factory=list)        # (excitation_start_ns, excitation_end_ns)
 
 
 def read_truth(path) -> Truth:
@@ -88,6 +90,8 @@ def read_outputs(path) -> Outputs:
             out.tyre_slip.append(msg.slip)
             out.tyre_force.append(msg.normalized_force)
             out.tyre_condition.append(int(getattr(msg, 'driving_condition', 0)))
+            out.tyre_span.append((int(getattr(msg, 'excitation_start_ns', 0)),
+                                  int(getattr(msg, 'excitation_end_ns', 0))))
     if not seen:
         raise UserError(f'bag {path} has none of the output topics {", ".join(OUTPUT_TOPICS)}')
     return out
@@ -145,15 +149,16 @@ def vehicle_dynamics_figures(truth: Truth, out: Outputs) -> dict:
     valid = np.asarray(out.tyre_valid, dtype=bool)
     if not valid.size:
         return {'samples': 0, 'valid_mu': 0}
-    stamps = np.asarray(out.tyre_stamp, dtype=np.int64)[valid]
-    mu = np.asarray(out.tyre_mu, dtype=float)[valid]
-    true_mu = truth.mu[road_under_car(truth, stamps)]
-    err = mu - true_mu
+    from vehicle_dynamics_estimator.truth import mu_errors
+    span = np.asarray(out.tyre_span, dtype=np.int64).reshape(-1, 2)[valid]
+    err, excess = mu_errors(np.asarray(out.tyre_mu, dtype=float)[valid],
+                            np.asarray(out.tyre_stamp, dtype=np.int64)[valid], span[:, 0], span[:, 1],
+                            truth.stamp_ns, truth.mu)
     source = np.asarray(out.tyre_source)[valid]
     return {'samples': int(valid.size), 'valid_mu': int(valid.sum()),
             'valid_lateral': int(np.sum(source == 1)),
             'median_abs_error': float(np.median(np.abs(err))) if err.size else None,
-            'overestimates_over_0.2': int(np.sum(err > 0.2))}
+            'overestimates_over_0.2': int(np.sum(excess > 0.2))}
 
 
 def evaluate(in_bag, out_bag) -> dict:

@@ -157,10 +157,11 @@ class ClassifierNode(Node):
         self.lag_stamps[slot] = stamp
         self.lag_frames[slot] = frame
         names = self.filter.type_names
-        self.pub_class.publish(to_rclpy(RoadClassification, classification_fields(result, names),
-                                        stamp, frame))
+        # the particle set first: it is on the fusion's critical path to the friction estimate
         self.pub_particles.publish(to_rclpy(ParticleSet, particle_set_fields(result, self.run_id),
                                             stamp, frame))
+        self.pub_class.publish(to_rclpy(RoadClassification, classification_fields(result, names),
+                                        stamp, frame))
         self.outputs += 1
         if result.smoothed is not None:
             step, road_type = result.smoothed

@@ -2,7 +2,8 @@
 
 Reads ChassisSignals, runs the same core as the node, writes every TyreFrictionMeasurement to the
 output bag and prints a one-line JSON summary: valid mu estimates and, where the bag has
-RoadTruth, their median absolute error and how many overestimate mu by more than 0.2; the
+RoadTruth, their median absolute error and how many overestimate mu by more than 0.2 (rule:
+:mod:`.truth`); the
 per-sample time of the core (outside fit instants) and the time of a fit.
 """
 from __future__ import annotations
@@ -19,6 +20,7 @@ from friction_io.convert import message_to_fields
 
 from .estimator import SOURCE_LATERAL, SOURCE_LONGITUDINAL, VehicleDynamicsEstimator
 from .params import load_params_file
+from .truth import mu_errors
 
 OVERESTIMATE = 0.2
 
@@ -35,24 +37,12 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def truth_errors(valid_stamps, valid_mu, truth_stamps, truth_mu) -> np.ndarray:
-    """mu - truth for each valid estimate, truth = the RoadTruth nearest in time."""
-    truth_stamps = np.asarray(truth_stamps, dtype=np.int64)
-    order = np.argsort(truth_stamps)
-    truth_stamps, truth_mu = truth_stamps[order], np.asarray(truth_mu, dtype=float)[order]
-    stamps = np.asarray(valid_stamps, dtype=np.int64)
-    if truth_stamps.size == 1 or stamps.size == 0:
-        return np.asarray(valid_mu, dtype=float) - truth_mu[0]
-    idx = np.clip(np.searchsorted(truth_stamps, stamps), 1, len(truth_stamps) - 1)
-    left = truth_stamps[idx - 1]
-    nearest = np.where(np.abs(stamps - left) <= np.abs(truth_stamps[idx] - stamps), idx - 1, idx)
-    return np.asarray(valid_mu, dtype=float) - truth_mu[nearest]
-
-
-def error_summary(errors: np.ndarray) -> dict:
+def error_summary(valid, truth_stamps, truth_mu) -> dict:
+    """Median |error| and overestimates > 0.2 of the valid μ (see :mod:`.truth` for the rule)."""
+    errors, excess = mu_errors(*valid, truth_stamps, truth_mu)
     if errors.size == 0:
         return {'median_abs_error': None, 'overestimates_gt_0_2': 0, 'overestimate_fraction': None}
-    over = int(np.sum(errors > OVERESTIMATE))
+    over = int(np.sum(excess > OVERESTIMATE))
     return {'median_abs_error': float(np.median(np.abs(errors))), 'overestimates_gt_0_2': over,
             'overestimate_fraction': over / errors.size}
 
@@ -66,7 +56,8 @@ def main(argv=None) -> int:
         raise UserError(str(exc)) from None
     topics = [args.chassis_topic, args.truth_topic]
     total = bag_message_count(args.bag, topics)
-    valid = {SOURCE_LONGITUDINAL: ([], []), SOURCE_LATERAL: ([], [])}
+    # per source: mu, stamp, excitation start, excitation end of every valid estimate
+    valid = {SOURCE_LONGITUDINAL: ([], [], [], []), SOURCE_LATERAL: ([], [], [], [])}
     truth_stamps, truth_mu = [], []
     step_times, fit_times = [], []
     outputs = {SOURCE_LONGITUDINAL: 0, SOURCE_LATERAL: 0}
@@ -86,8 +77,9 @@ def main(argv=None) -> int:
                 writer.write(args.output_topic, out, out['stamp_ns'])
                 outputs[out['source']] += 1
                 if out['mu_valid']:
-                    valid[out['source']][0].append(out['stamp_ns'])
-                    valid[out['source']][1].append(out['mu'])
+                    for column, key in zip(valid[out['source']],
+                                           ('mu', 'stamp_ns', 'excitation_start_ns', 'excitation_end_ns')):
+                        column.append(out[key])
     if not step_times and not fit_times:
         raise UserError(f'bag {args.bag} has no messages on {args.chassis_topic}')
     summary = {
@@ -105,8 +97,8 @@ def main(argv=None) -> int:
         'output': args.output,
     }
     if truth_stamps:
-        summary.update(error_summary(truth_errors(*valid[SOURCE_LONGITUDINAL], truth_stamps, truth_mu)))
-        lateral = error_summary(truth_errors(*valid[SOURCE_LATERAL], truth_stamps, truth_mu))
+        summary.update(error_summary(valid[SOURCE_LONGITUDINAL], truth_stamps, truth_mu))
+        lateral = error_summary(valid[SOURCE_LATERAL], truth_stamps, truth_mu)
         summary['lateral_median_abs_error'] = lateral['median_abs_error']
     print_json_line(summary)
     return 0
