@@ -84,10 +84,18 @@ def stop_process(proc: subprocess.Popen, timeout: float = 10.0) -> tuple[str, st
 @pytest.fixture
 def ros_context():
     """A private rclpy Context; yields (context, executor); nodes added by the test."""
+    yield from private_context()
+
+
+def private_context(domain_id: int | None = None):
+    """Generator behind ``ros_context``: a private Context (on ``domain_id`` if given) and executor."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     context = rclpy.Context()
-    rclpy.init(context=context)
+    if domain_id is None:
+        rclpy.init(context=context)
+    else:
+        rclpy.init(context=context, domain_id=domain_id)
     executor = SingleThreadedExecutor(context=context)
     try:
         yield context, executor

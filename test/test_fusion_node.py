@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import run_exe, spin_until
+from conftest import private_context, run_exe, spin_until
 
 MS = 1_000_000
 # in-process graphs on a domain of their own: other suites' nodes on the shared test domain
@@ -28,19 +28,7 @@ def patient_fusion_node(context):
 @pytest.fixture
 def fusion_context():
     """Like conftest's ros_context, on DOMAIN_ID: yields (context, executor)."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=DOMAIN_ID)
-    executor = SingleThreadedExecutor(context=context)
-    try:
-        yield context, executor
-    finally:
-        for node in list(executor.get_nodes()):
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown(context=context)
+    yield from private_context(DOMAIN_ID)
 
 
 def particle_fields(stamp_ns, step, n, rng, run_id='run-a'):
