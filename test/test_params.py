@@ -61,3 +61,22 @@ def test_trained_classifier_file_configures_offline_without_clashing(tmp_path):
     assert pipeline.params.quantile_level == 0.1
     assert classifier.type_names == ['dry_tarmac', 'wet_tarmac', 'snow', 'ice']
     assert ignored == []
+
+
+@pytest.mark.parametrize('package, node, key, bad', [
+    ('vehicle_dynamics_estimator', 'estimator_node', 'vehicle', {'wheelbase': 0.3}),
+    ('road_classifier', 'classifier_node', 'particles', 0),
+    ('friction_fusion', 'fusion_node', 'quantile_level', 0.9),
+])
+def test_each_live_node_reads_its_own_section_of_one_graph_file(tmp_path, package, node, key, bad):
+    """A bad value in a node's section of a whole-graph file stops that node (so the section
+    reached it) and only that one."""
+    import yaml
+    from conftest import run_exe
+    document = {name: {'ros__parameters': {}} for name in ('estimator_node', 'classifier_node', 'fusion_node')}
+    document[node]['ros__parameters'][key] = bad
+    path = tmp_path / 'graph.yaml'
+    path.write_text(yaml.safe_dump(document))
+    proc = run_exe(package, node, '--ros-args', '--params-file', path, timeout=60)
+    assert proc.returncode != 0, proc.stderr
+    assert key in proc.stderr and 'Traceback' not in proc.stderr

@@ -61,9 +61,10 @@ def start_nodes(params: str | None, particles: int, seed: int, log_dir: Path):
             ros_args += ['--params-file', params]
         if name == 'classifier_node':
             ros_args += ['-p', f'particles:={particles}', '-p', f'seed:={seed}']
-        log = open(log_dir / f'{name}.log', 'w')
-        procs[name] = subprocess.Popen([executable(package, name), *ros_args], stdout=log, stderr=subprocess.STDOUT,
-                                       stdin=subprocess.DEVNULL, start_new_session=True)
+        with open(log_dir / f'{name}.log', 'w') as log:   # the child keeps its own descriptor
+            procs[name] = subprocess.Popen([executable(package, name), *ros_args], stdout=log,
+                                           stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                           start_new_session=True)
     return procs
 
 

@@ -111,6 +111,10 @@ class FusionNode(Node):
         except (ValueError, KeyError, TypeError) as exc:
             self.get_logger().warning(f'rejected input: {exc}', throttle_duration_sec=5.0)
             return
+        except Exception as exc:  # noqa: BLE001 - a node never dies on a message
+            self.pipeline.rejected['core_error'] = self.pipeline.rejected.get('core_error', 0) + 1
+            self.get_logger().error(f'fusion core error, input dropped: {exc!r}', throttle_duration_sec=5.0)
+            return
         self.step_times.append(time.perf_counter() - start)
         for estimate in estimates:
             self.step_waits.popleft()

@@ -131,6 +131,7 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
     loaded = time.perf_counter()
     seconds = {'estimator': 0.0, 'classifier': 0.0, 'fusion': 0.0}
     counts = {'chassis': 0, 'road': 0, 'truth': 0, 'road_rejected': 0, 'chassis_rejected': 0}
+    last_road_stamp = None
     run_id = f'offline-seed{seed}'
     results, classifications, estimates, truths, valid_mu_stamps = [], [], [], [], []
 
@@ -162,6 +163,9 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
                     fuse(pipeline.add_tyre, output)
             elif topic == ROAD:
                 counts['road'] += 1
+                if last_road_stamp is not None and stamp_ns <= last_road_stamp:
+                    counts['road_rejected'] += 1   # as the classifier node: stamps must increase
+                    continue
                 tick = time.perf_counter()
                 try:
                     result = classifier.step(fields['values'])
@@ -173,6 +177,7 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
                 classification = classification_fields(result, classifier.type_names)
                 writer.write('/road/classification', classification, stamp_ns)
                 writer.write('/road/particles', particle_set_fields(result, run_id), stamp_ns)
+                last_road_stamp = stamp_ns
                 results.append((stamp_ns, result))
                 classifications.append(classification)
                 fuse(pipeline.add_particles, {**particle_set_fields(result, run_id), 'stamp_ns': stamp_ns})

@@ -22,6 +22,7 @@ def cholesky_entries(S: np.ndarray):
     d = S.shape[0]
     L = [[None] * d for _ in range(d)]
     log_det = 0.0
+    det_chunk = None
     for j in range(d):
         pivot = S[j, j]
         for k in range(j):
@@ -90,18 +91,6 @@ def kalman_update_columns(G: np.ndarray, d: int) -> None:
         np.add(total, outer[j], out=total)
     update = G[:d + dd]
     np.subtract(update, total.reshape(d + dd, n), out=update)   # m - (-Wᵀz), P - WᵀW
-
-
-def gaussian_log_density(S: np.ndarray, residual: np.ndarray):
-    """log N(residual; 0, S) for S entry-major (d, d, ...) SPD and residual (d, ...), with the
-    factor: returns (log density, L entries, z entries) where z = L⁻¹ residual."""
-    d = S.shape[0]
-    L, log_det = cholesky_entries(S)
-    z = lower_solve(L, residual)
-    maha = 0.0
-    for zj in z:
-        maha = maha + zj * zj
-    return -0.5 * (maha + log_det) - 0.5 * d * LOG_2PI, L, z
 
 
 def factored_kalman_update(m, P, L, z):

@@ -228,9 +228,8 @@ def main(args=None):
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except UserError as exc:
-        rclpy.logging.get_logger('classifier_node').error(str(exc))
-        raise
+    except UserError:
+        raise   # run_cli prints it: one line, exit 2
     finally:
         if node is not None:
             node.destroy_node()

@@ -229,7 +229,7 @@ class RBMCDAFilter:
         maha = square[0] if d == 1 else np.add(square[0], square[1])
         for j in range(2, d):
             np.add(maha, square[j], out=maha)
-        log_lik = maha + log_det                    # log N(y; m, S), as gaussian_log_density
+        log_lik = maha + log_det                    # -2 log N(y; m, S) up to the constant d log 2π
         log_lik *= -0.5
         log_lik -= self._half_d_log2pi
 

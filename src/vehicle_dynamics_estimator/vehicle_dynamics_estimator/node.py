@@ -29,7 +29,7 @@ SILENT_AFTER_S = 2.0
 
 class EstimatorNode(Node):
     def __init__(self, **kwargs):
-        super().__init__('vehicle_dynamics_estimator', **kwargs)
+        super().__init__('estimator_node', **kwargs)
         self.declare_parameter('input_queue_depth', 1000, ParameterDescriptor(
             description='depth of the reliable chassis subscription queue (a --max-rate replay loses nothing)',
             read_only=True, integer_range=[IntegerRange(from_value=1, to_value=100000, step=1)]))
@@ -116,7 +116,7 @@ def main(args=None) -> int:
         try:
             node = EstimatorNode()
         except (ValueError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
-            rclpy.logging.get_logger('vehicle_dynamics_estimator').error(f'invalid parameter: {exc}')
+            rclpy.logging.get_logger('estimator_node').error(f'invalid parameter: {exc}')
             return 1
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
