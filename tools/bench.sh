@@ -6,13 +6,7 @@
 #   tools/bench.sh memory       live graph over a one-hour drive at full rate: node memory
 # Run on a quiet machine; each prints JSON lines.
 set -euo pipefail
-root="$(cd "$(dirname "$0")/.." && pwd)"
-cd "$root"
-set +u
-source "$root/tools/env.sh"
-set -u
-export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-61}"
+source "$(dirname "$0")/local_graph.sh" 61
 work="${BENCH_OUT:-/tmp/friction_bench}"
 mkdir -p "$work"
 what="${1:-all}"

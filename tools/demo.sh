@@ -2,13 +2,7 @@
 # make demo: train on the bundled calibration bag, run the three nodes as separate processes on the
 # bundled paper-like drive (replay -> nodes -> record), then evaluate and plot.
 set -euo pipefail
-root="$(cd "$(dirname "$0")/.." && pwd)"
-cd "$root"
-set +u
-source "$root/tools/env.sh"
-set -u
-export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
+source "$(dirname "$0")/local_graph.sh" 42
 out="${DEMO_OUT:-$root/out/demo}"
 rm -rf "$out"
 mkdir -p "$out"
