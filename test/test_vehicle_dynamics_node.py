@@ -18,21 +18,28 @@ def chassis_msg(row):
     return to_rclpy(ChassisSignals, fields, row['stamp_ns'], frame_id='base_link')
 
 
-def test_node_publishes_one_measurement_per_sample_with_stamps_and_diagnostics(ros_context):
-    from diagnostic_msgs.msg import DiagnosticArray
-    from friction_io.convert import stamp_to_ns
-    from friction_msgs.msg import ChassisSignals, TyreFrictionMeasurement
+def node_and_probe(ros_context, probe_name, depth):
+    """The estimator node and a probe node in the test's executor, and the probe's chassis publisher."""
+    from friction_msgs.msg import ChassisSignals
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from vehicle_dynamics_estimator.node import EstimatorNode
 
     context, executor = ros_context
     node = EstimatorNode(context=context)
-    probe = Node('probe', context=context)
+    probe = Node(probe_name, context=context)
     executor.add_node(node)
     executor.add_node(probe)
-    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-    pub = probe.create_publisher(ChassisSignals, '/vehicle/chassis', qos)
+    qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
+    return executor, node, probe, qos, probe.create_publisher(ChassisSignals, '/vehicle/chassis', qos)
+
+
+def test_node_publishes_one_measurement_per_sample_with_stamps_and_diagnostics(ros_context):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from friction_io.convert import stamp_to_ns
+    from friction_msgs.msg import TyreFrictionMeasurement
+
+    executor, node, probe, qos, pub = node_and_probe(ros_context, 'probe', 1000)
     received, diagnostics = [], []
     probe.create_subscription(TyreFrictionMeasurement, '/friction/tyre', received.append, qos)
     probe.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 10)
@@ -111,18 +118,8 @@ def test_estimate_tool_errors_are_one_line(small_bag, tmp_path):
 
 def test_diagnostics_warn_when_the_chassis_input_falls_silent(ros_context):
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-    from friction_msgs.msg import ChassisSignals
-    from rclpy.node import Node
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from vehicle_dynamics_estimator.node import EstimatorNode
 
-    context, executor = ros_context
-    node = EstimatorNode(context=context)
-    probe = Node('probe_silent', context=context)
-    executor.add_node(node)
-    executor.add_node(probe)
-    pub = probe.create_publisher(ChassisSignals, '/vehicle/chassis',
-                                 QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    executor, node, probe, _, pub = node_and_probe(ros_context, 'probe_silent', 100)
     levels = []
     probe.create_subscription(DiagnosticArray, '/diagnostics',
                               lambda m: levels.append(m.status[0].level), 10)

@@ -124,6 +124,7 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
                 storage: str = 'mcap', show_progress: bool | None = None) -> dict:
     """Run the chained cores over ``in_bag`` into ``out_bag``; returns the summary dict."""
     started = time.perf_counter()
+    from road_classifier.intake import Intake
     from road_classifier.messages import classification_fields, particle_set_fields
     estimator, classifier, pipeline, ignored, seed = build_cores(params_path, seed, particles)
     type_names = list(pipeline.params.type_names)
@@ -131,7 +132,7 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
     loaded = time.perf_counter()
     seconds = {'estimator': 0.0, 'classifier': 0.0, 'fusion': 0.0}
     counts = {'chassis': 0, 'road': 0, 'truth': 0, 'road_rejected': 0, 'chassis_rejected': 0}
-    last_road_stamp = None
+    intake = Intake(classifier)
     run_id = f'offline-seed{seed}'
     results, classifications, estimates, truths, valid_mu_stamps = [], [], [], [], []
 
@@ -163,21 +164,15 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
                     fuse(pipeline.add_tyre, output)
             elif topic == ROAD:
                 counts['road'] += 1
-                if last_road_stamp is not None and stamp_ns <= last_road_stamp:
-                    counts['road_rejected'] += 1   # as the classifier node: stamps must increase
-                    continue
                 tick = time.perf_counter()
-                try:
-                    result = classifier.step(fields['values'])
-                except ValueError:
+                result, _, _ = intake.step(stamp_ns, fields['values'])   # as the classifier node
+                seconds['classifier'] += time.perf_counter() - tick
+                if result is None:
                     counts['road_rejected'] += 1
                     continue
-                finally:
-                    seconds['classifier'] += time.perf_counter() - tick
                 classification = classification_fields(result, classifier.type_names)
                 writer.write('/road/classification', classification, stamp_ns)
                 writer.write('/road/particles', particle_set_fields(result, run_id), stamp_ns)
-                last_road_stamp = stamp_ns
                 results.append((stamp_ns, result))
                 classifications.append(classification)
                 fuse(pipeline.add_particles, {**particle_set_fields(result, run_id), 'stamp_ns': stamp_ns})

@@ -13,6 +13,7 @@ import numpy as np
 from friction_io.bag import BagWriter, bag_message_count, read_bag
 from friction_io.cli import UserError, print_json_line, progress, run_cli
 
+from .intake import Intake
 from .messages import classification_fields, particle_set_fields
 from .params import default_params_path, load_params
 from .rbmcda import RBMCDAFilter
@@ -43,8 +44,7 @@ def main(argv=None):
     filt = build_filter(args.params, args.seed, args.particles)
     run_id = f'classify-{args.seed if args.seed is not None else "default"}'
     truth, stamps, filtered = {}, [], []
-    rejected = {'stamp_backwards': 0, 'invalid_values': 0}
-    last_stamp = None
+    intake = Intake(filt)
     started = time.perf_counter()
     total = bag_message_count(args.in_bag, [SURFACE, TRUTH])
     with BagWriter(args.output, storage=args.storage) as writer:
@@ -53,15 +53,10 @@ def main(argv=None):
             if item.topic == TRUTH:
                 truth[item.stamp_ns] = (int(item.msg.road_type), bool(item.msg.clutter))
                 continue
-            if last_stamp is not None and item.stamp_ns <= last_stamp:
-                rejected['stamp_backwards'] += 1
+            step, _, _ = intake.step(item.stamp_ns, item.msg.values)
+            if step is None:
                 continue
-            try:
-                result = filt.step(np.asarray(item.msg.values, dtype=float))
-            except ValueError:
-                rejected['invalid_values'] += 1
-                continue
-            last_stamp = item.stamp_ns
+            result = step   # the last accepted step also carries the regions of the smoothed messages
             stamps.append(item.stamp_ns)
             filtered.append(result.road_type)
             writer.write('/road/classification',
@@ -72,7 +67,9 @@ def main(argv=None):
             writer.write('/road/classification_smoothed',
                          classification_fields(result, filt.type_names, road_type), stamp)
     summary = {'input': str(args.in_bag), 'output': str(args.output), 'classified': len(stamps),
-               'rejected': rejected, 'particles': filt.n,
+               # numerical failures are listed only when one happened (never seen so far)
+               'rejected': {k: v for k, v in intake.rejected.items() if v or k != 'filter_error'},
+               'particles': filt.n,
                'seconds': round(time.perf_counter() - started, 3)}
     labelled = [(k, truth[s][0]) for k, s in enumerate(stamps) if s in truth and not truth[s][1]]
     if labelled:

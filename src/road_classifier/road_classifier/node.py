@@ -29,6 +29,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .messages import classification_fields, particle_set_fields
+from .intake import Intake
 from .params import ALL_KEYS, default_params_path, read_parameter_file, validate_params
 from .rbmcda import RBMCDAFilter
 
@@ -113,8 +114,7 @@ class ClassifierNode(Node):
         self.create_subscription(RoadSurfaceMeasurement, '/road/surface', self.on_surface, qos)
         self.create_timer(1.0, self.publish_diagnostics)
         self.inputs = self.outputs = 0
-        self.rejected = {'stamp_backwards': 0, 'invalid_values': 0, 'filter_error': 0}
-        self.last_stamp = None
+        self.intake = Intake(self.filter)
         self.last_input_time = None
         self.step_times: list[float] = []
         self.last_result = None
@@ -126,32 +126,28 @@ class ClassifierNode(Node):
             f'({", ".join(self.filter.type_names)}), prior {params["prior"]}, noise '
             f'{params["noise_model"]}, fixed lag {self.lag}, run {self.run_id}')
 
-    def _reject(self, reason: str, detail: str) -> None:
-        self.rejected[reason] += 1
+    @property
+    def rejected(self) -> dict:
+        """Rejected measurements by reason."""
+        return self.intake.rejected
+
+    def _warn_rejected(self, reason: str, detail: str) -> None:
         now = time.monotonic()
         if now - self._last_warning > 1.0:          # throttled: one warning per second at most
             self._last_warning = now
             self.get_logger().warning(f'rejected measurement ({reason}): {detail}; '
-                                      f'rejected so far: {self.rejected}')
+                                      f'rejected so far: {self.intake.rejected}')
 
     def on_surface(self, msg: RoadSurfaceMeasurement) -> None:
         self.inputs += 1
         self.last_input_time = time.monotonic()
         stamp = stamp_to_ns(msg.header.stamp)
-        if self.last_stamp is not None and stamp <= self.last_stamp:
-            self._reject('stamp_backwards', f'stamp {stamp} ns not after {self.last_stamp} ns')
-            return
         started = time.perf_counter()
-        try:
-            result = self.filter.step(np.asarray(msg.values, dtype=float))
-        except ValueError as exc:
-            self._reject('invalid_values', str(exc))
-            return
-        except Exception as exc:  # noqa: BLE001 - the node must survive numerical trouble
-            self._reject('filter_error', repr(exc))
+        result, reason, detail = self.intake.step(stamp, msg.values)
+        if result is None:
+            self._warn_rejected(reason, detail)
             return
         self.step_times.append(time.perf_counter() - started)
-        self.last_stamp = stamp
         frame = msg.header.frame_id
         slot = result.step % (self.lag + 1)
         self.lag_stamps[slot] = stamp
@@ -187,7 +183,7 @@ class ClassifierNode(Node):
                   'step_time_mean_ms': 1e3 * float(steps.mean()),
                   'step_time_max_ms': 1e3 * float(steps.max()),
                   'particles': self.filter.n, 'run_id': self.run_id, 'fixed_lag': self.lag}
-        values.update({f'rejected_{k}': v for k, v in self.rejected.items()})
+        values.update({f'rejected_{k}': v for k, v in self.intake.rejected.items()})
         if self.last_result is not None:
             values['effective_sample_size'] = self.last_result.ess
             values['road_type'] = self.filter.type_names[self.last_result.road_type - 1] \
