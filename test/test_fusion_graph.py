@@ -124,3 +124,14 @@ def test_live_graph_equals_offline_and_survives_restarts_of_its_neighbours(tmp_p
                 if s.name == 'friction_fusion: fusion_node']
     values = {kv.key: kv.value for kv in statuses[-1].values}
     assert values['resyncs'] == '1' and values['estimates_published'] == '500'
+    # every node reports how many peers each of its links has matched (what replay waits for)
+    last = {s.name: {kv.key: kv.value for kv in s.values} for array in listener.diagnostics for s in array.status}
+    assert int(values['matched_publishers /road/particles']) == 1
+    assert int(values['matched_publishers /friction/tyre']) == 1
+    assert int(values['matched_subscribers /friction/estimate']) >= 1      # the listener
+    classifier = last['road_classifier: classifier_node']
+    assert int(classifier['matched_subscribers /road/particles']) == 1       # the fusion node
+    assert int(classifier['matched_subscribers /road/classification_smoothed']) == 0
+    estimator = last['vehicle_dynamics_estimator: estimator']
+    assert int(estimator['matched_subscribers /friction/tyre']) == 1
+    assert not any(key.endswith(('/rosout', '/parameter_events', '/diagnostics')) for key in estimator)

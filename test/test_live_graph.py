@@ -141,9 +141,20 @@ class Probe:
                                              status.message)
 
     def wait_matched(self, timeout=30):
-        return spin_until(self.executor, lambda: self.chassis.get_subscription_count() > 0
-                          and self.road.get_subscription_count() > 0
-                          and self.node.count_publishers('/friction/estimate') > 0, timeout)
+        """Until the graph is connected end to end: the probe's topics matched, and a fresh
+        diagnostics report from each node saying every link matched every peer in the graph."""
+        from friction_io.links import unmatched_links
+        self.diagnostics.clear()
+        names = ('road_classifier: classifier_node', 'vehicle_dynamics_estimator: estimator',
+                 'friction_fusion: fusion_node')
+        node = self.node
+
+        def connected():
+            return (self.chassis.get_subscription_count() > 0 and self.road.get_subscription_count() > 0
+                    and all(name in self.diagnostics and not unmatched_links(
+                        self.diagnostics[name][1], node.count_subscribers, node.count_publishers)
+                        for name in names))
+        return spin_until(self.executor, connected, timeout)
 
     def publish_drive(self, drive, start, stop, rate=1.0, bad=None):
         """Chassis and road samples [start, stop) of a simulated drive, paced at `rate` x real time."""
@@ -195,7 +206,6 @@ def test_node_restarts_during_a_drive(ros_context, sim_drive):
     try:
         probe = Probe(context, executor)
         assert probe.wait_matched()
-        time.sleep(1.0)
         probe.publish_drive(sim_drive, 0, 1000, rate=4)     # 200 road measurements
         assert spin_until(executor, lambda: len(probe.estimates) >= 200, 10)
         assert spin_until(executor, lambda: 'road_classifier: classifier_node' in probe.diagnostics
@@ -204,12 +214,12 @@ def test_node_restarts_during_a_drive(ros_context, sim_drive):
         graph.restart('fusion_node')
         graph.restart('classifier_node')
         assert spin_until(executor, lambda: _restarted(probe, old_run, 200), 20)
-        time.sleep(1.0)   # the restarted nodes match their neighbours
+        assert probe.wait_matched()     # the restarted nodes have matched their neighbours
         n_before = len(probe.estimates)
         probe.publish_drive(sim_drive, 1000, 2000, rate=4)
         assert spin_until(executor, lambda: len(probe.estimates) >= n_before + 190, 15)
         graph.restart('estimator_node', signal.SIGTERM)
-        time.sleep(2.5)
+        assert probe.wait_matched()
         n_mid = len(probe.estimates)
         probe.publish_drive(sim_drive, 2000, 3000, rate=4)
         assert spin_until(executor, lambda: len(probe.estimates) >= n_mid + 190, 15)
@@ -240,7 +250,6 @@ def test_bad_input_bursts_and_silence(ros_context, sim_drive):
     try:
         probe = Probe(context, executor)
         assert probe.wait_matched()
-        time.sleep(1.0)
         probe.publish_drive(sim_drive, 0, 600, rate=1, bad=bad)
         probe.publish_drive(sim_drive, 600, 1600, rate=10)     # a burst at 10x the normal rate
         assert spin_until(executor, lambda: len(probe.classes) >= 290 and len(probe.estimates) >= 280, 20)

@@ -26,7 +26,7 @@ import numpy as np
 from friction_io.cli import UserError, print_json_line, progress, run_cli
 from friction_io.convert import NS_PER_S, message_class
 
-from .replay import ROAD_TOPIC, load_messages, reliable_qos
+from .replay import ROAD_TOPIC, load_messages, reliable_qos, wait_for_graph
 
 NODES = (('vehicle_dynamics_estimator', 'estimator_node'), ('road_classifier', 'classifier_node'),
          ('friction_fusion', 'fusion_node'))
@@ -129,12 +129,7 @@ def run(messages, args, procs) -> dict:
                              lambda msg: _answer(msg, sent_at, latency), qos)
     rss = {name: [] for name in procs}
     try:
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline and not (
-                all(p.get_subscription_count() > 0 for p in pubs.values())
-                and node.count_publishers('/friction/estimate') > 0):
-            rclpy.spin_once(node, timeout_sec=0.1)
-        time.sleep(1.0)  # let every node finish matching with its neighbours
+        wait_for_graph(node, pubs, 30.0, '/friction/estimate')
         t0_bag, t0 = messages[0][2], time.monotonic()
         next_rss = t0
         road_sent = 0

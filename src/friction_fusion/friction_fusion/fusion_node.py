@@ -15,6 +15,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from friction_io.cli import run_cli
 from friction_io.convert import message_to_fields, to_rclpy
+from friction_io.links import link_counts
 from friction_msgs.msg import FrictionEstimate, ParticleSet, RoadClassification, TyreFrictionMeasurement
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
@@ -184,6 +185,7 @@ class FusionNode(Node):
             values['step_time_max_ms'] = f'{1e3 * max(self.step_times):.3f}'
         self.step_times = []
         self.last_report = now
+        values.update(link_counts(self))
         silent = [name for name, state in self.inputs.items() if state.silent(now)]
         status = DiagnosticStatus(name='friction_fusion: fusion_node', hardware_id='friction_fusion')
         status.level, status.message = DiagnosticStatus.OK, 'fusing'

@@ -18,6 +18,7 @@ import time
 from friction_io.bag import TOPICS, read_bag
 from friction_io.cli import UserError, print_json_line, progress, run_cli
 from friction_io.convert import NS_PER_S, message_class, split_ns
+from friction_io.links import diagnostic_values, unmatched_links
 
 INPUT_TOPICS = ('/vehicle/chassis', '/road/surface', '/ground_truth/road')
 ROAD_TOPIC = '/road/surface'
@@ -52,7 +53,9 @@ def main(argv=None) -> int:
     parser.add_argument('--sync-timeout', type=float, default=5.0,
                         help='--max-rate: seconds to wait for the graph before giving up (default 5)')
     parser.add_argument('--wait-subscribers', type=float, default=10.0,
-                        help='seconds to wait for every topic to have a subscriber (default 10; 0: do not wait)')
+                        help='seconds to wait for the graph to be connected: every topic subscribed and '
+                             'every node matched with its peers, as its /diagnostics report '
+                             '(default 10; 0: do not wait)')
     args, ros_args = parser.parse_known_args(argv)
     if args.rate <= 0:
         raise UserError('--rate must be positive')
@@ -89,7 +92,7 @@ def replay(messages, args, ros_args) -> int:
     published = {topic: 0 for topic in publishers}
     status = 0
     try:
-        _wait_for_subscribers(node, publishers, args.wait_subscribers,
+        wait_for_graph(node, publishers, args.wait_subscribers,
                               args.sync_topic if args.max_rate else None)
         t0_bag = messages[0][2]
         t0_wall = time.monotonic()
@@ -132,20 +135,46 @@ def replay(messages, args, ros_args) -> int:
     return status
 
 
-def _wait_for_subscribers(node, publishers, timeout, sync_topic) -> None:
+def wait_for_graph(node, publishers, timeout, sync_topic) -> None:
+    """Wait (at most ``timeout`` s) until the graph is connected end to end, so nothing published
+    is lost to discovery: every topic replayed has a subscriber, the sync topic (with
+    --max-rate) a publisher, and every node that publishes /diagnostics has reported, in a
+    status received here, that each of its publishers and subscriptions has matched every peer
+    the ROS graph shows (friction_io.links). Warns and publishes anyway on timeout."""
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     if timeout <= 0:
         return
+    statuses = {}
+
+    def on_diagnostics(array):
+        for status in array.status:
+            statuses[status.name] = diagnostic_values(status)
+    diag_sub = node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 50)
     deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if all(pub.get_subscription_count() > 0 for pub in publishers.values()) and (
-                sync_topic is None or node.count_publishers(sync_topic) > 0):
-            return
-        rclpy.spin_once(node, timeout_sec=0.05)
-    missing = [t for t, pub in publishers.items() if pub.get_subscription_count() == 0]
-    if missing:
-        print(f'replay: no subscriber on {", ".join(missing)} after {timeout} s; publishing anyway',
-              file=sys.stderr)
+    problems = []
+    try:
+        while True:
+            rclpy.spin_once(node, timeout_sec=0.05)
+            problems = [f'no subscriber on {t}' for t, pub in publishers.items()
+                        if pub.get_subscription_count() == 0]
+            if sync_topic is not None and node.count_publishers(sync_topic) == 0:
+                problems.append(f'no publisher on {sync_topic}')
+            reporters = node.count_publishers('/diagnostics')
+            if not problems and len(statuses) < reporters:
+                problems.append(f'{reporters - len(statuses)} node(s) not yet heard on /diagnostics')
+            if not problems:
+                for name, values in sorted(statuses.items()):
+                    problems += [f'{name}: {link}' for link in unmatched_links(
+                        values, node.count_subscribers, node.count_publishers)]
+            if not problems:
+                return
+            if time.monotonic() >= deadline:
+                break
+    finally:
+        node.destroy_subscription(diag_sub)
+    print(f'replay: graph not connected after {timeout} s ({"; ".join(problems)}); publishing anyway',
+          file=sys.stderr)
 
 
 def _wait_answers(node, answered, needed, timeout) -> bool:

@@ -19,6 +19,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from friction_io.cli import UserError, run_cli
 from friction_io.convert import stamp_to_ns, to_rclpy
+from friction_io.links import link_counts
 from friction_msgs.msg import ParticleSet, RoadClassification, RoadSurfaceMeasurement
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
@@ -184,6 +185,7 @@ class ClassifierNode(Node):
                   'step_time_max_ms': 1e3 * float(steps.max()),
                   'particles': self.filter.n, 'run_id': self.run_id, 'fixed_lag': self.lag}
         values.update({f'rejected_{k}': v for k, v in self.intake.rejected.items()})
+        values.update(link_counts(self))
         if self.last_result is not None:
             values['effective_sample_size'] = self.last_result.ess
             values['road_type'] = self.filter.type_names[self.last_result.road_type - 1] \

@@ -19,6 +19,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from friction_io.cli import run_cli
 from friction_io.convert import message_to_fields, to_rclpy
+from friction_io.links import link_counts
 from friction_msgs.msg import ChassisSignals, TyreFrictionMeasurement
 
 from .estimator import VehicleDynamicsEstimator
@@ -101,6 +102,7 @@ class EstimatorNode(Node):
             'mu': est.mu, 'mu_variance': est.mu_variance,
             'rolling_radius_ratio': est.ratio.rho, 'slip_stiffness': est.stiffness.stiffness,
             **est.counters,
+            **link_counts(self),
         }
         status.values = [KeyValue(key=k, value=f'{v:.6g}' if isinstance(v, float) else str(v)) for k, v in fields.items()]
         array = DiagnosticArray(status=[status])
