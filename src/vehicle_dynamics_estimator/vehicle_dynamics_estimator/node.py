@@ -20,6 +20,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from friction_io.cli import run_cli
 from friction_io.convert import message_to_fields, to_rclpy
 from friction_io.links import link_counts
+from friction_io.spin import spin
 from friction_msgs.msg import ChassisSignals, TyreFrictionMeasurement
 
 from .estimator import VehicleDynamicsEstimator
@@ -120,7 +121,7 @@ def main(args=None) -> int:
         except (ValueError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
             rclpy.logging.get_logger('estimator_node').error(f'invalid parameter: {exc}')
             return 1
-        rclpy.spin(node)
+        spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
