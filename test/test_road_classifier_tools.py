@@ -49,6 +49,33 @@ def test_train_writes_a_loadable_parameter_file(trained):
                                                    axis2=2)), STD, rtol=0.2)
     doc = yaml.safe_load((tmp / 'params.yaml').read_text())
     assert 'ros__parameters' in doc['classifier_node']
+    # p_c from the labelled clutter: 18 of 450 measurements, Laplace's rule (18 + 1) / (450 + 2)
+    assert summary['clutter_probability'] == pytest.approx(19 / 452)
+    assert params['clutter_probability'] == pytest.approx(19 / 452)
+
+
+def test_train_writes_the_fusion_section_for_the_same_types(trained, tmp_path):
+    tmp, _ = trained
+    fusion = yaml.safe_load((tmp / 'params.yaml').read_text())['fusion_node']['ros__parameters']
+    # names fusion.yaml does not know get the broad prior (0.65, variance 0.16)
+    assert fusion == {'type_names': ['a', 'b', 'c'], 'prior_mu': [0.65] * 3,
+                      'prior_mu_variance': [0.16] * 3, 'process_noise': [4e-6] * 3}
+    run_exe('road_classifier', 'train', tmp / 'calib', '-o', tmp_path / 'named.yaml',
+            '--type-names', 'ice,gravel,dry_tarmac', check=True)
+    fusion = yaml.safe_load((tmp_path / 'named.yaml').read_text())['fusion_node']['ros__parameters']
+    assert fusion['prior_mu'] == [0.1, 0.65, 1.0]            # ice and dry from config/fusion.yaml
+    assert fusion['prior_mu_variance'] == [0.1, 0.16, 0.1]
+    run_exe('road_classifier', 'train', tmp / 'calib', '-o', tmp_path / 'only.yaml',
+            '--type-names', 'a,b,c', '--no-fusion-section', check=True)
+    assert list(yaml.safe_load((tmp_path / 'only.yaml').read_text())) == ['classifier_node']
+
+
+def test_a_calibration_without_clutter_keeps_clutter_possible(tmp_path):
+    write_drive(tmp_path / 'calib', np.repeat([1, 2, 3], 150), np.random.default_rng(1),
+                clutter_every=10**6)
+    out = run_exe('road_classifier', 'train', tmp_path / 'calib', '-o', tmp_path / 'p.yaml',
+                  '--type-names', 'a,b,c', check=True)
+    assert json.loads(out.stdout)['clutter_probability'] == pytest.approx(0.005)  # floor over 1/452
 
 
 def test_train_with_two_components_per_type(trained, tmp_path):

@@ -29,7 +29,7 @@ start() {  # start an executable in its own process group, its output in out/dem
 echo "== 2. start the graph: estimator_node, classifier_node ($particles particles), fusion_node, record"
 start estimator vehicle_dynamics_estimator estimator_node
 start classifier road_classifier classifier_node --ros-args --params-file "$out/params.yaml" -p "particles:=$particles"
-start fusion friction_fusion fusion_node
+start fusion friction_fusion fusion_node --ros-args --params-file "$out/params.yaml"   # its section: the trained road types
 setsid ./run friction_fusion record -o "$out/live" --idle 5 --discover 20 \
   /friction/tyre /road/classification /road/classification_smoothed /road/particles /friction/estimate \
   > "$out/record.log" 2>&1 &

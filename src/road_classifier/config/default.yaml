@@ -1,12 +1,12 @@
 # Bundled default: road_classifier parameters trained by `road_classifier train` from calibration
-# (1569 labelled measurements, 1 component(s) per type). Every filter setting is listed.
+# (1569 labelled measurements, 31 labelled clutter, 1 component(s) per type). Every filter setting is listed.
 classifier_node:
   ros__parameters:
     particles: 100
     seed: 0
     process_noise: 4.03658313681939e-08
     initial_mean_variance: 3.294162365585662e-06
-    clutter_probability: 0.02
+    clutter_probability: 0.019975031210986267
     noise_model: fixed
     vb_forgetting: 0.999
     vb_iterations: 3

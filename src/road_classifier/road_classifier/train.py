@@ -9,7 +9,17 @@ model follows from the data on stated principles:
 - initial_mean_variance: the squared standard error of the region means, median over types
   and dimensions (sigma^2 / n);
 - process_noise q: the random walk may move a mean by a quarter of the median region standard
-  deviation in 2000 steps (100 s at 20 Hz): q = (sigma/4)^2 / 2000.
+  deviation in 2000 steps (100 s at 20 Hz): q = (sigma/4)^2 / 2000;
+- clutter_probability p_c: the labelled clutter fraction of the bag's measurements, (c + 1) /
+  (n + 2) (Laplace's rule, so a bag without clutter does not make clutter impossible), at least
+  0.005 (a single outlier must always have somewhere to go).
+
+The file also gets a ``fusion_node`` section for the same road types, so one trained file
+configures the whole graph (``offline --params``, or ``--params-file`` for all three nodes):
+``type_names`` in the classifier's order, and each type's prior mu from friction_fusion's
+config/fusion.yaml where that file knows the name; a surface it does not know gets the broad
+prior mu 0.65, variance 0.16 (std 0.4: anything from ice to dry tarmac; the 5 % lower quantile
+is then 0 until the type's friction is measured). ``--no-fusion-section`` leaves it out.
 """
 from __future__ import annotations
 
@@ -24,6 +34,8 @@ from friction_io.cli import UserError, print_json_line, run_cli
 from .params import to_ros_parameters, validate_params
 
 DEFAULT_NAMES = ['dry_tarmac', 'wet_tarmac', 'snow', 'ice']
+MIN_CLUTTER_PROBABILITY = 0.005
+UNKNOWN_SURFACE_PRIOR = (0.65, 0.16)     # mu, variance of a surface fusion.yaml does not name
 
 
 def fit_mixture(values: np.ndarray, k: int, rng: np.random.Generator, iterations: int = 200):
@@ -97,8 +109,14 @@ def fit_road_model(values: np.ndarray, labels: np.ndarray, type_names: list, com
             'process_noise': (sigma / 4) ** 2 / 2000}
 
 
-def read_labelled(path) -> tuple[np.ndarray, np.ndarray]:
-    """(values (m,d), road_type labels (m,)) of a bag, clutter measurements left out."""
+def clutter_probability(n_clutter: int, n_labelled: int) -> float:
+    """p_c from a labelled bag: Laplace's rule of succession, floored."""
+    return max(MIN_CLUTTER_PROBABILITY, (n_clutter + 1) / (n_labelled + 2))
+
+
+def read_labelled(path) -> tuple[np.ndarray, np.ndarray, int]:
+    """(values (m,d), road_type labels (m,), labelled clutter count) of a bag; the values and
+    labels leave the clutter measurements out."""
     from friction_io.bag import read_bag
     values, truth = {}, {}
     for item in read_bag(path, ['/road/surface', '/ground_truth/road'],
@@ -107,14 +125,38 @@ def read_labelled(path) -> tuple[np.ndarray, np.ndarray]:
             values[item.stamp_ns] = np.asarray(item.msg.values, dtype=float)
         else:
             truth[item.stamp_ns] = (int(item.msg.road_type), bool(item.msg.clutter))
-    rows = [(values[s], truth[s][0]) for s in sorted(values)
-            if s in truth and not truth[s][1] and truth[s][0] > 0 and np.all(np.isfinite(values[s]))]
+    labelled = [s for s in sorted(values) if s in truth and np.all(np.isfinite(values[s]))]
+    rows = [(values[s], truth[s][0]) for s in labelled if not truth[s][1] and truth[s][0] > 0]
+    n_clutter = len(labelled) - len(rows)
     if not rows:
         raise UserError(f'{path}: no labelled non-clutter road measurements')
     dims = {len(v) for v, _ in rows}
     if len(dims) != 1:
         raise UserError(f'{path}: road measurements of several dimensions {sorted(dims)}')
-    return np.array([v for v, _ in rows]), np.array([t for _, t in rows])
+    return np.array([v for v, _ in rows]), np.array([t for _, t in rows]), n_clutter
+
+
+def fusion_section(type_names: list) -> dict | None:
+    """The fusion_node parameters matching ``type_names`` (priors from friction_fusion's
+    config/fusion.yaml by name, else UNKNOWN_SURFACE_PRIOR); None when friction_fusion is not
+    installed."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+        share = Path(get_package_share_directory('friction_fusion'))
+    except (ImportError, PackageNotFoundError):
+        return None
+    try:
+        defaults = yaml.safe_load((share / 'config' / 'fusion.yaml').read_text())
+        params = defaults['fusion_node']['ros__parameters']
+        known = {name: (mu, var, q) for name, mu, var, q in zip(
+            params['type_names'], params['prior_mu'], params['prior_mu_variance'], params['process_noise'])}
+        default_q = float(np.median(params['process_noise']))
+    except (OSError, yaml.YAMLError, KeyError, TypeError):
+        return None
+    rows = [known.get(name, (*UNKNOWN_SURFACE_PRIOR, default_q)) for name in type_names]
+    return {'fusion_node': {'ros__parameters': {
+        'type_names': list(type_names), 'prior_mu': [float(r[0]) for r in rows],
+        'prior_mu_variance': [float(r[1]) for r in rows], 'process_noise': [float(r[2]) for r in rows]}}}
 
 
 def main(argv=None):
@@ -126,6 +168,8 @@ def main(argv=None):
     parser.add_argument('--type-names', default=','.join(DEFAULT_NAMES),
                         help='comma-separated names of types 1..T (default %(default)s)')
     parser.add_argument('--seed', type=int, default=0, help='seed of the EM start')
+    parser.add_argument('--no-fusion-section', action='store_true',
+                        help='write only the classifier_node section')
     args = parser.parse_args(argv)
     if args.components < 1:
         raise UserError('--components must be at least 1')
@@ -133,22 +177,31 @@ def main(argv=None):
     if not output.parent.exists():
         raise UserError(f'output directory {output.parent} does not exist')
     names = [n.strip() for n in args.type_names.split(',') if n.strip()]
-    values, labels = read_labelled(args.calib_bag)
+    values, labels, n_clutter = read_labelled(args.calib_bag)
     if labels.max() > len(names):
         raise UserError(f'the bag has road type {labels.max()} but only {len(names)} names')
     try:
         model = fit_road_model(values, labels, names, args.components, args.seed)
+        model['clutter_probability'] = clutter_probability(n_clutter, len(labels) + n_clutter)
         params = validate_params(model)
     except ValueError as exc:
         raise UserError(str(exc)) from None
+    document = to_ros_parameters(params)
+    fusion = None if args.no_fusion_section else fusion_section(names)
+    if fusion is not None:
+        document.update(fusion)
     header = (f'# road_classifier parameters trained by `road_classifier train` from '
-              f'{Path(args.calib_bag).name}\n# ({len(labels)} labelled measurements, '
-              f'{args.components} component(s) per type). Every filter setting is listed.\n')
-    output.write_text(header + yaml.safe_dump(to_ros_parameters(params), sort_keys=False,
-                                              default_flow_style=None, width=100))
+              f'{Path(args.calib_bag).name}\n# ({len(labels)} labelled measurements, {n_clutter} '
+              f'labelled clutter, {args.components} component(s) per type). Every filter setting '
+              f'is listed.\n' + ('# fusion_node: the same road types, priors by name (see '
+                                 '`road_classifier train --help`).\n' if fusion else ''))
+    output.write_text(header + yaml.safe_dump(document, sort_keys=False, default_flow_style=None,
+                                              width=100))
     print_json_line({'output': str(output), 'measurements': int(len(labels)),
                      'types': len(names), 'gaussian_components': int(len(params['component_type'])),
-                     'measurement_volume': params['measurement_volume']})
+                     'measurement_volume': params['measurement_volume'],
+                     'clutter_probability': params['clutter_probability'],
+                     'fusion_section': fusion is not None})
 
 
 def entry_point():

@@ -1,0 +1,66 @@
+"""A road with a surface the bundled model has never seen: test/scenarios/five_surfaces.yaml.
+
+Five road types (gravel added as type 5, μ 0.55, between wet tarmac and snow), sensor regions,
+μ values and clutter (4 %) of its own, so nothing of the bundled classifier parameters applies.
+A user's whole flow through the installed executables: simulate a labelled calibration drive
+and the test drive, `road_classifier train --type-names ...` (one file: the classifier section
+and a matching fusion section, priors by name, gravel the broad prior), `friction_fusion offline
+--params` that one file, `friction_fusion evaluate --json`.
+
+Measured (seeds 0-2 of the drive, calibration seeds 10-12): misclassified non-clutter smoothed
+6-10 of ~4030 (<= 0.25 %), filtered 14-29 (<= 0.72 %); gravel's final μ within 0.001 of truth
+(5-8 valid μ per drive), every type with a valid μ within 0.011 (one wet tarmac never excited:
+prior 0.7); lower quantile above truth 0.07-0.5 %; coverage 100 %.
+"""
+from __future__ import annotations
+
+import json
+
+import pytest
+import yaml
+
+from conftest import ROOT, run_exe
+
+SCENARIOS = ROOT / 'test' / 'scenarios'
+NAMES = 'dry_tarmac,wet_tarmac,snow,ice,gravel'
+TRUTH = {'dry_tarmac': 1.0, 'wet_tarmac': 0.62, 'snow': 0.28, 'ice': 0.12, 'gravel': 0.55}
+
+
+@pytest.fixture(scope='module')
+def five_surfaces(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp('five')
+    run_exe('friction_fusion', 'simulate', '--scenario', SCENARIOS / 'five_surfaces_calibration.yaml',
+            '--seed', 11, '-o', tmp / 'calib', check=True)
+    run_exe('friction_fusion', 'simulate', '--scenario', SCENARIOS / 'five_surfaces.yaml',
+            '--seed', 1, '-o', tmp / 'drive', check=True)
+    trained = run_exe('road_classifier', 'train', tmp / 'calib', '-o', tmp / 'params.yaml',
+                      '--type-names', NAMES, check=True)
+    run_exe('friction_fusion', 'offline', tmp / 'drive', '-o', tmp / 'out', '--params',
+            tmp / 'params.yaml', check=True, timeout=600)
+    evaluation = run_exe('friction_fusion', 'evaluate', tmp / 'drive', tmp / 'out', '--json', check=True)
+    return tmp, json.loads(trained.stdout), json.loads(evaluation.stdout)
+
+
+def test_one_trained_file_configures_classifier_and_fusion_for_five_types(five_surfaces):
+    tmp, trained, _ = five_surfaces
+    assert trained['types'] == 5 and trained['fusion_section']
+    assert 0.03 < trained['clutter_probability'] < 0.06            # the scenario's 4 %, learnt
+    fusion = yaml.safe_load((tmp / 'params.yaml').read_text())['fusion_node']['ros__parameters']
+    assert fusion['type_names'] == NAMES.split(',')
+    assert fusion['prior_mu'] == [1.0, 0.7, 0.3, 0.1, 0.65]
+
+
+def test_the_unseen_surface_is_classified_and_its_friction_learnt(five_surfaces):
+    _, _, ev = five_surfaces
+    non_clutter = ev['classification_smoothed']['steps']
+    assert ev['classification_smoothed']['misclassified'] <= 0.01 * non_clutter
+    assert ev['classification_filtered']['misclassified'] <= 0.02 * non_clutter
+    final = ev['friction']['final_type_mu']
+    assert set(final) == set(TRUTH)
+    assert final['gravel']['truth'] == pytest.approx(TRUTH['gravel'])
+    assert abs(final['gravel']['error']) <= 0.03 and final['gravel']['std'] < 0.05
+    for name, row in final.items():
+        if row['std'] < 0.1:                                       # a type whose μ was measured
+            assert abs(row['error']) <= 0.05, name
+    assert ev['friction']['coverage'] == 1.0
+    assert ev['friction']['quantile_above_truth_fraction'] <= 0.05
