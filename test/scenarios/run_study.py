@@ -22,9 +22,8 @@ for name, seeds in [(s.split(':')[0], [int(x) for x in s.split(':')[1].split(','
         if os.path.exists(f'{SC}/{name}_calibration.yaml'):
             run('friction_fusion', 'simulate', '--scenario', f'{SC}/{name}_calibration.yaml', '--seed', 1000 + seed, '-o', f'{d}/cal')
             tr = run('road_classifier', 'train', f'{d}/cal', '-o', f'{d}/P.yaml')
-            # workaround: offline refuses a trained /** file (fusion core rejects classifier keys)
-            txt = open(f'{d}/P.yaml').read().replace('/**:', 'classifier_node:')
-            if os.path.exists(f'{SC}/{name}_estimator.yaml'):
+            txt = open(f'{d}/P.yaml').read()     # classifier_node and fusion_node sections
+            if os.path.exists(f'{SC}/{name}_estimator.yaml') and not os.environ.get('STUDY_DEFAULT_ESTIMATOR'):
                 txt += '\n' + open(f'{SC}/{name}_estimator.yaml').read()
             open(f'{d}/Pc.yaml', 'w').write(txt)
             extra = ['--params', f'{d}/Pc.yaml']

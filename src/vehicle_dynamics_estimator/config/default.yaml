@@ -52,6 +52,7 @@ estimator_node:
     stiffness_relative_std_max: 0.3   # [-] a fit whose slip stiffness is this uncertain (std / C) does not identify mu
     saturated_fraction_max: 0.1   # [-] a fit placing more of its samples on the saturated plateau (x >= 1) is refused
     fit_residual_scale_max: 1.5   # [-] residual variance (x AR(1) inflation) over the noise model above which the brush model does not describe the window
+    noise_monitor_window: 60.0   # [s] window of the online measurement of the CAN noise (second differences of steady samples, robust scale; noise.py): the wheel-speed, torque and acceleration noise parameters are floors it can only raise. 0: off
     mu_variance_max: 0.005   # [-] mu is valid only when its fit variance is under this
     lower_bound_window: 2.0   # [s] window of the utilised-friction lower bound
     force_filter_time: 0.1   # [s] low-pass time constant of F_norm for the lower bound

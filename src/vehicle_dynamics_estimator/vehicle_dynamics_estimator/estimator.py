@@ -33,6 +33,7 @@ from .condition import ConditionClassifier
 from .identification import (RadiusRatioFilter, SpeedAccelerationFilter, dynamic_radius, front_axle_load,
                              front_slip, normalized_force, rear_axle_load)
 from .lateral import LateralEstimator
+from .noise import NoiseMonitor
 from .params import resolve, vehicle_parameters
 from .signals import REJECTION_REASONS, SignalValidator
 from .slip_stiffness import SlipStiffnessFilter
@@ -57,6 +58,7 @@ class VehicleDynamicsEstimator:
                                              p['stiffness_drift'], p['force_noise'],
                                              p['slip_offset_prior_std'])
         self.classifier = ConditionClassifier(p)
+        self.noise = NoiseMonitor(p['noise_monitor_window'])
         self.lateral = LateralEstimator(self.vehicle, p)
         self.counters = {'samples': 0, 'accepted': 0, 'rejected': 0,
                          **{f'rejected_{r}': 0 for r in REJECTION_REASONS},
@@ -133,7 +135,8 @@ class VehicleDynamicsEstimator:
             acc = acc_sensor
             r_input = dynamic_radius(vehicle, rear_axle_load(vehicle, acc), self.static_rear)
             self.speed_filter.update(0.5 * rear_sum * r_input, dt)
-            self.speed_filter.update_acceleration(acc_sensor, p['acceleration_noise'] ** 2)
+            self.speed_filter.update_acceleration(
+                acc_sensor, (p['acceleration_noise'] * self.noise.acceleration_scale) ** 2)
         else:
             r_input = vehicle.wheel_radius
             acc = self.speed_filter.update(0.5 * rear_sum * r_input, dt)[1]
@@ -159,6 +162,7 @@ class VehicleDynamicsEstimator:
                                              yaw_rate, lateral_acc if math.isfinite(lateral_acc) else 0.0,
                                              slip, self.front_acc, acc)
         self.counters[f'condition_{cond.CONDITION_NAMES[condition]}'] += 1
+        self._monitor_noise(dt, condition, braking, wheels, torque, acc_sensor)
 
         # rolling-radius ratio: free rolling, steady speed
         self.ratio.predict(dt)
@@ -166,8 +170,9 @@ class VehicleDynamicsEstimator:
             self.ratio.update(front_sum, rear_sum, r_front_unit, r_rear)
 
         slip_noise = (1.0 + slip) * self._relative_slip_noise(front_sum, speed_filtered) if moving else NAN
-        force_noise = math.sqrt(p['force_noise'] ** 2 + (p['torque_noise_relative'] * force) ** 2
-                                + (p['torque_noise_absolute'] / (r_front * load_front)) ** 2)
+        torque_scale = self.noise.torque_scale
+        force_noise = math.sqrt(p['force_noise'] ** 2 + (torque_scale * p['torque_noise_relative'] * force) ** 2
+                                + (torque_scale * p['torque_noise_absolute'] / (r_front * load_front)) ** 2)
 
         # slip stiffness on the low-slip line
         self.stiffness.predict(dt)
@@ -220,10 +225,24 @@ class VehicleDynamicsEstimator:
         return outputs
 
     # -- blocks ---------------------------------------------------------------------------------
+    def _monitor_noise(self, dt: float, condition: int, braking: bool, wheels, torque: float,
+                       acc_sensor: float) -> None:
+        """Feed the online noise measurement with steady samples and hand its wheel-speed ratio
+        to the filters that use the wheel-speed noise (noise.py)."""
+        p = self.p
+        steady = condition in (cond.FREE_ROLLING, cond.TRACTION) and not braking
+        torque_std = math.hypot(p['torque_noise_relative'] * torque, p['torque_noise_absolute'])
+        self.noise.add(dt, steady, wheels, p['wheel_speed_noise'], torque, torque_std, acc_sensor,
+                       p['acceleration_noise'])
+        wheel_noise = p['wheel_speed_noise'] * self.noise.wheel_scale
+        self.ratio.wheel_speed_noise = wheel_noise
+        self.speed_filter.R = (p['vehicle.wheel_radius'] * wheel_noise / math.sqrt(2.0)) ** 2
+
     def _relative_slip_noise(self, front_sum: float, speed_filtered: float) -> float:
         """Relative noise of the front/rear speed ratio of eq. 1: raw front wheels over the
         filtered rear reference (its Kalman variance)."""
-        return math.sqrt(2.0 * self.p['wheel_speed_noise'] ** 2 / front_sum ** 2
+        wheel_noise = self.p['wheel_speed_noise'] * self.noise.wheel_scale
+        return math.sqrt(2.0 * wheel_noise ** 2 / front_sum ** 2
                          + self.speed_filter.P[0][0] / max(speed_filtered, 0.1) ** 2)
 
     def _collect_and_fit(self, stamp_ns: int, t: float, condition: int, slip: float, force: float, speed: float,
@@ -334,6 +353,7 @@ class VehicleDynamicsEstimator:
         """After a long gap the dynamic filters start again; identified parameters are kept."""
         self.speed_filter.reset()
         self.classifier.reset()
+        self.noise.reset()
         self.front_speed_prev = NAN
         self.front_acc = 0.0
         self.force_f = self.slip_f = NAN

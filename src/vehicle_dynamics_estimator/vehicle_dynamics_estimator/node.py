@@ -102,6 +102,8 @@ class EstimatorNode(Node):
             'max_step_us': 1e6 * self.step_time_max,
             'mu': est.mu, 'mu_variance': est.mu_variance,
             'rolling_radius_ratio': est.ratio.rho, 'slip_stiffness': est.stiffness.stiffness,
+            'noise_ratio_wheel_speed': est.noise.wheel_scale, 'noise_ratio_torque': est.noise.torque_scale,
+            'noise_ratio_acceleration': est.noise.acceleration_scale,
             **est.counters,
             **link_counts(self),
         }

@@ -97,6 +97,10 @@ PARAMETERS: dict[str, Parameter] = {
     'fit_residual_scale_max': Parameter(1.5, '-', 1.0, 100.0,
                                         'residual variance (x AR(1) inflation) over the noise model above which the '
                                         'brush model does not describe the window'),
+    'noise_monitor_window': Parameter(60.0, 's', 0.0, 3600.0,
+                                      'window of the online measurement of the CAN noise (second differences of '
+                                      'steady samples, robust scale; noise.py): the wheel-speed, torque and '
+                                      'acceleration noise parameters are floors it can only raise. 0: off'),
     'mu_variance_max': Parameter(0.005, '-', 1e-6, 1.0, 'mu is valid only when its fit variance is under this'),
     'lower_bound_window': Parameter(2.0, 's', 0.05, 60.0, 'window of the utilised-friction lower bound'),
     'force_filter_time': Parameter(0.1, 's', 0.0, 5.0, 'low-pass time constant of F_norm for the lower bound'),

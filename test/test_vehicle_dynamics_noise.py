@@ -1,0 +1,110 @@
+"""The online CAN-noise measurement (vehicle_dynamics_estimator.noise) and what it changes."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import ROOT
+from vehicle_dynamics_estimator.noise import NoiseMonitor
+
+DT = 0.01
+
+
+def feed(monitor, n, wheel_sigma, torque_factor, acc_sigma, rng, steady=True, jump_every=0):
+    """n samples at 100 Hz of slowly moving signals plus white noise; the torque noise is
+    ``torque_factor`` times the configured model (2 % + 5 N m) at the true torque."""
+    t = np.arange(n) * DT
+    wheel_true = 40.0 + 2.0 * np.sin(0.4 * np.pi * t)[:, None] + 0.3 * t[:, None]   # slow motion
+    torque_true = 300.0 + 200.0 * np.sin(0.2 * np.pi * t)
+    if jump_every:
+        torque_true = torque_true + 400.0 * ((np.arange(n) // jump_every) % 2)    # gear-shift steps
+    for k in range(n):
+        model = torque_sigma_model(torque_true[k])
+        monitor.add(DT, steady, wheel_true[k] + rng.normal(0, wheel_sigma, 4), 0.05,
+                    torque_true[k] + rng.normal(0, torque_factor * model), model,
+                    0.5 + rng.normal(0, acc_sigma), 0.05)
+
+
+def torque_sigma_model(torque):
+    return float(np.hypot(0.02 * torque, 5.0))
+
+
+@pytest.mark.parametrize('factor', [2.0, 1.3])
+def test_a_noisier_car_is_measured(factor):
+    rng = np.random.default_rng(1)
+    monitor = NoiseMonitor(window=60.0)
+    feed(monitor, 6000, factor * 0.05, factor, factor * 0.05, rng)
+    for scale in (monitor.wheel_scale, monitor.torque_scale, monitor.acceleration_scale):
+        assert scale == pytest.approx(factor, rel=0.05)
+
+
+def test_configured_noise_is_a_floor_and_matched_noise_stays_near_one():
+    rng = np.random.default_rng(2)
+    quiet, matched = NoiseMonitor(window=60.0), NoiseMonitor(window=60.0)
+    feed(quiet, 3000, 0.02, 0.3, 0.01, rng)
+    assert (quiet.wheel_scale, quiet.torque_scale, quiet.acceleration_scale) == (1.0, 1.0, 1.0)
+    feed(matched, 3000, 0.05, 1.0, 0.05, rng)
+    for scale in (matched.wheel_scale, matched.torque_scale, matched.acceleration_scale):
+        assert 1.0 <= scale < 1.06
+
+
+def test_torque_steps_do_not_pass_for_noise():
+    # a 400 N m step every 2 s (gear shifts, launches): a few huge second differences, the median ignores them
+    rng = np.random.default_rng(3)
+    monitor = NoiseMonitor(window=60.0)
+    feed(monitor, 4000, 0.05, 1.5, 0.05, rng, jump_every=200)
+    assert monitor.torque_scale == pytest.approx(1.5, rel=0.06)
+
+
+def test_unsteady_uneven_or_too_few_samples_change_nothing():
+    rng = np.random.default_rng(4)
+    unsteady = NoiseMonitor(window=60.0)
+    feed(unsteady, 2000, 0.2, 5.0, 0.2, rng, steady=False)
+    assert unsteady.wheel_scale == unsteady.torque_scale == 1.0
+    early = NoiseMonitor(window=60.0)            # under minimum_seconds (5 s) of samples
+    feed(early, 400, 0.2, 5.0, 0.2, rng)
+    assert early.wheel_scale == 1.0
+    uneven = NoiseMonitor(window=60.0)
+    for k in range(2000):
+        dt = DT if k % 2 else 2.5 * DT                   # never two even steps in a row
+        uneven.add(dt, True, 40.0 + rng.normal(0, 0.2, 4), 0.05, 300.0, 5.0, 0.0, 0.05)
+    assert uneven.wheel_scale == 1.0
+    off = NoiseMonitor(window=0.0)
+    feed(off, 2000, 0.2, 5.0, 0.2, rng)
+    assert off.wheel_scale == off.torque_scale == off.acceleration_scale == 1.0
+
+
+@pytest.fixture(scope='module')
+def noisy_drive():
+    from friction_fusion.sim import load_scenario, simulate_drive
+    return simulate_drive(load_scenario(ROOT / 'test' / 'scenarios' / 'noisy.yaml'), seed=0)
+
+
+def _run_estimator(drive, params):
+    from vehicle_dynamics_estimator.estimator import VehicleDynamicsEstimator
+    est = VehicleDynamicsEstimator.from_params(params)
+    valid = []
+    for i in range(len(drive.chassis_stamp_ns)):
+        sample = {'stamp_ns': int(drive.chassis_stamp_ns[i]), 'wheel_speed': drive.wheel_speed[i],
+                  'driveshaft_torque': float(drive.driveshaft_torque[i]),
+                  'steering_angle': float(drive.steering_angle[i]), 'yaw_rate': float(drive.yaw_rate[i]),
+                  'longitudinal_acceleration': float(drive.longitudinal_acceleration[i]),
+                  'lateral_acceleration': float(drive.lateral_acceleration[i]),
+                  'brake_active': bool(drive.brake_active[i])}
+        valid += [o for o in est.process(sample) if o['mu_valid']]
+    return est, valid
+
+
+def test_default_parameters_on_a_noisier_car_still_claim_mu(noisy_drive):
+    """noisy.yaml: CAN noise x2 (wheel speed 0.06 rad/s against the default 0.05), no accelerometer.
+    Off, every fit is a misfit; on, the monitor measures the car and μ is claimed again."""
+    est, valid = _run_estimator(noisy_drive, {})
+    assert est.noise.wheel_scale == pytest.approx(1.2, rel=0.05)
+    assert est.noise.torque_scale == pytest.approx(2.0, rel=0.05)
+    assert est.noise.acceleration_scale == 1.0                    # the car has no such signal
+    _, valid_off = _run_estimator(noisy_drive, {'noise_monitor_window': 0.0})
+    assert len(valid) >= 3 and len(valid_off) <= 1
+    road_t = noisy_drive.road_stamp_ns
+    for out in valid:      # each valid μ near the μ of the road its excitation was on
+        k = min(np.searchsorted(road_t, out['excitation_start_ns']), len(road_t) - 1)
+        assert abs(out['mu'] - noisy_drive.truth_mu[k]) <= 0.1
