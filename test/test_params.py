@@ -52,8 +52,9 @@ def test_trained_classifier_file_configures_offline_without_clashing(tmp_path):
     trained = tmp_path / 'trained.yaml'
     run_exe('road_classifier', 'train', ROOT / 'bags' / 'calibration', '-o', trained, check=True)
     document = yaml.safe_load(trained.read_text())
-    assert list(document) == ['classifier_node']
-    document['fusion_node'] = {'ros__parameters': {'quantile_level': 0.1}}
+    assert list(document) == ['classifier_node', 'fusion_node']      # the same road types
+    assert document['fusion_node']['ros__parameters']['type_names'] == ['dry_tarmac', 'wet_tarmac', 'snow', 'ice']
+    document['fusion_node']['ros__parameters']['quantile_level'] = 0.1
     whole = tmp_path / 'graph.yaml'
     whole.write_text(yaml.safe_dump(document))
     from friction_fusion.offline import build_cores
