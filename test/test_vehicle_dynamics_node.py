@@ -97,6 +97,8 @@ def test_estimate_tool_summary_and_output_bag(small_bag, tmp_path):
     assert summary['truth'] is True and summary['mu_valid'] >= 2
     assert summary['median_abs_error'] <= 0.05 and summary['overestimates_gt_0_2'] == 0
     assert summary['mean_step_us'] > 0
+    # the simulator's CAN noise is what the default parameters assume: measured ratios near 1
+    assert all(1.0 <= r < 1.1 for r in summary['noise_ratio'].values()), summary['noise_ratio']
     outputs = list(read_bag(out, ['/friction/tyre']))
     assert len(outputs) == n
     valid = [m.msg.mu for m in outputs if m.msg.mu_valid]

@@ -90,6 +90,10 @@ def main(argv=None) -> int:
         'lateral_mu_valid': len(valid[SOURCE_LATERAL][0]),
         'truth': bool(truth_stamps),
         'rolling_radius_ratio': estimator.ratio.rho,
+        # measured / configured noise of the CAN signals (>= 1; noise.py): above ~1.2 the car is
+        # noisier than its noise parameters say
+        'noise_ratio': {'wheel_speed': estimator.noise.wheel_scale, 'torque': estimator.noise.torque_scale,
+                        'acceleration': estimator.noise.acceleration_scale},
         'mean_step_us': 1e6 * float(np.mean(step_times)) if step_times else None,
         'max_step_us': 1e6 * float(np.max(step_times)) if step_times else None,
         'mean_fit_ms': 1e3 * float(np.mean(fit_times)) if fit_times else None,
