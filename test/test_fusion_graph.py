@@ -3,6 +3,7 @@ exactly the offline pipeline's estimates, and the fusion node carries on through
 both neighbours, re-synchronising with the classifier."""
 from __future__ import annotations
 
+import json
 import threading
 import time
 
@@ -135,3 +136,28 @@ def test_live_graph_equals_offline_and_survives_restarts_of_its_neighbours(tmp_p
     estimator = last['vehicle_dynamics_estimator: estimator']
     assert int(estimator['matched_subscribers /friction/tyre']) == 1
     assert not any(key.endswith(('/rosout', '/parameter_events', '/diagnostics')) for key in estimator)
+
+
+def test_replay_with_clock_into_nodes_on_sim_time_and_a_topic_nobody_reads(tmp_path):
+    """--clock with every node on use_sim_time: the nodes' diagnostics run on the steady clock,
+    so replay hears them before it publishes /clock and starts on a connected graph; the default
+    topics include /ground_truth/road, which no node reads: published anyway after a short grace,
+    with one line saying so, and nothing of the inputs lost."""
+    bag = tmp_path / 'short'
+    cut_bag(CALIBRATION, bag, 0.0, 5.0)                       # 100 road measurements
+    sim = ('--ros-args', '-p', 'use_sim_time:=true')
+    processes = [start_exe('vehicle_dynamics_estimator', 'estimator_node', *sim, env=ENV),
+                 start_exe('road_classifier', 'classifier_node', *sim, '--params-file', CLASSIFIER_PARAMS, env=ENV),
+                 start_exe('friction_fusion', 'fusion_node', *sim, env=ENV)]
+    try:
+        proc = run_exe('friction_fusion', 'replay', bag, '--max-rate', '--clock', '--wait-subscribers', '30',
+                       timeout=120, env=ENV)
+    finally:
+        outputs = [stop_process(p) for p in processes]
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert summary['published']['/road/surface'] == summary['answered'] == 100
+    assert summary['published']['/ground_truth/road'] == 100
+    warnings = [line for line in proc.stderr.splitlines() if line.startswith('replay:')]
+    assert warnings == ['replay: no subscriber on /ground_truth/road; publishing anyway'], proc.stderr
+    assert all('Traceback' not in err for _, err in outputs)

@@ -28,3 +28,22 @@ def test_more_matches_than_the_observer_sees_yet_is_not_a_gap_and_junk_is_ignore
     # the observer's own view of the graph may lag the node's: extra matches are fine
     values = {SUBSCRIBERS + '/road/particles': '3', PUBLISHERS + '/road/surface': 'n/a'}
     assert check(values) == []
+
+
+def test_a_foreign_key_naming_no_valid_topic_is_skipped():
+    def strict(topic):
+        if not topic.startswith('/') or ' ' in topic or '//' in topic:
+            raise ValueError(f'invalid topic {topic!r}')
+        return 1
+    values = {PUBLISHERS: '0', PUBLISHERS + 'a b': '0', PUBLISHERS + '/a//b': '0',
+              PUBLISHERS + '/road/surface': '0'}
+    assert unmatched_links(values, strict, strict) == ['/road/surface (matched 0 of 1 publishers)']
+
+
+def test_reports_name_their_node_and_its_subscriptions():
+    from friction_io.links import NODE_KEY, reporter_id, subscribed_topics
+    values = {NODE_KEY: '/car1/classifier_node', PUBLISHERS + '/road/surface': '1',
+              SUBSCRIBERS + '/road/particles': '1'}
+    assert reporter_id('road_classifier: classifier_node', values) == '/car1/classifier_node'
+    assert reporter_id('other: status', {'level': 'ok'}) == 'other: status'
+    assert subscribed_topics(values) == {'/road/surface'}

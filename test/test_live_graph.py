@@ -128,14 +128,16 @@ class Probe:
         self.executor = executor
         self.chassis = self.node.create_publisher(ChassisSignals, '/vehicle/chassis', qos)
         self.road = self.node.create_publisher(RoadSurfaceMeasurement, '/road/surface', qos)
-        self.estimates, self.classes, self.diagnostics = [], [], {}
+        self.estimates, self.classes, self.diagnostics, self.diag_stamps = [], [], {}, {}
         self.node.create_subscription(FrictionEstimate, '/friction/estimate', self.estimates.append, qos)
         self.node.create_subscription(RoadClassification, '/road/classification', self.classes.append, qos)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diag, 100)
         self.ChassisSignals, self.RoadSurfaceMeasurement = ChassisSignals, RoadSurfaceMeasurement
 
     def _diag(self, msg):
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         for status in msg.status:
+            self.diag_stamps[status.name] = stamp
             level = status.level[0] if isinstance(status.level, bytes) else int(status.level)
             self.diagnostics[status.name] = (level, {kv.key: kv.value for kv in status.values},
                                              status.message)
@@ -144,6 +146,8 @@ class Probe:
         """Until the graph is connected end to end: the probe's topics matched, and a fresh
         diagnostics report from each node saying every link matched every peer in the graph."""
         from friction_io.links import unmatched_links
+        # reports stamped before now may still be queued from a node that was just killed
+        since = time.time()
         self.diagnostics.clear()
         names = ('road_classifier: classifier_node', 'vehicle_dynamics_estimator: estimator',
                  'friction_fusion: fusion_node')
@@ -151,7 +155,7 @@ class Probe:
 
         def connected():
             return (self.chassis.get_subscription_count() > 0 and self.road.get_subscription_count() > 0
-                    and all(name in self.diagnostics and not unmatched_links(
+                    and all(name in self.diagnostics and self.diag_stamps[name] >= since and not unmatched_links(
                         self.diagnostics[name][1], node.count_subscribers, node.count_publishers)
                         for name in names))
         return spin_until(self.executor, connected, timeout)

@@ -108,3 +108,24 @@ def test_default_parameters_on_a_noisier_car_still_claim_mu(noisy_drive):
     for out in valid:      # each valid μ near the μ of the road its excitation was on
         k = min(np.searchsorted(road_t, out['excitation_start_ns']), len(road_t) - 1)
         assert abs(out['mu'] - noisy_drive.truth_mu[k]) <= 0.1
+
+
+def test_a_zero_noise_model_is_skipped_not_divided_by():
+    # torque_noise_relative = torque_noise_absolute = 0 is a legal configuration (no torque noise)
+    from vehicle_dynamics_estimator.estimator import VehicleDynamicsEstimator
+    monitor = NoiseMonitor(window=60.0)
+    rng = np.random.default_rng(5)
+    for k in range(2000):
+        monitor.add(DT, True, 40.0 + rng.normal(0, 0.05, 4), 0.05, 300.0 + rng.normal(0, 3.0), 0.0,
+                    0.5, 0.05)
+    assert monitor.torque_scale == 1.0 and np.isfinite(monitor.wheel_scale)
+    est = VehicleDynamicsEstimator.from_params({'torque_noise_relative': 0.0, 'torque_noise_absolute': 0.0})
+    sample = {'stamp_ns': 0, 'wheel_speed': [40.0] * 4, 'driveshaft_torque': 0.0, 'steering_angle': 0.0,
+              'yaw_rate': 0.0, 'longitudinal_acceleration': 0.0, 'lateral_acceleration': 0.0,
+              'brake_active': False}
+    for k in range(1500):
+        sample = {**sample, 'stamp_ns': k * 10_000_000,
+                  'wheel_speed': list(40.0 + rng.normal(0, 0.05, 4)), 'driveshaft_torque': 150.0}
+        out = est.process(sample)[0]
+    assert est.noise.torque_scale == 1.0
+    assert np.isfinite(out['normalized_force']) and np.isfinite(out['slip_stiffness'])

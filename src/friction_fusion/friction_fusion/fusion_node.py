@@ -16,7 +16,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from friction_io.cli import run_cli
 from friction_io.convert import message_to_fields, to_rclpy
 from friction_io.links import link_counts
-from friction_io.spin import spin
+from friction_io.spin import spin, steady_timer
 from friction_msgs.msg import FrictionEstimate, ParticleSet, RoadClassification, TyreFrictionMeasurement
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
@@ -95,8 +95,8 @@ class FusionNode(Node):
         self.step_waits = deque()      # wall arrival time of each pending road step
         self.step_times = []           # seconds spent in the core per callback, since the last report
         self.last_report = time.monotonic()
-        self.create_timer(min(0.05, params.tyre_wait_timeout / 2), self.on_wait_timer)
-        self.create_timer(1.0, self.publish_diagnostics)
+        steady_timer(self, min(0.05, params.tyre_wait_timeout / 2), self.on_wait_timer)
+        steady_timer(self, 1.0, self.publish_diagnostics)
         self.get_logger().info(f'fusing {params.n_types} road types {list(params.type_names)}, '
                                f'quantile {params.quantile_level}, delay {params.road_sensor_delay} s')
 
@@ -194,7 +194,8 @@ class FusionNode(Node):
             status.level, status.message = DiagnosticStatus.WARN, 're-synchronising with the classifier'
         if self.classifier_types is not None and self.classifier_types != list(self.params.type_names):
             status.level = DiagnosticStatus.ERROR
-            status.message = f'classifier road types {self.classifier_types} differ from type_names'
+            status.message = (f'classifier road types {self.classifier_types} differ from type_names '
+                              f'{list(self.params.type_names)}')
         elif silent:
             status.level = DiagnosticStatus.WARN
             status.message = f'input silent > {SILENT_AFTER_S:.0f} s: {", ".join(silent)}'

@@ -103,9 +103,10 @@ def build_cores(params_path, seed: int | None, particles: int | None):
         fusion_params = FusionParameters.from_dict(fusion_values)
     except ValueError as exc:
         raise UserError(f'fusion parameters: {exc}') from None
-    if len(fusion_params.type_names) != len(classifier.type_names):
-        raise UserError(f'fusion has {len(fusion_params.type_names)} road types, the classifier '
-                        f'{len(classifier.type_names)} ({", ".join(classifier.type_names)})')
+    if list(fusion_params.type_names) != list(classifier.type_names):
+        raise UserError(f'fusion road types ({", ".join(fusion_params.type_names)}) differ from the '
+                        f'classifier\'s ({", ".join(classifier.type_names)}): set fusion_node type_names '
+                        f'(`road_classifier train` writes a matching fusion_node section)')
     return estimator, classifier, FusionPipeline(fusion_params), ignored, classifier_values.get('seed', 0)
 
 

@@ -18,7 +18,7 @@ import time
 from friction_io.bag import TOPICS, read_bag
 from friction_io.cli import UserError, print_json_line, progress, run_cli
 from friction_io.convert import NS_PER_S, message_class, split_ns
-from friction_io.links import diagnostic_values, unmatched_links
+from friction_io.links import diagnostic_values, reporter_id, subscribed_topics, unmatched_links
 
 INPUT_TOPICS = ('/vehicle/chassis', '/road/surface', '/ground_truth/road')
 ROAD_TOPIC = '/road/surface'
@@ -135,12 +135,20 @@ def replay(messages, args, ros_args) -> int:
     return status
 
 
-def wait_for_graph(node, publishers, timeout, sync_topic) -> None:
+def wait_for_graph(node, publishers, timeout, sync_topic, grace: float = 2.0) -> None:
     """Wait (at most ``timeout`` s) until the graph is connected end to end, so nothing published
-    is lost to discovery: every topic replayed has a subscriber, the sync topic (with
-    --max-rate) a publisher, and every node that publishes /diagnostics has reported, in a
-    status received here, that each of its publishers and subscriptions has matched every peer
-    the ROS graph shows (friction_io.links). Warns and publishes anyway on timeout."""
+    is lost to discovery (friction_io.links):
+
+    - every node publishing /diagnostics has been heard, and each of its publishers and
+      subscriptions has matched every peer the ROS graph shows;
+    - every replayed topic that a node subscribes to (by its report; every topic while no node
+      reports) has a subscriber matched here;
+    - with --max-rate, the sync topic has a publisher.
+
+    A replayed topic no node subscribes to (say /ground_truth/road with only the three nodes
+    up) is waited for ``grace`` s more, for a recorder to appear, then published anyway.
+    Warns and publishes anyway on timeout.
+    """
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     if timeout <= 0:
@@ -149,32 +157,51 @@ def wait_for_graph(node, publishers, timeout, sync_topic) -> None:
 
     def on_diagnostics(array):
         for status in array.status:
-            statuses[status.name] = diagnostic_values(status)
+            values = diagnostic_values(status)
+            statuses[reporter_id(status.name, values)] = (status.name, values)
     diag_sub = node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 50)
     deadline = time.monotonic() + timeout
-    problems = []
+    hard, soft, settled = [], [], None
     try:
         while True:
             rclpy.spin_once(node, timeout_sec=0.05)
-            problems = [f'no subscriber on {t}' for t, pub in publishers.items()
-                        if pub.get_subscription_count() == 0]
-            if sync_topic is not None and node.count_publishers(sync_topic) == 0:
-                problems.append(f'no publisher on {sync_topic}')
-            reporters = node.count_publishers('/diagnostics')
-            if not problems and len(statuses) < reporters:
-                problems.append(f'{reporters - len(statuses)} node(s) not yet heard on /diagnostics')
-            if not problems:
-                for name, values in sorted(statuses.items()):
-                    problems += [f'{name}: {link}' for link in unmatched_links(
-                        values, node.count_subscribers, node.count_publishers)]
-            if not problems:
-                return
-            if time.monotonic() >= deadline:
+            hard, soft = _graph_problems(node, publishers, sync_topic, statuses)
+            now = time.monotonic()
+            if not hard:
+                settled = settled or now
+                if not soft or now - settled >= grace:
+                    break
+            else:
+                settled = None
+            if now >= deadline:
                 break
     finally:
         node.destroy_subscription(diag_sub)
-    print(f'replay: graph not connected after {timeout} s ({"; ".join(problems)}); publishing anyway',
-          file=sys.stderr)
+    if hard:
+        print(f'replay: graph not connected after {timeout} s ({"; ".join(hard + soft)}); '
+              'publishing anyway', file=sys.stderr)
+    elif soft:
+        print(f'replay: {"; ".join(soft)}; publishing anyway', file=sys.stderr)
+
+
+def _graph_problems(node, publishers, sync_topic, statuses):
+    """(problems that must clear, topics nobody declared a subscription to and none has)."""
+    hard, soft = [], []
+    declared = set()
+    for _name, values in statuses.values():
+        declared |= subscribed_topics(values)
+    for topic, pub in publishers.items():
+        if pub.get_subscription_count() == 0:
+            (hard if not statuses or topic in declared else soft).append(f'no subscriber on {topic}')
+    if sync_topic is not None and node.count_publishers(sync_topic) == 0:
+        hard.append(f'no publisher on {sync_topic}')
+    reporters = node.count_publishers('/diagnostics')
+    if len(statuses) < reporters:
+        hard.append(f'{reporters - len(statuses)} node(s) not yet heard on /diagnostics')
+    for name, values in sorted(statuses.values()):
+        hard += [f'{name}: {link}' for link in unmatched_links(
+            values, node.count_subscribers, node.count_publishers)]
+    return hard, soft
 
 
 def _wait_answers(node, answered, needed, timeout) -> bool:

@@ -24,9 +24,13 @@ PUBLISHERS = 'matched_publishers '
 IGNORED_TOPICS = frozenset({'/rosout', '/parameter_events', '/diagnostics'})
 
 
-def link_counts(node) -> dict[str, int]:
-    """``{key: matched peers}`` for every data publisher and subscription of an rclpy node."""
-    counts = {}
+NODE_KEY = 'node'
+
+
+def link_counts(node) -> dict:
+    """``{key: matched peers}`` for every data publisher and subscription of an rclpy node, and
+    ``node``: its fully qualified name (two instances of one node type report apart)."""
+    counts = {NODE_KEY: node.get_fully_qualified_name()}
     for pub in node.publishers:
         if pub.topic_name not in IGNORED_TOPICS:
             counts[SUBSCRIBERS + pub.topic_name] = pub.get_subscription_count()
@@ -54,9 +58,9 @@ def unmatched_links(values: Mapping[str, str], count_subscribers: Callable[[str]
             continue
         try:
             matched = int(value)
-        except ValueError:
+            expected = graph(topic)
+        except Exception:  # noqa: BLE001 - a foreign key that names no valid topic is not ours
             continue
-        expected = graph(topic)
         if matched < expected:
             missing.append(f'{topic} (matched {matched} of {expected} {kind})')
     return missing
@@ -65,3 +69,13 @@ def unmatched_links(values: Mapping[str, str], count_subscribers: Callable[[str]
 def diagnostic_values(status) -> dict[str, str]:
     """A diagnostic_msgs/DiagnosticStatus's key/value pairs as a dict."""
     return {kv.key: kv.value for kv in status.values}
+
+
+def subscribed_topics(values: Mapping[str, str]) -> set[str]:
+    """The topics a node's diagnostics ``values`` say it subscribes to."""
+    return {key[len(PUBLISHERS):] for key in values if key.startswith(PUBLISHERS)}
+
+
+def reporter_id(status_name: str, values: Mapping[str, str]) -> str:
+    """Who sent a diagnostics status: the node's name where it reports one, else the status name."""
+    return values.get(NODE_KEY) or status_name

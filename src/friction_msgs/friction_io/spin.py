@@ -19,3 +19,15 @@ def spin(node) -> None:
     gc.collect()
     gc.freeze()
     rclpy.spin(node)
+
+
+def steady_timer(node, period_s: float, callback):
+    """A timer of ``node`` on the steady (monotonic wall) clock, whatever ``use_sim_time`` says.
+
+    Diagnostics and wall-clock timeouts are about the process, not the data: with
+    ``use_sim_time`` a ROS-time timer would not fire until /clock advances (a replay waiting for
+    the graph's diagnostics before it publishes /clock would wait forever), and would fire at
+    the replay's rate instead of once per second.
+    """
+    from rclpy.clock import Clock, ClockType
+    return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))

@@ -20,7 +20,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from friction_io.cli import UserError, run_cli
 from friction_io.convert import stamp_to_ns, to_rclpy
 from friction_io.links import link_counts
-from friction_io.spin import spin
+from friction_io.spin import spin, steady_timer
 from friction_msgs.msg import ParticleSet, RoadClassification, RoadSurfaceMeasurement
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
@@ -114,7 +114,7 @@ class ClassifierNode(Node):
         self.pub_particles = self.create_publisher(ParticleSet, '/road/particles', qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(RoadSurfaceMeasurement, '/road/surface', self.on_surface, qos)
-        self.create_timer(1.0, self.publish_diagnostics)
+        steady_timer(self, 1.0, self.publish_diagnostics)
         self.inputs = self.outputs = 0
         self.intake = Intake(self.filter)
         self.last_input_time = None

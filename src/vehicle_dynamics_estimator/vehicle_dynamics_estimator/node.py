@@ -20,7 +20,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from friction_io.cli import run_cli
 from friction_io.convert import message_to_fields, to_rclpy
 from friction_io.links import link_counts
-from friction_io.spin import spin
+from friction_io.spin import spin, steady_timer
 from friction_msgs.msg import ChassisSignals, TyreFrictionMeasurement
 
 from .estimator import VehicleDynamicsEstimator
@@ -59,7 +59,7 @@ class EstimatorNode(Node):
         self.step_count = 0
         self.last_input = None
         self.last_diagnostics = time.monotonic()
-        self.timer = self.create_timer(1.0, self.publish_diagnostics)
+        self.timer = steady_timer(self, 1.0, self.publish_diagnostics)
 
     def on_chassis(self, msg: ChassisSignals) -> None:
         self.inputs += 1

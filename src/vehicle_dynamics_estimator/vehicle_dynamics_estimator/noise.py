@@ -48,7 +48,12 @@ class _Channel:
         self.history.pop(0)
         # the configured std of the second difference, per element
         model = np.sqrt(sa * sa + 4.0 * sb * sb + sc * sc)
-        self.values[self.count % len(self.values)] = (a - 2.0 * b + c) / model
+        if not np.all(model > 0):      # a noise model of zero: nothing to compare with
+            return
+        ratio = (a - 2.0 * b + c) / model
+        if not np.all(np.isfinite(ratio)):
+            return
+        self.values[self.count % len(self.values)] = ratio
         self.count += 1
 
     def reset(self) -> None:
@@ -64,16 +69,17 @@ class NoiseMonitor:
     """Measured/configured noise ratios (each >= 1) of the wheel speeds, the driveshaft torque
     and the acceleration signal.
 
-    ``window`` seconds at ``rate_hz`` samples per second are kept; the ratios are recomputed once
-    per second of samples, after ``minimum_seconds`` of steady samples (until then they are 1).
-    ``window = 0`` switches the monitor off (all ratios stay 1).
+    Sizes are sample counts at the nominal ``rate_hz`` (100 Hz CAN): ``window`` seconds of
+    samples are kept (at least the minimum), the ratios are recomputed every ``rate_hz``
+    samples, after ``minimum_seconds`` worth of steady samples (until then they are 1). On a
+    50 Hz car the window spans twice the seconds. ``window = 0`` switches the monitor off.
     """
 
     def __init__(self, window: float, rate_hz: float = 100.0, minimum_seconds: float = 5.0):
         self.enabled = window > 0
-        size = max(1, int(round(window * rate_hz)))
         self.every = max(1, int(round(rate_hz)))
-        self.minimum = int(round(minimum_seconds * rate_hz))
+        self.minimum = max(1, int(round(minimum_seconds * rate_hz)))
+        size = max(self.minimum, int(round(window * rate_hz)))
         self.wheels = _Channel(size, 4)
         self.torque = _Channel(size)
         self.acceleration = _Channel(size)
