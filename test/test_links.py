@@ -40,10 +40,9 @@ def test_a_foreign_key_naming_no_valid_topic_is_skipped():
     assert unmatched_links(values, strict, strict) == ['/road/surface (matched 0 of 1 publishers)']
 
 
-def test_reports_name_their_node_and_its_subscriptions():
-    from friction_io.links import NODE_KEY, reporter_id, subscribed_topics
+def test_reports_name_their_node():
+    from friction_io.links import NODE_KEY, reporter_id
     values = {NODE_KEY: '/car1/classifier_node', PUBLISHERS + '/road/surface': '1',
               SUBSCRIBERS + '/road/particles': '1'}
     assert reporter_id('road_classifier: classifier_node', values) == '/car1/classifier_node'
     assert reporter_id('other: status', {'level': 'ok'}) == 'other: status'
-    assert subscribed_topics(values) == {'/road/surface'}

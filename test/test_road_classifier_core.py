@@ -288,3 +288,17 @@ def test_cholesky_refuses_matrices_that_are_not_positive_definite():
     L, log_det = cholesky_entries(np.array([[4.0, 2.0], [2.0, 3.0]])[:, :, None])
     np.testing.assert_allclose([L[0][0][0], L[1][0][0], L[1][1][0]], [2.0, 1.0, math.sqrt(2.0)])
     assert log_det[0] == pytest.approx(math.log(8.0))
+
+
+def test_clutter_watch_threshold_and_alarm():
+    from road_classifier.intake import ClutterWatch
+    rng = np.random.default_rng(12)
+    watch = ClutterWatch(0.04)
+    assert watch.threshold == pytest.approx(max(0.15, 0.04 + 6 * np.sqrt(0.04 * 0.96 / 200)))
+    for _ in range(5000):                              # the model's own clutter rate: never an alarm
+        watch.add(0 if rng.random() < 0.04 else 1)
+    assert watch.alarm_steps == 0 and 0.0 < watch.fraction < 0.1
+    for _ in range(199):                               # half the road unexplained
+        watch.add(0 if rng.random() < 0.5 else 2)
+    assert watch.alarm and watch.fraction > 0.35
+    assert not ClutterWatch(0.02).alarm                # an empty window raises nothing

@@ -127,3 +127,22 @@ def test_node_takes_a_parameter_file_with_params(tmp_path):
     shape.write_text('/**:\n  ros__parameters:\n    region_means: [0.1, 0.2]\n')
     out = run_exe('road_classifier', 'classifier_node', '--params', shape, timeout=30)
     assert out.returncode == 2 and 'region_means' in out.stderr and 'Traceback' not in out.stderr
+
+
+def test_node_warns_when_the_road_is_unlike_the_trained_model(graph):
+    """Measurements far from every trained region (another surface, a sensor out of calibration)
+    are clutter to the filter; once 200 in a row are mostly that, the node says so."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    executor, node, pub, got = graph
+    rng = np.random.default_rng(4)
+    ys = np.array([1.4, 0.1, 1.3]) + rng.normal(0, 0.01, (220, 3))    # nowhere near a region
+    for k, y in enumerate(ys):
+        pub.publish(surface(3_000_000_000 + k * 50_000_000, y))
+    assert spin_until(executor, lambda: len(got['classification']) == len(ys), timeout=20)
+    assert sum(m.road_type == 0 for m in got['classification']) >= 200
+    watch = node.intake.clutter
+    assert watch.alarm and watch.fraction > 0.9 and watch.alarm_steps >= 1
+    got['diagnostics'].clear()
+    assert spin_until(executor, lambda: any(d.status[0].level == DiagnosticStatus.WARN
+                                            and 'differs from the trained model' in d.status[0].message
+                                            for d in got['diagnostics']), timeout=5)

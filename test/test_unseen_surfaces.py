@@ -35,14 +35,14 @@ def five_surfaces(tmp_path_factory):
             '--seed', 1, '-o', tmp / 'drive', check=True)
     trained = run_exe('road_classifier', 'train', tmp / 'calib', '-o', tmp / 'params.yaml',
                       '--type-names', NAMES, check=True)
-    run_exe('friction_fusion', 'offline', tmp / 'drive', '-o', tmp / 'out', '--params',
-            tmp / 'params.yaml', check=True, timeout=600)
+    offline = run_exe('friction_fusion', 'offline', tmp / 'drive', '-o', tmp / 'out', '--params',
+                      tmp / 'params.yaml', check=True, timeout=600)
     evaluation = run_exe('friction_fusion', 'evaluate', tmp / 'drive', tmp / 'out', '--json', check=True)
-    return tmp, json.loads(trained.stdout), json.loads(evaluation.stdout)
+    return tmp, json.loads(trained.stdout), json.loads(evaluation.stdout), json.loads(offline.stdout)
 
 
 def test_one_trained_file_configures_classifier_and_fusion_for_five_types(five_surfaces):
-    tmp, trained, _ = five_surfaces
+    tmp, trained, _, _ = five_surfaces
     assert trained['types'] == 5 and trained['fusion_section']
     assert 0.03 < trained['clutter_probability'] < 0.06            # the scenario's 4 %, learnt
     fusion = yaml.safe_load((tmp / 'params.yaml').read_text())['fusion_node']['ros__parameters']
@@ -51,7 +51,7 @@ def test_one_trained_file_configures_classifier_and_fusion_for_five_types(five_s
 
 
 def test_the_unseen_surface_is_classified_and_its_friction_learnt(five_surfaces):
-    _, _, ev = five_surfaces
+    _, _, ev, _ = five_surfaces
     non_clutter = ev['classification_smoothed']['steps']
     assert ev['classification_smoothed']['misclassified'] <= 0.01 * non_clutter
     assert ev['classification_filtered']['misclassified'] <= 0.02 * non_clutter
@@ -64,3 +64,13 @@ def test_the_unseen_surface_is_classified_and_its_friction_learnt(five_surfaces)
             assert abs(row['error']) <= 0.05, name
     assert ev['friction']['coverage'] == 1.0
     assert ev['friction']['quantile_above_truth_fraction'] <= 0.05
+
+
+def test_the_bundled_model_on_this_road_raises_the_clutter_alarm(five_surfaces):
+    """Without training, gravel and the other regions are unexplained: the classifier's clutter
+    watch says so (the node turns its diagnostics WARN); with the trained file it stays quiet."""
+    tmp, _, _, trained_run = five_surfaces
+    assert trained_run['clutter_alarm_steps'] == 0
+    untrained = run_exe('friction_fusion', 'offline', tmp / 'drive', '-o', tmp / 'untrained',
+                        check=True, timeout=600)
+    assert json.loads(untrained.stdout)['clutter_alarm_steps'] >= 200     # > 10 s of the drive

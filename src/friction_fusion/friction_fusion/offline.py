@@ -196,6 +196,9 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
         'input': str(in_bag), 'output': str(out_bag), 'seed': seed,
         'particles': int(classifier.n), 'counts': counts, 'written': written,
         'fusion': pipeline.counters(),
+        # road measurements classified while far more of them were clutter than the model expects
+        # (road_classifier.intake.ClutterWatch): the road or sensor differs from the training
+        'clutter_alarm_steps': intake.clutter.alarm_steps,
         'seconds': {**{k: round(v, 3) for k, v in seconds.items()},
                     'read': round(loaded - started, 3), 'total': round(time.perf_counter() - started, 3)},
         'fusion_us_per_road_step': round(1e6 * seconds['fusion'] / max(len(results), 1), 1),

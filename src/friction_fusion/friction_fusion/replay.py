@@ -18,10 +18,11 @@ import time
 from friction_io.bag import TOPICS, read_bag
 from friction_io.cli import UserError, print_json_line, progress, run_cli
 from friction_io.convert import NS_PER_S, message_class, split_ns
-from friction_io.links import diagnostic_values, reporter_id, subscribed_topics, unmatched_links
+from friction_io.links import diagnostic_values, reporter_id, unmatched_links
 
 INPUT_TOPICS = ('/vehicle/chassis', '/road/surface', '/ground_truth/road')
 ROAD_TOPIC = '/road/surface'
+OPTIONAL_TOPICS = ('/ground_truth/road',)    # no node of the system reads it
 
 
 def load_messages(path, topics):
@@ -141,13 +142,13 @@ def wait_for_graph(node, publishers, timeout, sync_topic, grace: float = 2.0) ->
 
     - every node publishing /diagnostics has been heard, and each of its publishers and
       subscriptions has matched every peer the ROS graph shows;
-    - every replayed topic that a node subscribes to (by its report; every topic while no node
-      reports) has a subscriber matched here;
+    - every replayed topic has a subscriber matched here;
     - with --max-rate, the sync topic has a publisher.
 
-    A replayed topic no node subscribes to (say /ground_truth/road with only the three nodes
-    up) is waited for ``grace`` s more, for a recorder to appear, then published anyway.
-    Warns and publishes anyway on timeout.
+    Ground truth (/ground_truth/road) is read by no node of the system, only by recorders and
+    evaluators: without a subscriber it is waited for ``grace`` s once all else is ready, then
+    published anyway. (A node still starting cannot be told from one that never comes, so every
+    other topic is waited for.) Warns and publishes anyway on timeout.
     """
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -185,14 +186,11 @@ def wait_for_graph(node, publishers, timeout, sync_topic, grace: float = 2.0) ->
 
 
 def _graph_problems(node, publishers, sync_topic, statuses):
-    """(problems that must clear, topics nobody declared a subscription to and none has)."""
+    """(problems that must clear, optional topics without a subscriber)."""
     hard, soft = [], []
-    declared = set()
-    for _name, values in statuses.values():
-        declared |= subscribed_topics(values)
     for topic, pub in publishers.items():
         if pub.get_subscription_count() == 0:
-            (hard if not statuses or topic in declared else soft).append(f'no subscriber on {topic}')
+            (soft if topic in OPTIONAL_TOPICS else hard).append(f'no subscriber on {topic}')
     if sync_topic is not None and node.count_publishers(sync_topic) == 0:
         hard.append(f'no publisher on {sync_topic}')
     reporters = node.count_publishers('/diagnostics')

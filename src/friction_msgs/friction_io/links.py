@@ -71,11 +71,6 @@ def diagnostic_values(status) -> dict[str, str]:
     return {kv.key: kv.value for kv in status.values}
 
 
-def subscribed_topics(values: Mapping[str, str]) -> set[str]:
-    """The topics a node's diagnostics ``values`` say it subscribes to."""
-    return {key[len(PUBLISHERS):] for key in values if key.startswith(PUBLISHERS)}
-
-
 def reporter_id(status_name: str, values: Mapping[str, str]) -> str:
     """Who sent a diagnostics status: the node's name where it reports one, else the status name."""
     return values.get(NODE_KEY) or status_name

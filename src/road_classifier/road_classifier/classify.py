@@ -70,6 +70,8 @@ def main(argv=None):
                # numerical failures are listed only when one happened (never seen so far)
                'rejected': {k: v for k, v in intake.rejected.items() if v or k != 'filter_error'},
                'particles': filt.n,
+               # measurements classified while the clutter watch was in alarm (intake.ClutterWatch)
+               'clutter_alarm_steps': intake.clutter.alarm_steps,
                'seconds': round(time.perf_counter() - started, 3)}
     labelled = [(k, truth[s][0]) for k, s in enumerate(stamps) if s in truth and not truth[s][1]]
     if labelled:

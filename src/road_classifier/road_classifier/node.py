@@ -178,6 +178,12 @@ class ClassifierNode(Node):
         status.level = DiagnosticStatus.WARN if silent else DiagnosticStatus.OK
         status.message = ('no /road/surface for %.1f s' % (now - self.last_input_time)) if silent \
             else ('waiting for /road/surface' if self.last_input_time is None else 'classifying')
+        watch = self.intake.clutter
+        if watch.alarm and not silent:
+            status.level = DiagnosticStatus.WARN
+            status.message = (f'{100 * watch.fraction:.0f} % of the last {len(watch.recent)} measurements '
+                              f'explained as clutter (model: {100 * self.filter.model.clutter_probability:.1f} %): '
+                              'the road or the sensor differs from the trained model; retrain (road_classifier train)')
         steps = np.array(self.step_times) if self.step_times else np.zeros(1)
         values = {'inputs': self.inputs, 'outputs': self.outputs,
                   'input_rate_hz': (self.inputs - inputs) / period,
@@ -186,6 +192,8 @@ class ClassifierNode(Node):
                   'step_time_max_ms': 1e3 * float(steps.max()),
                   'particles': self.filter.n, 'run_id': self.run_id, 'fixed_lag': self.lag}
         values.update({f'rejected_{k}': v for k, v in self.intake.rejected.items()})
+        values.update({'clutter_fraction_recent': watch.fraction, 'clutter_alarm_threshold': watch.threshold,
+                       'clutter_alarm_steps': watch.alarm_steps})
         values.update(link_counts(self))
         if self.last_result is not None:
             values['effective_sample_size'] = self.last_result.ess
