@@ -501,3 +501,38 @@ def test_the_default_parameter_file_section_builds_the_core_parameters():
     document = yaml.safe_load(package_config('friction_fusion', 'fusion.yaml').read_text())
     params = FusionParameters.from_dict(node_section(document, 'fusion_node'))   # queue_depth ignored
     assert params == FusionParameters()
+
+
+def test_a_road_only_clutter_explains_becomes_unknown_and_teaches_no_type():
+    """Two particles: 0 sees wet, then 40 steps (2 s) of nothing but clutter, then wet again;
+    particle 1 sees wet throughout. After unknown_road_after (1 s) of clutter particle 0's road is
+    unknown: as best particle it reports road_type 0 with the most conservative type's figures,
+    and a valid μ excited on that road goes to no type of particle 0 (particle 1 takes it)."""
+    params = FusionParameters(process_noise=(0.0,) * 4)
+    assert params.unknown_road_after == 1.0
+    pipeline = FusionPipeline(params)
+    steps, tyres = [], []
+    for k in range(60):
+        clutter = 10 <= k < 50
+        steps.append(particle_set(50 * MS * k, k, [0 if clutter else 2, 2], weights=[0.9, 0.1]))
+    for j in range(300):
+        tyres.append(tyre(10 * MS * j))
+    # excited from 1.8 s to 2.2 s (clutter steps 36-44, particle 0's road unknown since 1.5 s)
+    tyres[240] = tyre(2400 * MS, 0.35, 0.01, True, (1800 * MS, 2200 * MS))
+    estimates = run_in_stamp_order(pipeline, steps, tyres)
+    by_step = {e['stamp_ns'] // (50 * MS): e for e in estimates}
+    assert by_step[5]['road_type'] == 2 and by_step[5]['mu'] == pytest.approx(0.7)
+    # clutter for less than a second: still wet (an isolated clutter measurement changes nothing)
+    assert all(by_step[k]['road_type'] == 2 for k in range(10, 30))
+    # from 1 s of clutter on: unknown road, the lowest lower quantile (ice) reported, road_type 0
+    for k in range(30, 50):
+        e = by_step[k]
+        column = int(np.argmin(e['type_mu_lower_quantile']))
+        assert e['road_type'] == 0 and column == 3
+        assert e['mu'] == pytest.approx(e['type_mu'][3]) and e['mu_lower_quantile'] == e['type_mu_lower_quantile'][3]
+    assert by_step[50]['road_type'] == 2                          # wet again at once
+    m = pipeline.fusion.m
+    assert np.all(m[0] == [1.0, 0.7, 0.3, 0.1])                    # particle 0 learnt nothing
+    assert m[1, 1] == pytest.approx(0.7 + 0.1 / 0.11 * (0.35 - 0.7))   # particle 1: wet took it
+    off = FusionPipeline(FusionParameters(process_noise=(0.0,) * 4, unknown_road_after=0.0))
+    assert all(e['road_type'] == 2 for e in run_in_stamp_order(off, steps, tyres))

@@ -74,3 +74,27 @@ def test_the_bundled_model_on_this_road_raises_the_clutter_alarm(five_surfaces):
     untrained = run_exe('friction_fusion', 'offline', tmp / 'drive', '-o', tmp / 'untrained',
                         check=True, timeout=600)
     assert json.loads(untrained.stdout)['clutter_alarm_steps'] >= 200     # > 10 s of the drive
+
+
+def test_an_untrained_surface_gets_the_conservative_friction(tmp_path):
+    """test/scenarios/untrained_surface.yaml: dry, slush (μ 0.2, region far from every trained
+    one), wet, slush, with the bundled four-type model. The classifier calls slush clutter; after
+    `unknown_road_after` (1 s) of that the fusion reports the most conservative type (road_type 0)
+    instead of the last road seen (dry: lower quantile 0.48 on a μ 0.2 road).
+    Measured (seed 2): lower quantile above truth 0.83 % of road measurements, RMSE 0.19;
+    with the rule off 25 % and 0.48."""
+    run_exe('friction_fusion', 'simulate', '--scenario', SCENARIOS / 'untrained_surface.yaml', '--seed', 2,
+            '-o', tmp_path / 'drive', check=True)
+    figures = {}
+    for after in (1.0, 0.0):
+        params = tmp_path / f'fusion_{after}.yaml'
+        params.write_text(f'fusion_node:\n  ros__parameters:\n    unknown_road_after: {after}\n')
+        out = tmp_path / f'out_{after}'
+        summary = run_exe('friction_fusion', 'offline', tmp_path / 'drive', '-o', out, '--params', params,
+                          check=True, timeout=600)
+        assert json.loads(summary.stdout)['clutter_alarm_steps'] >= 400        # the classifier notices
+        ev = run_exe('friction_fusion', 'evaluate', tmp_path / 'drive', out, '--json', check=True)
+        figures[after] = json.loads(ev.stdout)['friction']
+    assert figures[1.0]['quantile_above_truth_fraction'] <= 0.02
+    assert figures[0.0]['quantile_above_truth_fraction'] >= 0.15               # the danger it removes
+    assert figures[1.0]['rmse'] < 0.5 * figures[0.0]['rmse']

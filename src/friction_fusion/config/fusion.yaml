@@ -21,4 +21,9 @@ fusion_node:
     # its estimate (stops single cross-surface outliers; can lock in a wrong first value, and
     # measured no benefit with the attribution above). 0: off.
     innovation_gate: 0.0
+    # A particle that has associated every road measurement with clutter for this long holds an
+    # unknown road (no trained type explains it): valid mu are not attributed to any type for it,
+    # and while it is the best particle the estimate is the type with the lowest lower quantile,
+    # road_type 0. One second is 20 measurements in a row: random clutter (2-5 %) never does it.
+    unknown_road_after: 1.0       # [s] (0: never)
     queue_depth: 1000             # reliable input queues, deep so a --max-rate replay loses nothing

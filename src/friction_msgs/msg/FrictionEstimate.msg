@@ -1,6 +1,6 @@
 # Friction potential of the road under the car, one per road measurement.
 std_msgs/Header header          # stamp of the road measurement
-uint8 road_type                 # road type under the car (0 = clutter: the last non-clutter type is kept)
+uint8 road_type                 # road type under the car; 0: none known (start, or clutter for unknown_road_after): mu is then the most conservative type's
 float64 mu                      # weighted mean over particles of the current type's mu (eq. 17)
 float64 mu_variance             # variance of the Gaussian mixture (eq. 17)
 float64[] type_mu               # per road type, type 1 first

@@ -38,6 +38,8 @@ class FrictionFusion:
         self.m: np.ndarray | None = None
         self.P: np.ndarray | None = None
         self.road_type: np.ndarray | None = None   # last non-clutter association, 1..T, 0 = none yet
+        self.clutter_since: np.ndarray | None = None   # stamp [ns] a particle's clutter run began, -1: none
+        self.unknown_ns = round(self.params.unknown_road_after * NS_PER_S)
         self.weights: np.ndarray | None = None
         self.time_ns: int | None = None
         self.run_id: str | None = None
@@ -79,7 +81,7 @@ class FrictionFusion:
             self.dropped += 1
             return 0
         self._predict_to(stamp_ns)
-        columns = self.road_type - 1
+        columns = self.known_road_type(self.time_ns) - 1
         type_change = None
         if excitation_start_ns > 0 and self.history is not None:
             span = self.history.span_types(excitation_start_ns, excitation_end_ns)
@@ -113,6 +115,7 @@ class FrictionFusion:
         self.m = np.tile(mean, (n_particles, 1))
         self.P = np.tile(variance, (n_particles, 1))
         self.road_type = np.zeros(n_particles, dtype=np.int64)
+        self.clutter_since = np.full(n_particles, -1, dtype=np.int64)
         self.weights = np.full(n_particles, 1.0 / n_particles)
         # the new particles have no past: spans before this step are dropped
         self.history = RoadTypeHistory(n_particles, self.horizon_ns) if self.horizon_ns > 0 else None
@@ -137,6 +140,7 @@ class FrictionFusion:
             self.m = self.m[ancestors]
             self.P = self.P[ancestors]
             self.road_type = self.road_type[ancestors]
+            self.clutter_since = self.clutter_since[ancestors]
             if self.history is not None:
                 self.history.resample(ancestors)
             self.synchronized = True
@@ -147,24 +151,35 @@ class FrictionFusion:
             # A run observed from its first step is in sync; joined midway it is not yet.
             self.synchronized = first and step == 0
         self.road_type = np.where(associations > 0, associations, self.road_type)
+        self.clutter_since = np.where(associations > 0, -1,
+                                      np.where(self.clutter_since < 0, int(stamp_ns), self.clutter_since))
         if self.history is not None:
-            self.history.append(stamp_ns + self.delay_ns, self.road_type)
+            self.history.append(stamp_ns + self.delay_ns, self.known_road_type(stamp_ns))
         self.weights = weights
         self.run_id, self.step = run_id, int(step)
         return self.estimate(stamp_ns)
 
+    def known_road_type(self, stamp_ns: int) -> np.ndarray:
+        """Each particle's road type at ``stamp_ns``: its last non-clutter association, or 0 while
+        it has none yet or has seen only clutter for ``unknown_road_after`` (a road unlike every
+        trained type: its friction is no type's)."""
+        if self.unknown_ns <= 0:
+            return self.road_type
+        unknown = (self.clutter_since >= 0) & (int(stamp_ns) - self.clutter_since >= self.unknown_ns)
+        return np.where(unknown, 0, self.road_type)
+
     def estimate(self, stamp_ns: int) -> dict:
         """FrictionEstimate fields: per-type mixtures (eq. 17) and the road type under the car.
 
-        The road type is the highest-weight particle's last non-clutter association; while it has
-        none, the type with the lowest lower quantile is reported (the conservative choice) with
-        road_type 0.
+        The road type is the highest-weight particle's (see :meth:`known_road_type`); while it
+        has none (no association yet, or a road unknown for ``unknown_road_after``), the type with
+        the lowest lower quantile is reported (the conservative choice) with road_type 0.
         """
         level = self.params.quantile_level
         type_mu, type_variance = mixture_moments(self.weights, self.m, self.P)
         type_quantile = mixture_quantile(level, self.weights, self.m, self.P)
         best = int(np.argmax(self.weights))
-        road_type = int(self.road_type[best])
+        road_type = int(self.known_road_type(stamp_ns)[best])
         column = road_type - 1 if road_type > 0 else int(np.argmin(type_quantile))
         return {
             'stamp_ns': int(stamp_ns),

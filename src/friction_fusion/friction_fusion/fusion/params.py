@@ -27,6 +27,7 @@ class FusionParameters:
     max_buffered_tyre: int = 2000                         # valid mu kept waiting for the next road step
     attribution_horizon: float = 20.0                     # [s] road-type history for excitation spans (0: off)
     innovation_gate: float = 0.0                          # |mu - m| > gate sqrt(P + R) skips a particle (0: off)
+    unknown_road_after: float = 1.0                       # [s] of clutter in a row: road unknown (0: never)
 
     DESCRIPTIONS = {
         'type_names': 'road type names, type 1 first (the classifier\'s order)',
@@ -43,6 +44,10 @@ class FusionParameters:
                                 'of the latest road step (0: to the road type at its stamp)'),
         'innovation_gate': ('a particle skips a valid mu whose innovation exceeds this many standard '
                             'deviations, |mu - m| > gate sqrt(P + R) (0: no gate)'),
+        'unknown_road_after': ('time [s] a particle must have associated every road measurement with '
+                               'clutter before the road under it counts as unknown: no valid mu is '
+                               'attributed to it and, for the best particle, the estimate falls back to '
+                               'the type with the lowest lower quantile, road_type 0 (0: never)'),
     }
 
     @property
@@ -93,7 +98,8 @@ class FusionParameters:
             raise ValueError(f'tyre_wait_timeout must be > 0 s, got {self.tyre_wait_timeout}')
         if not (isinstance(self.max_buffered_tyre, int) and self.max_buffered_tyre >= 1):
             raise ValueError(f'max_buffered_tyre must be an integer >= 1, got {self.max_buffered_tyre}')
-        for name, upper in (('attribution_horizon', 3600.0), ('innovation_gate', 100.0)):
+        for name, upper in (('attribution_horizon', 3600.0), ('innovation_gate', 100.0),
+                            ('unknown_road_after', 3600.0)):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and 0.0 <= value <= upper):
                 raise ValueError(f'{name} must be in [0, {upper:g}], got {value!r}')
