@@ -517,14 +517,18 @@ def test_a_road_only_clutter_explains_becomes_unknown_and_teaches_no_type():
         steps.append(particle_set(50 * MS * k, k, [0 if clutter else 2, 2], weights=[0.9, 0.1]))
     for j in range(300):
         tyres.append(tyre(10 * MS * j))
+    # excited in the first second of the clutter run (0.6-0.9 s), published once the road is
+    # known to be unknown: it must not teach particle 0's wet either
+    tyres[200] = tyre(2000 * MS, 0.40, 0.01, True, (600 * MS, 900 * MS))
     # excited from 1.8 s to 2.2 s (clutter steps 36-44, particle 0's road unknown since 1.5 s)
     tyres[240] = tyre(2400 * MS, 0.35, 0.01, True, (1800 * MS, 2200 * MS))
     estimates = run_in_stamp_order(pipeline, steps, tyres)
     by_step = {e['stamp_ns'] // (50 * MS): e for e in estimates}
     assert by_step[5]['road_type'] == 2 and by_step[5]['mu'] == pytest.approx(0.7)
-    # clutter for less than a second: still wet (an isolated clutter measurement changes nothing)
+    # clutter for less than a second from the first of them: still wet
     assert all(by_step[k]['road_type'] == 2 for k in range(10, 30))
-    # from 1 s of clutter on: unknown road, the lowest lower quantile (ice) reported, road_type 0
+    # from 1 s of clutter on (the 21st in a row at 20 Hz): unknown road, the lowest lower
+    # quantile (ice) reported, road_type 0
     for k in range(30, 50):
         e = by_step[k]
         column = int(np.argmin(e['type_mu_lower_quantile']))
@@ -533,6 +537,23 @@ def test_a_road_only_clutter_explains_becomes_unknown_and_teaches_no_type():
     assert by_step[50]['road_type'] == 2                          # wet again at once
     m = pipeline.fusion.m
     assert np.all(m[0] == [1.0, 0.7, 0.3, 0.1])                    # particle 0 learnt nothing
-    assert m[1, 1] == pytest.approx(0.7 + 0.1 / 0.11 * (0.35 - 0.7))   # particle 1: wet took it
+    wet, P = 0.7, 0.1
+    for value in (0.40, 0.35):                                       # particle 1: wet took both
+        wet, P = wet + P / (P + 0.01) * (value - wet), P * 0.01 / (P + 0.01)
+    assert m[1, 1] == pytest.approx(wet, abs=1e-12)
     off = FusionPipeline(FusionParameters(process_noise=(0.0,) * 4, unknown_road_after=0.0))
     assert all(e['road_type'] == 2 for e in run_in_stamp_order(off, steps, tyres))
+
+
+def test_unknown_road_with_a_sensor_delay_and_without_spans():
+    """road_sensor_delay 2 s, no history (attribution at the message stamp): a μ goes to the road
+    type of the latest step, the same one the estimate reports, isolated clutter included."""
+    params = FusionParameters(process_noise=(0.0,) * 4, road_sensor_delay=2.0, attribution_horizon=0.0)
+    pipeline = FusionPipeline(params)
+    steps = [particle_set(50 * MS * k, k, [0 if k == 20 else 3]) for k in range(60)]
+    tyres = [tyre(10 * MS * j) for j in range(300)]
+    tyres[215] = tyre(2150 * MS, 0.25, 0.01, True)    # applies to step 3 (0.15 s + 2 s): snow
+    estimates = run_in_stamp_order(pipeline, steps, tyres)
+    assert all(e['road_type'] == 3 for e in estimates)        # one clutter step: still snow
+    assert pipeline.fusion.m[0, 2] == pytest.approx(0.3 + 0.1 / 0.11 * (0.25 - 0.3))
+    assert pipeline.counters()['particle_drops_no_road_type'] == 0

@@ -24,6 +24,6 @@ fusion_node:
     # A particle that has associated every road measurement with clutter for this long holds an
     # unknown road (no trained type explains it): valid mu are not attributed to any type for it,
     # and while it is the best particle the estimate is the type with the lowest lower quantile,
-    # road_type 0. One second is 20 measurements in a row: random clutter (2-5 %) never does it.
+    # road_type 0. One second from the first is 21 measurements in a row at 20 Hz: random clutter (2-5 %) never does it.
     unknown_road_after: 1.0       # [s] (0: never)
     queue_depth: 1000             # reliable input queues, deep so a --max-rate replay loses nothing

@@ -33,6 +33,7 @@ _RANGES = {
     'tyre_wait_timeout': FloatingPointRange(from_value=1e-3, to_value=60.0),
     'attribution_horizon': FloatingPointRange(from_value=0.0, to_value=3600.0),
     'innovation_gate': FloatingPointRange(from_value=0.0, to_value=100.0),
+    'unknown_road_after': FloatingPointRange(from_value=0.0, to_value=3600.0),
 }
 
 

@@ -39,6 +39,8 @@ class FrictionFusion:
         self.P: np.ndarray | None = None
         self.road_type: np.ndarray | None = None   # last non-clutter association, 1..T, 0 = none yet
         self.clutter_since: np.ndarray | None = None   # stamp [ns] a particle's clutter run began, -1: none
+        self.unknown: np.ndarray | None = None   # (N,) bool: the road under the particle is unknown
+        self.known: np.ndarray | None = None     # (N,) its road type for attribution and output, 0: none
         self.unknown_ns = round(self.params.unknown_road_after * NS_PER_S)
         self.weights: np.ndarray | None = None
         self.time_ns: int | None = None
@@ -81,7 +83,7 @@ class FrictionFusion:
             self.dropped += 1
             return 0
         self._predict_to(stamp_ns)
-        columns = self.known_road_type(self.time_ns) - 1
+        columns = self.known - 1        # the latest step's road type, that of the message stamp
         type_change = None
         if excitation_start_ns > 0 and self.history is not None:
             span = self.history.span_types(excitation_start_ns, excitation_end_ns)
@@ -116,6 +118,8 @@ class FrictionFusion:
         self.P = np.tile(variance, (n_particles, 1))
         self.road_type = np.zeros(n_particles, dtype=np.int64)
         self.clutter_since = np.full(n_particles, -1, dtype=np.int64)
+        self.unknown = np.zeros(n_particles, dtype=bool)
+        self.known = self.road_type
         self.weights = np.full(n_particles, 1.0 / n_particles)
         # the new particles have no past: spans before this step are dropped
         self.history = RoadTypeHistory(n_particles, self.horizon_ns) if self.horizon_ns > 0 else None
@@ -141,6 +145,7 @@ class FrictionFusion:
             self.P = self.P[ancestors]
             self.road_type = self.road_type[ancestors]
             self.clutter_since = self.clutter_since[ancestors]
+            self.unknown = self.unknown[ancestors]
             if self.history is not None:
                 self.history.resample(ancestors)
             self.synchronized = True
@@ -153,25 +158,32 @@ class FrictionFusion:
         self.road_type = np.where(associations > 0, associations, self.road_type)
         self.clutter_since = np.where(associations > 0, -1,
                                       np.where(self.clutter_since < 0, int(stamp_ns), self.clutter_since))
+        unknown = self._unknown_at(stamp_ns)
         if self.history is not None:
-            self.history.append(stamp_ns + self.delay_ns, self.known_road_type(stamp_ns))
+            # a road found unknown now was unknown since its clutter run began: no mu excited
+            # there may go to the type held before it
+            newly = np.flatnonzero(unknown & ~self.unknown)
+            self.history.mark_unknown(newly, self.clutter_since[newly] + self.delay_ns)
+        self.unknown = unknown
+        self.known = np.where(unknown, 0, self.road_type)
+        if self.history is not None:
+            self.history.append(stamp_ns + self.delay_ns, self.known)
         self.weights = weights
         self.run_id, self.step = run_id, int(step)
         return self.estimate(stamp_ns)
 
-    def known_road_type(self, stamp_ns: int) -> np.ndarray:
-        """Each particle's road type at ``stamp_ns``: its last non-clutter association, or 0 while
-        it has none yet or has seen only clutter for ``unknown_road_after`` (a road unlike every
+    def _unknown_at(self, stamp_ns: int) -> np.ndarray:
+        """(N,) bool: the particle has associated every road measurement with clutter from the
+        first of them to ``stamp_ns`` for at least ``unknown_road_after`` (a road unlike every
         trained type: its friction is no type's)."""
         if self.unknown_ns <= 0:
-            return self.road_type
-        unknown = (self.clutter_since >= 0) & (int(stamp_ns) - self.clutter_since >= self.unknown_ns)
-        return np.where(unknown, 0, self.road_type)
+            return np.zeros(self.road_type.size, dtype=bool)
+        return (self.clutter_since >= 0) & (int(stamp_ns) - self.clutter_since >= self.unknown_ns)
 
     def estimate(self, stamp_ns: int) -> dict:
         """FrictionEstimate fields: per-type mixtures (eq. 17) and the road type under the car.
 
-        The road type is the highest-weight particle's (see :meth:`known_road_type`); while it
+        The road type is the highest-weight particle's last non-clutter association; while it
         has none (no association yet, or a road unknown for ``unknown_road_after``), the type with
         the lowest lower quantile is reported (the conservative choice) with road_type 0.
         """
@@ -179,7 +191,7 @@ class FrictionFusion:
         type_mu, type_variance = mixture_moments(self.weights, self.m, self.P)
         type_quantile = mixture_quantile(level, self.weights, self.m, self.P)
         best = int(np.argmax(self.weights))
-        road_type = int(self.known_road_type(stamp_ns)[best])
+        road_type = int(self.known[best])
         column = road_type - 1 if road_type > 0 else int(np.argmin(type_quantile))
         return {
             'stamp_ns': int(stamp_ns),

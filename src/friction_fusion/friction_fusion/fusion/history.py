@@ -63,6 +63,17 @@ class RoadTypeHistory:
         self.types[:, slot] = road_type
         self.size += 1
 
+    def mark_unknown(self, particles: np.ndarray, from_ns: np.ndarray) -> None:
+        """Record road type 0 for the ``particles`` (indices) over the steps held from their
+        ``from_ns`` (effective stamps, one per particle) on: the road they were on turned out to
+        be unknown from there, so no mu excited there may go to the type they held before."""
+        if self.size == 0 or particles.size == 0:
+            return
+        order = self._slots(0, self.size)
+        later = self.stamps[order][None, :] >= np.asarray(from_ns, dtype=np.int64)[:, None]
+        block = self.types[np.ix_(particles, order)]
+        self.types[np.ix_(particles, order)] = np.where(later, 0, block)
+
     def span_types(self, start_ns: int, end_ns: int) -> tuple[np.ndarray, np.ndarray] | None:
         """Smallest and largest road type (N,) each particle held over the steps covering
         [start_ns, end_ns] (a step covers the time from its effective stamp to the next one's).
