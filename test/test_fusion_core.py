@@ -535,6 +535,7 @@ def test_a_road_only_clutter_explains_becomes_unknown_and_teaches_no_type():
         assert e['road_type'] == 0 and column == 3
         assert e['mu'] == pytest.approx(e['type_mu'][3]) and e['mu_lower_quantile'] == e['type_mu_lower_quantile'][3]
     assert by_step[50]['road_type'] == 2                          # wet again at once
+    assert pipeline.counters()['unknown_road_steps'] == 20        # steps 30-49, for diagnostics
     m = pipeline.fusion.m
     assert np.all(m[0] == [1.0, 0.7, 0.3, 0.1])                    # particle 0 learnt nothing
     wet, P = 0.7, 0.1

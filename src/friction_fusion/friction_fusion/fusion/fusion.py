@@ -56,6 +56,7 @@ class FrictionFusion:
         self.gated = 0                 # measurements at least one particle gated out
         self.particle_gated = 0
         self.resyncs = 0
+        self.unknown_road_steps = 0    # steps whose best particle held an unknown road
 
     @property
     def n_particles(self) -> int:
@@ -192,6 +193,7 @@ class FrictionFusion:
         type_quantile = mixture_quantile(level, self.weights, self.m, self.P)
         best = int(np.argmax(self.weights))
         road_type = int(self.known[best])
+        self.unknown_road_steps += int(bool(self.unknown[best]))
         column = road_type - 1 if road_type > 0 else int(np.argmin(type_quantile))
         return {
             'stamp_ns': int(stamp_ns),
@@ -331,7 +333,7 @@ class FusionPipeline:
             'mu_skipped_type_change': fusion.skipped_type_change,
             'particle_skips_type_change': fusion.particle_skips_type_change,
             'mu_gated': fusion.gated, 'particle_gated': fusion.particle_gated,
-            'resyncs': fusion.resyncs,
+            'resyncs': fusion.resyncs, 'unknown_road_steps': fusion.unknown_road_steps,
             'synchronized': fusion.synchronized, 'late_tyres': aligner.late_tyres,
             'overflow_tyres': aligner.overflow_tyres, 'forced_steps': aligner.forced_steps,
             'time_jumps': aligner.time_jumps,
