@@ -33,7 +33,7 @@ class EstimatorNode(Node):
     def __init__(self, **kwargs):
         super().__init__('estimator_node', **kwargs)
         self.declare_parameter('input_queue_depth', 1000, ParameterDescriptor(
-            description='depth of the reliable chassis subscription queue (a --max-rate replay loses nothing)',
+            description='depth of the reliable chassis subscription and /friction/tyre publisher queues (a --max-rate replay and a slow recorder lose nothing)',
             read_only=True, integer_range=[IntegerRange(from_value=1, to_value=100000, step=1)]))
         values = {}
         for name, spec in PARAMETERS.items():
@@ -48,7 +48,9 @@ class EstimatorNode(Node):
         self.estimator = VehicleDynamicsEstimator.from_params(values)
         depth = self.get_parameter('input_queue_depth').value
         qos_in = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE)
-        qos_out = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        # as deep as the input: a KEEP_LAST writer drops what a slow reliable reader (a recorder)
+        # has not acknowledged once the depth is exceeded
+        qos_out = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE)
         self.publisher = self.create_publisher(TyreFrictionMeasurement, '/friction/tyre', qos_out)
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.subscription = self.create_subscription(ChassisSignals, '/vehicle/chassis', self.on_chassis, qos_in)
