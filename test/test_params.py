@@ -81,3 +81,17 @@ def test_each_live_node_reads_its_own_section_of_one_graph_file(tmp_path, packag
     proc = run_exe(package, node, '--ros-args', '--params-file', path, timeout=60)
     assert proc.returncode != 0, proc.stderr
     assert key in proc.stderr and 'Traceback' not in proc.stderr
+
+
+def test_wildcard_section_reaches_every_offline_core(tmp_path):
+    """`/**` keys reach each core that declares them, as they reach each live node."""
+    import yaml
+    from friction_fusion.offline import build_cores
+    path = tmp_path / 'graph.yaml'
+    path.write_text(yaml.safe_dump({'/**': {'ros__parameters': {
+        'particles': 50, 'vehicle': {'mass': 1400.0}, 'quantile_level': 0.1}}}))
+    estimator, classifier, pipeline, ignored, _ = build_cores(path, seed=None, particles=None)
+    assert estimator.vehicle.mass == 1400.0
+    assert classifier.n == 50
+    assert pipeline.params.quantile_level == 0.1
+    assert ignored == []

@@ -66,10 +66,13 @@ def build_cores(params_path, seed: int | None, particles: int | None):
     from vehicle_dynamics_estimator.estimator import VehicleDynamicsEstimator
     from vehicle_dynamics_estimator.params import PARAMETERS
 
+    from friction_io.params import node_parameters
     try:
         document = read_yaml(params_path) if params_path else {}
-        sections = {name: node_section(document, name)
-                    for name in ('estimator_node', 'classifier_node', 'fusion_node')}
+        # each core gets the /** keys it declares, as each node does, then its own section
+        sections = {'estimator_node': node_parameters(document, 'estimator_node', known=set(PARAMETERS)),
+                    'classifier_node': node_parameters(document, 'classifier_node', known=set(ALL_KEYS)),
+                    'fusion_node': node_section(document, 'fusion_node')}
     except ValueError as exc:
         raise UserError(f'{params_path}: {exc}') from None
     ignored = []

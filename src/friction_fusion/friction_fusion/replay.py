@@ -93,8 +93,7 @@ def replay(messages, args, ros_args) -> int:
     published = {topic: 0 for topic in publishers}
     status = 0
     try:
-        wait_for_graph(node, publishers, args.wait_subscribers,
-                              args.sync_topic if args.max_rate else None)
+        wait_for_graph(node, publishers, args.wait_subscribers, args.sync_topic if args.max_rate else None)
         t0_bag = messages[0][2]
         t0_wall = time.monotonic()
         road_sent = 0

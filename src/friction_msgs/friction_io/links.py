@@ -22,8 +22,6 @@ SUBSCRIBERS = 'matched_subscribers '
 PUBLISHERS = 'matched_publishers '
 # infrastructure topics every node has; their matching never gates the data flow
 IGNORED_TOPICS = frozenset({'/rosout', '/parameter_events', '/diagnostics'})
-
-
 NODE_KEY = 'node'
 
 

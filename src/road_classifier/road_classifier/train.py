@@ -145,13 +145,13 @@ def fusion_section(type_names: list) -> dict | None:
         share = Path(get_package_share_directory('friction_fusion'))
     except (ImportError, PackageNotFoundError):
         return None
+    from friction_io.params import load_node_parameters
     try:
-        defaults = yaml.safe_load((share / 'config' / 'fusion.yaml').read_text())
-        params = defaults['fusion_node']['ros__parameters']
+        params = load_node_parameters(share / 'config' / 'fusion.yaml', 'fusion_node')
         known = {name: (mu, var, q) for name, mu, var, q in zip(
             params['type_names'], params['prior_mu'], params['prior_mu_variance'], params['process_noise'])}
         default_q = float(np.median(params['process_noise']))
-    except (OSError, yaml.YAMLError, KeyError, TypeError):
+    except (ValueError, KeyError, TypeError):
         return None
     rows = [known.get(name, (*UNKNOWN_SURFACE_PRIOR, default_q)) for name in type_names]
     return {'fusion_node': {'ros__parameters': {
