@@ -115,7 +115,7 @@ class FusionNode(Node):
             self.get_logger().warning(f'rejected input: {exc}', throttle_duration_sec=5.0)
             return
         except Exception as exc:  # noqa: BLE001 - a node never dies on a message
-            self.pipeline.rejected['core_error'] = self.pipeline.rejected.get('core_error', 0) + 1
+            self.pipeline.reject('core_error')
             self.get_logger().error(f'fusion core error, input dropped: {exc!r}', throttle_duration_sec=5.0)
             return
         self.step_times.append(time.perf_counter() - start)

@@ -58,6 +58,15 @@ def read_yaml(path: Path) -> dict:
         raise UserError(str(exc).splitlines()[0]) from None
 
 
+def fusion_parameters(section: dict) -> FusionParameters:
+    """The fusion's parameters: config/fusion.yaml's fusion_node section with ``section`` (a
+    parameter file's, see :func:`~.fusion.params.node_section`) over it; ValueError names a bad one."""
+    values = node_section(read_parameter_document(package_config('friction_fusion', 'fusion.yaml')),
+                          'fusion_node')
+    values.update(section)
+    return FusionParameters.from_dict(values)
+
+
 def build_cores(params_path, seed: int | None, particles: int | None):
     """(estimator, classifier, fusion pipeline, ignored keys, classifier seed) from the defaults,
     the --params file and the command line."""
@@ -100,10 +109,8 @@ def build_cores(params_path, seed: int | None, particles: int | None):
     except ValueError as exc:
         raise UserError(f'classifier parameters: {exc}') from None
 
-    fusion_values = node_section(read_yaml(package_config('friction_fusion', 'fusion.yaml')), 'fusion_node')
-    fusion_values.update(sections['fusion_node'])
     try:
-        fusion_params = FusionParameters.from_dict(fusion_values)
+        fusion_params = fusion_parameters(sections['fusion_node'])
     except ValueError as exc:
         raise UserError(f'fusion parameters: {exc}') from None
     if list(fusion_params.type_names) != list(classifier.type_names):
@@ -176,10 +183,11 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
                     continue
                 classification = classification_fields(result, classifier.type_names)
                 writer.write('/road/classification', classification, stamp_ns)
-                writer.write('/road/particles', particle_set_fields(result, run_id), stamp_ns)
+                particles = particle_set_fields(result, run_id)
+                writer.write('/road/particles', particles, stamp_ns)
                 results.append((stamp_ns, result))
                 classifications.append(classification)
-                fuse(pipeline.add_particles, {**particle_set_fields(result, run_id), 'stamp_ns': stamp_ns})
+                fuse(pipeline.add_particles, {**particles, 'stamp_ns': stamp_ns})
             else:
                 counts['truth'] += 1
                 writer.write_raw(TRUTH, message.rawdata, message.log_time_ns, message.msgtype)

@@ -160,15 +160,12 @@ def particle_history(out_bag, params_path, type_name):
     """
     from friction_io.convert import message_to_fields
     from friction_io.params import read_parameter_document
-    from .fusion import FusionParameters, FusionPipeline
+    from .fusion import FusionPipeline
     from .fusion.params import node_section
-    from .offline import package_config
+    from .offline import fusion_parameters
     try:
-        values = node_section(read_parameter_document(package_config('friction_fusion', 'fusion.yaml')),
-                              'fusion_node')
-        if params_path:
-            values.update(node_section(read_parameter_document(params_path), 'fusion_node'))
-        params = FusionParameters.from_dict(values)
+        params = fusion_parameters(node_section(read_parameter_document(params_path), 'fusion_node')
+                                   if params_path else {})
     except ValueError as exc:
         raise UserError(str(exc).splitlines()[0]) from None
     pipeline = FusionPipeline(params)

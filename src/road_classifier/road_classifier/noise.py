@@ -8,9 +8,8 @@
 ``covariance(state)`` gives R per component, (C, d, d) or (N, C, d, d); ``entries(state)``
 the same entry-major, broadcastable to (d, d, N, C); ``update`` works on the entry-major means
 (d, n) and covariances (d, d, n) of the n particles whose component c was associated. A model
-with ``reuses_factor`` (fixed R) leaves the update to the filter, which takes the gain from the
-Cholesky factor of the predictive likelihood (linalg.kalman_update_columns); its ``update``
-does the same for a caller holding that factor.
+with ``reuses_factor`` (fixed R) has no ``update``: the filter takes the gain from the
+Cholesky factor of the predictive likelihood (linalg.kalman_update_columns).
 The VB forgetting (α ← ρα, β ← ρβ; ν ← ρν, V ← ρV) is applied to a component when it is
 updated, so a road type not seen for a long time keeps its learnt region shape; the
 fixed-point iterations then alternate the Kalman update with the noise update. The point
@@ -50,10 +49,6 @@ class FixedNoise:
     def entries(self, state: dict) -> np.ndarray:
         return self.R_entries                           # (d, d, 1, C)
 
-    def update(self, state, rows, comps, m, P, y, factor=None):
-        # R is the one of the predictive likelihood: reuse its Cholesky factor
-        return factored_kalman_update(m, P, *factor)
-
 
 class DiagonalVBNoise:
     name = 'vb-diag'
@@ -78,7 +73,7 @@ class DiagonalVBNoise:
         variances = (state['beta'] / state['alpha']).transpose(2, 0, 1)          # (d, N, C)
         return np.eye(len(variances))[:, :, None, None] * variances[:, None]
 
-    def update(self, state, rows, comps, m, P, y, factor=None):
+    def update(self, state, rows, comps, m, P, y):
         alpha = self.rho * state['alpha'][rows, comps] + 0.5
         beta_pred = self.rho * state['beta'][rows, comps]
         beta = beta_pred
@@ -112,7 +107,7 @@ class FullVBNoise:
     def entries(self, state: dict) -> np.ndarray:
         return state['V'].transpose(2, 3, 0, 1) / state['nu']
 
-    def update(self, state, rows, comps, m, P, y, factor=None):
+    def update(self, state, rows, comps, m, P, y):
         nu = self.rho * state['nu'][rows, comps] + 1.0
         V_pred = self.rho * state['V'][rows, comps].transpose(1, 2, 0)           # (d, d, n)
         V = V_pred

@@ -269,7 +269,7 @@ class FusionPipeline:
     def __init__(self, params: FusionParameters | None = None):
         self.params = params or FusionParameters()
         self.fusion = FrictionFusion(self.params)
-        self.aligner = StampAligner(round(self.params.road_sensor_delay * NS_PER_S),
+        self.aligner = StampAligner(self.fusion.delay_ns,
                                     self.params.max_buffered_tyre)
         self.tyre_count = 0
         self.valid_mu_count = 0
@@ -277,7 +277,8 @@ class FusionPipeline:
         self.estimate_count = 0
         self.rejected: dict[str, int] = {}
 
-    def _reject(self, reason: str) -> None:
+    def reject(self, reason: str) -> None:
+        """Count an input refused (by reason, in `rejected` of the counters)."""
         self.rejected[reason] = self.rejected.get(reason, 0) + 1
 
     def add_tyre(self, fields: Mapping) -> list[dict]:
@@ -285,7 +286,7 @@ class FusionPipeline:
         try:
             stamp_ns, measurement = check_tyre(fields)
         except (KeyError, TypeError, ValueError):
-            self._reject('tyre_bad_values')
+            self.reject('tyre_bad_values')
             raise
         self.tyre_count += 1
         if measurement is not None:
@@ -299,7 +300,7 @@ class FusionPipeline:
         try:
             checked = check_particle_set(fields, self.fusion.n_types)
         except ValueError:
-            self._reject('particles_malformed')
+            self.reject('particles_malformed')
             raise
         self.step_count += 1
         self.aligner.add_step(checked[0], checked)
