@@ -146,3 +146,26 @@ def test_node_warns_when_the_road_is_unlike_the_trained_model(graph):
     assert spin_until(executor, lambda: any(d.status[0].level == DiagnosticStatus.WARN
                                             and 'differs from the trained model' in d.status[0].message
                                             for d in got['diagnostics']), timeout=5)
+
+
+def test_node_warns_when_the_sensor_is_noisier_than_trained(graph):
+    """Dry-tarmac measurements 1.6x wider (standard deviation) than the trained region: the
+    noise watch measures the factor and the diagnostics say recalibrate."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    executor, node, pub, got = graph
+    model = node.filter.model
+    rng = np.random.default_rng(5)
+    ys = rng.multivariate_normal(model.means[0], 1.6 ** 2 * model.covariances[0], 230)
+    got['classification'].clear()
+    for k, y in enumerate(ys):
+        pub.publish(surface(30_000_000_000 + k * 50_000_000, y))
+    assert spin_until(executor, lambda: len(got['classification']) == len(ys), timeout=20)
+    noise = node.intake.noise
+    assert noise.alarm and noise.ratio == pytest.approx(1.6, rel=0.15)
+    got['diagnostics'].clear()
+
+    def warned(d):
+        values = {kv.key: kv.value for kv in d.status[0].values}
+        return (d.status[0].level == DiagnosticStatus.WARN and 'recalibrate' in d.status[0].message
+                and float(values['sensor_noise_ratio']) > noise.high)
+    assert spin_until(executor, lambda: any(warned(d) for d in got['diagnostics']), timeout=5)

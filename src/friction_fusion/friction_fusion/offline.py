@@ -210,6 +210,10 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
         # road measurements classified while far more of them were clutter than the model expects
         # (road_classifier.intake.ClutterWatch): the road or sensor differs from the training
         'clutter_alarm_steps': intake.clutter.alarm_steps,
+        # ... while the road-sensor noise was outside the trained one's band (intake.NoiseWatch),
+        # and the last measured ratio (standard deviation, 1 = as calibrated)
+        'noise_alarm_steps': intake.noise.alarm_steps,
+        'sensor_noise_ratio': round(intake.noise.ratio, 3),
         'seconds': {**{k: round(v, 3) for k, v in seconds.items()},
                     'read': round(loaded - started, 3), 'total': round(time.perf_counter() - started, 3)},
         'fusion_us_per_road_step': round(1e6 * seconds['fusion'] / max(len(results), 1), 1),

@@ -7,7 +7,7 @@ classifier_node:
     process_noise: 4.03658313681939e-08
     initial_mean_variance: 3.294162365585662e-06
     clutter_probability: 0.019975031210986267
-    noise_model: fixed
+    noise_model: vb-full
     vb_forgetting: 0.999
     vb_iterations: 3
     vb_prior_strength: 10.0

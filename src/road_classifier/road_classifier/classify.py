@@ -72,6 +72,10 @@ def main(argv=None):
                'particles': filt.n,
                # measurements classified while the clutter watch was in alarm (intake.ClutterWatch)
                'clutter_alarm_steps': intake.clutter.alarm_steps,
+               # measurements classified while the noise watch was in alarm (intake.NoiseWatch)
+               # and the last measured road-sensor noise over the trained (standard deviation)
+               'noise_alarm_steps': intake.noise.alarm_steps,
+               'sensor_noise_ratio': round(intake.noise.ratio, 3),
                'seconds': round(time.perf_counter() - started, 3)}
     labelled = [(k, truth[s][0]) for k, s in enumerate(stamps) if s in truth and not truth[s][1]]
     if labelled:

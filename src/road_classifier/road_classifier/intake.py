@@ -4,9 +4,10 @@ A measurement is classified only if its stamp is after the previous accepted one
 pass the filter's checks; otherwise it is rejected by reason, counted, and the filter state is
 left alone. One place, so the live node and the bag tools accept exactly the same measurements.
 
-It also watches what the filter makes of them (:class:`ClutterWatch`): a road or a sensor unlike
-the trained model shows as measurements the filter can only explain as clutter, far more often
-than the clutter probability says.
+It also watches what the filter makes of them: a road or a sensor unlike the trained model shows
+as measurements the filter can only explain as clutter, far more often than the clutter
+probability says (:class:`ClutterWatch`), and a sensor noisier (or cleaner) than on its
+calibration drive as residuals wider than the trained regions (:class:`NoiseWatch`).
 """
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ import math
 from collections import deque
 
 import numpy as np
+from scipy.stats import chi2
 
 REASONS = ('stamp_backwards', 'invalid_values', 'filter_error')
 
@@ -61,27 +63,82 @@ class ClutterWatch:
         return len(self.recent) == self.recent.maxlen and self.fraction > self.threshold
 
 
+NOISE_WINDOW = 200          # classified road measurements (10 s at 20 Hz)
+NOISE_RATIO_HIGH = 1.25     # std factor above which the sensor is noisier than trained
+NOISE_RATIO_LOW = 0.8       # ... below which it is cleaner than trained
+
+
+class NoiseWatch:
+    """Road-sensor noise measured on line against the trained regions, as a factor on their
+    standard deviation (1: as calibrated; the simulator's ``road_sensor.noise_scale``).
+
+    Each measurement the best particle gives to a road type has the squared Mahalanobis distance
+    r² = (y − m_c)ᵀ R_c⁻¹ (y − m_c) to the estimated region mean m_c under the *trained* R_c (the
+    type's nearest component), χ²_d-distributed when the sensor is as calibrated and s² χ²_d
+    when every region is s times wider. The ratio is s = sqrt(median r² / median χ²_d) over the
+    last ``window`` such measurements: the median keeps misassociated clutter from inflating it,
+    and it does not depend on the noise model the filter uses. Alarm (recalibrate: `road_classifier
+    train`) once the window is full and s > ``high`` or s < ``low``. Measured with the bundled
+    model (tools/bench/sensor_noise.py): see src/road_classifier/README.md.
+    """
+
+    def __init__(self, covariances: np.ndarray, component_type: np.ndarray,
+                 window: int = NOISE_WINDOW, high: float = NOISE_RATIO_HIGH,
+                 low: float = NOISE_RATIO_LOW):
+        covariances = np.asarray(covariances, dtype=float)
+        self.inverse = np.linalg.inv(covariances)                       # (C, d, d)
+        self.component_type = np.asarray(component_type)
+        self.recent: deque = deque(maxlen=window)
+        self.chi2_median = float(chi2.median(covariances.shape[-1]))
+        self.high, self.low = float(high), float(low)
+        self.alarm_steps = 0
+
+    def add(self, road_type: int, means: np.ndarray, y: np.ndarray) -> None:
+        """One classified measurement y (d,): the best particle's road type (0: clutter, not
+        counted) and the weighted region means (C, d) of this step."""
+        if road_type > 0:
+            comps = np.flatnonzero(self.component_type == road_type)
+            r = y - means[comps]                                          # (K, d)
+            self.recent.append(float(np.min(np.einsum('ki,kij,kj->k', r, self.inverse[comps], r))))
+        self.alarm_steps += int(self.alarm)
+
+    @property
+    def ratio(self) -> float:
+        """Measured over trained standard deviation (1.0 before any road measurement)."""
+        return math.sqrt(float(np.median(self.recent)) / self.chi2_median) if self.recent else 1.0
+
+    @property
+    def alarm(self) -> bool:
+        if len(self.recent) < self.recent.maxlen:
+            return False
+        ratio = self.ratio
+        return ratio > self.high or ratio < self.low
+
+
 class Intake:
-    """Stamp order and value checks around :meth:`RBMCDAFilter.step`, and the clutter watch."""
+    """Stamp order and value checks around :meth:`RBMCDAFilter.step`, the clutter and noise watches."""
 
     def __init__(self, filt):
         self.filter = filt
         self.last_stamp: int | None = None
         self.rejected = {reason: 0 for reason in REASONS}
         self.clutter = ClutterWatch(filt.model.clutter_probability)
+        self.noise = NoiseWatch(filt.model.covariances, filt.model.component_type)
 
     def step(self, stamp_ns: int, values):
         """(StepResult, None, '') when classified, else (None, reason, detail) with the count raised."""
         if self.last_stamp is not None and stamp_ns <= self.last_stamp:
             return self._reject('stamp_backwards', f'stamp {stamp_ns} ns not after {self.last_stamp} ns')
         try:
-            result = self.filter.step(np.asarray(values, dtype=float))
+            y = np.asarray(values, dtype=float)
+            result = self.filter.step(y)
         except ValueError as exc:
             return self._reject('invalid_values', str(exc))
         except Exception as exc:  # noqa: BLE001 - numerical trouble must not stop a node or a tool
             return self._reject('filter_error', repr(exc))
         self.last_stamp = int(stamp_ns)
         self.clutter.add(result.road_type)
+        self.noise.add(result.road_type, result.means, y)
         return result, None, ''
 
     def _reject(self, reason: str, detail: str):

@@ -184,6 +184,13 @@ class ClassifierNode(Node):
             status.message = (f'{100 * watch.fraction:.0f} % of the last {len(watch.recent)} measurements '
                               f'explained as clutter (model: {100 * self.filter.model.clutter_probability:.1f} %): '
                               'the road or the sensor differs from the trained model; retrain (road_classifier train)')
+        noise = self.intake.noise
+        if noise.alarm and not silent and not watch.alarm:
+            status.level = DiagnosticStatus.WARN
+            status.message = (f'road-sensor noise {noise.ratio:.2f} x the trained (standard deviation, '
+                              f'last {len(noise.recent)} road measurements; alarm outside '
+                              f'{noise.low:g}-{noise.high:g}): the sensor differs from its calibration; '
+                              'recalibrate (road_classifier train)')
         steps = np.array(self.step_times) if self.step_times else np.zeros(1)
         values = {'inputs': self.inputs, 'outputs': self.outputs,
                   'input_rate_hz': (self.inputs - inputs) / period,
@@ -194,6 +201,8 @@ class ClassifierNode(Node):
         values.update({f'rejected_{k}': v for k, v in self.intake.rejected.items()})
         values.update({'clutter_fraction_recent': watch.fraction, 'clutter_alarm_threshold': watch.threshold,
                        'clutter_alarm_steps': watch.alarm_steps})
+        values.update({'sensor_noise_ratio': noise.ratio, 'sensor_noise_ratio_high': noise.high,
+                       'sensor_noise_ratio_low': noise.low, 'noise_alarm_steps': noise.alarm_steps})
         values.update(link_counts(self))
         if self.last_result is not None:
             values['effective_sample_size'] = self.last_result.ess

@@ -32,7 +32,9 @@ SETTINGS = {
     'initial_mean_variance': Spec(1e-4, 'initial variance of each region mean, P0 = p0 I '
                                   '[measurement units^2]', 0.0, 1e6),
     'clutter_probability': Spec(0.02, 'prior probability p_c of a clutter measurement', 0.0, 0.999),
-    'noise_model': Spec('fixed', 'measurement-region covariance: fixed | vb-diag | vb-full',
+    # vb-full by default: a sensor is never as clean as on its calibration drive, and vb-full
+    # follows wider regions at no loss when they match (road_classifier/README.md, issue 17)
+    'noise_model': Spec('vb-full', 'measurement-region covariance: fixed | vb-diag | vb-full',
                         choices=('fixed', 'vb-diag', 'vb-full')),
     'vb_forgetting': Spec(0.999, 'VB forgetting factor rho per update', 0.5, 1.0),
     'vb_iterations': Spec(3, 'VB fixed-point iterations per update', 1, 100),

@@ -12,7 +12,10 @@ model follows from the data on stated principles:
   deviation in 2000 steps (100 s at 20 Hz): q = (sigma/4)^2 / 2000;
 - clutter_probability p_c: the labelled clutter fraction of the bag's measurements, (c + 1) /
   (n + 2) (Laplace's rule, so a bag without clutter does not make clutter impossible), at least
-  0.005 (a single outlier must always have somewhere to go).
+  0.005 (a single outlier must always have somewhere to go);
+- noise_model (``--noise-model``): vb-full by default, since the sensor on the road is rarely as
+  clean as on its calibration drive: it starts from the trained region covariances and follows
+  them when they widen (measured in road_classifier/README.md).
 
 The file also gets a ``fusion_node`` section for the same road types, so one trained file
 configures the whole graph (``offline --params``, or ``--params-file`` for all three nodes):
@@ -31,7 +34,7 @@ import numpy as np
 import yaml
 from friction_io.cli import UserError, print_json_line, run_cli
 
-from .params import to_ros_parameters, validate_params
+from .params import SETTINGS, to_ros_parameters, validate_params
 
 DEFAULT_NAMES = ['dry_tarmac', 'wet_tarmac', 'snow', 'ice']
 MIN_CLUTTER_PROBABILITY = 0.005
@@ -168,6 +171,10 @@ def main(argv=None):
     parser.add_argument('--type-names', default=','.join(DEFAULT_NAMES),
                         help='comma-separated names of types 1..T (default %(default)s)')
     parser.add_argument('--seed', type=int, default=0, help='seed of the EM start')
+    parser.add_argument('--noise-model', choices=SETTINGS['noise_model'].choices,
+                        default=SETTINGS['noise_model'].default,
+                        help='region covariance model written to the file (default %(default)s: '
+                             'follows a sensor noisier than on this calibration drive)')
     parser.add_argument('--no-fusion-section', action='store_true',
                         help='write only the classifier_node section')
     args = parser.parse_args(argv)
@@ -183,6 +190,7 @@ def main(argv=None):
     try:
         model = fit_road_model(values, labels, names, args.components, args.seed)
         model['clutter_probability'] = clutter_probability(n_clutter, len(labels) + n_clutter)
+        model['noise_model'] = args.noise_model
         params = validate_params(model)
     except ValueError as exc:
         raise UserError(str(exc)) from None
@@ -201,6 +209,7 @@ def main(argv=None):
                      'types': len(names), 'gaussian_components': int(len(params['component_type'])),
                      'measurement_volume': params['measurement_volume'],
                      'clutter_probability': params['clutter_probability'],
+                     'noise_model': params['noise_model'],
                      'fusion_section': fusion is not None})
 
 

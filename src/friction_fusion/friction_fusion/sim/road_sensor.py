@@ -3,7 +3,9 @@
 Paper section 2.2.2: each road type's measurements fall in a Gaussian region, eq. (10)
 y ~ N(m_j, R_j), whose mean drifts slowly (here an Ornstein-Uhlenbeck process per surface and
 dimension: bounded, unlike eq. (11)'s random walk, so long drives stay realistic); a region may be
-a mixture of several modes. Clutter, eq. (12): with probability ``clutter_rate`` a measurement is
+a mixture of several modes. ``noise_scale`` widens (or narrows) every region about its mean by
+that factor in standard deviation, ``drift_scale`` the drift, for a sensor that differs from its
+calibration drive; the clutter box stays the nominal one. Clutter, eq. (12): with probability ``clutter_rate`` a measurement is
 uniform over a box enclosing every region (means +- 4 std, plus ``clutter_margin``). The sensor
 is assumed to look at the road at the front axle: a measurement belongs to the surface under
 the car at its stamp.
@@ -39,13 +41,14 @@ def clutter_box(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
 
 
 def region_drift(scenario: Scenario, m: int, dt: float, rng: np.random.Generator) -> np.ndarray:
-    """(T, m, d) offsets of each surface's region mean: stationary OU, std ``drift_std``."""
+    """(T, m, d) offsets of each surface's region mean: stationary OU, std
+    ``drift_std * drift_scale``."""
     sensor = scenario.road_sensor
     shape = (len(scenario.surfaces), m, scenario.dimension)
-    if sensor.drift_std == 0:
+    if sensor.drift == 0:
         return np.zeros(shape)
     rho = np.exp(-dt / sensor.drift_time_constant)
-    shocks = rng.standard_normal(shape) * sensor.drift_std
+    shocks = rng.standard_normal(shape) * sensor.drift
     shocks[:, 1:] *= np.sqrt(1.0 - rho * rho)
     return lfilter([1.0], [1.0, -rho], shocks, axis=1)
 
@@ -58,7 +61,7 @@ def measure(scenario: Scenario, surface_index: np.ndarray, dt: float,
     clutter = rng.random(m) < scenario.road_sensor.clutter_rate
     low, high = clutter_box(scenario)
     uniform = low + (high - low) * rng.random((m, d))
-    normal = rng.standard_normal((m, d))
+    normal = rng.standard_normal((m, d)) * scenario.road_sensor.noise_scale
     pick = rng.random(m)
     values = np.empty((m, d))
     region_mean = np.full((m, d), np.nan)

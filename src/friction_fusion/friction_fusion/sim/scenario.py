@@ -105,6 +105,13 @@ class RoadSensorParameters:
     clutter_margin: float
     drift_std: float
     drift_time_constant: float
+    noise_scale: float        # factor on every region's standard deviation (the measured sensor)
+    drift_scale: float        # factor on drift_std
+
+    @property
+    def drift(self) -> float:
+        """Stationary standard deviation of the region-mean drift: drift_std x drift_scale."""
+        return self.drift_std * self.drift_scale
 
 
 @dataclass(frozen=True)
@@ -211,7 +218,7 @@ def _build(name: str, source: str, config: dict) -> Scenario:
         raise ScenarioError(f'scenario {source}: driver.probabilities must be non-negative numbers, not all 0')
     noise = check.dataclass(NoiseParameters, config['noise'], 'noise', allow_zero='all')
     sensor = check.dataclass(RoadSensorParameters, config['road_sensor'], 'road_sensor',
-                             allow_zero={'clutter_rate', 'clutter_margin', 'drift_std'})
+                             allow_zero={'clutter_rate', 'clutter_margin', 'drift_std', 'drift_scale'})
     if not sensor.clutter_rate < 1.0:
         raise ScenarioError(f'scenario {source}: road_sensor.clutter_rate must be below 1')
     surfaces = _surfaces(check, config['surfaces'])

@@ -88,3 +88,6 @@ road_sensor:
   clutter_margin: 0.05            # clutter box: all regions' mean +- 4 std, plus this margin
   drift_std: 0.01                 # stationary std of each region mean's drift (Ornstein-Uhlenbeck)
   drift_time_constant: 100.0      # [s]
+  noise_scale: 1.0                # factor on every region's standard deviation (covariance x its square):
+                                  # a sensor noisier (spray, dirt, ageing) or cleaner than on its calibration drive
+  drift_scale: 1.0                # factor on drift_std: region means wandering more (or less) than on calibration
