@@ -40,7 +40,7 @@ def test_one_type_without_clutter_is_an_exact_kalman_filter():
     rng = np.random.default_rng(1)
     R = np.array([[0.02, 0.005, 0.0], [0.005, 0.03, 0.004], [0.0, 0.004, 0.01]])
     params = region_params([[0.3, 0.5, 0.7]], [R], clutter_probability=0.0,
-                           process_noise=1e-3, initial_mean_variance=0.5)
+                           process_noise=1e-3, initial_mean_variance=0.5, noise_model='fixed')
     filt = RBMCDAFilter.from_params(params, n_particles=7, rng=np.random.default_rng(0))
     m, P = np.array([0.3, 0.5, 0.7]), 0.5 * np.eye(3)
     for _ in range(200):
@@ -61,7 +61,7 @@ def test_known_associations_equal_independent_kalman_filters():
     means = np.array([[0.0, 0.0], [10.0, 0.0], [0.0, 10.0]])
     R = np.array([np.diag([0.01, 0.02]), np.diag([0.03, 0.01]), [[0.02, 0.01], [0.01, 0.02]]])
     params = region_params(means, R, clutter_probability=0.0, process_noise=1e-4,
-                           initial_mean_variance=1.0, prior='uniform')
+                           initial_mean_variance=1.0, prior='uniform', noise_model='fixed')
     filt = RBMCDAFilter.from_params(params, n_particles=5, rng=np.random.default_rng(0))
     kf = [(means[j].copy(), np.eye(2)) for j in range(3)]
     for k in range(150):

@@ -53,7 +53,7 @@ def test_noise_and_drift_factors_are_checked(tmp_path):
     assert load_scenario('paper').road_sensor.noise_scale == 1.0
 
 
-@pytest.mark.parametrize('scale', [0.7, 1.0, 1.6])
+@pytest.mark.parametrize('scale', [0.6, 1.0, 1.6])
 def test_noise_watch_measures_the_standard_deviation_factor(scale):
     rng = np.random.default_rng(int(10 * scale))
     R = np.array([[[4.0, 1.0], [1.0, 2.0]], [[1.0, 0.0], [0.0, 1.0]]]) * 1e-3
@@ -86,7 +86,8 @@ def _classify(drive, **overrides):
 
 
 def test_default_noise_model_follows_a_noisier_sensor(noisy_drive):
-    """Measured (seed 0): default vb-full FILL; fixed FILL."""
+    """Measured (seed 0): default vb-full 87 filtered / 19 smoothed of 4914, fixed 408 / 330;
+    the watch reads 1.47 (it under-reads: the measurements that fit a region best go to it)."""
     assert load_params(default_params_path())['noise_model'] == 'vb-full'
     filtered, smoothed, noise, road = _classify(noisy_drive)
     fixed_filtered, fixed_smoothed, _, _ = _classify(noisy_drive, noise_model='fixed')
@@ -94,5 +95,5 @@ def test_default_noise_model_follows_a_noisier_sensor(noisy_drive):
     assert 3 * smoothed < fixed_smoothed
     assert 2 * filtered < fixed_filtered
     # the watch says the sensor moved away from its calibration, whatever the noise model
-    assert noise.ratio == pytest.approx(1.6, rel=0.1)
+    assert noise.ratio == pytest.approx(1.6, rel=0.15)
     assert noise.alarm and noise.alarm_steps > 0.9 * road

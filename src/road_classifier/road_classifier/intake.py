@@ -64,8 +64,8 @@ class ClutterWatch:
 
 
 NOISE_WINDOW = 200          # classified road measurements (10 s at 20 Hz)
-NOISE_RATIO_HIGH = 1.25     # std factor above which the sensor is noisier than trained
-NOISE_RATIO_LOW = 0.8       # ... below which it is cleaner than trained
+NOISE_RATIO_HIGH = 1.35     # std factor above which the sensor is noisier than trained
+NOISE_RATIO_LOW = 0.75      # ... below which it is cleaner than trained
 
 
 class NoiseWatch:
