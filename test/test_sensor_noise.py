@@ -34,7 +34,8 @@ def test_noise_and_drift_factors_scale_the_residuals_and_the_drift(tmp_path):
     assert np.array_equal(base.truth_clutter, wide.truth_clutter)       # same streams, same clutter
     road = ~base.truth_clutter
     for drive in (base, wide):
-        assert drive.scenario.road_sensor.drift == pytest.approx(0.01 * drive.scenario.road_sensor.drift_scale)
+        sensor = drive.scenario.road_sensor
+        assert sensor.drift == pytest.approx(0.01 * sensor.drift_scale)
     nominal = {s.id: s.region.means[0] for s in base.scenario.surfaces}
     offset = lambda d: d.truth_region_mean[road] - np.array([nominal[t] for t in d.truth_road_type[road]])
     residual = lambda d: d.road_values[road] - d.truth_region_mean[road]

@@ -39,7 +39,8 @@ SETTINGS = {
     'vb_forgetting': Spec(0.999, 'VB forgetting factor rho per update', 0.5, 1.0),
     'vb_iterations': Spec(3, 'VB fixed-point iterations per update', 1, 100),
     'vb_prior_strength': Spec(10.0, 'initial alpha (vb-diag) or nu (vb-full): weight of the '
-                              'trained covariance in samples', 0.5, 1e9),
+                              'trained covariance, in samples for vb-full (2 alpha for vb-diag)',
+                              0.5, 1e9),
     'prior': Spec('gamma', 'association prior: uniform | gamma | markov',
                   choices=('uniform', 'gamma', 'markov')),
     'gamma_shape': Spec(1.0, 'shape a of the Gamma time-to-next-association prior (eq. 13)',

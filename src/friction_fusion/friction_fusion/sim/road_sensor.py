@@ -5,8 +5,9 @@ y ~ N(m_j, R_j), whose mean drifts slowly (here an Ornstein-Uhlenbeck process pe
 dimension: bounded, unlike eq. (11)'s random walk, so long drives stay realistic); a region may be
 a mixture of several modes. ``noise_scale`` widens (or narrows) every region about its mean by
 that factor in standard deviation, ``drift_scale`` the drift, for a sensor that differs from its
-calibration drive; the clutter box stays the nominal one. Clutter, eq. (12): with probability ``clutter_rate`` a measurement is
-uniform over a box enclosing every region (means +- 4 std, plus ``clutter_margin``). The sensor
+calibration drive; the clutter box stays the nominal one. Clutter, eq. (12): with probability
+``clutter_rate`` a measurement is uniform over a box enclosing every region (means +- 4 std,
+plus ``clutter_margin``). The sensor
 is assumed to look at the road at the front axle: a measurement belongs to the surface under
 the car at its stamp.
 """
