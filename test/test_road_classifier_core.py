@@ -17,6 +17,7 @@ from rbmcda_reference import ReferenceRBMCDA  # noqa: E402
 from road_classifier import resampling  # noqa: E402
 from road_classifier.params import validate_params  # noqa: E402
 from road_classifier.rbmcda import RBMCDAFilter  # noqa: E402
+from road_classifier.summaries import ancestral_line  # noqa: E402
 
 
 def region_params(means, covs, **extra):
@@ -79,15 +80,16 @@ def test_known_associations_equal_independent_kalman_filters():
                                        rtol=0, atol=1e-12)
 
 
-def exact_posteriors(params, ys):
-    """p(c_k | y_1:k) by enumerating every association sequence (T = 2 plus clutter)."""
+def exact_posteriors(params, ys, evidence=False):
+    """p(c_k | y_1:k) by enumerating every association sequence (T = 2 plus clutter); with
+    ``evidence`` also log p(y_1:k) for each k."""
     p = validate_params(params)
     q, p0, pc, V = (p['process_noise'], p['initial_mean_variance'], p['clutter_probability'],
                     p['measurement_volume'])
     a, b, eps = p['gamma_shape'], p['gamma_scale'], p['gamma_floor']
     T = len(p['type_names'])
     R, mu0 = p['region_covariances'], p['region_means']
-    out = []
+    out, log_evidence = [], []
     for k in range(1, len(ys) + 1):
         post = np.zeros(T + 1)
         for seq in itertools.product(range(T + 1), repeat=k):
@@ -110,7 +112,14 @@ def exact_posteriors(params, ys):
                 last[c - 1] = t
             post[seq[-1]] += math.exp(logp)
         out.append(post / post.sum())
-    return np.array(out)
+        log_evidence.append(math.log(post.sum()))
+    return (np.array(out), np.array(log_evidence)) if evidence else np.array(out)
+
+
+ENUMERATED = dict(clutter_probability=0.1, measurement_volume=20.0,
+                  process_noise=0.01, initial_mean_variance=0.2,
+                  prior='gamma', gamma_time_unit='steps', gamma_shape=1.5,
+                  gamma_scale=2.0, gamma_floor=0.05)
 
 
 def test_association_posteriors_match_exact_enumeration():
@@ -242,24 +251,34 @@ def test_bad_measurements_leave_the_state_untouched():
     np.testing.assert_array_equal(filt.m, before[0])
 
 
-def test_fixed_lag_ring_matches_the_traced_history():
+def test_fixed_lag_marginal_sums_the_weights_over_every_ancestral_line():
     rng = np.random.default_rng(8)
     means = np.array([[0.0, 0.0], [0.6, 0.0]])
     params = region_params(means, [np.eye(2) * 0.09] * 2, fixed_lag=5,
                            resampling_threshold=0.9)
     filt = RBMCDAFilter.from_params(params, n_particles=25, rng=np.random.default_rng(1))
-    online = []
+    mixed = 0
     for k in range(120):
         res = filt.step(means[(k // 20) % 2] + rng.normal(0, 0.3, 2))
         if k < 5:
             assert res.smoothed is None
-        else:
-            # the ring holds the ancestral line of the current best particle
-            assert res.smoothed == (k - 5, int(filt.best_history()[k - 5]))
-            online.append(res.smoothed)
+            continue
+        step, marginal, best_line = res.smoothed
+        # every particle's line traced back through the ancestors, independently of the ring
+        lines = np.array([ancestral_line(filt._ancestry, i)[k - 5] for i in range(25)])
+        expected = np.bincount(lines, weights=res.weights, minlength=3)
+        assert step == k - 5
+        np.testing.assert_allclose(marginal, expected, rtol=0, atol=1e-12)
+        assert best_line == int(filt.best_history()[k - 5])
+        mixed += np.sort(marginal)[-2] > 0.05          # the lines disagree: not a one-hot case
+    assert mixed > 10
     tail = filt.fixed_lag()
-    assert [s for s, _ in tail] == list(range(115, 120))
-    assert [t for _, t in tail] == filt.best_history()[115:].tolist()
+    assert [s for s, _, _ in tail] == list(range(115, 120))
+    assert [b for _, _, b in tail] == filt.best_history()[115:].tolist()
+    lines = np.array([ancestral_line(filt._ancestry, i) for i in range(25)])
+    for step, marginal, _ in tail:
+        np.testing.assert_allclose(marginal, np.bincount(lines[:, step], weights=filt.weights,
+                                                         minlength=3), rtol=0, atol=1e-12)
     bounded = RBMCDAFilter.from_params(params, n_particles=25, rng=np.random.default_rng(1),
                                        keep_history=False)
     with pytest.raises(RuntimeError):
@@ -302,3 +321,129 @@ def test_clutter_watch_threshold_and_alarm():
         watch.add(0 if rng.random() < 0.5 else 2)
     assert watch.alarm and watch.fraction > 0.35
     assert not ClutterWatch(0.02).alarm                # an empty window raises nothing
+
+
+@pytest.mark.parametrize('order', ['previous', 'adapted'])
+def test_evidence_of_one_type_without_clutter_is_the_kalman_filter_evidence(order):
+    rng = np.random.default_rng(12)
+    R = np.array([[0.02, 0.004], [0.004, 0.01]])
+    params = region_params([[0.3, 0.5]], [R], clutter_probability=0.0, process_noise=1e-3,
+                           initial_mean_variance=0.5, resampling_order=order,
+                           resampling_threshold=1.0)
+    filt = RBMCDAFilter.from_params(params, n_particles=5, rng=np.random.default_rng(0))
+    m, P, total = np.array([0.3, 0.5]), 0.5 * np.eye(2), 0.0
+    for _ in range(100):
+        y = rng.multivariate_normal([0.5, 0.3], R)
+        res = filt.step(y)
+        m, P, log_lik = kalman_step(m, P, R, 1e-3, y)
+        total += log_lik
+        assert res.step_log_likelihood == pytest.approx(log_lik, abs=1e-10)
+        assert res.log_evidence == pytest.approx(total, abs=1e-9)
+    assert filt.log_evidence == res.log_evidence and total > 50   # sharp: far from 0
+
+
+@pytest.mark.parametrize('order', ['previous', 'adapted'])
+def test_evidence_and_posteriors_match_exact_enumeration(order):
+    """log p(y_1:k) and p(c_k | y_1:k) by enumerating all 3^6 association sequences, for both
+    resampling orders (resampling on at every step: threshold 1)."""
+    params = region_params([[0.0, 0.0], [1.0, 0.5]], [np.eye(2) * 0.3, np.eye(2) * 0.4],
+                           resampling_order=order, resampling_threshold=1.0, **ENUMERATED)
+    ys = np.array([[0.1, -0.2], [0.9, 0.6], [0.5, 0.2], [3.0, -2.5], [1.1, 0.4], [0.2, 0.1]])
+    exact, log_evidence = exact_posteriors(params, ys, evidence=True)
+    filt = RBMCDAFilter.from_params(params, n_particles=4000, rng=np.random.default_rng(3))
+    results = [filt.step(y) for y in ys]
+    np.testing.assert_allclose([r.log_evidence for r in results], log_evidence, rtol=0, atol=0.02)
+    np.testing.assert_allclose(np.diff([0.0] + [r.log_evidence for r in results]),
+                               [r.step_log_likelihood for r in results], rtol=0, atol=1e-12)
+    assert np.max(np.abs(np.array([r.probabilities for r in results]) - exact)) < 0.02
+    assert sum(r.resampled for r in results) >= 3
+    assert abs(log_evidence[-1]) > 5            # sharp: the evidence is far from 0
+
+
+def test_road_type_is_the_marginal_argmax_and_the_draw_is_kept():
+    params = region_params([[0.0, 0.0], [0.5, 0.0]], [np.eye(2) * 0.09] * 2, prior='uniform')
+    filt = RBMCDAFilter.from_params(params, n_particles=30, rng=np.random.default_rng(4))
+    ys = np.random.default_rng(5).normal(0.25, 0.3, size=(80, 2))
+    differ = 0
+    for y in ys:
+        res = filt.step(y)
+        assert res.road_type == int(np.argmax(res.probabilities))
+        assert res.best_particle_type == res.associations[int(np.argmax(res.weights))]
+        differ += res.road_type != res.best_particle_type
+    assert differ > 5              # overlapping regions: the draw often differs from the argmax
+
+
+def _snapshot(filt):
+    return (filt.m.copy(), filt.P.copy(), filt.logw.copy(), filt.weights.copy(), filt.k,
+            filt.log_evidence, filt.ring.copy(), filt.rng.bit_generator.state,
+            {k: v.copy() for k, v in filt.prior_state.items()},
+            {k: v.copy() for k, v in filt.noise_state.items()}, len(filt._ancestry))
+
+
+def _assert_same(a, b):
+    for x, y in zip(a, b):
+        if isinstance(x, dict) and x and isinstance(next(iter(x.values())), np.ndarray):
+            assert x.keys() == y.keys()
+            for key in x:
+                np.testing.assert_array_equal(x[key], y[key])
+        elif isinstance(x, np.ndarray):
+            np.testing.assert_array_equal(x, y)
+        else:
+            assert x == y
+
+
+def test_a_numerical_failure_leaves_the_filter_exactly_as_before():
+    """No clutter and a measurement so far away that every likelihood underflows: nothing can
+    explain it. The step fails as a whole, is counted as filter_error, and the run goes on as
+    if the measurement had never come."""
+    from road_classifier.intake import Intake
+    from road_classifier.rbmcda import FilterError
+    params = region_params([[0.4, 0.4], [0.6, 0.6]], [np.eye(2) * 0.05] * 2,
+                           clutter_probability=0.0, resampling_threshold=1.0)
+    ys = np.random.default_rng(6).normal(0.5, 0.3, size=(30, 2))
+    filt = RBMCDAFilter.from_params(params, n_particles=20, rng=np.random.default_rng(2))
+    clean = RBMCDAFilter.from_params(params, n_particles=20, rng=np.random.default_rng(2))
+    intake = Intake(filt)
+    for k, y in enumerate(ys[:15]):
+        intake.step(k, y)
+        clean.step(y)
+    before = _snapshot(filt)
+    with pytest.raises(FilterError):
+        filt.step([1e200, -1e200])
+    _assert_same(_snapshot(filt), before)
+    assert intake.step(100, [1e200, -1e200])[1] == 'filter_error'
+    assert intake.rejected == {'stamp_backwards': 0, 'invalid_values': 0, 'filter_error': 1}
+    _assert_same(_snapshot(filt), before)
+    resampled = 0
+    for k, y in enumerate(ys[15:]):
+        a, b = intake.step(200 + k, y)[0], clean.step(y)
+        np.testing.assert_array_equal(a.weights, b.weights)
+        np.testing.assert_array_equal(a.ancestors, b.ancestors)
+        assert a.log_evidence == b.log_evidence
+        resampled += a.resampled
+    assert resampled > 0
+
+
+def test_a_failing_vb_update_after_the_draws_restores_everything(monkeypatch):
+    from road_classifier.intake import Intake
+    params = region_params([[0.2, 0.2], [0.8, 0.8]], [np.eye(2) * 0.01] * 2,
+                           noise_model='vb-full', resampling_threshold=0.9)
+    filt = RBMCDAFilter.from_params(params, n_particles=20, rng=np.random.default_rng(2))
+    intake = Intake(filt)
+    for k, y in enumerate(np.random.default_rng(6).normal(0.5, 0.3, size=(10, 2))):
+        intake.step(k, y)
+    before = _snapshot(filt)
+
+    def cholesky_fails(*args, **kwargs):
+        raise np.linalg.LinAlgError('covariance not positive definite')
+    monkeypatch.setattr(filt.noise, 'update', cholesky_fails)
+    assert intake.step(50, [0.3, 0.3])[1] == 'filter_error'
+    _assert_same(_snapshot(filt), before)
+
+
+def test_more_than_255_road_types_is_refused_at_start():
+    means = np.linspace(0, 1, 300)[:, None]
+    params = region_params(means, np.full((300, 1, 1), 1e-4))
+    with pytest.raises(ValueError, match='300 road types, at most 255'):
+        validate_params(params)
+    validate_params(region_params(means[:255], np.full((255, 1, 1), 1e-4)))

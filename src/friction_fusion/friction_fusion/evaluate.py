@@ -16,8 +16,9 @@ from .evaluation import evaluate
 def format_table(result: dict) -> str:
     lines = [f"road measurements        {result['road_measurements']} ({result['clutter_measurements']} clutter)"]
     for key, label in (('classification_filtered', 'misclassified (filtered)'),
-                       ('classification_smoothed', 'misclassified (smoothed)')):
-        c = result[key]
+                       ('classification_smoothed', 'misclassified (smoothed)'),
+                       ('classification_retrospective', 'misclassified (retro.)')):
+        c = result.get(key)
         if c:
             lines.append(f"{label:25s}{c['misclassified']:6d} of {c['steps']} non-clutter "
                          f"({100.0 * c['misclassified'] / max(c['steps'], 1):.2f} %), missing {c['missing']}")

@@ -1,8 +1,9 @@
 """Figures of merit of a run against ground truth (plain NumPy; used by ``evaluate`` and ``plot``).
 
 Inputs are arrays read from two bags: the input drive (``/ground_truth/road``) and the outputs
-(``/road/classification``, ``/road/classification_smoothed``, ``/friction/estimate``,
-``/friction/tyre``). Outputs are matched to truth by header stamp, exactly (every output carries
+(``/road/classification``, ``/road/classification_smoothed`` (the fixed-lag marginal),
+``/road/classification_retrospective`` (the final best particle's history, offline tools only),
+``/friction/estimate``, ``/friction/tyre``). Outputs are matched to truth by header stamp, exactly (every output carries
 the stamp of the measurement it belongs to); a tyre measurement is compared with the truth of the
 most recent road measurement at or before its stamp (the road under the car); a valid μ with
 an excitation span is judged on the road of its excitation (vehicle_dynamics_estimator.truth).
@@ -17,7 +18,8 @@ from friction_io.bag import read_bag
 from friction_io.cli import UserError
 
 TRUTH_TOPIC = '/ground_truth/road'
-OUTPUT_TOPICS = ('/road/classification', '/road/classification_smoothed', '/friction/estimate', '/friction/tyre')
+OUTPUT_TOPICS = ('/road/classification', '/road/classification_smoothed', '/road/classification_retrospective',
+                 '/friction/estimate', '/friction/tyre')
 
 
 @dataclass
@@ -35,7 +37,8 @@ class Truth:
 @dataclass
 class Outputs:
     classification: dict = field(default_factory=dict)   # stamp -> road_type
-    smoothed: dict = field(default_factory=dict)
+    smoothed: dict = field(default_factory=dict)          # fixed-lag marginal
+    retrospective: dict = field(default_factory=dict)     # final best particle's history
     estimate_stamp: list = field(default_factory=list)
     estimate_mu: list = field(default_factory=list)
     estimate_var: list = field(default_factory=list)
@@ -74,6 +77,8 @@ def read_outputs(path) -> Outputs:
             out.classification[m.stamp_ns] = int(msg.road_type)
         elif m.topic == '/road/classification_smoothed':
             out.smoothed[m.stamp_ns] = int(msg.road_type)
+        elif m.topic == '/road/classification_retrospective':
+            out.retrospective[m.stamp_ns] = int(msg.road_type)
         elif m.topic == '/friction/estimate':
             out.estimate_stamp.append(m.stamp_ns)
             out.estimate_mu.append(msg.mu)
@@ -169,6 +174,7 @@ def evaluate(in_bag, out_bag) -> dict:
         'clutter_measurements': int(truth.clutter.sum()),
         'classification_filtered': misclassified(truth, out.classification) if out.classification else None,
         'classification_smoothed': misclassified(truth, out.smoothed) if out.smoothed else None,
+        'classification_retrospective': misclassified(truth, out.retrospective) if out.retrospective else None,
         'friction': friction_figures(truth, out),
         'vehicle_dynamics': vehicle_dynamics_figures(truth, out),
     }

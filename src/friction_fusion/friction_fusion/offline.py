@@ -5,10 +5,12 @@ The input's /vehicle/chassis and /road/surface are processed in stamp order: the
 turns each chassis sample into TyreFrictionMeasurements, the classifier core each road sample
 into a RoadClassification and a ParticleSet (through road_classifier.messages, as its node),
 and :class:`~.fusion.FusionPipeline` (the very object the fusion node runs) both into
-FrictionEstimates. Written: /friction/tyre, /road/classification,
-/road/particles, /friction/estimate, /road/classification_smoothed (the final best particle's
-history, smoothed=True) and a copy of /ground_truth/road. One JSON line on stdout summarises
-counts, timings and, where the bag has truth, classification and friction errors.
+FrictionEstimates. Written: /friction/tyre, /road/classification (association marginal),
+/road/particles, /friction/estimate, /road/classification_smoothed (the fixed-lag marginal, as
+the classifier node publishes it; the last `fixed_lag` measurements from the final posterior),
+/road/classification_retrospective (the final best particle's history, the paper's figure) and a
+copy of /ground_truth/road. One JSON line on stdout summarises counts, timings, the classifier's
+log evidence and, where the bag has truth, classification and friction errors.
 
 ``--params FILE`` may hold a section per node, in the ROS 2 parameter-file layout::
 
@@ -136,7 +138,8 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
     """Run the chained cores over ``in_bag`` into ``out_bag``; returns the summary dict."""
     started = time.perf_counter()
     from road_classifier.intake import Intake
-    from road_classifier.messages import classification_fields, particle_set_fields
+    from road_classifier.messages import (classification_fields, particle_set_fields,
+                                          retrospective_fields, smoothed_fields)
     estimator, classifier, pipeline, ignored, seed = build_cores(params_path, seed, particles)
     type_names = list(pipeline.params.type_names)
     events = load_inputs(in_bag)
@@ -146,6 +149,12 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
     intake = Intake(classifier)
     run_id = f'offline-seed{seed}'
     results, classifications, estimates, truths, valid_mu_stamps = [], [], [], [], []
+    smoothed = {}                                  # classifier step -> fixed-lag road type
+
+    def write_smoothed(writer, result, lagged):
+        fields = smoothed_fields(result, classifier.type_names, lagged)
+        smoothed[lagged[0]] = fields['road_type']
+        writer.write('/road/classification_smoothed', fields, results[lagged[0]][0])
 
     with BagWriter(out_bag, storage=storage) as writer:
         def fuse(call, fields):
@@ -187,6 +196,8 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
                 writer.write('/road/particles', particles, stamp_ns)
                 results.append((stamp_ns, result))
                 classifications.append(classification)
+                if result.smoothed is not None:
+                    write_smoothed(writer, result, result.smoothed)
                 fuse(pipeline.add_particles, {**particles, 'stamp_ns': stamp_ns})
             else:
                 counts['truth'] += 1
@@ -197,10 +208,13 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
             writer.write('/friction/estimate', estimate, estimate['stamp_ns'])
             estimates.append(estimate)
         seconds['fusion'] += time.perf_counter() - tick
-        smoothed = classifier.best_history() if results else []
-        for (stamp_ns, result), road_type in zip(results, smoothed):
-            writer.write('/road/classification_smoothed',
-                         classification_fields(result, classifier.type_names, road_type), stamp_ns)
+        last = results[-1][1] if results else None
+        for lagged in (classifier.fixed_lag() if results else []):     # the final posterior
+            write_smoothed(writer, last, lagged)
+        retrospective = classifier.best_history() if results else []
+        for (stamp_ns, _), road_type in zip(results, retrospective):
+            writer.write('/road/classification_retrospective',
+                         retrospective_fields(last, classifier.type_names, road_type), stamp_ns)
         written = dict(writer.counts)
 
     summary = {
@@ -210,6 +224,8 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
         # road measurements classified while far more of them were clutter than the model expects
         # (road_classifier.intake.ClutterWatch): the road or sensor differs from the training
         'clutter_alarm_steps': intake.clutter.alarm_steps,
+        'classifier_rejected': dict(intake.rejected),
+        'log_evidence': classifier.log_evidence,
         'seconds': {**{k: round(v, 3) for k, v in seconds.items()},
                     'read': round(loaded - started, 3), 'total': round(time.perf_counter() - started, 3)},
         'fusion_us_per_road_step': round(1e6 * seconds['fusion'] / max(len(results), 1), 1),
@@ -217,22 +233,26 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
     if ignored:
         summary['ignored_parameters'] = ignored
     if truths:
-        summary['truth'] = truth_metrics(truths, results, classifications, smoothed, estimates,
-                                         valid_mu_stamps, type_names)
+        summary['truth'] = truth_metrics(truths, results, classifications,
+                                         [smoothed[k] for k in range(len(results))], retrospective,
+                                         estimates, valid_mu_stamps, type_names)
     return summary
 
 
-def truth_metrics(truths, results, classifications, smoothed, estimates, valid_mu_stamps, type_names) -> dict:
+def truth_metrics(truths, results, classifications, smoothed, retrospective, estimates, valid_mu_stamps,
+                  type_names) -> dict:
     """Errors against /ground_truth/road (matched by stamp)."""
     truth_by_stamp = {stamp: fields for stamp, fields in truths}
-    filtered_wrong = smoothed_wrong = non_clutter = 0
-    for (stamp, _), classification, smoothed_type in zip(results, classifications, smoothed):
+    filtered_wrong = smoothed_wrong = retrospective_wrong = non_clutter = 0
+    for (stamp, _), classification, smoothed_type, retro_type in zip(results, classifications, smoothed,
+                                                                      retrospective):
         truth = truth_by_stamp.get(stamp)
         if truth is None or truth['clutter']:
             continue
         non_clutter += 1
         filtered_wrong += classification['road_type'] != truth['road_type']
         smoothed_wrong += int(smoothed_type) != truth['road_type']
+        retrospective_wrong += int(retro_type) != truth['road_type']
     matched = [(e['mu'], truth_by_stamp[e['stamp_ns']]['mu_max']) for e in estimates
                if e['stamp_ns'] in truth_by_stamp]
     second_half = np.array(matched[len(matched) // 2:], dtype=float).reshape(-1, 2)
@@ -258,6 +278,7 @@ def truth_metrics(truths, results, classifications, smoothed, estimates, valid_m
     return {
         'non_clutter_measurements': non_clutter,
         'misclassified_filtered': int(filtered_wrong), 'misclassified_smoothed': int(smoothed_wrong),
+        'misclassified_retrospective': int(retrospective_wrong),
         'estimates_with_truth': len(matched), 'rmse_mu_second_half': rmse, 'per_type': per_type,
     }
 

@@ -110,8 +110,9 @@ def fig6_classification(truth, out, path: Path) -> None:
     steps = np.arange(len(truth.stamp_ns))
     fig, ax = plt.subplots(figsize=(10, 4))
     ax.plot(steps, truth.road_type, color='black', linewidth=2, label='truth')
-    for data, colour, label, offset in ((out.classification, 'tab:blue', 'best particle each step', 0.08),
-                                        (out.smoothed, 'tab:red', 'smoothed', -0.08)):
+    for data, colour, label, offset in ((out.classification, 'tab:blue', 'filtered (marginal)', 0.12),
+                                        (out.smoothed, 'tab:green', 'fixed-lag marginal', 0.0),
+                                        (out.retrospective, 'tab:red', 'final best particle', -0.12)):
         if data:
             got = np.array([data.get(int(s), np.nan) for s in truth.stamp_ns], dtype=float)
             ax.plot(steps, got + offset, color=colour, linewidth=0.8, label=label)

@@ -26,6 +26,7 @@ TOPICS = {
     '/friction/tyre': 'friction_msgs/msg/TyreFrictionMeasurement',
     '/road/classification': 'friction_msgs/msg/RoadClassification',
     '/road/classification_smoothed': 'friction_msgs/msg/RoadClassification',
+    '/road/classification_retrospective': 'friction_msgs/msg/RoadClassification',
     '/road/particles': 'friction_msgs/msg/ParticleSet',
     '/friction/estimate': 'friction_msgs/msg/FrictionEstimate',
 }

@@ -1,8 +1,9 @@
 """`road_classifier classify`: run the RBMCDA classifier over the /road/surface messages of a
-bag; write /road/classification (filtered, every measurement), /road/particles and
-/road/classification_smoothed (the final best particle's history, every measurement) to a new
-bag; print a one-line JSON summary (misclassified non-clutter steps where the bag has
-/ground_truth/road)."""
+bag; write /road/classification (the association marginal), /road/particles,
+/road/classification_smoothed (the fixed-lag marginal, as the node publishes it; the last
+`fixed_lag` measurements from the final posterior) and /road/classification_retrospective (the
+final best particle's history), every measurement, to a new bag; print a one-line JSON summary
+(log evidence; misclassified non-clutter steps where the bag has /ground_truth/road)."""
 from __future__ import annotations
 
 import argparse
@@ -14,7 +15,8 @@ from friction_io.bag import BagWriter, bag_message_count, read_bag
 from friction_io.cli import UserError, print_json_line, progress, run_cli
 
 from .intake import Intake
-from .messages import classification_fields, particle_set_fields
+from .messages import (classification_fields, particle_set_fields, retrospective_fields,
+                       smoothed_fields)
 from .params import default_params_path, load_params
 from .rbmcda import RBMCDAFilter
 
@@ -30,6 +32,13 @@ def build_filter(params_path, seed: int | None, particles: int | None) -> RBMCDA
         raise UserError(str(exc)) from None
 
 
+def write_smoothed(writer, result, type_names, lagged, stamps, smoothed: dict) -> None:
+    """One /road/classification_smoothed message, stamped like the measurement it classifies."""
+    fields = smoothed_fields(result, type_names, lagged)
+    smoothed[lagged[0]] = fields['road_type']
+    writer.write('/road/classification_smoothed', fields, stamps[lagged[0]])
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog='road_classifier classify', description=__doc__)
     parser.add_argument('in_bag', help='bag with /road/surface (and optionally /ground_truth/road)')
@@ -43,7 +52,7 @@ def main(argv=None):
         raise UserError('--particles must be at least 1')
     filt = build_filter(args.params, args.seed, args.particles)
     run_id = f'classify-{args.seed if args.seed is not None else "default"}'
-    truth, stamps, filtered = {}, [], []
+    truth, stamps, filtered, best_particle, smoothed = {}, [], [], [], {}
     intake = Intake(filt)
     started = time.perf_counter()
     total = bag_message_count(args.in_bag, [SURFACE, TRUTH])
@@ -59,17 +68,22 @@ def main(argv=None):
             result = step   # the last accepted step also carries the regions of the smoothed messages
             stamps.append(item.stamp_ns)
             filtered.append(result.road_type)
+            best_particle.append(result.best_particle_type)
             writer.write('/road/classification',
                          classification_fields(result, filt.type_names), item.stamp_ns)
             writer.write('/road/particles', particle_set_fields(result, run_id), item.stamp_ns)
-        smoothed = filt.best_history() if stamps else np.zeros(0, dtype=int)
-        for stamp, road_type in zip(stamps, smoothed):
-            writer.write('/road/classification_smoothed',
-                         classification_fields(result, filt.type_names, road_type), stamp)
+            if result.smoothed is not None:
+                write_smoothed(writer, result, filt.type_names, result.smoothed, stamps, smoothed)
+        for lagged in (filt.fixed_lag() if stamps else []):    # the end: the final posterior
+            write_smoothed(writer, result, filt.type_names, lagged, stamps, smoothed)
+        retrospective = filt.best_history() if stamps else np.zeros(0, dtype=int)
+        for stamp, road_type in zip(stamps, retrospective):
+            writer.write('/road/classification_retrospective',
+                         retrospective_fields(result, filt.type_names, road_type), stamp)
     summary = {'input': str(args.in_bag), 'output': str(args.output), 'classified': len(stamps),
                # numerical failures are listed only when one happened (never seen so far)
                'rejected': {k: v for k, v in intake.rejected.items() if v or k != 'filter_error'},
-               'particles': filt.n,
+               'particles': filt.n, 'log_evidence': filt.log_evidence,
                # measurements classified while the clutter watch was in alarm (intake.ClutterWatch)
                'clutter_alarm_steps': intake.clutter.alarm_steps,
                'seconds': round(time.perf_counter() - started, 3)}
@@ -77,9 +91,12 @@ def main(argv=None):
     if labelled:
         index = np.array([k for k, _ in labelled])
         real = np.array([t for _, t in labelled])
+        smoothed_types = np.array([smoothed[k] for k in range(len(stamps))])
         summary.update(labelled_road_steps=len(labelled),
                        misclassified_filtered=int(np.sum(np.array(filtered)[index] != real)),
-                       misclassified_smoothed=int(np.sum(smoothed[index] != real)))
+                       misclassified_smoothed=int(np.sum(smoothed_types[index] != real)),
+                       misclassified_retrospective=int(np.sum(retrospective[index] != real)),
+                       misclassified_best_particle=int(np.sum(np.array(best_particle)[index] != real)))
     print_json_line(summary)
 
 

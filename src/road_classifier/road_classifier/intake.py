@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from collections import deque
 
-import numpy as np
+from .rbmcda import FilterError
 
 REASONS = ('stamp_backwards', 'invalid_values', 'filter_error')
 
@@ -75,13 +75,17 @@ class Intake:
         if self.last_stamp is not None and stamp_ns <= self.last_stamp:
             return self._reject('stamp_backwards', f'stamp {stamp_ns} ns not after {self.last_stamp} ns')
         try:
-            result = self.filter.step(np.asarray(values, dtype=float))
-        except ValueError as exc:
+            values = self.filter.check_measurement(values)
+        except (TypeError, ValueError) as exc:
             return self._reject('invalid_values', str(exc))
+        try:
+            result = self.filter.step(values)
+        except FilterError as exc:       # a numerical failure: the filter is as it was before
+            return self._reject('filter_error', str(exc))
         except Exception as exc:  # noqa: BLE001 - numerical trouble must not stop a node or a tool
             return self._reject('filter_error', repr(exc))
         self.last_stamp = int(stamp_ns)
-        self.clutter.add(result.road_type)
+        self.clutter.add(result.best_particle_type)
         return result, None, ''
 
     def _reject(self, reason: str, detail: str):

@@ -73,24 +73,27 @@ def cholesky_columns(K: np.ndarray, diag: np.ndarray):
     return log_det
 
 
-def kalman_update_columns(G: np.ndarray, d: int) -> None:
-    """Kalman update (H = I) in place of n gathered columns G (rows, n) laid out as the filter's
-    store: m (d) | P (d*d) | K (d x (2d + 1)) | ..., K as left by :func:`cholesky_columns` from
-    [S; m - y; P]: K[j] = (L[:, j], -z_j, W[j]) with z = L⁻¹ (y - m), W = L⁻¹ P. Then
-    m ← m + Wᵀ z and P ← P - Wᵀ W (exactly symmetric when P is): the operations of
-    :func:`factored_kalman_update` in the same order, bit for bit (its symmetrisation is the
-    identity on that exactly symmetric result)."""
-    n = G.shape[1]
-    dd = d * d
-    X = G[d + dd:d + dd + d * (2 * d + 1)].reshape(d, 2 * d + 1, n)[:, d:]   # (d, d+1, n)
-    outer = X[:, :, None] * X[:, None, 1:]       # (d, d+1, d, n): -z_j W[j], W[j] W[j]ᵀ
-    total = outer[0]
-    if d > 1:
-        total = np.add(total, outer[1])
-    for j in range(2, d):
-        np.add(total, outer[j], out=total)
-    update = G[:d + dd]
-    np.subtract(update, total.reshape(d + dd, n), out=update)   # m - (-Wᵀz), P - WᵀW
+def gain_update_columns(m: np.ndarray, P: np.ndarray, K: np.ndarray, diag: np.ndarray):
+    """Kalman update (H = I) of n gathered columns from the factor of their predictive
+    likelihood: m (d, n), predicted P (d*d, n) entry-major, K (d, d + 1, n) as left by
+    :func:`cholesky_columns` from [S; m - y] (K[j, i] = L[i, j] for i > j, K[j, d] = -z_j with
+    z = L⁻¹ (y - m)) and diag (d, n) = diag L. With W = L⁻¹ P by forward substitution (only
+    for these columns: the gain of the chosen component, paper eq. 8): m + Wᵀ z and P - Wᵀ W
+    (exactly symmetric). Returns (m, P) as new (d, n) and (d*d, n) arrays."""
+    d, n = m.shape
+    P3 = P.reshape(d, d, n)
+    W = np.empty((d, d, n))
+    for j in range(d):
+        acc = P3[j]
+        for k in range(j):
+            acc = acc - K[k, j] * W[k]
+        np.divide(acc, diag[j], out=W[j])
+    m_new = m - K[0, d] * W[0]
+    P_new = P3 - W[0][:, None] * W[0][None, :]
+    for j in range(1, d):
+        m_new -= K[j, d] * W[j]
+        P_new -= W[j][:, None] * W[j][None, :]
+    return m_new, P_new.reshape(d * d, n)
 
 
 def factored_kalman_update(m, P, L, z):

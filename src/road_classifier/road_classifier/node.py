@@ -1,8 +1,10 @@
 """`road_classifier classifier_node`: the RBMCDA classifier on line (a thin shell over rbmcda).
 
 Subscribes /road/surface (RoadSurfaceMeasurement); for every accepted measurement publishes
-/road/classification and /road/particles, and, `fixed_lag` steps later, the fixed-lag result on
-/road/classification_smoothed stamped like the measurement it classifies. Diagnostics on
+/road/classification (the association marginal) and /road/particles, and, `fixed_lag` steps
+later, the fixed-lag marginal on /road/classification_smoothed stamped like the measurement it
+classifies; when the node shuts down (SIGINT), the last `fixed_lag` measurements get theirs from
+the final posterior (:meth:`ClassifierNode.publish_final_fixed_lag`). Diagnostics on
 /diagnostics once per second. Parameters: every key of params.ALL_KEYS (defaults from the
 bundled config/default.yaml) plus `qos_depth`; `--params FILE` is short for
 `--ros-args --params-file FILE`.
@@ -24,13 +26,14 @@ from friction_io.spin import spin, steady_timer
 from friction_msgs.msg import ParticleSet, RoadClassification, RoadSurfaceMeasurement
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
+from rclpy.duration import Duration
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                                ParameterUninitializedException)
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .messages import classification_fields, particle_set_fields
+from .messages import classification_fields, particle_set_fields, smoothed_fields
 from .intake import Intake
 from .params import ALL_KEYS, default_params_path, read_parameter_file, validate_params
 from .rbmcda import RBMCDAFilter
@@ -120,6 +123,7 @@ class ClassifierNode(Node):
         self.last_input_time = None
         self.step_times: list[float] = []
         self.last_result = None
+        self._final_published = False
         self._period_start = time.monotonic()
         self._period_counts = (0, 0)
         self._last_warning = 0.0
@@ -162,12 +166,27 @@ class ClassifierNode(Node):
                                         stamp, frame))
         self.outputs += 1
         if result.smoothed is not None:
-            step, road_type = result.smoothed
-            old = step % (self.lag + 1)
-            self.pub_smooth.publish(to_rclpy(
-                RoadClassification, classification_fields(result, names, road_type),
-                int(self.lag_stamps[old]), self.lag_frames[old]))
+            self._publish_smoothed(result, result.smoothed)
         self.last_result = result
+
+    def _publish_smoothed(self, result, lagged) -> None:
+        old = lagged[0] % (self.lag + 1)
+        self.pub_smooth.publish(to_rclpy(
+            RoadClassification, smoothed_fields(result, self.filter.type_names, lagged),
+            int(self.lag_stamps[old]), self.lag_frames[old]))
+
+    def publish_final_fixed_lag(self) -> int:
+        """The fixed-lag marginals not yet published (the last `fixed_lag` measurements), from
+        the final posterior; once, at shutdown. Returns how many were published."""
+        if self.last_result is None or self._final_published:
+            return 0
+        self._final_published = True
+        remaining = self.filter.fixed_lag()
+        for lagged in remaining:
+            self._publish_smoothed(self.last_result, lagged)
+        if remaining:   # reliable: let the subscribers acknowledge before the node goes
+            self.pub_smooth.wait_for_all_acked(Duration(seconds=2.0))
+        return len(remaining)
 
     def publish_diagnostics(self) -> None:
         now = time.monotonic()
@@ -199,6 +218,7 @@ class ClassifierNode(Node):
             values['effective_sample_size'] = self.last_result.ess
             values['road_type'] = self.filter.type_names[self.last_result.road_type - 1] \
                 if self.last_result.road_type else 'clutter'
+            values['log_evidence'] = self.filter.log_evidence
         status.values = [KeyValue(key=k, value=f'{v:.6g}' if isinstance(v, float) else str(v))
                          for k, v in values.items()]
         array = DiagnosticArray(status=[status])
@@ -233,7 +253,10 @@ def main(args=None):
     try:
         node = ClassifierNode()
         spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except KeyboardInterrupt:          # SIGINT: the context is still up, the publishers too
+        if node is not None:
+            node.publish_final_fixed_lag()
+    except ExternalShutdownException:
         pass
     except UserError:
         raise   # run_cli prints it: one line, exit 2

@@ -7,9 +7,12 @@
 
 ``covariance(state)`` gives R per component, (C, d, d) or (N, C, d, d); ``entries(state)``
 the same entry-major, broadcastable to (d, d, N, C); ``update`` works on the entry-major means
-(d, n) and covariances (d, d, n) of the n particles whose component c was associated. A model
-with ``reuses_factor`` (fixed R) has no ``update``: the filter takes the gain from the
-Cholesky factor of the predictive likelihood (linalg.kalman_update_columns).
+(d, n) and predicted covariances (d, d, n) of the n (particle ``rows``, component ``comps``)
+pairs associated, reads the state and returns (m, P, changes) without writing it: ``changes``
+maps each state key to the n new values, which the filter writes when it commits the step (a
+failure leaves the state as it was). A model with ``reuses_factor`` (fixed R) has no
+``update``: the filter takes the gain from the Cholesky factor of the predictive likelihood
+(linalg.gain_update_columns).
 The VB forgetting (α ← ρα, β ← ρβ; ν ← ρν, V ← ρV) is applied to a component when it is
 updated, so a road type not seen for a long time keeps its learnt region shape; the
 fixed-point iterations then alternate the Kalman update with the noise update. The point
@@ -82,9 +85,7 @@ class DiagonalVBNoise:
             m_new, P_new = kalman_update(m, P, eye * (beta / alpha).T[:, None, :], y)
             beta = beta_pred + 0.5 * (np.square(y[:, None] - m_new).T
                                       + np.diagonal(P_new, axis1=0, axis2=1))
-        state['alpha'][rows, comps] = alpha
-        state['beta'][rows, comps] = beta
-        return m_new, P_new
+        return m_new, P_new, {'alpha': alpha, 'beta': beta}
 
 
 class FullVBNoise:
@@ -116,9 +117,7 @@ class FullVBNoise:
             residual = y[:, None] - m_new
             V = V_pred + residual[:, None] * residual[None, :] + P_new
             V = 0.5 * (V + V.transpose(1, 0, 2))
-        state['nu'][rows, comps] = nu
-        state['V'][rows, comps] = V.transpose(2, 0, 1)
-        return m_new, P_new
+        return m_new, P_new, {'nu': nu, 'V': V.transpose(2, 0, 1)}
 
 
 NOISE_MODELS = {'fixed': FixedNoise, 'vb-diag': DiagonalVBNoise, 'vb-full': FullVBNoise}

@@ -57,6 +57,10 @@ SETTINGS = {
     'resampling': Spec('systematic', 'resampling scheme: systematic | stratified',
                        choices=('systematic', 'stratified')),
     'resampling_threshold': Spec(0.5, 'resample when ESS < threshold * N', 0.0, 1.0),
+    'resampling_order': Spec('previous', 'what a step resamples on: previous (the previous '
+                             'weights, then propagate and draw) | adapted (the weights times '
+                             "each particle's predictive likelihood of the new measurement, "
+                             'then draw: fully adapted)', choices=('previous', 'adapted')),
     'fixed_lag': Spec(20, 'lag L of the on-line fixed-lag classification [steps]', 0, 100_000),
 }
 
@@ -114,6 +118,9 @@ def _validate_model(params: dict) -> None:
     names = [str(n) for n in params['type_names']]
     if not names:
         raise ValueError('type_names: at least one road type is needed')
+    if len(names) > 255:
+        raise ValueError(f'type_names: {len(names)} road types, at most 255 (type ids are 8-bit '
+                         'in the messages and the history)')
     params['type_names'] = names
     n_types, d = len(names), params['dimension']
     if not params['region_means']:

@@ -2,15 +2,28 @@
 paper sec. 2.2.1, eq. 4-9), vectorised over all particles and components.
 
 Each particle holds one association history and, per Gaussian component, the Kalman mean and
-covariance of its region mean (eq. 8). A step is a fixed sequence of array operations:
+covariance of its region mean (eq. 8). A step is a fixed sequence of array operations, computed
+into scratch arrays and committed only at its end, so that a numerical failure anywhere leaves
+the filter exactly as it was (:class:`FilterError`):
 
-1. resample (when the ESS fell below threshold * N) with a pure weights -> ancestors function;
-2. predict every component, P <- P + q I (eq. 11);
-3. the optimal importance distribution over the C + 1 choices (clutter first):
-   p(c | .) ∝ prior(c) N(y; m_c, P_c + R_c), clutter p_c / V (eq. 10, 12, 14);
-4. draw one choice per particle from it (inverse CDF with one uniform per particle);
-5. log-weight update by the log of its normaliser (the predictive likelihood of y);
-6. Kalman (or VB adaptive Kalman) update of the chosen component only.
+1. predict every component, P + q I (eq. 11), and factor its predictive covariance
+   S = P + q I + R (one Cholesky per component, on the particles as they are: a resampled copy
+   has its ancestor's numbers);
+2. the optimal importance distribution over the C + 1 choices (clutter first):
+   p(c | .) ∝ prior(c) N(y; m_c, S_c), clutter p_c / V (eq. 10, 12, 14), and its normaliser
+   Z_i, the particle's predictive likelihood of y;
+3. the step's log predictive likelihood log p(y_k | y_1:k-1) = log Σ w_i Z_i (the evidence);
+4. resample with a pure weights -> ancestors function when the ESS is below threshold * N:
+   on the previous weights w_i (``resampling_order: previous``, as Särkkä et al.) or on
+   w_i Z_i (``adapted``: the fully adapted order; Z_i does not depend on the draw, so y_k
+   already chooses which particles carry on);
+5. draw one choice per particle from its importance distribution (inverse CDF, one uniform
+   per particle); log-weights + log Z_i (previous order) or w_i Z_i as resampled (adapted);
+6. Kalman (or VB adaptive Kalman) update of the chosen component only, its gain from the
+   factor of step 1.
+
+The reported figures (association marginal, fixed-lag marginal, ancestral line) are the
+functions of :mod:`.summaries`.
 """
 from __future__ import annotations
 
@@ -19,12 +32,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .linalg import LOG_2PI, cholesky_columns, kalman_update_columns
+from .linalg import LOG_2PI, cholesky_columns, gain_update_columns
 from .model import RoadModel
 from .noise import NOISE_MODELS
 from .params import validate_params
 from .priors import make_prior
 from .resampling import RESAMPLERS, effective_sample_size
+from .summaries import (ancestral_line, association_marginal, fixed_lag_marginal,
+                        log_mean_exp_weighted)
+
+ORDERS = ('previous', 'adapted')
+
+
+class FilterError(RuntimeError):
+    """A numerical failure inside a step; the filter is left exactly as before the step."""
 
 
 def _view(array: np.ndarray, shape: tuple) -> np.ndarray:
@@ -37,8 +58,9 @@ def _view(array: np.ndarray, shape: tuple) -> np.ndarray:
 @dataclass
 class StepResult:
     step: int                   # 0-based index of this measurement
-    road_type: int              # association of the highest-weight particle (0 clutter)
-    probabilities: np.ndarray   # (T+1,) association probabilities, clutter first
+    road_type: int              # argmax of the association marginal (0 clutter)
+    best_particle_type: int     # association drawn by the highest-weight particle
+    probabilities: np.ndarray   # (T+1,) association marginal p(c_k | y_1:k), clutter first
     ess: float                  # effective sample size after the update
     ancestors: np.ndarray       # (N,) parent of each particle in the previous step
     associations: np.ndarray    # (N,) type drawn by each particle (0 clutter)
@@ -47,7 +69,11 @@ class StepResult:
     covariances: np.ndarray     # (C, d, d) weighted region covariances
     component_type: np.ndarray  # (C,) type id of each component
     resampled: bool
-    smoothed: tuple | None      # (step_index, road_type) `lag` steps back, once available
+    # (j, (T+1,) fixed-lag marginal p(c_j | y_1:k), best particle's line at j) for
+    # j = k - lag, once available
+    smoothed: tuple | None
+    step_log_likelihood: float  # log p(y_k | y_1:k-1)
+    log_evidence: float         # log p(y_1:k), the running sum
 
 
 class RBMCDAFilter:
@@ -56,9 +82,15 @@ class RBMCDAFilter:
     def __init__(self, model: RoadModel, prior, noise, n_particles: int,
                  rng: np.random.Generator, resampling: str = 'systematic',
                  resampling_threshold: float = 0.5, fixed_lag: int = 20,
-                 keep_history: bool = True):
+                 keep_history: bool = True, resampling_order: str = 'previous'):
         if n_particles < 1:
             raise ValueError('n_particles must be at least 1')
+        if model.n_types > 255:
+            raise ValueError(f'{model.n_types} road types: at most 255 (type ids are 8-bit in '
+                             'the messages and the history)')
+        if resampling_order not in ORDERS:
+            raise ValueError(f'resampling_order: {resampling_order!r} is not one of '
+                             f'{", ".join(ORDERS)}')
         self.model, self.prior, self.noise = model, prior, noise
         self.n = int(n_particles)
         self.rng = rng
@@ -66,26 +98,32 @@ class RBMCDAFilter:
         self.threshold = float(resampling_threshold)
         self.lag = int(fixed_lag)
         self.keep_history = keep_history
+        self.adapted = resampling_order == 'adapted'
         n, d = self.n, model.dimension
         C = model.n_components
         self._d, self._C = d, C
-        self._fixed_factor = getattr(noise, 'reuses_factor', False)
-        # One store (rows, N*C), particle-major columns: the Kalman means m (d rows) and
-        # covariances P (d*d rows), entry-major so that each matrix entry is one contiguous batch
-        # (see linalg), then the work rows of a step, by columns j of [S; m - y; P] (d rows of
-        # d + 1 + d, factored in place by linalg.cholesky_columns): S = P + R into L, the
-        # residual m - y into -z = -L⁻¹(y - m), a copy of P into W = L⁻¹P (fixed noise only: the
-        # gain of every component, from the factor of its predictive likelihood), then diag L
-        # (d). One take gathers everything the update of the chosen components needs, one
-        # scatter writes their m and P back. .m_entries (d, N, C), .P_entries (d, d, N, C) are
-        # views into it; .m and .P the particle-first views (N, C, d) and (N, C, d, d).
+        self._fixed = getattr(noise, 'reuses_factor', False)
+        # The committed state, one array (d + d*d, N*C), particle-major columns: the Kalman
+        # means m (d rows) and covariances P (d*d rows), entry-major so that each matrix entry
+        # is one contiguous batch (see linalg). .m_entries (d, N, C), .P_entries (d, d, N, C)
+        # are views into it; .m and .P the particle-first views (N, C, d) and (N, C, d, d).
+        # A resampling step writes the resampled state into the spare array and swaps.
         dd = d * d
-        self._k_rows = 2 * d + 1 if self._fixed_factor else d + 1
-        self._store = np.zeros((d + dd + d * self._k_rows + d, n * C))
-        self._store[:d] = np.broadcast_to(model.means.T[:, None, :], (d, n, C)).reshape(d, -1)
-        self._store[d:d + dd] = np.broadcast_to(
+        self._state = np.zeros((d + dd, n * C))
+        self._state[:d] = np.broadcast_to(model.means.T[:, None, :], (d, n, C)).reshape(d, -1)
+        self._state[d:] = np.broadcast_to(
             model.initial_mean_variance * np.eye(d)[:, :, None], (d, d, n * C)).reshape(dd, -1)
-        self._bind_store()
+        self._spare = np.empty_like(self._state)
+        self._bind_state()
+        # Scratch of a step, by columns j of [S; m - y] (d rows of d + 1, factored in place by
+        # linalg.cholesky_columns: S -> L, m - y -> -z = -L⁻¹(y - m)), then diag L (d rows).
+        # The update gathers the chosen columns of state and scratch only.
+        self._scratch = np.empty((d * (d + 1) + d, n * C))
+        self._K = self._scratch[:d * (d + 1)].reshape(d, d + 1, n * C)
+        self._S4 = _view(self._K[:, :d], (d, d, n, C))
+        self._S_diag = self._scratch[0:d * (d + 1):d + 2]                 # S[j, j], (d, N*C)
+        self._negz = self._K[:, d]
+        self._diagL = self._scratch[d * (d + 1):]
         self.q = model.process_noise
         self.logw = np.full(n, -math.log(n))
         self._weights = np.full(n, 1.0 / n)
@@ -94,6 +132,7 @@ class RBMCDAFilter:
         self.prior_state = prior.initial_state(n)
         self.noise_state = noise.initial_state(n)
         self.k = 0
+        self.log_evidence = 0.0
         self.ring = np.zeros((n, self.lag + 1), dtype=np.uint8)   # last lag+1 associations
         self._ancestry: list[np.ndarray] = []      # per step (ancestors, associations), offline
         self._log_comp_weight = model.log_component_weight()
@@ -106,7 +145,7 @@ class RBMCDAFilter:
             else model.component_type - 1
         self._identity = np.arange(self.n)
         self._identity.flags.writeable = False     # shared by every non-resampling step
-        self._indicator = model.type_indicator()
+        self._indicator = None if self._comp_index is None else model.type_indicator()
         self._choice_type = np.concatenate([[0], model.component_type]).astype(np.int64)
         self._flat_base = np.arange(n) * C - 1     # + choice: column of the chosen component
         # the choices are laid out choice-major (C+1, N), so that every reduction over them runs
@@ -120,27 +159,19 @@ class RBMCDAFilter:
         # numpy sums a contiguous row of at most 8 numbers left to right, as a reduction over
         # the leading axis does: equal normalisers; longer rows are summed pairwise
         self._rowwise_norm = C + 1 > 8
-        if self._fixed_factor:     # R of every (particle, component), laid out as S: one pass
+        if self._fixed:            # R of every (particle, component), laid out as S: one pass
             self._R_tiled = np.broadcast_to(noise.entries(self.noise_state),
                                             (d, d, n, C)).reshape(d, d, n * C).copy()
 
-    def _bind_store(self):
+    def _bind_state(self):
         d, C, n = self._d, self._C, self.n
-        dd = d * d
-        store = self._store
-        self._m_flat = store[:d]                                          # (d, N*C)
+        state = self._state
+        self._m_flat = state[:d]                                          # (d, N*C)
         self.m_entries = _view(self._m_flat, (d, n, C))
-        self._P_flat = store[d:d + dd]                                     # (d*d, N*C)
+        self._P_flat = state[d:]                                          # (d*d, N*C)
         self.P_entries = _view(self._P_flat, (d, d, n, C))
-        self._P_diag = store[d:d + dd:d + 1]                               # (d, N*C)
-        rows = self._k_rows
-        K = self._K = store[d + dd:d + dd + d * rows].reshape(d, rows, n * C)
-        # S is exactly symmetric (P by construction, R symmetrised): its rows are its columns
-        self._S4 = _view(K[:, :d], (d, d, n, C))
-        self._negz = K[:, d]
-        self._P_copy = K[:, d + 1:] if rows > d + 1 else None
+        self._P_diag = state[d::d + 1]                                    # (d, N*C)
         self._P_square = _view(self._P_flat, (d, d, n * C))
-        self._diagL = store[d + dd + d * rows:]
 
     @classmethod
     def from_params(cls, params: dict, n_particles: int | None = None,
@@ -161,7 +192,7 @@ class RBMCDAFilter:
             iterations=params['vb_iterations'], prior_strength=params['vb_prior_strength'])
         return cls(model, make_prior(params, model.n_types), noise, params['particles'], rng,
                    params['resampling'], params['resampling_threshold'], params['fixed_lag'],
-                   keep_history)
+                   keep_history, params['resampling_order'])
 
     @property
     def m(self) -> np.ndarray:
@@ -191,40 +222,36 @@ class RBMCDAFilter:
             raise ValueError('measurement has NaN or infinite values')
         return y
 
-    def _resample_if_needed(self) -> tuple[np.ndarray, bool]:
-        # the tolerance keeps equal weights (ESS = N up to rounding) from resampling at threshold 1
-        if self.k == 0 or self._ess >= self._ess_limit:
-            return self._identity, False
-        idx = self.resample(self._weights, self.rng)
-        n, C = self.n, self._C
-        self._store = self._store.reshape(-1, n, C).take(idx, axis=1).reshape(-1, n * C)
-        self._bind_store()
-        self.ring = self.ring[idx]
-        self.prior_state = {k: v[idx] for k, v in self.prior_state.items()}
-        self.noise_state = {k: v[idx] for k, v in self.noise_state.items()}
-        self.logw = np.full(n, -math.log(n))
-        self._weights = np.full(n, 1.0 / n)
-        self._ess = effective_sample_size(self._weights)
-        return idx, True
-
     def step(self, y) -> StepResult:
-        """Process one measurement y (d,) (eq. 4-14); raises ValueError leaving the state as is."""
+        """Process one measurement y (d,) (eq. 4-14). ValueError for a malformed measurement,
+        FilterError for a numerical failure; either way the filter is left exactly as it was."""
         y = self.check_measurement(y)
-        ancestors, resampled = self._resample_if_needed()
-        n, k, d, C = self.n, self.k, self._d, self._C
-        noise = self.noise
+        # the VB update may fail after the draws: only then is the generator's state saved
+        saved = None if self._fixed else self.rng.bit_generator.state
+        try:
+            proposal = self._propose(y)
+        except FilterError:
+            if saved is not None:
+                self.rng.bit_generator.state = saved
+            raise
+        except (ArithmeticError, ValueError) as exc:        # LinAlgError is a ValueError
+            if saved is not None:
+                self.rng.bit_generator.state = saved
+            raise FilterError(f'{type(exc).__name__}: {exc}') from exc
+        return self._commit(proposal)
 
-        if self.q > 0:
-            np.add(self._P_diag, self.q, out=self._P_diag)                   # P <- P + q I
-        if self._fixed_factor:                                                # S = P + R
+    def _predictive(self, y):
+        """Steps 1-2 on the committed particles: (choice probabilities (C+1, N), log Z (N,))."""
+        n, k, d, C = self.n, self.k, self._d, self._C
+        if self._fixed:                                                   # S = P + R (+ q I)
             np.add(self._P_square, self._R_tiled, out=self._K[:, :d])
         else:
-            np.add(self.P_entries, noise.entries(self.noise_state), out=self._S4)
+            np.add(self.P_entries, self.noise.entries(self.noise_state), out=self._S4)
+        if self.q > 0:
+            np.add(self._S_diag, self.q, out=self._S_diag)
         negz = self._negz
         np.subtract(self._m_flat, y[:, None], out=negz)                       # m - y
-        if self._fixed_factor:
-            np.copyto(self._P_copy, self._P_square)
-        log_det = cholesky_columns(self._K, self._diagL)    # S -> L, m - y -> -z, P -> W
+        log_det = cholesky_columns(self._K, self._diagL)    # S -> L, m - y -> -z
         square = negz * negz
         maha = square[0] if d == 1 else np.add(square[0], square[1])
         for j in range(2, d):
@@ -248,81 +275,147 @@ class RBMCDAFilter:
         choice_prob = np.divide(joint, norm, out=joint)                       # (C+1, N)
         log_norm = np.log(norm)
         log_norm += top                                                       # (N,)
+        return choice_prob, log_norm
+
+    def _propose(self, y) -> dict:
+        """Everything of a step into new arrays; the filter's state is only read."""
+        n, k, d, C = self.n, self.k, self._d, self._C
+        choice_prob, log_norm = self._predictive(y)
+        # log p(y_k | y_1:k-1) = log Σ w_i Z_i: the previous normalised weights, before any
+        # resampling (in either order; its estimate does not depend on the resampling draw)
+        logw = np.add(self.logw, log_norm)
+        np.fmax(logw, -np.inf, out=logw)                                      # NaN -> -inf
+        top = logw.max()
+        if not math.isfinite(top):
+            raise FilterError('no particle can explain the measurement (every weight is zero)')
+        weights = np.subtract(logw, top)
+        np.exp(weights, out=weights)
+        total = weights.sum()
+        step_log_likelihood = float(top + math.log(total))
+        if not math.isfinite(step_log_likelihood):
+            raise FilterError(f'log predictive likelihood {step_log_likelihood}')
+        resampled = False
+        ancestors = self._identity
+        if self.adapted:
+            np.subtract(logw, step_log_likelihood, out=logw)
+            weights /= total
+            # Rao-Blackwellised over the resampling: the weights that chose the ancestors
+            marginal_weights, marginal_choices = weights, choice_prob
+            if effective_sample_size(weights) < self._ess_limit:
+                ancestors, resampled = self.resample(weights, self.rng), True
+                logw = np.full(n, -math.log(n))
+                weights = np.full(n, 1.0 / n)
+        elif k > 0 and self._ess < self._ess_limit:
+            # the tolerance keeps equal weights (ESS = N up to rounding) from resampling at 1
+            ancestors, resampled = self.resample(self._weights, self.rng), True
+            logw = log_norm[ancestors] - math.log(n)
+            top = logw.max()
+            if not math.isfinite(top):
+                raise FilterError('every resampled particle has zero weight')
+            weights = np.subtract(logw, top)
+            np.exp(weights, out=weights)
+            total = weights.sum()
+            np.subtract(logw, top + math.log(total), out=logw)
+            weights /= total
+        else:
+            np.subtract(logw, step_log_likelihood, out=logw)
+            weights /= total
+        draw_prob = choice_prob[:, ancestors] if resampled else choice_prob
+        if not self.adapted:
+            marginal_weights, marginal_choices = weights, draw_prob
 
         u = self.rng.random(n)
-        cdf = np.add.accumulate(choice_prob[:C], axis=0, out=self._cdf)
+        cdf = np.add.accumulate(draw_prob[:C], axis=0, out=self._cdf)
         below = np.less(cdf, u, out=self._below)  # the last choice (cdf 1) is never below u
         choice = np.add.reduce(below.view(np.uint8), axis=0, dtype=self._count_dtype)
         types = self._choice_type.take(choice)
 
-        logw = self.logw
-        np.add(logw, log_norm, out=logw)
-        np.fmax(logw, -np.inf, out=logw)                                      # NaN -> -inf
-        top = logw.max()
-        if not math.isfinite(top):                 # every particle failed: start afresh
-            logw[:] = 0.0
-            top = 0.0
-        weights = np.subtract(logw, top)
-        np.exp(weights, out=weights)
-        total = weights.sum()
-        np.subtract(logw, top + math.log(total), out=logw)
-        weights /= total
-        self._weights = weights
-
-        flat = (self._flat_base + choice)[below[0]]   # (particle, component) of non-clutter
-        gathered = self._store.take(flat, axis=1)
-        update = gathered[:d + d * d]
-        if self._fixed_factor:
-            # R is the one of the predictive likelihood: reuse its Cholesky factor
-            kalman_update_columns(gathered, d)
+        chosen = below[0]                                     # non-clutter particles
+        target = (self._flat_base + choice)[chosen]           # their columns after the step
+        source = target if not resampled else (ancestors * C + (choice.astype(np.int64) - 1))[chosen]
+        m = self._m_flat.take(source, axis=1)
+        P = self._P_flat.take(source, axis=1)
+        if self.q > 0:
+            P[::d + 1] += self.q                                              # predicted P
+        changes = {}
+        if self._fixed:
+            # R is the one of the predictive likelihood: the gain from its Cholesky factor
+            factor = self._scratch.take(source, axis=1)
+            m_new, P_new = gain_update_columns(
+                m, P, factor[:d * (d + 1)].reshape(d, d + 1, -1), factor[d * (d + 1):])
         else:
-            rows, comps = np.divmod(flat, C)
-            m_new, P_new = noise.update(self.noise_state, rows, comps, gathered[:d],
-                                        gathered[d:d + d * d].reshape(d, d, -1), y)
-            update[:d] = m_new
-            update[d:] = P_new.reshape(d * d, -1)
-        self._store[:d + d * d, flat] = update
-        self.prior_state = self.prior.update(self.prior_state, types, k)
+            rows, comps = np.divmod(source, C)
+            m_new, P_new, changes = self.noise.update(self.noise_state, rows, comps, m,
+                                                      P.reshape(d, d, -1), y)
+            P_new = P_new.reshape(d * d, -1)
+            if not (np.isfinite(m_new).all() and np.isfinite(P_new).all()):
+                raise FilterError('the VB update gave non-finite values')
+        return {'ancestors': ancestors, 'resampled': resampled, 'logw': logw, 'weights': weights,
+                'types': types, 'choice': choice, 'target': target, 'm': m_new, 'P': P_new,
+                'noise_changes': changes, 'step_log_likelihood': step_log_likelihood,
+                'marginal': association_marginal(marginal_weights,
+                                                 np.ascontiguousarray(marginal_choices.T),
+                                                 self._indicator)}
 
+    def _commit(self, p: dict) -> StepResult:
+        """The proposal becomes the filter's state (nothing here can fail)."""
+        n, k, d, C = self.n, self.k, self._d, self._C
+        ancestors, types = p['ancestors'], p['types']
+        if p['resampled']:
+            np.take(self._state.reshape(-1, n, C), ancestors, axis=1,
+                    out=self._spare.reshape(-1, n, C))
+            self._state, self._spare = self._spare, self._state
+            self._bind_state()
+            self.ring = self.ring[ancestors]
+            self.prior_state = {key: v[ancestors] for key, v in self.prior_state.items()}
+            self.noise_state = {key: v[ancestors] for key, v in self.noise_state.items()}
+        if self.q > 0:
+            np.add(self._P_diag, self.q, out=self._P_diag)                   # P <- P + q I
+        target = p['target']
+        self._m_flat[:, target] = p['m']
+        self._P_flat[:, target] = p['P']
+        if p['noise_changes']:
+            rows, comps = np.divmod(target, C)
+            for key, values in p['noise_changes'].items():
+                self.noise_state[key][rows, comps] = values
+        self.prior_state = self.prior.update(self.prior_state, types, k)
+        self.logw = p['logw']
+        self._weights = weights = p['weights']
+        self._ess = ess = effective_sample_size(weights)
         self.ring[:, k % (self.lag + 1)] = types
         if self.keep_history:
             self._ancestry.append((ancestors, types.astype(np.uint8)))
         self.k = k + 1
-        best = int(weights.argmax())
+        self.log_evidence += p['step_log_likelihood']
+        best = int(weights.argmax())         # the first of equal weights, as the fusion takes it
         smoothed = None
         if k >= self.lag:
-            smoothed = (k - self.lag, int(self.ring[best, (k - self.lag) % (self.lag + 1)]))
-        R = noise.covariance(self.noise_state)
-        # (N, C+1) in the layout the weighting always had (same BLAS call, same rounding); with
-        # one component per type the indicator is the identity, and p @ I == p exactly
-        choice_prob = np.ascontiguousarray(choice_prob.T)
-        self._ess = ess = effective_sample_size(weights)
+            smoothed = self._lagged_marginal(k - self.lag)
+        marginal = p['marginal']
+        R = self.noise.covariance(self.noise_state)
         return StepResult(
-            step=k, road_type=int(types[best]),
-            probabilities=weights @ (choice_prob if self._comp_index is None
-                                     else choice_prob @ self._indicator),
-            ess=ess, ancestors=ancestors, associations=types,
+            step=k, road_type=int(marginal.argmax()), best_particle_type=int(types[best]),
+            probabilities=marginal, ess=ess, ancestors=ancestors, associations=types,
             weights=weights, means=(self.m_entries.transpose(0, 2, 1) @ weights).T,
             covariances=R if R.ndim == 3 else (weights @ R.reshape(n, -1)).reshape(R.shape[1:]),
-            component_type=self.model.component_type.copy(), resampled=resampled,
-            smoothed=smoothed)
+            component_type=self.model.component_type.copy(), resampled=p['resampled'],
+            smoothed=smoothed, step_log_likelihood=p['step_log_likelihood'],
+            log_evidence=self.log_evidence)
+
+    def _lagged_marginal(self, step: int) -> tuple:
+        """(step, fixed-lag marginal, best particle's association) of a step in the ring."""
+        lagged = self.ring[:, step % (self.lag + 1)]
+        return (step, fixed_lag_marginal(self._weights, lagged, self.model.n_types),
+                int(lagged[self._weights.argmax()]))
 
     def best_history(self) -> np.ndarray:
         """(k,) associations of the currently highest-weight particle over all steps, traced
         back through the ancestors (the paper's retrospective 'best particle at the end')."""
         if not self.keep_history:
             raise RuntimeError('best_history needs keep_history=True')
-        out = np.zeros(len(self._ancestry), dtype=np.int64)
-        particle = int(self.logw.argmax())
-        for step in range(len(self._ancestry) - 1, -1, -1):
-            ancestors, types = self._ancestry[step]
-            out[step] = types[particle]
-            particle = int(ancestors[particle])
-        return out
+        return ancestral_line(self._ancestry, int(self.logw.argmax()))
 
-    def fixed_lag(self) -> list[tuple[int, int]]:
-        """The remaining fixed-lag results at the end of a run: (step, road type) of the
-        highest-weight particle for each step not yet emitted by ``step().smoothed``."""
-        best = int(self.logw.argmax())
-        first = max(0, self.k - self.lag)
-        return [(j, int(self.ring[best, j % (self.lag + 1)])) for j in range(first, self.k)]
+    def fixed_lag(self) -> list[tuple]:
+        """The remaining fixed-lag results at the end of a run, from the final posterior, as
+        ``step().smoothed`` gives them, for each step it has not given yet."""
+        return [self._lagged_marginal(j) for j in range(max(0, self.k - self.lag), self.k)]

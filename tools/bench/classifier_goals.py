@@ -1,0 +1,142 @@
+"""Classifier goals of issue 11 (a benchmark: it prints figures, it asserts nothing).
+
+    tools/bench.sh goals            (or: python tools/bench/classifier_goals.py [--seeds 0 1 2 3 4])
+
+Runs the classifier core alone over the road measurements of each drive: the bundled bags
+(paper, calibration) and the drives of the unseen-drive tests (shifted.yaml seed 1 with the
+bundled model; five_surfaces.yaml seed 1 with a model trained on its calibration drive, seed 11),
+seeds 0-4, 10 and 100 particles. Prints one JSON line per drive and particle count: misclassified
+non-clutter measurements, mean and per seed, for
+
+- ``filtered``: /road/classification road_type;
+- ``smoothed``: /road/classification_smoothed (on line: the fixed lag, its last L measurements
+  from the final posterior);
+- ``retrospective``: the final best particle's history (the paper's figure);
+- ``best_particle``: the best particle's draw (today's ``best_particle_type``),
+
+and whether every classification carried a finite ``log_evidence``. It also runs against the
+code before issue 11 (the classifier package on PYTHONPATH), where ``filtered`` was the draw and
+the smoothed output the best particle's lineage.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+CACHE = Path('/tmp/friction_goal_drives')
+
+
+def bag_drive(path: Path):
+    from friction_io.bag import read_bag
+    values, truth = {}, {}
+    for item in read_bag(path, ['/road/surface', '/ground_truth/road']):
+        if item.topic == '/road/surface':
+            values[item.stamp_ns] = np.asarray(item.msg.values, dtype=float)
+        else:
+            truth[item.stamp_ns] = (int(item.msg.road_type), bool(item.msg.clutter))
+    stamps = sorted(values)
+    return (np.array([values[s] for s in stamps]), np.array([truth[s][0] for s in stamps]),
+            np.array([truth[s][1] for s in stamps]))
+
+
+def simulated(scenario: str, seed: int):
+    from friction_fusion.sim import load_scenario, simulate_drive
+    drive = simulate_drive(load_scenario(ROOT / 'test' / 'scenarios' / scenario), seed=seed)
+    return drive.road_values, drive.truth_road_type, drive.truth_clutter
+
+
+def drives() -> dict:
+    """name -> (values, truth type, clutter, parameter overrides or None), cached in /tmp."""
+    CACHE.mkdir(exist_ok=True)
+    out = {}
+    sources = {'paper': lambda: bag_drive(ROOT / 'bags' / 'paper'),
+               'calibration': lambda: bag_drive(ROOT / 'bags' / 'calibration'),
+               'shifted': lambda: simulated('shifted.yaml', 1),
+               'five_surfaces': lambda: simulated('five_surfaces.yaml', 1),
+               'five_surfaces_calibration': lambda: simulated('five_surfaces_calibration.yaml', 11)}
+    for name, make in sources.items():
+        path = CACHE / f'{name}.npz'
+        if not path.exists():
+            values, types, clutter = make()
+            np.savez(path, values=values, types=types, clutter=clutter)
+        data = np.load(path)
+        out[name] = (data['values'], data['types'], data['clutter'])
+    return out
+
+
+def five_surface_model(calibration) -> dict:
+    from road_classifier.train import clutter_probability, fit_road_model
+    values, types, clutter = calibration
+    keep = ~clutter & (types > 0)
+    params = fit_road_model(values[keep], types[keep],
+                            ['dry_tarmac', 'wet_tarmac', 'snow', 'ice', 'gravel'])
+    params['clutter_probability'] = clutter_probability(int(clutter.sum()), len(types))
+    return params
+
+
+def run(params: dict, values, particles: int, seed: int) -> dict:
+    from road_classifier.rbmcda import RBMCDAFilter
+    filt = RBMCDAFilter.from_params(params, n_particles=particles, rng=np.random.default_rng(seed))
+    k = len(values)
+    filtered = np.zeros(k, dtype=int)
+    best = np.zeros(k, dtype=int)
+    smoothed = np.full(k, -1)
+    finite = True
+    for j, y in enumerate(values):
+        result = filt.step(y)
+        filtered[j] = result.road_type
+        best[j] = getattr(result, 'best_particle_type', result.road_type)
+        finite &= math.isfinite(getattr(result, 'log_evidence', math.nan))
+        if result.smoothed is not None:
+            step, value = result.smoothed
+            smoothed[step] = value if np.ndim(value) == 0 else int(np.argmax(value))
+    for step, value in filt.fixed_lag():
+        smoothed[step] = value if np.ndim(value) == 0 else int(np.argmax(value))
+    return {'filtered': filtered, 'best_particle': best, 'smoothed': smoothed,
+            'retrospective': filt.best_history(), 'finite_log_evidence': bool(finite),
+            'log_evidence': float(getattr(filt, 'log_evidence', math.nan))}
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--seeds', type=int, nargs='+', default=[0, 1, 2, 3, 4])
+    parser.add_argument('--particles', type=int, nargs='+', default=[10, 100])
+    parser.add_argument('--drives', nargs='+', default=['paper', 'calibration', 'shifted', 'five_surfaces'])
+    parser.add_argument('--label', default='', help='printed with each line (e.g. before / after)')
+    args = parser.parse_args(argv)
+    from road_classifier.params import default_params_path, load_params
+    data = drives()
+    bundled = load_params(default_params_path())
+    models = {name: bundled for name in ('paper', 'calibration', 'shifted')}
+    models['five_surfaces'] = five_surface_model(data['five_surfaces_calibration'])
+    for name in args.drives:
+        values, types, clutter = data[name]
+        road = ~clutter
+        for particles in args.particles:
+            figures = {key: [] for key in ('filtered', 'smoothed', 'retrospective', 'best_particle')}
+            finite, evidence = True, []
+            for seed in args.seeds:
+                result = run(models[name], values, particles, seed)
+                for key in figures:
+                    figures[key].append(int(np.sum(result[key][road] != types[road])))
+                finite &= result['finite_log_evidence']
+                evidence.append(result['log_evidence'])
+            line = {'label': args.label, 'drive': name, 'particles': particles,
+                    'non_clutter': int(road.sum()), 'seeds': args.seeds}
+            for key, counts in figures.items():
+                line[key] = {'mean': float(np.mean(counts)), 'per_seed': counts}
+            line['smoothed_percent'] = round(100.0 * np.mean(figures['smoothed']) / road.sum(), 3)
+            line['finite_log_evidence'] = finite
+            line['log_evidence'] = [round(e, 1) for e in evidence]
+            print(json.dumps(line), flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
