@@ -19,6 +19,7 @@ def _bags(tmp_path):
     clutter = [i == 3 for i in range(10)]
     classified = [1, 1, 2, 0, 1, 1, 2, 2, 1, 2]  # wrong at 2 and 8 (3 is clutter: not counted)
     smoothed = [1, 1, 1, 0, 1, 1, 2, 2, 2, 2]    # all right
+    retrospective = [1, 1, 1, 0, 1, 2, 2, 2, 2, 2]    # wrong at 5
     est_mu = [1.0, 1.1, 1.2, 1.2, 1.2, 1.25, 0.9, 0.8, 0.75, 0.85]
     in_bag, out_bag = tmp_path / 'in', tmp_path / 'out'
     with BagWriter(in_bag) as w:
@@ -30,9 +31,12 @@ def _bags(tmp_path):
             stamp = T0 + i * 50_000_000
             cls = {'road_type': classified[i], 'probabilities': [0.0, 1.0], 'type_names': ['clutter', 'x'],
                    'effective_sample_size': 10.0, 'dimension': 3, 'component_type': [], 'region_means': [],
-                   'region_covariances': [], 'smoothed': False}
+                   'region_covariances': [], 'smoothed': False, 'best_particle_type': classified[i],
+                   'step_log_likelihood': -1.0, 'log_evidence': -1.0 - i}
             w.write('/road/classification', cls, stamp)
             w.write('/road/classification_smoothed', {**cls, 'road_type': smoothed[i], 'smoothed': True}, stamp)
+            w.write('/road/classification_retrospective', {**cls, 'road_type': retrospective[i], 'smoothed': True},
+                    stamp)
             if i != 9:  # one estimate missing: coverage 90 %
                 w.write('/friction/estimate', {
                     'road_type': classified[i], 'mu': est_mu[i], 'mu_variance': 0.01,
@@ -58,6 +62,8 @@ def test_evaluate_figures(tmp_path):
     result = evaluate(*_bags(tmp_path))
     assert result['classification_filtered'] == {'steps': 9, 'classified': 9, 'misclassified': 2, 'missing': 0}
     assert result['classification_smoothed']['misclassified'] == 0
+    assert result['classification_retrospective'] == {'steps': 9, 'classified': 9, 'misclassified': 1,
+                                                      'missing': 0}
     f = result['friction']
     assert f['coverage'] == pytest.approx(0.9)
     err = np.array([1.0, 1.1, 1.2, 1.2, 1.2, 1.25, 0.9, 0.8, 0.75]) - np.array([1.25] * 6 + [0.75] * 3)

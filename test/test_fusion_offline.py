@@ -33,7 +33,8 @@ def paper_run(tmp_path_factory):
     out = tmp_path_factory.mktemp('offline') / 'paper_out'
     summary = run_offline(PAPER, out, seed=0, particles=100, show_progress=False)
     topics = read_topics(out, ['/friction/estimate', '/ground_truth/road', '/road/classification',
-                               '/road/classification_smoothed', '/road/particles', '/friction/tyre'])
+                               '/road/classification_smoothed', '/road/classification_retrospective',
+                               '/road/particles', '/friction/tyre'])
     return summary, topics
 
 
@@ -43,7 +44,8 @@ def test_an_estimate_for_every_road_measurement_with_its_stamp(paper_run):
     estimates = topics['/friction/estimate']
     assert len(truth) == 5000
     assert [e['stamp_ns'] for e in estimates] == [t['stamp_ns'] for t in truth]
-    for topic in ('/road/classification', '/road/classification_smoothed', '/road/particles'):
+    for topic in ('/road/classification', '/road/classification_smoothed', '/road/classification_retrospective',
+                  '/road/particles'):
         assert len(topics[topic]) == 5000, topic
     assert all(m['smoothed'] for m in topics['/road/classification_smoothed'])
     assert summary['written']['/friction/tyre'] == len(topics['/friction/tyre']) >= 25000

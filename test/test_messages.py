@@ -49,7 +49,8 @@ def _sample_fields():
         '/road/classification': {
             'road_type': 3, 'probabilities': [0.1, 0.2, 0.3, 0.4], 'type_names': ['clutter', 'a', 'b', 'c'],
             'effective_sample_size': 42.0, 'dimension': 2, 'component_type': [1, 2, 3],
-            'region_means': np.arange(6.0), 'region_covariances': np.arange(12.0), 'smoothed': False},
+            'region_means': np.arange(6.0), 'region_covariances': np.arange(12.0), 'smoothed': False,
+            'best_particle_type': 2, 'step_log_likelihood': -3.5, 'log_evidence': -120.25},
         '/road/particles': {'run_id': 'abc', 'step': 7, 'ancestors': [0, 0, 2], 'associations': [1, 0, 4],
                             'weights': [0.5, 0.25, 0.25]},
     }

@@ -82,12 +82,22 @@ def test_node_matches_the_core_and_survives_bad_input(graph):
         np.testing.assert_array_equal(parts.ancestors, res.ancestors)
         np.testing.assert_array_equal(parts.associations, res.associations)
         np.testing.assert_allclose(parts.weights, res.weights, rtol=0, atol=1e-15)
+        assert msg.best_particle_type == res.best_particle_type
+        assert msg.log_evidence == res.log_evidence and np.isfinite(msg.log_evidence)
         if k >= LAG:
             smoothed = got['smoothed'][k - LAG]
             assert stamp_to_ns(smoothed.header.stamp) == stamps[res.smoothed[0]]
-            assert smoothed.smoothed and smoothed.road_type == res.smoothed[1]
+            np.testing.assert_allclose(smoothed.probabilities, res.smoothed[1], rtol=0, atol=1e-12)
+            assert smoothed.smoothed and smoothed.road_type == int(np.argmax(res.smoothed[1]))
     assert len({p.run_id for p in got['particles']}) == 1
     assert [m.road_type for m in got['smoothed']] == truth[:-LAG].tolist()
+    # at shutdown the last LAG measurements get theirs from the final posterior
+    assert node.publish_final_fixed_lag() == LAG and node.publish_final_fixed_lag() == 0
+    assert spin_until(executor, lambda: len(got['smoothed']) == len(ys), timeout=5)
+    assert [stamp_to_ns(m.header.stamp) for m in got['smoothed']] == stamps
+    assert [m.road_type for m in got['smoothed']] == truth.tolist()
+    for (_, marginal, _), msg in zip(core.fixed_lag(), got['smoothed'][-LAG:]):
+        np.testing.assert_allclose(msg.probabilities, marginal, rtol=0, atol=1e-12)
     # diagnostics carry the counts; the node keeps classifying after bad input
     assert spin_until(executor, lambda: any(
         {kv.key: kv.value for kv in d.status[0].values}.get('outputs') == str(len(ys))

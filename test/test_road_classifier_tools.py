@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -101,18 +102,30 @@ def test_classify_writes_every_measurement_and_counts_errors(trained, tmp_path):
     assert summary['rejected'] == {'stamp_backwards': 1, 'invalid_values': 2}
     assert summary['labelled_road_steps'] == 240 - len(range(7, 240, 25))
     assert summary['misclassified_smoothed'] <= 2 and summary['misclassified_filtered'] <= 10
+    assert summary['misclassified_retrospective'] <= 2 and math.isfinite(summary['log_evidence'])
     messages = list(read_bag(tmp_path / 'out'))
     by_topic = {}
     for m in messages:
         by_topic.setdefault(m.topic, []).append(m)
     assert {t: len(v) for t, v in by_topic.items()} == {
-        '/road/classification': 240, '/road/classification_smoothed': 240, '/road/particles': 240}
+        '/road/classification': 240, '/road/classification_smoothed': 240, '/road/particles': 240,
+        '/road/classification_retrospective': 240}
     first = by_topic['/road/classification'][0].msg
     assert list(first.type_names) == ['clutter', 'a', 'b', 'c'] and first.road_type == 3
     assert abs(sum(first.probabilities) - 1) < 1e-9 and not first.smoothed
     stamps = [m.stamp_ns for m in by_topic['/road/classification_smoothed']]
     assert stamps == [m.stamp_ns for m in by_topic['/road/classification']]
     assert all(m.msg.smoothed for m in by_topic['/road/classification_smoothed'])
+    # the fixed-lag marginal, the last fixed_lag ones from the final posterior
+    for m in by_topic['/road/classification_smoothed']:
+        assert abs(sum(m.msg.probabilities) - 1) < 1e-9
+        assert m.msg.road_type == int(np.argmax(m.msg.probabilities))
+    assert [m.stamp_ns for m in by_topic['/road/classification_retrospective']] == stamps
+    assert all(max(m.msg.probabilities) == 1.0 for m in by_topic['/road/classification_retrospective'])
+    evidence = [m.msg.log_evidence for m in by_topic['/road/classification']]
+    assert all(map(math.isfinite, evidence)) and evidence[-1] == summary['log_evidence']
+    steps = [m.msg.step_log_likelihood for m in by_topic['/road/classification']]
+    np.testing.assert_allclose(np.cumsum(steps), evidence, rtol=1e-12, atol=1e-9)
     # same seed, same output
     again = run_exe('road_classifier', 'classify', tmp_path / 'drive', '-o', tmp_path / 'out2',
                     '--params', tmp / 'params.yaml', '--seed', 3, '--particles', 30, check=True)

@@ -73,29 +73,6 @@ def cholesky_columns(K: np.ndarray, diag: np.ndarray):
     return log_det
 
 
-def gain_update_columns(m: np.ndarray, P: np.ndarray, K: np.ndarray, diag: np.ndarray):
-    """Kalman update (H = I) of n gathered columns from the factor of their predictive
-    likelihood: m (d, n), predicted P (d*d, n) entry-major, K (d, d + 1, n) as left by
-    :func:`cholesky_columns` from [S; m - y] (K[j, i] = L[i, j] for i > j, K[j, d] = -z_j with
-    z = L⁻¹ (y - m)) and diag (d, n) = diag L. With W = L⁻¹ P by forward substitution (only
-    for these columns: the gain of the chosen component, paper eq. 8): m + Wᵀ z and P - Wᵀ W
-    (exactly symmetric). Returns (m, P) as new (d, n) and (d*d, n) arrays."""
-    d, n = m.shape
-    P3 = P.reshape(d, d, n)
-    W = np.empty((d, d, n))
-    for j in range(d):
-        acc = P3[j]
-        for k in range(j):
-            acc = acc - K[k, j] * W[k]
-        np.divide(acc, diag[j], out=W[j])
-    m_new = m - K[0, d] * W[0]
-    P_new = P3 - W[0][:, None] * W[0][None, :]
-    for j in range(1, d):
-        m_new -= K[j, d] * W[j]
-        P_new -= W[j][:, None] * W[j][None, :]
-    return m_new, P_new.reshape(d * d, n)
-
-
 def factored_kalman_update(m, P, L, z):
     """Kalman update (H = I) of n rows, entry-major: m (d, n), P (d, d, n), given the Cholesky
     entries L of S = P + R and z = L⁻¹ (y - m): with W = L⁻¹ P, m + Wᵀ z and P - Wᵀ W (no

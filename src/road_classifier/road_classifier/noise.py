@@ -10,9 +10,8 @@ the same entry-major, broadcastable to (d, d, N, C); ``update`` works on the ent
 (d, n) and predicted covariances (d, d, n) of the n (particle ``rows``, component ``comps``)
 pairs associated, reads the state and returns (m, P, changes) without writing it: ``changes``
 maps each state key to the n new values, which the filter writes when it commits the step (a
-failure leaves the state as it was). A model with ``reuses_factor`` (fixed R) has no
-``update``: the filter takes the gain from the Cholesky factor of the predictive likelihood
-(linalg.gain_update_columns).
+failure leaves the state as it was). A model with ``fixed_covariance`` (fixed R) has no
+``update``: its regions are filtered in the eigenbasis of R (regions.EigenRegions).
 The VB forgetting (α ← ρα, β ← ρβ; ν ← ρν, V ← ρV) is applied to a component when it is
 updated, so a road type not seen for a long time keeps its learnt region shape; the
 fixed-point iterations then alternate the Kalman update with the noise update. The point
@@ -37,7 +36,7 @@ def kalman_update(m: np.ndarray, P: np.ndarray, R: np.ndarray, y: np.ndarray):
 
 class FixedNoise:
     name = 'fixed'
-    reuses_factor = True     # the filter updates with the factor of the predictive likelihood
+    fixed_covariance = True      # the regions are filtered in R's eigenbasis (regions.py)
 
     def __init__(self, R: np.ndarray, **_):
         self.R = symmetrise(np.asarray(R, dtype=float))   # (C, d, d)

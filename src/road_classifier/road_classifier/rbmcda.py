@@ -2,13 +2,12 @@
 paper sec. 2.2.1, eq. 4-9), vectorised over all particles and components.
 
 Each particle holds one association history and, per Gaussian component, the Kalman mean and
-covariance of its region mean (eq. 8). A step is a fixed sequence of array operations, computed
-into scratch arrays and committed only at its end, so that a numerical failure anywhere leaves
-the filter exactly as it was (:class:`FilterError`):
+covariance of its region mean (eq. 8; :mod:`.regions` holds them). A step is a fixed sequence of
+array operations, computed into scratch arrays and committed only at its end, so that a
+numerical failure anywhere leaves the filter exactly as it was (:class:`FilterError`):
 
-1. predict every component, P + q I (eq. 11), and factor its predictive covariance
-   S = P + q I + R (one Cholesky per component, on the particles as they are: a resampled copy
-   has its ancestor's numbers);
+1. predict every component, P + q I (eq. 11), and its predictive likelihood N(y; m, S),
+   S = P + q I + R, on the particles as they are (a resampled copy has its ancestor's numbers);
 2. the optimal importance distribution over the C + 1 choices (clutter first):
    p(c | .) ∝ prior(c) N(y; m_c, S_c), clutter p_c / V (eq. 10, 12, 14), and its normaliser
    Z_i, the particle's predictive likelihood of y;
@@ -32,11 +31,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .linalg import LOG_2PI, cholesky_columns, gain_update_columns
 from .model import RoadModel
 from .noise import NOISE_MODELS
 from .params import validate_params
 from .priors import make_prior
+from .regions import make_regions
 from .resampling import RESAMPLERS, effective_sample_size
 from .summaries import (ancestral_line, association_marginal, fixed_lag_marginal,
                         log_mean_exp_weighted)
@@ -102,28 +101,7 @@ class RBMCDAFilter:
         n, d = self.n, model.dimension
         C = model.n_components
         self._d, self._C = d, C
-        self._fixed = getattr(noise, 'reuses_factor', False)
-        # The committed state, one array (d + d*d, N*C), particle-major columns: the Kalman
-        # means m (d rows) and covariances P (d*d rows), entry-major so that each matrix entry
-        # is one contiguous batch (see linalg). .m_entries (d, N, C), .P_entries (d, d, N, C)
-        # are views into it; .m and .P the particle-first views (N, C, d) and (N, C, d, d).
-        # A resampling step writes the resampled state into the spare array and swaps.
-        dd = d * d
-        self._state = np.zeros((d + dd, n * C))
-        self._state[:d] = np.broadcast_to(model.means.T[:, None, :], (d, n, C)).reshape(d, -1)
-        self._state[d:] = np.broadcast_to(
-            model.initial_mean_variance * np.eye(d)[:, :, None], (d, d, n * C)).reshape(dd, -1)
-        self._spare = np.empty_like(self._state)
-        self._bind_state()
-        # Scratch of a step, by columns j of [S; m - y] (d rows of d + 1, factored in place by
-        # linalg.cholesky_columns: S -> L, m - y -> -z = -L⁻¹(y - m)), then diag L (d rows).
-        # The update gathers the chosen columns of state and scratch only.
-        self._scratch = np.empty((d * (d + 1) + d, n * C))
-        self._K = self._scratch[:d * (d + 1)].reshape(d, d + 1, n * C)
-        self._S4 = _view(self._K[:, :d], (d, d, n, C))
-        self._S_diag = self._scratch[0:d * (d + 1):d + 2]                 # S[j, j], (d, N*C)
-        self._negz = self._K[:, d]
-        self._diagL = self._scratch[d * (d + 1):]
+        self.regions = make_regions(model, noise, n)
         self.q = model.process_noise
         self.logw = np.full(n, -math.log(n))
         self._weights = np.full(n, 1.0 / n)
@@ -138,7 +116,6 @@ class RBMCDAFilter:
         self._log_comp_weight = model.log_component_weight()
         self._log_clutter = model.log_clutter()
         self._comp_weight_col = np.ascontiguousarray(self._log_comp_weight[:, None])
-        self._half_d_log2pi = 0.5 * d * LOG_2PI
         # one component per type in type order: the type prior needs no reindexing
         self._comp_index = None if np.array_equal(model.component_type,
                                                   np.arange(1, model.n_types + 1)) \
@@ -159,19 +136,6 @@ class RBMCDAFilter:
         # numpy sums a contiguous row of at most 8 numbers left to right, as a reduction over
         # the leading axis does: equal normalisers; longer rows are summed pairwise
         self._rowwise_norm = C + 1 > 8
-        if self._fixed:            # R of every (particle, component), laid out as S: one pass
-            self._R_tiled = np.broadcast_to(noise.entries(self.noise_state),
-                                            (d, d, n, C)).reshape(d, d, n * C).copy()
-
-    def _bind_state(self):
-        d, C, n = self._d, self._C, self.n
-        state = self._state
-        self._m_flat = state[:d]                                          # (d, N*C)
-        self.m_entries = _view(self._m_flat, (d, n, C))
-        self._P_flat = state[d:]                                          # (d*d, N*C)
-        self.P_entries = _view(self._P_flat, (d, d, n, C))
-        self._P_diag = state[d::d + 1]                                    # (d, N*C)
-        self._P_square = _view(self._P_flat, (d, d, n * C))
 
     @classmethod
     def from_params(cls, params: dict, n_particles: int | None = None,
@@ -196,13 +160,13 @@ class RBMCDAFilter:
 
     @property
     def m(self) -> np.ndarray:
-        """(N, C, d) Kalman means of the region means (a view)."""
-        return self.m_entries.transpose(1, 2, 0)
+        """(N, C, d) Kalman means of the region means."""
+        return self.regions.m
 
     @property
     def P(self) -> np.ndarray:
-        """(N, C, d, d) their covariances (a view)."""
-        return self.P_entries.transpose(2, 3, 0, 1)
+        """(N, C, d, d) their covariances."""
+        return self.regions.P
 
     @property
     def type_names(self) -> list:
@@ -227,7 +191,7 @@ class RBMCDAFilter:
         FilterError for a numerical failure; either way the filter is left exactly as it was."""
         y = self.check_measurement(y)
         # the VB update may fail after the draws: only then is the generator's state saved
-        saved = None if self._fixed else self.rng.bit_generator.state
+        saved = self.rng.bit_generator.state if self.regions.may_fail_after_draw else None
         try:
             proposal = self._propose(y)
         except FilterError:
@@ -242,24 +206,8 @@ class RBMCDAFilter:
 
     def _predictive(self, y):
         """Steps 1-2 on the committed particles: (choice probabilities (C+1, N), log Z (N,))."""
-        n, k, d, C = self.n, self.k, self._d, self._C
-        if self._fixed:                                                   # S = P + R (+ q I)
-            np.add(self._P_square, self._R_tiled, out=self._K[:, :d])
-        else:
-            np.add(self.P_entries, self.noise.entries(self.noise_state), out=self._S4)
-        if self.q > 0:
-            np.add(self._S_diag, self.q, out=self._S_diag)
-        negz = self._negz
-        np.subtract(self._m_flat, y[:, None], out=negz)                       # m - y
-        log_det = cholesky_columns(self._K, self._diagL)    # S -> L, m - y -> -z
-        square = negz * negz
-        maha = square[0] if d == 1 else np.add(square[0], square[1])
-        for j in range(2, d):
-            np.add(maha, square[j], out=maha)
-        log_lik = maha + log_det                    # -2 log N(y; m, S) up to the constant d log 2π
-        log_lik *= -0.5
-        log_lik -= self._half_d_log2pi
-
+        n, k, C = self.n, self.k, self._C
+        log_lik = self.regions.log_likelihood(y, self.noise_state)           # (N*C,)
         log_type_prior = self.prior.log_prior(self.prior_state, k, n)          # (N,T)
         if self._comp_index is not None:
             log_type_prior = log_type_prior[:, self._comp_index]
@@ -279,7 +227,7 @@ class RBMCDAFilter:
 
     def _propose(self, y) -> dict:
         """Everything of a step into new arrays; the filter's state is only read."""
-        n, k, d, C = self.n, self.k, self._d, self._C
+        n, k, C = self.n, self.k, self._C
         choice_prob, log_norm = self._predictive(y)
         # log p(y_k | y_1:k-1) = log Σ w_i Z_i: the previous normalised weights, before any
         # resampling (in either order; its estimate does not depend on the resampling draw)
@@ -333,50 +281,28 @@ class RBMCDAFilter:
         chosen = below[0]                                     # non-clutter particles
         target = (self._flat_base + choice)[chosen]           # their columns after the step
         source = target if not resampled else (ancestors * C + (choice.astype(np.int64) - 1))[chosen]
-        m = self._m_flat.take(source, axis=1)
-        P = self._P_flat.take(source, axis=1)
-        if self.q > 0:
-            P[::d + 1] += self.q                                              # predicted P
-        changes = {}
-        if self._fixed:
-            # R is the one of the predictive likelihood: the gain from its Cholesky factor
-            factor = self._scratch.take(source, axis=1)
-            m_new, P_new = gain_update_columns(
-                m, P, factor[:d * (d + 1)].reshape(d, d + 1, -1), factor[d * (d + 1):])
-        else:
-            rows, comps = np.divmod(source, C)
-            m_new, P_new, changes = self.noise.update(self.noise_state, rows, comps, m,
-                                                      P.reshape(d, d, -1), y)
-            P_new = P_new.reshape(d * d, -1)
-            if not (np.isfinite(m_new).all() and np.isfinite(P_new).all()):
-                raise FilterError('the VB update gave non-finite values')
+        update = self.regions.propose(source, y, self.noise_state)
         return {'ancestors': ancestors, 'resampled': resampled, 'logw': logw, 'weights': weights,
-                'types': types, 'choice': choice, 'target': target, 'm': m_new, 'P': P_new,
-                'noise_changes': changes, 'step_log_likelihood': step_log_likelihood,
+                'types': types, 'target': target, 'update': update,
+                'step_log_likelihood': step_log_likelihood,
                 'marginal': association_marginal(marginal_weights,
                                                  np.ascontiguousarray(marginal_choices.T),
                                                  self._indicator)}
 
     def _commit(self, p: dict) -> StepResult:
         """The proposal becomes the filter's state (nothing here can fail)."""
-        n, k, d, C = self.n, self.k, self._d, self._C
+        n, k, C = self.n, self.k, self._C
         ancestors, types = p['ancestors'], p['types']
+        target = p['target']
+        self.regions.commit(ancestors if p['resampled'] else None, target, p['update'])
         if p['resampled']:
-            np.take(self._state.reshape(-1, n, C), ancestors, axis=1,
-                    out=self._spare.reshape(-1, n, C))
-            self._state, self._spare = self._spare, self._state
-            self._bind_state()
             self.ring = self.ring[ancestors]
             self.prior_state = {key: v[ancestors] for key, v in self.prior_state.items()}
             self.noise_state = {key: v[ancestors] for key, v in self.noise_state.items()}
-        if self.q > 0:
-            np.add(self._P_diag, self.q, out=self._P_diag)                   # P <- P + q I
-        target = p['target']
-        self._m_flat[:, target] = p['m']
-        self._P_flat[:, target] = p['P']
-        if p['noise_changes']:
+        changes = p['update'][2]
+        if changes:
             rows, comps = np.divmod(target, C)
-            for key, values in p['noise_changes'].items():
+            for key, values in changes.items():
                 self.noise_state[key][rows, comps] = values
         self.prior_state = self.prior.update(self.prior_state, types, k)
         self.logw = p['logw']
@@ -396,7 +322,7 @@ class RBMCDAFilter:
         return StepResult(
             step=k, road_type=int(marginal.argmax()), best_particle_type=int(types[best]),
             probabilities=marginal, ess=ess, ancestors=ancestors, associations=types,
-            weights=weights, means=(self.m_entries.transpose(0, 2, 1) @ weights).T,
+            weights=weights, means=self.regions.weighted_means(weights),
             covariances=R if R.ndim == 3 else (weights @ R.reshape(n, -1)).reshape(R.shape[1:]),
             component_type=self.model.component_type.copy(), resampled=p['resampled'],
             smoothed=smoothed, step_log_likelihood=p['step_log_likelihood'],

@@ -1,0 +1,221 @@
+"""The per-particle Kalman filters of the region means (paper eq. 8, 10-11), one per (particle,
+component), all in one array with particles on the leading axis of its columns.
+
+Two representations, one interface (``log_likelihood``, ``propose``, ``commit``,
+``weighted_means``, ``m``, ``P``), chosen by the noise model:
+
+- :class:`EigenRegions`, fixed R_c (``noise_model: fixed``). With P0 = p0 I and Q = q I every
+  covariance of component c commutes with R_c: the prediction adds q I, and the update
+  P - P (P + R)⁻¹ P is a rational function of P and R_c. So in the eigenbasis of R_c
+  (R_c = U_c diag(r_c) U_cᵀ) P_c = U_c diag(p) U_cᵀ for every particle: d numbers instead of
+  d x d, S = P + R diagonal, no Cholesky, the gain p / (p + r) elementwise. Exact; the means
+  are kept rotated, m̃ = U_cᵀ m, the measurement rotated once per component.
+- :class:`FullRegions`, any R (the VB noise models, R per particle and changing): m and P in
+  full, S factored by a Cholesky over all columns (linalg.cholesky_columns), the update by the
+  noise model.
+
+A step reads the committed arrays only (``log_likelihood`` into scratch, ``propose`` into new
+arrays); ``commit`` writes, so a failure in between leaves the regions as they were.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .linalg import LOG_2PI, cholesky_columns
+
+
+def _view(array: np.ndarray, shape: tuple) -> np.ndarray:
+    """``array`` reshaped without copying (raises rather than silently copy)."""
+    view = array.view()
+    view.shape = shape
+    return view
+
+
+class EigenRegions:
+    """Fixed R: the filters in the eigenbasis of each component's R (see the module)."""
+
+    may_fail_after_draw = False
+
+    def __init__(self, model, R: np.ndarray, n: int):
+        d, C = model.dimension, model.n_components
+        self.d, self.C, self.n = d, C, n
+        self.q = model.process_noise
+        r, U = np.linalg.eigh(R)                              # (C, d), (C, d, d)
+        self.U = U
+        self._Ut = np.ascontiguousarray(np.swapaxes(U, 1, 2))
+        # state rows: rotated means m̃ (d), variances p along the eigenvectors (d)
+        self._state = np.empty((2 * d, n * C))
+        rotated = np.einsum('cji,cj->ic', U, model.means)          # (d, C): U_cᵀ m_c
+        self._state[:d] = np.broadcast_to(rotated[:, None, :], (d, n, C)).reshape(d, -1)
+        self._state[d:] = model.initial_mean_variance
+        self._spare = np.empty_like(self._state)
+        # r + q of every column (S = p + q + r), laid out as the state: one pass
+        self._r_plus_q = np.broadcast_to((r.T + self.q)[:, None, :], (d, n, C)).reshape(d, -1).copy()
+        # scratch: s = p + q + r (d), residual ỹ - m̃ (d)
+        self._scratch = np.empty((2 * d, n * C))
+        self._half_d_log2pi = 0.5 * d * LOG_2PI
+
+    def log_likelihood(self, y: np.ndarray, noise_state) -> np.ndarray:
+        """(N*C,) log N(y; m_c, P_c + q I + R_c) of every column (into scratch)."""
+        d, n, C = self.d, self.n, self.C
+        state, scratch = self._state, self._scratch
+        s, residual = scratch[:d], scratch[d:]
+        np.add(state[d:], self._r_plus_q, out=s)
+        y_rot = (self._Ut @ y).T                                          # (d, C)
+        np.subtract(y_rot[:, None, :], _view(state[:d], (d, n, C)), out=_view(residual, (d, n, C)))
+        quad = residual * residual
+        quad /= s
+        maha = quad[0] if d == 1 else np.add(quad[0], quad[1])
+        for j in range(2, d):
+            np.add(maha, quad[j], out=maha)
+        det = s[0] if d == 1 else s[0] * s[1]
+        for j in range(2, d):
+            det *= s[j]
+        log_lik = np.log(det)
+        log_lik += maha
+        log_lik *= -0.5
+        log_lik -= self._half_d_log2pi
+        return log_lik
+
+    def propose(self, source: np.ndarray, y, noise_state):
+        """Updated (m̃, p) of the columns ``source`` from the scratch of ``log_likelihood``."""
+        d = self.d
+        s = self._scratch[:d].take(source, axis=1)
+        residual = self._scratch[d:].take(source, axis=1)
+        p = self._state[d:].take(source, axis=1)
+        p += self.q                                                       # predicted
+        gain = np.divide(p, s)
+        m = self._state[:d].take(source, axis=1)
+        m += gain * residual
+        p -= gain * p
+        return m, p, {}
+
+    def commit(self, ancestors, target: np.ndarray, proposal) -> None:
+        """Resample (``ancestors`` or None), predict every column, write the updated ones."""
+        d, n, C = self.d, self.n, self.C
+        if ancestors is not None:
+            np.take(self._state.reshape(-1, n, C), ancestors, axis=1,
+                    out=self._spare.reshape(-1, n, C))
+            self._state, self._spare = self._spare, self._state
+        p_all = self._state[d:]
+        if self.q > 0:
+            np.add(p_all, self.q, out=p_all)
+        m, p, _ = proposal
+        self._state[:d, target] = m
+        p_all[:, target] = p
+
+    def weighted_means(self, weights: np.ndarray) -> np.ndarray:
+        """(C, d) Σ_i w_i m_ic."""
+        d, n, C = self.d, self.n, self.C
+        rotated = _view(self._state[:d], (d, n, C)).transpose(0, 2, 1) @ weights     # (d, C)
+        return np.einsum('cij,jc->ci', self.U, rotated)
+
+    @property
+    def m(self) -> np.ndarray:
+        """(N, C, d) Kalman means of the region means."""
+        d, n, C = self.d, self.n, self.C
+        return np.einsum('cij,jnc->nci', self.U, _view(self._state[:d], (d, n, C)))
+
+    @property
+    def P(self) -> np.ndarray:
+        """(N, C, d, d) their covariances."""
+        d, n, C = self.d, self.n, self.C
+        p = _view(self._state[d:], (d, n, C)).transpose(1, 2, 0)               # (N, C, d)
+        return np.einsum('cij,ncj,ckj->ncik', self.U, p, self.U)
+
+
+class FullRegions:
+    """Any R, per particle (VB): m and P in full, S factored by Cholesky (see the module)."""
+
+    may_fail_after_draw = True
+
+    def __init__(self, model, noise, n: int):
+        d, C = model.dimension, model.n_components
+        self.d, self.C, self.n = d, C, n
+        self.q = model.process_noise
+        self.noise = noise
+        dd = d * d
+        # state (d + d*d, N*C): m (d rows), P (d*d rows) entry-major, so that each matrix entry
+        # is one contiguous batch (see linalg)
+        self._state = np.zeros((d + dd, n * C))
+        self._state[:d] = np.broadcast_to(model.means.T[:, None, :], (d, n, C)).reshape(d, -1)
+        self._state[d:] = np.broadcast_to(
+            model.initial_mean_variance * np.eye(d)[:, :, None], (d, d, n * C)).reshape(dd, -1)
+        self._spare = np.empty_like(self._state)
+        # scratch by columns j of [S; m - y] (d rows of d + 1, factored in place by
+        # cholesky_columns: S -> L, m - y -> -z = -L⁻¹(y - m)), then diag L (d rows)
+        self._scratch = np.empty((d * (d + 1) + d, n * C))
+        self._K = self._scratch[:d * (d + 1)].reshape(d, d + 1, n * C)
+        self._S4 = _view(self._K[:, :d], (d, d, n, C))
+        self._S_diag = self._scratch[0:d * (d + 1):d + 2]                 # S[j, j]
+        self._negz = self._K[:, d]
+        self._diagL = self._scratch[d * (d + 1):]
+        self._half_d_log2pi = 0.5 * d * LOG_2PI
+
+    def _P_entries(self):
+        d, n, C = self.d, self.n, self.C
+        return _view(self._state[d:], (d, d, n, C))
+
+    def log_likelihood(self, y: np.ndarray, noise_state) -> np.ndarray:
+        d = self.d
+        np.add(self._P_entries(), self.noise.entries(noise_state), out=self._S4)   # S = P + R
+        if self.q > 0:
+            np.add(self._S_diag, self.q, out=self._S_diag)                          # + q I
+        negz = self._negz
+        np.subtract(self._state[:d], y[:, None], out=negz)                         # m - y
+        log_det = cholesky_columns(self._K, self._diagL)
+        square = negz * negz
+        maha = square[0] if d == 1 else np.add(square[0], square[1])
+        for j in range(2, d):
+            np.add(maha, square[j], out=maha)
+        log_lik = maha + log_det
+        log_lik *= -0.5
+        log_lik -= self._half_d_log2pi
+        return log_lik
+
+    def propose(self, source: np.ndarray, y, noise_state):
+        d, C = self.d, self.C
+        m = self._state[:d].take(source, axis=1)
+        P = self._state[d:].take(source, axis=1)
+        if self.q > 0:
+            P[::d + 1] += self.q                                              # predicted P
+        rows, comps = np.divmod(source, C)
+        m_new, P_new, changes = self.noise.update(noise_state, rows, comps, m,
+                                                  P.reshape(d, d, -1), y)
+        P_new = P_new.reshape(d * d, -1)
+        if not (np.isfinite(m_new).all() and np.isfinite(P_new).all()):
+            raise FloatingPointError('the VB update gave non-finite values')
+        return m_new, P_new, changes
+
+    def commit(self, ancestors, target: np.ndarray, proposal) -> None:
+        d, n, C = self.d, self.n, self.C
+        if ancestors is not None:
+            np.take(self._state.reshape(-1, n, C), ancestors, axis=1,
+                    out=self._spare.reshape(-1, n, C))
+            self._state, self._spare = self._spare, self._state
+        if self.q > 0:
+            diag = self._state[d::d + 1]
+            np.add(diag, self.q, out=diag)
+        m, P, _ = proposal
+        self._state[:d, target] = m
+        self._state[d:, target] = P
+
+    def weighted_means(self, weights: np.ndarray) -> np.ndarray:
+        d, n, C = self.d, self.n, self.C
+        return (_view(self._state[:d], (d, n, C)).transpose(0, 2, 1) @ weights).T
+
+    @property
+    def m(self) -> np.ndarray:
+        d, n, C = self.d, self.n, self.C
+        return _view(self._state[:d], (d, n, C)).transpose(1, 2, 0)
+
+    @property
+    def P(self) -> np.ndarray:
+        return self._P_entries().transpose(2, 3, 0, 1)
+
+
+def make_regions(model, noise, n: int):
+    """The representation for ``noise``: eigenbasis for a fixed R, full otherwise."""
+    if getattr(noise, 'fixed_covariance', False):
+        return EigenRegions(model, noise.R, n)
+    return FullRegions(model, noise, n)
