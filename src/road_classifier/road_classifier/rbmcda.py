@@ -124,7 +124,6 @@ class RBMCDAFilter:
         self._identity.flags.writeable = False     # shared by every non-resampling step
         self._indicator = None if self._comp_index is None else model.type_indicator()
         self._choice_type = np.concatenate([[0], model.component_type]).astype(np.int64)
-        self._flat_base = np.arange(n) * C - 1     # + choice: column of the chosen component
         # the choices are laid out choice-major (C+1, N), so that every reduction over them runs
         # along the leading axis (one pass over contiguous rows); row 0, clutter, is constant
         self._log_joint = np.empty((C + 1, n))
@@ -207,13 +206,13 @@ class RBMCDAFilter:
     def _predictive(self, y):
         """Steps 1-2 on the committed particles: (choice probabilities (C+1, N), log Z (N,))."""
         n, k, C = self.n, self.k, self._C
-        log_lik = self.regions.log_likelihood(y, self.noise_state)           # (N*C,)
+        log_lik = self.regions.log_likelihood(y, self.noise_state)           # (C, N)
         log_type_prior = self.prior.log_prior(self.prior_state, k, n)          # (N,T)
         if self._comp_index is not None:
             log_type_prior = log_type_prior[:, self._comp_index]
         log_joint = self._log_joint                               # (C+1, N), row 0 clutter
         comp = log_joint[1:]
-        np.add(log_lik.reshape(n, C).T, log_type_prior.T, out=comp)
+        np.add(log_lik, log_type_prior.T, out=comp)
         np.add(comp, self._comp_weight_col, out=comp)
         top = log_joint.max(axis=0)                  # log-sum-exp, exp kept for reuse
         joint = np.subtract(log_joint, top, out=self._joint)
@@ -279,11 +278,13 @@ class RBMCDAFilter:
         types = self._choice_type.take(choice)
 
         chosen = below[0]                                     # non-clutter particles
-        target = (self._flat_base + choice)[chosen]           # their columns after the step
-        source = target if not resampled else (ancestors * C + (choice.astype(np.int64) - 1))[chosen]
+        component = choice[chosen].astype(np.int64) - 1
+        target = self.regions.columns(self._identity[chosen], component)   # after the step
+        source = target if not resampled else self.regions.columns(ancestors[chosen], component)
         update = self.regions.propose(source, y, self.noise_state)
         return {'ancestors': ancestors, 'resampled': resampled, 'logw': logw, 'weights': weights,
                 'types': types, 'target': target, 'update': update,
+                'chosen': (self._identity[chosen], component),
                 'step_log_likelihood': step_log_likelihood,
                 'marginal': association_marginal(marginal_weights,
                                                  np.ascontiguousarray(marginal_choices.T),
@@ -301,7 +302,7 @@ class RBMCDAFilter:
             self.noise_state = {key: v[ancestors] for key, v in self.noise_state.items()}
         changes = p['update'][2]
         if changes:
-            rows, comps = np.divmod(target, C)
+            rows, comps = p['chosen']
             for key, values in changes.items():
                 self.noise_state[key][rows, comps] = values
         self.prior_state = self.prior.update(self.prior_state, types, k)

@@ -32,7 +32,9 @@ def _view(array: np.ndarray, shape: tuple) -> np.ndarray:
 
 
 class EigenRegions:
-    """Fixed R: the filters in the eigenbasis of each component's R (see the module)."""
+    """Fixed R: the filters in the eigenbasis of each component's R (see the module). Columns
+    are component-major (C, N), so every operation with a per-component constant runs along
+    the particles (long contiguous rows)."""
 
     may_fail_after_draw = False
 
@@ -43,26 +45,30 @@ class EigenRegions:
         r, U = np.linalg.eigh(R)                              # (C, d), (C, d, d)
         self.U = U
         self._Ut = np.ascontiguousarray(np.swapaxes(U, 1, 2))
-        # state rows: rotated means m̃ (d), variances p along the eigenvectors (d)
-        self._state = np.empty((2 * d, n * C))
+        self._r_plus_q = np.ascontiguousarray((r.T + self.q)[:, :, None])        # (d, C, 1)
+        # two buffers (4d, C*N): the state, rotated means m̃ (d rows) and variances p along
+        # the eigenvectors (d rows), then the scratch of a step, s = p + q + r (d rows) and
+        # the residual ỹ - m̃ (d rows): one take gathers what an update needs. A resampling
+        # step writes the resampled state into the other buffer and swaps.
+        self._buffers = [np.empty((4 * d, C * n)), np.empty((4 * d, C * n))]
+        current = self._buffers[0]
         rotated = np.einsum('cji,cj->ic', U, model.means)          # (d, C): U_cᵀ m_c
-        self._state[:d] = np.broadcast_to(rotated[:, None, :], (d, n, C)).reshape(d, -1)
-        self._state[d:] = model.initial_mean_variance
-        self._spare = np.empty_like(self._state)
-        # r + q of every column (S = p + q + r), laid out as the state: one pass
-        self._r_plus_q = np.broadcast_to((r.T + self.q)[:, None, :], (d, n, C)).reshape(d, -1).copy()
-        # scratch: s = p + q + r (d), residual ỹ - m̃ (d)
-        self._scratch = np.empty((2 * d, n * C))
+        current[:d] = np.broadcast_to(rotated[:, :, None], (d, C, n)).reshape(d, -1)
+        current[d:2 * d] = model.initial_mean_variance
         self._half_d_log2pi = 0.5 * d * LOG_2PI
 
+    def columns(self, particles: np.ndarray, components: np.ndarray) -> np.ndarray:
+        """Column index of each (particle, component)."""
+        return components * self.n + particles
+
     def log_likelihood(self, y: np.ndarray, noise_state) -> np.ndarray:
-        """(N*C,) log N(y; m_c, P_c + q I + R_c) of every column (into scratch)."""
+        """(C, N) log N(y; m_c, P_c + q I + R_c) of every (component, particle) (into scratch)."""
         d, n, C = self.d, self.n, self.C
-        state, scratch = self._state, self._scratch
-        s, residual = scratch[:d], scratch[d:]
-        np.add(state[d:], self._r_plus_q, out=s)
+        buffer = self._buffers[0]
+        s, residual = buffer[2 * d:3 * d], buffer[3 * d:]
+        np.add(_view(buffer[d:2 * d], (d, C, n)), self._r_plus_q, out=_view(s, (d, C, n)))
         y_rot = (self._Ut @ y).T                                          # (d, C)
-        np.subtract(y_rot[:, None, :], _view(state[:d], (d, n, C)), out=_view(residual, (d, n, C)))
+        np.subtract(y_rot[:, :, None], _view(buffer[:d], (d, C, n)), out=_view(residual, (d, C, n)))
         quad = residual * residual
         quad /= s
         maha = quad[0] if d == 1 else np.add(quad[0], quad[1])
@@ -75,17 +81,14 @@ class EigenRegions:
         log_lik += maha
         log_lik *= -0.5
         log_lik -= self._half_d_log2pi
-        return log_lik
+        return _view(log_lik, (C, n))
 
     def propose(self, source: np.ndarray, y, noise_state):
         """Updated (m̃, p) of the columns ``source`` from the scratch of ``log_likelihood``."""
         d = self.d
-        s = self._scratch[:d].take(source, axis=1)
-        residual = self._scratch[d:].take(source, axis=1)
-        p = self._state[d:].take(source, axis=1)
+        m, p, s, residual = _view(self._buffers[0].take(source, axis=1), (4, d, len(source)))
         p += self.q                                                       # predicted
         gain = np.divide(p, s)
-        m = self._state[:d].take(source, axis=1)
         m += gain * residual
         p -= gain * p
         return m, p, {}
@@ -94,34 +97,36 @@ class EigenRegions:
         """Resample (``ancestors`` or None), predict every column, write the updated ones."""
         d, n, C = self.d, self.n, self.C
         if ancestors is not None:
-            np.take(self._state.reshape(-1, n, C), ancestors, axis=1,
-                    out=self._spare.reshape(-1, n, C))
-            self._state, self._spare = self._spare, self._state
-        p_all = self._state[d:]
+            old, new = self._buffers
+            np.take(old[:2 * d].reshape(-1, C, n), ancestors, axis=2,
+                    out=new[:2 * d].reshape(-1, C, n))
+            self._buffers.reverse()
+        state = self._buffers[0]
+        p_all = state[d:2 * d]
         if self.q > 0:
             np.add(p_all, self.q, out=p_all)
         m, p, _ = proposal
-        self._state[:d, target] = m
+        state[:d, target] = m
         p_all[:, target] = p
 
     def weighted_means(self, weights: np.ndarray) -> np.ndarray:
         """(C, d) Σ_i w_i m_ic."""
         d, n, C = self.d, self.n, self.C
-        rotated = _view(self._state[:d], (d, n, C)).transpose(0, 2, 1) @ weights     # (d, C)
+        rotated = _view(self._buffers[0][:d], (d, C, n)) @ weights                  # (d, C)
         return np.einsum('cij,jc->ci', self.U, rotated)
 
     @property
     def m(self) -> np.ndarray:
         """(N, C, d) Kalman means of the region means."""
         d, n, C = self.d, self.n, self.C
-        return np.einsum('cij,jnc->nci', self.U, _view(self._state[:d], (d, n, C)))
+        return np.einsum('cij,jcn->nci', self.U, _view(self._buffers[0][:d], (d, C, n)))
 
     @property
     def P(self) -> np.ndarray:
         """(N, C, d, d) their covariances."""
         d, n, C = self.d, self.n, self.C
-        p = _view(self._state[d:], (d, n, C)).transpose(1, 2, 0)               # (N, C, d)
-        return np.einsum('cij,ncj,ckj->ncik', self.U, p, self.U)
+        p = _view(self._buffers[0][d:2 * d], (d, C, n))
+        return np.einsum('cij,jcn,ckj->ncik', self.U, p, self.U)
 
 
 class FullRegions:
@@ -152,6 +157,10 @@ class FullRegions:
         self._diagL = self._scratch[d * (d + 1):]
         self._half_d_log2pi = 0.5 * d * LOG_2PI
 
+    def columns(self, particles: np.ndarray, components: np.ndarray) -> np.ndarray:
+        """Column index of each (particle, component)."""
+        return particles * self.C + components
+
     def _P_entries(self):
         d, n, C = self.d, self.n, self.C
         return _view(self._state[d:], (d, d, n, C))
@@ -171,7 +180,7 @@ class FullRegions:
         log_lik = maha + log_det
         log_lik *= -0.5
         log_lik -= self._half_d_log2pi
-        return log_lik
+        return log_lik.reshape(self.n, self.C).T                          # (C, N) view
 
     def propose(self, source: np.ndarray, y, noise_state):
         d, C = self.d, self.C
@@ -179,7 +188,7 @@ class FullRegions:
         P = self._state[d:].take(source, axis=1)
         if self.q > 0:
             P[::d + 1] += self.q                                              # predicted P
-        rows, comps = np.divmod(source, C)
+        rows, comps = np.divmod(source, C)       # particle-major columns
         m_new, P_new, changes = self.noise.update(noise_state, rows, comps, m,
                                                   P.reshape(d, d, -1), y)
         P_new = P_new.reshape(d * d, -1)
