@@ -80,9 +80,10 @@ def five_surface_model(calibration) -> dict:
     return params
 
 
-def run(params: dict, values, particles: int, seed: int) -> dict:
+def run(params: dict, values, particles: int, seed: int, overrides: dict) -> dict:
     from road_classifier.rbmcda import RBMCDAFilter
-    filt = RBMCDAFilter.from_params(params, n_particles=particles, rng=np.random.default_rng(seed))
+    filt = RBMCDAFilter.from_params(params, n_particles=particles, rng=np.random.default_rng(seed),
+                                    **overrides)
     k = len(values)
     filtered = np.zeros(k, dtype=int)
     best = np.zeros(k, dtype=int)
@@ -109,7 +110,10 @@ def main(argv=None):
     parser.add_argument('--particles', type=int, nargs='+', default=[10, 100])
     parser.add_argument('--drives', nargs='+', default=['paper', 'calibration', 'shifted', 'five_surfaces'])
     parser.add_argument('--label', default='', help='printed with each line (e.g. before / after)')
+    parser.add_argument('--order', choices=('previous', 'adapted'),
+                        help='resampling_order (default: the parameter file\'s)')
     args = parser.parse_args(argv)
+    overrides = {'resampling_order': args.order} if args.order else {}
     from road_classifier.params import default_params_path, load_params
     data = drives()
     bundled = load_params(default_params_path())
@@ -122,12 +126,12 @@ def main(argv=None):
             figures = {key: [] for key in ('filtered', 'smoothed', 'retrospective', 'best_particle')}
             finite, evidence = True, []
             for seed in args.seeds:
-                result = run(models[name], values, particles, seed)
+                result = run(models[name], values, particles, seed, overrides)
                 for key in figures:
                     figures[key].append(int(np.sum(result[key][road] != types[road])))
                 finite &= result['finite_log_evidence']
                 evidence.append(result['log_evidence'])
-            line = {'label': args.label, 'drive': name, 'particles': particles,
+            line = {'label': args.label, 'order': args.order, 'drive': name, 'particles': particles,
                     'non_clutter': int(road.sum()), 'seeds': args.seeds}
             for key, counts in figures.items():
                 line[key] = {'mean': float(np.mean(counts)), 'per_seed': counts}

@@ -1,4 +1,10 @@
-"""`road_classifier bench`: time one RBMCDA step on a synthetic problem, print one JSON line."""
+"""`road_classifier bench`: time one RBMCDA step on a synthetic problem, print one JSON line.
+
+The synthetic drive is like the paper's: T regions of standard deviation 0.03, the second 1.5
+standard deviations from the first (as dry and wet tarmac overlap), 2 % clutter uniform over the
+unit cube, each type driven for 100 steps in turn, so that the weights degenerate now and then
+and the filter resamples (the paper drive resamples on 0.9 % of its steps at 100 particles); the
+line gives the fraction of steps that resampled and their median time."""
 from __future__ import annotations
 
 import argparse
@@ -12,23 +18,28 @@ from .rbmcda import RBMCDAFilter
 
 
 def synthetic_params(n_types: int, dim: int, rng: np.random.Generator) -> dict:
-    """T well-spread Gaussian regions in the unit cube of R^d, standard deviation 0.03."""
+    """T Gaussian regions in the unit cube of R^d, standard deviation 0.03, the second one
+    overlapping the first (1.5 standard deviations apart)."""
     means = rng.uniform(0.2, 0.8, size=(n_types, dim))
+    if n_types > 1:
+        means[1] = means[0] + 1.5 * 0.03 / np.sqrt(dim)
     covs = np.broadcast_to(np.eye(dim) * 0.03 ** 2, (n_types, dim, dim))
     return {'type_names': [f'type{j + 1}' for j in range(n_types)], 'dimension': dim,
             'region_means': means.ravel().tolist(), 'region_covariances': covs.ravel().tolist(),
             'measurement_volume': 1.0}
 
 
-def time_steps(filt, measurements) -> np.ndarray:
-    """Seconds of each step."""
+def time_steps(filt, measurements) -> tuple[np.ndarray, np.ndarray]:
+    """Seconds of each step, and whether it resampled."""
     out = np.empty(len(measurements))
+    resampled = np.zeros(len(measurements), dtype=bool)
     clock = time.perf_counter
     for k, y in enumerate(measurements):
         start = clock()
-        filt.step(y)
+        result = filt.step(y)
         out[k] = clock() - start
-    return out
+        resampled[k] = result.resampled
+    return out, resampled
 
 
 def main(argv=None):
@@ -51,9 +62,14 @@ def main(argv=None):
     means = np.asarray(params['region_means']).reshape(args.types, args.dim)
     truth = (np.arange(args.steps) // 100) % args.types
     measurements = means[truth] + rng.normal(0.0, 0.03, size=(args.steps, args.dim))
-    seconds = time_steps(filt, measurements)
+    clutter = rng.random(args.steps) < 0.02
+    measurements[clutter] = rng.uniform(0.0, 1.0, size=(int(clutter.sum()), args.dim))
+    seconds, resampled = time_steps(filt, measurements)
     print_json_line({'us_per_step': float(np.median(seconds) * 1e6),
                      'us_per_step_mean': float(seconds.mean() * 1e6),
+                     'resampled_fraction': float(resampled.mean()),
+                     'us_per_resampling_step': float(np.median(seconds[resampled]) * 1e6)
+                     if resampled.any() else None,
                      'particles': args.particles, 'steps': args.steps, 'types': args.types,
                      'dim': args.dim, 'noise': args.noise, 'prior': args.prior})
 

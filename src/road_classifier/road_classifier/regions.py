@@ -56,6 +56,7 @@ class EigenRegions:
         current[:d] = np.broadcast_to(rotated[:, :, None], (d, C, n)).reshape(d, -1)
         current[d:2 * d] = model.initial_mean_variance
         self._half_d_log2pi = 0.5 * d * LOG_2PI
+        self._work = (np.empty((d, C * n)), np.empty(C * n), np.empty(C * n))
 
     def columns(self, particles: np.ndarray, components: np.ndarray) -> np.ndarray:
         """Column index of each (particle, component)."""
@@ -69,19 +70,19 @@ class EigenRegions:
         np.add(_view(buffer[d:2 * d], (d, C, n)), self._r_plus_q, out=_view(s, (d, C, n)))
         y_rot = (self._Ut @ y).T                                          # (d, C)
         np.subtract(y_rot[:, :, None], _view(buffer[:d], (d, C, n)), out=_view(residual, (d, C, n)))
-        quad = residual * residual
-        quad /= s
-        maha = quad[0] if d == 1 else np.add(quad[0], quad[1])
-        for j in range(2, d):
-            np.add(maha, quad[j], out=maha)
-        det = s[0] if d == 1 else s[0] * s[1]
-        for j in range(2, d):
-            det *= s[j]
-        log_lik = np.log(det)
-        log_lik += maha
+        quad, total, log_lik = self._work             # preallocated: no page faults per step
+        np.multiply(residual, residual, out=quad)
+        np.divide(quad, s, out=quad)
+        np.copyto(total, quad[0])
+        np.copyto(log_lik, s[0])                      # det S, then its log
+        for j in range(1, d):
+            np.add(total, quad[j], out=total)
+            np.multiply(log_lik, s[j], out=log_lik)
+        np.log(log_lik, out=log_lik)
+        log_lik += total
         log_lik *= -0.5
         log_lik -= self._half_d_log2pi
-        return _view(log_lik, (C, n))
+        return _view(log_lik, (C, n))           # valid until the next call
 
     def propose(self, source: np.ndarray, y, noise_state):
         """Updated (m̃, p) of the columns ``source`` from the scratch of ``log_likelihood``."""
