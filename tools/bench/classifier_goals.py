@@ -95,9 +95,10 @@ def run(params: dict, values, particles: int, seed: int, overrides: dict) -> dic
         best[j] = getattr(result, 'best_particle_type', result.road_type)
         finite &= math.isfinite(getattr(result, 'log_evidence', math.nan))
         if result.smoothed is not None:
-            step, value = result.smoothed
+            step, value = result.smoothed[:2]
             smoothed[step] = value if np.ndim(value) == 0 else int(np.argmax(value))
-    for step, value in filt.fixed_lag():
+    for lagged in filt.fixed_lag():
+        step, value = lagged[:2]
         smoothed[step] = value if np.ndim(value) == 0 else int(np.argmax(value))
     return {'filtered': filtered, 'best_particle': best, 'smoothed': smoothed,
             'retrospective': filt.best_history(), 'finite_log_evidence': bool(finite),
