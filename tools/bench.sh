@@ -4,6 +4,7 @@
 #   tools/bench.sh offline      friction_fusion offline over bags/paper (100 particles)
 #   tools/bench.sh graph        live graph: --max-rate throughput, latency at 100 and 1000 particles
 #   tools/bench.sh memory       live graph over a one-hour drive at full rate: node memory
+#   tools/bench.sh goals        classifier goals of issue 11: misclassifications over drives and seeds
 # Run on a quiet machine; each prints JSON lines.
 set -euo pipefail
 source "$(dirname "$0")/local_graph.sh" 61
@@ -18,6 +19,9 @@ if [[ $what == classifier || $what == all ]]; then
       ./run road_classifier bench --particles "$n" --steps "$steps" --noise "$noise"
     done
   done
+fi
+if [[ $what == goals || $what == all ]]; then
+  (set +u; source tools/env.sh; python tools/bench/classifier_goals.py --label "$(git rev-parse --short HEAD)")
 fi
 if [[ $what == offline || $what == all ]]; then
   rm -rf "$work/offline"
