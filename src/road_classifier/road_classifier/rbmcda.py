@@ -37,8 +37,7 @@ from .params import validate_params
 from .priors import make_prior
 from .regions import make_regions
 from .resampling import RESAMPLERS, effective_sample_size
-from .summaries import (ancestral_line, association_marginal, fixed_lag_marginal,
-                        log_mean_exp_weighted)
+from .summaries import ancestral_line, association_marginal, fixed_lag_marginal
 
 ORDERS = ('previous', 'adapted')
 

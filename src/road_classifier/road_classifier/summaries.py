@@ -7,13 +7,12 @@ kept out of the filter's step so that each can be read, tested and switched on i
   particle's association at step k (its ancestral line): /road/classification_smoothed;
 - :func:`ancestral_line`: one particle's association history traced back through the
   ancestors (the paper's retrospective figure, the final best particle):
-  /road/classification_retrospective;
-- :func:`log_mean_exp_weighted`: log Σ w_i exp(a_i), the step's log predictive likelihood
-  log p(y_k | y_1:k-1) from the normalised previous weights and the per-particle normalisers.
+  /road/classification_retrospective.
+
+The evidence, log p(y_k | y_1:k-1) = log Σ w_i Z_i, is the log-sum-exp the step computes to
+normalise its weights (rbmcda), so it is kept there rather than computed twice.
 """
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
@@ -41,13 +40,3 @@ def ancestral_line(ancestry: list, particle: int) -> np.ndarray:
         out[step] = types[particle]
         particle = int(ancestors[particle])
     return out
-
-
-def log_mean_exp_weighted(logw: np.ndarray, values: np.ndarray) -> float:
-    """log Σ_i exp(logw_i + values_i) for normalised log-weights; -inf or NaN when no term is
-    finite."""
-    terms = logw + values
-    top = float(terms.max())
-    if not math.isfinite(top):
-        return top
-    return top + math.log(float(np.exp(terms - top).sum()))
