@@ -6,6 +6,7 @@
 #   tools/bench.sh memory       live graph over a one-hour drive at full rate: node memory
 #   tools/bench.sh sensor       classifier on drives whose sensor noise is 1.0/1.3/1.6x its
 #                               calibration's, seeds 0-4, the default noise model and fixed
+#   tools/bench.sh goals        classifier goals of issue 11: misclassifications over drives and seeds
 # Run on a quiet machine; each prints JSON lines.
 set -euo pipefail
 source "$(dirname "$0")/local_graph.sh" 61
@@ -20,6 +21,9 @@ if [[ $what == classifier || $what == all ]]; then
       ./run road_classifier bench --particles "$n" --steps "$steps" --noise "$noise"
     done
   done
+fi
+if [[ $what == goals || $what == all ]]; then
+  (set +u; source tools/env.sh; python tools/bench/classifier_goals.py --label "$(git rev-parse --short HEAD)")
 fi
 if [[ $what == offline || $what == all ]]; then
   rm -rf "$work/offline"

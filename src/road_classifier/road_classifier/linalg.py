@@ -73,26 +73,6 @@ def cholesky_columns(K: np.ndarray, diag: np.ndarray):
     return log_det
 
 
-def kalman_update_columns(G: np.ndarray, d: int) -> None:
-    """Kalman update (H = I) in place of n gathered columns G (rows, n) laid out as the filter's
-    store: m (d) | P (d*d) | K (d x (2d + 1)) | ..., K as left by :func:`cholesky_columns` from
-    [S; m - y; P]: K[j] = (L[:, j], -z_j, W[j]) with z = L⁻¹ (y - m), W = L⁻¹ P. Then
-    m ← m + Wᵀ z and P ← P - Wᵀ W (exactly symmetric when P is): the operations of
-    :func:`factored_kalman_update` in the same order, bit for bit (its symmetrisation is the
-    identity on that exactly symmetric result)."""
-    n = G.shape[1]
-    dd = d * d
-    X = G[d + dd:d + dd + d * (2 * d + 1)].reshape(d, 2 * d + 1, n)[:, d:]   # (d, d+1, n)
-    outer = X[:, :, None] * X[:, None, 1:]       # (d, d+1, d, n): -z_j W[j], W[j] W[j]ᵀ
-    total = outer[0]
-    if d > 1:
-        total = np.add(total, outer[1])
-    for j in range(2, d):
-        np.add(total, outer[j], out=total)
-    update = G[:d + dd]
-    np.subtract(update, total.reshape(d + dd, n), out=update)   # m - (-Wᵀz), P - WᵀW
-
-
 def factored_kalman_update(m, P, L, z):
     """Kalman update (H = I) of n rows, entry-major: m (d, n), P (d, d, n), given the Cholesky
     entries L of S = P + R and z = L⁻¹ (y - m): with W = L⁻¹ P, m + Wᵀ z and P - Wᵀ W (no
