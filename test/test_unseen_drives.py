@@ -13,7 +13,9 @@ misclassified non-clutter smoothed 3-6 of ~4550 (≤ 0.13 %), filtered 23-81 (�
 median abs error 0.001-0.005, none overestimating by > 0.2; final μ of every type with valid μ
 within 0.011 of truth; RMSE of the road under the car over the second half 0.041-0.080; coverage
 100 %. Seed 1: 6 / 63 misclassified, 9 valid μ (median error 0.0047), final errors ≤ 0.011,
-second-half RMSE 0.051.
+second-half RMSE 0.051 (fixed region noise); with the default vb-full (issue 17): 7 / 47
+misclassified, 9 valid μ (0.005), final errors ≤ 0.011, second-half RMSE 0.040, RMSE 0.083,
+lower quantile above the truth on 0.23 %.
 
 The reported 5 % lower quantile `mu_lower_quantile` exceeds the true μ on at most 5 % of road
 measurements: measured 0.5 % (was 17.5 % before the fusion attributed a μ by its excitation span:
@@ -78,8 +80,8 @@ def test_road_classification_on_the_unseen_drive(unseen_run):
     _, _, figures, _ = unseen_run
     smoothed, filtered = figures['classification_smoothed'], figures['classification_filtered']
     assert smoothed['missing'] == filtered['missing'] == 0
-    assert smoothed['misclassified'] <= 0.005 * smoothed['steps'], smoothed     # measured 6 / 4544
-    assert filtered['misclassified'] <= 0.03 * filtered['steps'], filtered      # measured 63 / 4544
+    assert smoothed['misclassified'] <= 0.005 * smoothed['steps'], smoothed     # measured 7 / 4544 (vb-full)
+    assert filtered['misclassified'] <= 0.03 * filtered['steps'], filtered      # measured 47 / 4544 (vb-full)
 
 
 def test_vehicle_dynamics_mu_on_the_unseen_drive(unseen_run):
