@@ -68,12 +68,18 @@ def test_the_unseen_surface_is_classified_and_its_friction_learnt(five_surfaces)
 
 def test_the_bundled_model_on_this_road_raises_the_clutter_alarm(five_surfaces):
     """Without training, gravel and the other regions are unexplained: the classifier's clutter
-    watch says so (the node turns its diagnostics WARN); with the trained file it stays quiet."""
+    and noise watches say so (the node turns its diagnostics WARN); with the trained file the
+    clutter watch stays quiet."""
     tmp, _, _, trained_run = five_surfaces
     assert trained_run['clutter_alarm_steps'] == 0
     untrained = run_exe('friction_fusion', 'offline', tmp / 'drive', '-o', tmp / 'untrained',
                         check=True, timeout=600)
-    assert json.loads(untrained.stdout)['clutter_alarm_steps'] >= 200     # > 10 s of the drive
+    summary = json.loads(untrained.stdout)
+    # with the default vb-full the regions widen to take the other surfaces' measurements, so
+    # fewer are clutter (measured 85 steps; 494 with fixed) and the noise watch says the rest
+    # (measured 1526 of 4200 steps, ratio 1.52 at the end)
+    assert summary['clutter_alarm_steps'] >= 50
+    assert summary['noise_alarm_steps'] >= 1000 and summary['sensor_noise_ratio'] > 1.35
 
 
 def test_an_untrained_surface_gets_the_conservative_friction(tmp_path):
