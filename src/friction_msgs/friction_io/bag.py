@@ -5,7 +5,7 @@ Topic names and types the whole system uses are defined here once (``TOPICS``).
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Iterator, Mapping
 
@@ -82,50 +82,172 @@ def check_input_bag(path: str | os.PathLike) -> Path:
     return path
 
 
+@dataclass
+class BagReport:
+    """What reading a bag found beyond its messages (filled in by :func:`read_bag`)."""
+    messages: int = 0
+    first_ns: int | None = None
+    last_ns: int | None = None
+    cuts: list = field(default_factory=list)          # (file, byte offset, reason) of cut files
+    bad_chunks: list = field(default_factory=list)    # (file, byte offset, reason) skipped
+
+    @property
+    def truncated(self) -> bool:
+        return bool(self.cuts)
+
+
+@dataclass
+class _Connection:
+    topic: str
+    msgtype: str
+
+
+def _warn(line: str) -> None:
+    import sys
+    print(f'warning: {line}', file=sys.stderr, flush=True)
+
+
+def mcap_files(path: Path) -> list[Path]:
+    """The MCAP files of a bag (a directory or one .mcap file); empty for other storage.
+
+    metadata.yaml is not needed: a recorder killed before writing it, or one that wrote it mid-way
+    (stale counts), still leaves readable MCAP files, so the directory's files are used.
+    """
+    if path.is_file():
+        return [path] if path.suffix == '.mcap' else []
+    return sorted(p for p in path.glob('*.mcap') if p.is_file())
+
+
 def read_bag(path: str | os.PathLike, topics: Iterable[str] | None = None,
-             required: Iterable[str] = ()) -> Iterator[BagMessage]:
+             required: Iterable[str] = (), report: BagReport | None = None) -> Iterator[BagMessage]:
     """Yield the messages of ``topics`` (all when None) in bag-time order, decoded.
 
-    Raises :class:`UserError` (one clear line) for a missing, unreadable or truncated bag, or one
-    lacking a ``required`` topic. Reads every storage rosbags reads (mcap, sqlite3) and uses the
-    message definitions stored in the bag, so bags written by other tools work.
+    Raises :class:`UserError` (one clear line) for a missing or unreadable bag, or one lacking a
+    ``required`` topic. Reads every storage rosbags reads (mcap, sqlite3) and uses the message
+    definitions stored in the bag, so bags written by other tools work. An MCAP file cut by a
+    power loss is read up to its last complete record, and a chunk that fails its CRC is skipped;
+    each is said in one warning line on stderr, and recorded in ``report``.
     """
-    from rosbags.highlevel import AnyReader
     path = check_input_bag(path)
+    report = report if report is not None else BagReport()
+    files = mcap_files(path)
+    if files:
+        yield from _read_mcap(path, files, topics, required, report)
+    else:
+        yield from _read_rosbags(path, topics, required, report)
+
+
+def _check_connections(path, connections, topics, required):
+    present = {c.topic for c in connections}
+    missing = [t for t in required if t not in present]
+    if missing:
+        raise UserError(f'bag {path} lacks topic(s) {", ".join(missing)} '
+                        f'(it has: {", ".join(sorted(present)) or "none"})')
+    wanted = None if topics is None else set(topics)
+    conns = [c for c in connections if wanted is None or c.topic in wanted]
+    for conn in conns:
+        expected = TOPICS.get(conn.topic)
+        if expected is not None and conn.msgtype != expected:
+            raise UserError(f'bag {path}: topic {conn.topic} has type {conn.msgtype}, '
+                            f'expected {expected}')
+    return conns
+
+
+def _decoded(path, conn, log_time, raw, deserialize, report) -> BagMessage:
+    try:
+        msg = deserialize(raw, conn.msgtype)
+    except Exception as exc:  # noqa: BLE001
+        raise UserError(f'bag {path}: cannot decode a {conn.msgtype} message on '
+                        f'{conn.topic}: {exc}') from None
+    header = getattr(msg, 'header', None)
+    stamp = stamp_to_ns(header.stamp) if header is not None else None
+    report.messages += 1
+    report.first_ns = log_time if report.first_ns is None else min(report.first_ns, log_time)
+    report.last_ns = log_time if report.last_ns is None else max(report.last_ns, log_time)
+    return BagMessage(conn.topic, conn.msgtype, int(log_time), stamp, msg, bytes(raw))
+
+
+def _read_mcap(path, files, topics, required, report):
+    from . import mcap_scan
+    scans = []
+    for file in files:
+        try:
+            scans.append(mcap_scan.scan(file))
+        except (OSError, ValueError) as exc:
+            raise UserError(f'cannot open bag {path}: {exc}') from None
+    connections = {}   # (file index, channel id) -> _Connection
+    for index, file_scan in enumerate(scans):
+        for channel in file_scan.channels.values():
+            schema = file_scan.schemas.get(channel.schema_id)
+            if schema is None:
+                continue
+            connections[index, channel.id] = _Connection(channel.topic, schema.name)
+    conns = _check_connections(path, list(connections.values()), topics, required)
+    store = _bag_typestore(path, scans)
+    wanted = [{cid for (i, cid), c in connections.items() if i == index and c in conns}
+              for index in range(len(scans))]
+
+    def on_bad_chunk(file_scan, offset, reason):
+        report.bad_chunks.append((str(file_scan.path), offset, reason))
+        _warn(f'bag {path}: chunk at byte {offset} of {file_scan.path.name} skipped ({reason})')
+
+    for index, channel_id, log_time, raw in mcap_scan.messages(scans, wanted, on_bad_chunk):
+        yield _decoded(path, connections[index, channel_id], log_time, raw, store.deserialize_cdr, report)
+    for file_scan in scans:
+        if file_scan.cut_at is not None:
+            report.cuts.append((str(file_scan.path), file_scan.cut_at, file_scan.cut_reason))
+            where = file_scan.path.name if len(scans) > 1 else ''
+            up_to = ('nothing' if report.last_ns is None else
+                     f'{(report.last_ns - report.first_ns) * 1e-9:.3f} s (log time {report.last_ns} ns)')
+            _warn(f'bag {path}{" file " + where if where else ""} is cut at byte {file_scan.cut_at}: '
+                  f'{report.messages} messages read, up to {up_to}')
+
+
+def _bag_typestore(path, scans):
+    """A typestore with the bag's own definitions (as rosbags' AnyReader builds it), else ours."""
+    from rosbags.typesys import Stores, get_typestore, get_types_from_idl, get_types_from_msg
+    types = {}
+    try:
+        for file_scan in scans:
+            for schema in file_scan.schemas.values():
+                text = schema.data.decode()
+                if schema.encoding == 'ros2msg':
+                    types.update(get_types_from_msg(text, schema.name))
+                elif schema.encoding in ('ros2idl', 'omgidl'):
+                    sep = '=' * 80 + '\n'
+                    parts = text.split(sep)[1:] if text.startswith(f'{sep}IDL: ') else [text]
+                    for part in parts:
+                        types.update(get_types_from_idl(part.split('\n', 1)[1] if part.startswith('IDL: ')
+                                                        else part))
+    except Exception as exc:  # noqa: BLE001 - a definition rosbags cannot parse
+        raise UserError(f'bag {path}: unreadable message definition: {exc}') from None
+    if not types:
+        return typestore()
+    store = get_typestore(Stores.EMPTY)
+    store.register(types)
+    return store
+
+
+def _read_rosbags(path, topics, required, report):
+    from rosbags.highlevel import AnyReader
     try:
         reader = AnyReader([path], default_typestore=typestore())
         reader.open()
     except Exception as exc:  # noqa: BLE001 - rosbags raises several types for unreadable bags
-        raise UserError(f'cannot open bag {path}: {exc}') from None
+        hint = '' if (path / 'metadata.yaml').exists() or path.is_file() else \
+            ' (no metadata.yaml: friction_fusion reindex rebuilds it)'
+        raise UserError(f'cannot open bag {path}: {exc}{hint}') from None
     try:
-        present = {c.topic for c in reader.connections}
-        missing = [t for t in required if t not in present]
-        if missing:
-            raise UserError(f'bag {path} lacks topic(s) {", ".join(missing)} '
-                            f'(it has: {", ".join(sorted(present)) or "none"})')
-        wanted = None if topics is None else set(topics)
-        conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
-        for expected_topic, expected_type in TOPICS.items():
-            for conn in conns:
-                if conn.topic == expected_topic and conn.msgtype != expected_type:
-                    raise UserError(f'bag {path}: topic {conn.topic} has type {conn.msgtype}, '
-                                    f'expected {expected_type}')
+        conns = _check_connections(path, reader.connections, topics, required)
         if not conns:
             return
         try:
             for conn, log_time, raw in reader.messages(connections=conns):
-                try:
-                    msg = reader.deserialize(raw, conn.msgtype)
-                except Exception as exc:  # noqa: BLE001
-                    raise UserError(f'bag {path}: cannot decode a {conn.msgtype} message on '
-                                    f'{conn.topic}: {exc}') from None
-                header = getattr(msg, 'header', None)
-                stamp = stamp_to_ns(header.stamp) if header is not None else None
-                yield BagMessage(conn.topic, conn.msgtype, int(log_time), stamp, msg, bytes(raw))
+                yield _decoded(path, conn, int(log_time), raw, reader.deserialize, report)
         except UserError:
             raise
-        except Exception as exc:  # noqa: BLE001 - truncated or corrupt storage
-            raise UserError(f'bag {path} is truncated or corrupt: {exc}') from None
+        except Exception as exc:  # noqa: BLE001 - corrupt storage
+            raise UserError(f'bag {path} is corrupt: {exc}') from None
     finally:
         reader.close()
 

@@ -1,0 +1,216 @@
+"""Tolerant MCAP reading: every complete record of a file, whether it was closed cleanly or cut.
+
+A recorder killed by a power cut leaves an MCAP file without its summary and footer, often
+ending inside a record. The file is walked record by record from the start (never through the
+summary, which a cut file lacks), so whatever was written completely is found. Chunks are
+decoded by the ``mcap`` package, which checks each chunk's CRC; a chunk that fails is reported
+and skipped, the rest is read. A cut inside an uncompressed chunk keeps the complete message
+records before the cut (their CRC cannot be checked: it covers the whole chunk).
+
+``scan(path)`` gives the file's layout (schemas, channels, chunks, where it is cut);
+``messages(scans, channel_ids)`` yields the messages of one or more files in log-time order,
+ties in file order (as rosbags orders them).
+"""
+from __future__ import annotations
+
+import heapq
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterator, Sequence
+
+MAGIC = b'\x89MCAP0\r\n'
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
+OP_LAST = 0x0F          # highest opcode of the MCAP specification (DataEnd)
+_RECORD = struct.Struct('<BQ')           # opcode, body length
+_CHUNK_HEAD = struct.Struct('<QQQI')     # message start/end time, uncompressed size, CRC
+_MESSAGE_HEAD = struct.Struct('<HIQQ')   # channel id, sequence, log time, publish time
+
+
+@dataclass
+class ChunkRef:
+    offset: int                 # file offset of the chunk record
+    start_ns: int
+    end_ns: int
+    compression: str
+    uncompressed_size: int
+    crc: int
+    data: memoryview            # the chunk's (compressed) records
+    partial: bool = False       # cut inside this chunk: only its complete records are kept
+
+
+@dataclass
+class McapScan:
+    path: Path
+    size: int
+    complete: bool = False               # footer and end magic found
+    cut_at: int | None = None            # byte offset where the complete records end (cut files)
+    cut_reason: str = ''
+    schemas: dict = field(default_factory=dict)    # id -> mcap.records.Schema
+    channels: dict = field(default_factory=dict)   # id -> mcap.records.Channel
+    chunks: list = field(default_factory=list)     # ChunkRef, file order
+    loose: list = field(default_factory=list)      # (log_time, offset, 0, channel_id, data) outside chunks
+    bad_chunks: dict = field(default_factory=dict)  # offset -> reason (CRC, decompression, layout)
+
+
+class NotMcap(ValueError):
+    """The file does not start with the MCAP magic."""
+
+
+def scan(path: str | Path) -> McapScan:
+    """Walk ``path`` record by record; see the module docstring."""
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Channel, Schema
+    import io
+    path = Path(path)
+    data = memoryview(path.read_bytes())
+    result = McapScan(path, len(data))
+    if bytes(data[:len(MAGIC)]) != MAGIC[:len(data)]:
+        raise NotMcap(f'{path} is not an MCAP file')
+    if len(data) < len(MAGIC):
+        result.cut_at, result.cut_reason = 0, 'no complete start magic'
+        return result
+
+    def body_stream(start, end):
+        return ReadDataStream(io.BytesIO(data[start:end]))
+
+    pos = len(MAGIC)
+    while True:
+        if pos + _RECORD.size > len(data):
+            result.cut_at, result.cut_reason = pos, 'ends between records'
+            break
+        opcode, length = _RECORD.unpack_from(data, pos)
+        start, end = pos + _RECORD.size, pos + _RECORD.size + length
+        if opcode == 0 or opcode > OP_LAST:
+            result.cut_at, result.cut_reason = pos, f'unreadable record (opcode {opcode:#x})'
+            break
+        if end > len(data):
+            result.cut_at, result.cut_reason = pos, 'ends inside a record'
+            if opcode == OP_CHUNK:
+                partial = _chunk_ref(data, pos, start, len(data), partial=True)
+                if partial is not None:
+                    result.chunks.append(partial)
+            break
+        if opcode == OP_SCHEMA:
+            schema = Schema.read(body_stream(start, end))
+            result.schemas[schema.id] = schema
+        elif opcode == OP_CHANNEL:
+            channel = Channel.read(body_stream(start, end))
+            result.channels[channel.id] = channel
+        elif opcode == OP_MESSAGE:
+            channel_id, _, log_time, _ = _MESSAGE_HEAD.unpack_from(data, start)
+            result.loose.append((log_time, pos, 0, channel_id, bytes(data[start + _MESSAGE_HEAD.size:end])))
+        elif opcode == OP_CHUNK:
+            chunk = _chunk_ref(data, pos, start, end)
+            if chunk is None:
+                result.bad_chunks[pos] = 'unreadable chunk header'
+            else:
+                result.chunks.append(chunk)
+        elif opcode == OP_FOOTER:
+            if bytes(data[end:end + len(MAGIC)]) == MAGIC:
+                result.complete = True
+            else:
+                result.cut_at, result.cut_reason = end, 'no end magic after the footer'
+            break
+        pos = end
+    if not result.complete or not result.channels:
+        # A cut file has no summary: its schemas and channels are inside the chunks.
+        for chunk in result.chunks:
+            try:
+                records = _chunk_records(chunk)
+            except Exception as exc:  # noqa: BLE001 - CRC, decompression or layout
+                result.bad_chunks[chunk.offset] = str(exc)
+                continue
+            for record in records:
+                if isinstance(record, Schema):
+                    result.schemas.setdefault(record.id, record)
+                elif isinstance(record, Channel):
+                    result.channels.setdefault(record.id, record)
+    return result
+
+
+def _chunk_ref(data: memoryview, offset: int, start: int, end: int, partial: bool = False) -> ChunkRef | None:
+    """The chunk record at ``offset`` (body ``start:end``); None if even its header is cut."""
+    head = start + _CHUNK_HEAD.size
+    if head + 4 > end:
+        return None
+    start_ns, end_ns, size, crc = _CHUNK_HEAD.unpack_from(data, start)
+    (name_len,) = struct.unpack_from('<I', data, head)
+    records_at = head + 4 + name_len + 8
+    if records_at > end:
+        return None
+    compression = bytes(data[head + 4:head + 4 + name_len]).decode('utf-8', 'replace')
+    (records_len,) = struct.unpack_from('<Q', data, records_at - 8)
+    records_end = records_at + records_len
+    if partial:
+        if compression:
+            return None   # a cut compressed stream cannot be decoded
+        records_end = min(records_end, end)
+    elif records_end > end:
+        return None
+    return ChunkRef(offset, start_ns, end_ns, compression, size, crc, data[records_at:records_end], partial)
+
+
+def _complete_prefix(raw: memoryview) -> int:
+    """Length of the complete records at the start of uncompressed chunk content."""
+    pos = 0
+    while pos + _RECORD.size <= len(raw):
+        _, length = _RECORD.unpack_from(raw, pos)
+        if pos + _RECORD.size + length > len(raw):
+            break
+        pos += _RECORD.size + length
+    return pos
+
+
+def _chunk_records(chunk: ChunkRef) -> list:
+    """Schema, Channel and Message records of a chunk, CRC checked by the mcap package."""
+    from mcap.records import Chunk
+    from mcap.stream_reader import breakup_chunk
+    if chunk.partial:
+        prefix = chunk.data[:_complete_prefix(chunk.data)]
+        record = Chunk(compression='', data=bytes(prefix), message_start_time=chunk.start_ns,
+                       message_end_time=chunk.end_ns, uncompressed_crc=0, uncompressed_size=len(prefix))
+    else:
+        record = Chunk(compression=chunk.compression, data=bytes(chunk.data),
+                       message_start_time=chunk.start_ns, message_end_time=chunk.end_ns,
+                       uncompressed_crc=chunk.crc, uncompressed_size=chunk.uncompressed_size)
+    return breakup_chunk(record, validate_crc=True)
+
+
+def messages(scans: Sequence[McapScan], channel_ids: Sequence[set],
+             on_bad_chunk: Callable[[McapScan, int, str], None]) -> Iterator[tuple[int, int, int, bytes]]:
+    """Yield ``(file index, channel id, log time, data)`` of the wanted channels, log-time order.
+
+    ``channel_ids[i]`` are the channels wanted from ``scans[i]``. Chunks are decoded only when
+    the merge reaches their start time; a chunk that fails its CRC (or does not decode) is passed
+    to ``on_bad_chunk`` once and skipped.
+    """
+    from mcap.records import Message
+    sources = []
+    for index, (file_scan, wanted) in enumerate(zip(scans, channel_ids)):
+        loose = sorted((m for m in file_scan.loose if m[3] in wanted), key=lambda m: m[0])
+        sources.append(((t, index, off, i, cid, d) for t, off, i, cid, d in loose))
+        for chunk in file_scan.chunks:
+            sources.append(_chunk_source(file_scan, index, chunk, wanted, on_bad_chunk, Message))
+    for log_time, index, _, seq, channel_id, data in heapq.merge(*sources):
+        if seq >= 0:   # seq -1: a chunk's start-time marker
+            yield index, channel_id, log_time, data
+
+
+def _chunk_source(file_scan, index, chunk, wanted, on_bad_chunk, message_type):
+    # The marker sorts before every message of the chunk, so the chunk is decoded only when the
+    # merge gets there (one chunk in memory at a time for time-ordered files).
+    yield (chunk.start_ns, index, chunk.offset, -1, 0, b'')
+    if chunk.offset in file_scan.bad_chunks:
+        on_bad_chunk(file_scan, chunk.offset, file_scan.bad_chunks[chunk.offset])
+        return
+    try:
+        records = _chunk_records(chunk)
+    except Exception as exc:  # noqa: BLE001 - CRC, decompression or layout
+        file_scan.bad_chunks[chunk.offset] = str(exc)
+        on_bad_chunk(file_scan, chunk.offset, str(exc))
+        return
+    found = [(r.log_time, index, chunk.offset, seq, r.channel_id, r.data)
+             for seq, r in enumerate(records) if isinstance(r, message_type) and r.channel_id in wanted]
+    found.sort(key=lambda m: m[0])   # stable: ties stay in file order
+    yield from found
