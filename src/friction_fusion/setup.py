@@ -25,6 +25,7 @@ setup(
             'bag_info = friction_fusion.bag_info:entry',
             'replay = friction_fusion.replay:entry',
             'record = friction_fusion.record:entry',
+            'reindex = friction_fusion.reindex:entry',
             'evaluate = friction_fusion.evaluate:entry',
             'plot = friction_fusion.plot:entry',
             'fusion_node = friction_fusion.fusion_node:entry',

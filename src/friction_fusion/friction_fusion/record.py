@@ -3,8 +3,11 @@
 Subscribes (reliable, deep queue) to the given topics, by default every topic of the system, and
 writes the received CDR bytes unchanged, with the receive time as log time, into an mcap (or
 sqlite3) rosbag2 that rosbags and ``ros2 bag`` read. Stops on Ctrl-C / SIGTERM, after
-``--duration`` seconds, or ``--idle`` seconds after the last message; the bag is always closed
-cleanly. Topics not known to the system are recorded with the type the graph reports.
+``--duration`` seconds, or ``--idle`` seconds after the last message; the bag is then closed
+cleanly. Every ``--flush-every`` seconds what was received is made durable (chunk ended, file
+fsynced, metadata.yaml rewritten; sqlite3: committed), so a recorder killed outright (SIGKILL,
+power cut) leaves a bag readable up to its last flush; ``friction_fusion reindex`` completes it.
+Topics not known to the system are recorded with the type the graph reports.
 """
 from __future__ import annotations
 
@@ -13,7 +16,8 @@ import signal
 import sys
 import time
 
-from friction_io.bag import TOPICS, BagWriter
+from friction_io.bag import TOPICS
+from friction_io.bag_stream import FlushingBagWriter
 from friction_io.cli import UserError, print_json_line, run_cli
 from friction_io.convert import message_class
 
@@ -31,13 +35,17 @@ def main(argv=None) -> int:
                         help='stop this many seconds after the last message once some arrived (0: never)')
     parser.add_argument('--discover', type=float, default=2.0,
                         help='seconds to look for the types of topics the system does not know (default 2)')
+    parser.add_argument('--flush-every', type=float, default=1.0, metavar='S',
+                        help='make what was received durable every S seconds (default 1)')
     args, ros_args = parser.parse_known_args(argv)
+    if not args.flush_every > 0:
+        raise UserError('--flush-every must be positive')
     topics = args.topics or list(TOPICS)
-    writer = BagWriter(args.output, storage=args.storage)  # checks the output path before ROS starts
+    writer = FlushingBagWriter(args.output, storage=args.storage)  # checks the output path before ROS starts
     return record(writer, topics, args, ros_args)
 
 
-def record(writer: BagWriter, topics, args, ros_args) -> int:
+def record(writer: FlushingBagWriter, topics, args, ros_args) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
@@ -66,11 +74,14 @@ def record(writer: BagWriter, topics, args, ros_args) -> int:
             node.create_subscription(message_class(types[topic]), topic, callback_for(topic, types[topic]),
                                      qos, raw=True)
         _wait_for_publishers(node, executor, topics, args.discover)
-        start = time.monotonic()
+        start = last_flush = time.monotonic()
         try:
             while not stop[0]:
                 executor.spin_once(timeout_sec=0.05)
                 now = time.monotonic()
+                if now - last_flush >= args.flush_every:
+                    writer.flush()
+                    last_flush = now
                 if args.duration and now - start >= args.duration:
                     break
                 if args.idle and last_rx[0] is not None and now - last_rx[0] >= args.idle:

@@ -36,6 +36,7 @@ class ChunkRef:
     uncompressed_size: int
     crc: int
     data: memoryview            # the chunk's (compressed) records
+    data_offset: int            # file offset of ``data``
     partial: bool = False       # cut inside this chunk: only its complete records are kept
 
 
@@ -44,7 +45,7 @@ class McapScan:
     path: Path
     size: int
     complete: bool = False               # footer and end magic found
-    cut_at: int | None = None            # byte offset where the complete records end (cut files)
+    cut_at: int | None = None            # cut files: byte offset where the complete records end
     cut_reason: str = ''
     schemas: dict = field(default_factory=dict)    # id -> mcap.records.Schema
     channels: dict = field(default_factory=dict)   # id -> mcap.records.Channel
@@ -90,6 +91,8 @@ def scan(path: str | Path) -> McapScan:
                 partial = _chunk_ref(data, pos, start, len(data), partial=True)
                 if partial is not None:
                     result.chunks.append(partial)
+                    result.cut_at = partial.data_offset + _complete_prefix(partial.data)
+                    result.cut_reason = 'ends inside a chunk; its complete records are kept'
             break
         if opcode == OP_SCHEMA:
             schema = Schema.read(body_stream(start, end))
@@ -148,7 +151,8 @@ def _chunk_ref(data: memoryview, offset: int, start: int, end: int, partial: boo
         records_end = min(records_end, end)
     elif records_end > end:
         return None
-    return ChunkRef(offset, start_ns, end_ns, compression, size, crc, data[records_at:records_end], partial)
+    return ChunkRef(offset, start_ns, end_ns, compression, size, crc, data[records_at:records_end],
+                    records_at, partial)
 
 
 def _complete_prefix(raw: memoryview) -> int:

@@ -1,0 +1,125 @@
+"""``friction_fusion reindex BAG``: make a cut or unfinished recording a complete rosbag2 again.
+
+Like ``ros2 bag reindex``, it rebuilds ``metadata.yaml`` from the data; for MCAP it also rewrites
+a file that lacks its end (cut by a power loss, or a recorder killed outright) or holds a chunk
+that fails its CRC into a complete MCAP (summary, indexes, footer) holding every complete,
+intact record, in log-time order. A complete, intact file is left as it is. The rewritten file
+replaces the old one in one step. Prints one JSON line: what was kept (messages per topic, time
+span) and, per file, where it was cut and which chunks were dropped.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from friction_io import mcap_scan
+from friction_io.bag import check_input_bag, mcap_files
+from friction_io.bag_metadata import BagTally, TopicTally, fsync_dir, type_hash, write_metadata
+from friction_io.cli import UserError, print_json_line, run_cli
+
+
+def reindex_mcap(bag_dir: Path, file: Path) -> dict:
+    try:
+        scan = mcap_scan.scan(file)
+    except (OSError, ValueError) as exc:
+        raise UserError(f'cannot read {file}: {exc}') from None
+    wanted = set(scan.channels)
+    tally = BagTally()
+    for channel in scan.channels.values():
+        schema = scan.schemas.get(channel.schema_id)
+        msgtype = schema.name if schema is not None else ''
+        tally.topics[channel.topic] = TopicTally(channel.topic, msgtype, _hash_of(msgtype))
+    # Every chunk is decoded (and its CRC checked) before deciding whether to rewrite.
+    records = list(mcap_scan.messages([scan], [wanted], on_bad_chunk=lambda *_: None))
+    rewrite = not scan.complete or bool(scan.bad_chunks)
+    if rewrite:
+        _rewrite(scan, file, records, tally)
+    else:
+        for _, channel_id, log_time, _ in records:
+            tally.add(scan.channels[channel_id].topic, log_time)
+    write_metadata(bag_dir, 'mcap', file.name, tally)
+    return {'file': file.name, 'bytes': scan.size, 'complete_before': scan.complete,
+            'cut_at_byte': scan.cut_at, 'cut_reason': scan.cut_reason or None,
+            'chunks_kept': len(scan.chunks) - len(scan.bad_chunks),
+            'chunks_dropped': [{'byte': off, 'reason': why} for off, why in sorted(scan.bad_chunks.items())],
+            'rewritten': rewrite, 'tally': tally}
+
+
+def _hash_of(msgtype: str) -> str:
+    return type_hash(msgtype) if msgtype else ''
+
+
+def _rewrite(scan, file: Path, records, tally: BagTally) -> None:
+    from mcap.writer import CompressionType, Writer
+    tmp = file.with_name(file.name + '.reindex')
+    with open(tmp, 'wb') as handle:
+        writer = Writer(handle, compression=CompressionType.NONE)
+        writer.start(profile='ros2', library='friction_fusion reindex')
+        schema_ids = {sid: writer.register_schema(s.name, s.encoding, s.data) for sid, s in scan.schemas.items()}
+        channel_ids = {cid: writer.register_channel(c.topic, c.message_encoding, schema_ids.get(c.schema_id, 0),
+                                                    c.metadata)
+                       for cid, c in scan.channels.items()}
+        for _, channel_id, log_time, data in records:
+            writer.add_message(channel_ids[channel_id], log_time, data, log_time)
+            tally.add(scan.channels[channel_id].topic, log_time)
+        writer.finish()
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(tmp, file)
+    fsync_dir(file.parent)
+
+
+def reindex_sqlite(bag_dir: Path, file: Path) -> dict:
+    import sqlite3
+    try:
+        conn = sqlite3.connect(f'file:{file}?mode=ro', uri=True)
+        topics = conn.execute('SELECT id, name, type, type_description_hash FROM topics').fetchall()
+        counts = dict(conn.execute('SELECT topic_id, COUNT(*) FROM messages GROUP BY topic_id').fetchall())
+        first, last = conn.execute('SELECT MIN(timestamp), MAX(timestamp) FROM messages').fetchone()
+        conn.close()
+    except sqlite3.Error as exc:
+        raise UserError(f'cannot read {file}: {exc}') from None
+    tally = BagTally(first_ns=first, last_ns=last)
+    for topic_id, name, msgtype, digest in topics:
+        tally.topics[name] = TopicTally(name, msgtype, digest or '', counts.get(topic_id, 0))
+    write_metadata(bag_dir, 'sqlite3', file.name, tally)
+    return {'file': file.name, 'bytes': file.stat().st_size, 'complete_before': True, 'cut_at_byte': None,
+            'cut_reason': None, 'chunks_kept': None, 'chunks_dropped': [], 'rewritten': False, 'tally': tally}
+
+
+def reindex(bag: str | os.PathLike) -> dict:
+    bag_dir = check_input_bag(bag)
+    if not bag_dir.is_dir():
+        raise UserError(f'{bag_dir} is not a bag directory')
+    files = mcap_files(bag_dir)
+    databases = sorted(bag_dir.glob('*.db3'))
+    if len(files) + len(databases) != 1:
+        raise UserError(f'{bag_dir} holds {len(files)} mcap and {len(databases)} sqlite3 files; '
+                        'reindex handles bags of exactly one file')
+    result = reindex_mcap(bag_dir, files[0]) if files else reindex_sqlite(bag_dir, databases[0])
+    tally = result.pop('tally')
+    span = 0.0 if tally.first_ns is None else (tally.last_ns - tally.first_ns) * 1e-9
+    return {'bag': str(bag_dir), 'messages': tally.count, 'duration_s': round(span, 6),
+            'last_log_time_ns': tally.last_ns,
+            'topics': {name: t.count for name, t in tally.topics.items()}, 'files': [result]}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog='friction_fusion reindex', description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('bag', help='rosbag2 directory (one mcap or sqlite3 file; metadata.yaml may be missing)')
+    args = parser.parse_args(argv)
+    summary = reindex(args.bag)
+    file = summary['files'][0]
+    if file['cut_at_byte'] is not None:
+        print(f"reindex: {file['file']} was cut at byte {file['cut_at_byte']} of {file['bytes']} "
+              f"({file['cut_reason']}); kept {summary['messages']} messages, {summary['duration_s']:.3f} s",
+              file=sys.stderr)
+    print_json_line(summary)
+    return 0
+
+
+def entry() -> None:
+    sys.exit(run_cli(main, prog='friction_fusion reindex'))

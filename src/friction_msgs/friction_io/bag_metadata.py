@@ -1,0 +1,94 @@
+"""rosbag2 ``metadata.yaml`` (version 9, as rosbags and ``ros2 bag`` write it), written atomically.
+
+A bag's metadata is rewritten while it is recorded and rebuilt by ``reindex``; it is always
+replaced in one step (temporary file, fsync, rename), so a power cut leaves the old or the new
+file, never half of one.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+
+@dataclass
+class TopicTally:
+    """One topic of a bag: type, serialisation, definition hash and how much was written."""
+    name: str
+    msgtype: str
+    type_hash: str = ''
+    count: int = 0
+
+
+@dataclass
+class BagTally:
+    """Counts and time span of the messages of one bag file, kept while writing or scanning."""
+    topics: dict = field(default_factory=dict)   # name -> TopicTally
+    first_ns: int | None = None
+    last_ns: int | None = None
+
+    def add(self, topic: str, log_time_ns: int) -> None:
+        self.topics[topic].count += 1
+        if self.first_ns is None or log_time_ns < self.first_ns:
+            self.first_ns = log_time_ns
+        if self.last_ns is None or log_time_ns > self.last_ns:
+            self.last_ns = log_time_ns
+
+    @property
+    def count(self) -> int:
+        return sum(t.count for t in self.topics.values())
+
+
+def type_hash(msgtype: str) -> str:
+    """RIHS01 hash of a type our typestore knows ('' otherwise), as rosbags records it."""
+    from .bag import typestore
+    try:
+        return typestore().hash_rihs01(msgtype)
+    except Exception:  # noqa: BLE001 - a foreign type without a definition here
+        return ''
+
+
+def write_metadata(bag_dir: Path, storage: str, file_name: str, tally: BagTally) -> None:
+    start = tally.first_ns or 0
+    duration = 0 if tally.first_ns is None else tally.last_ns - tally.first_ns
+    info = {
+        'version': 9,
+        'storage_identifier': storage,
+        'relative_file_paths': [file_name],
+        'duration': {'nanoseconds': duration},
+        'starting_time': {'nanoseconds_since_epoch': start},
+        'message_count': tally.count,
+        'topics_with_message_count': [
+            {'topic_metadata': {'name': t.name, 'type': t.msgtype, 'serialization_format': 'cdr',
+                                'offered_qos_profiles': [], 'type_description_hash': t.type_hash},
+             'message_count': t.count}
+            for t in tally.topics.values()],
+        'compression_format': '',
+        'compression_mode': '',
+        'files': [{'path': file_name, 'starting_time': {'nanoseconds_since_epoch': start},
+                   'duration': {'nanoseconds': duration}, 'message_count': tally.count}],
+        'custom_data': None,
+        'ros_distro': 'jazzy',
+    }
+    atomic_write(Path(bag_dir) / 'metadata.yaml',
+                 yaml.safe_dump({'rosbag2_bagfile_information': info}, sort_keys=True).encode())
+
+
+def atomic_write(path: Path, data: bytes) -> None:
+    tmp = path.with_name(path.name + '.tmp')
+    with open(tmp, 'wb') as handle:
+        handle.write(data)
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(tmp, path)
+    fsync_dir(path.parent)
+
+
+def fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
