@@ -102,9 +102,15 @@ class _Connection:
     msgtype: str
 
 
-def _warn(line: str) -> None:
+_WARNED: set = set()
+
+
+def _warn_once(key, line: str) -> None:
+    """One warning line per cut or bad chunk per process (a tool may read a bag twice)."""
     import sys
-    print(f'warning: {line}', file=sys.stderr, flush=True)
+    if key not in _WARNED:
+        _WARNED.add(key)
+        print(f'warning: {line}', file=sys.stderr, flush=True)
 
 
 def mcap_files(path: Path) -> list[Path]:
@@ -189,7 +195,8 @@ def _read_mcap(path, files, topics, required, report):
 
     def on_bad_chunk(file_scan, offset, reason):
         report.bad_chunks.append((str(file_scan.path), offset, reason))
-        _warn(f'bag {path}: chunk at byte {offset} of {file_scan.path.name} skipped ({reason})')
+        _warn_once((str(file_scan.path), offset),
+                   f'bag {path}: chunk at byte {offset} of {file_scan.path.name} skipped ({reason})')
 
     for index, channel_id, log_time, raw in mcap_scan.messages(scans, wanted, on_bad_chunk):
         yield _decoded(path, connections[index, channel_id], log_time, raw, store.deserialize_cdr, report)
@@ -199,8 +206,9 @@ def _read_mcap(path, files, topics, required, report):
             where = file_scan.path.name if len(scans) > 1 else ''
             up_to = ('nothing' if report.last_ns is None else
                      f'{(report.last_ns - report.first_ns) * 1e-9:.3f} s (log time {report.last_ns} ns)')
-            _warn(f'bag {path}{" file " + where if where else ""} is cut at byte {file_scan.cut_at}: '
-                  f'{report.messages} messages read, up to {up_to}')
+            _warn_once((str(file_scan.path), file_scan.cut_at),
+                       f'bag {path}{" file " + where if where else ""} is cut at byte {file_scan.cut_at}: '
+                       f'{report.messages} messages read, up to {up_to}')
 
 
 def _bag_typestore(path, scans):
