@@ -70,9 +70,9 @@ def _cut_bag(base: Path, fraction: float) -> Path:
 @pytest.fixture(scope='module')
 def cut_bags(tmp_path_factory):
     """The calibration drive cut by a 'power loss' (no summary, no footer, a chunk cut in two):
-    at 12 % of its bytes (about 10 s of drive), and at 92 % (every road type, for train)."""
+    at 6 % of its bytes (about 5 s of drive), and at 92 % (every road type, for train)."""
     base = tmp_path_factory.mktemp('cut')
-    short = _cut_bag(base, 0.12)
+    short = _cut_bag(base, 0.06)
     outputs = base / 'outputs'
     run_exe('friction_fusion', 'offline', short, '-o', outputs, '--particles', '10', check=True, timeout=180)
     return {'short': short, 'long': _cut_bag(base, 0.92), 'outputs': outputs}

@@ -16,7 +16,7 @@ def summarise(path) -> dict:
     topics: dict[str, dict] = {}
     first = last = None
     report = BagReport()
-    for item in read_bag(path, report=report):
+    for item in read_bag(path, report=report, decode=False):
         entry = topics.setdefault(item.topic, {'type': item.msgtype, 'count': 0})
         entry['count'] += 1
         first = item.log_time_ns if first is None else min(first, item.log_time_ns)

@@ -125,8 +125,10 @@ def mcap_files(path: Path) -> list[Path]:
 
 
 def read_bag(path: str | os.PathLike, topics: Iterable[str] | None = None,
-             required: Iterable[str] = (), report: BagReport | None = None) -> Iterator[BagMessage]:
-    """Yield the messages of ``topics`` (all when None) in bag-time order, decoded.
+             required: Iterable[str] = (), report: BagReport | None = None,
+             decode: bool = True) -> Iterator[BagMessage]:
+    """Yield the messages of ``topics`` (all when None) in bag-time order, decoded (with
+    ``decode=False``: ``msg`` and ``stamp_ns`` None, for tools that only count).
 
     Raises :class:`UserError` (one clear line) for a missing or unreadable bag, or one lacking a
     ``required`` topic. Reads every storage rosbags reads (mcap, sqlite3) and uses the message
@@ -138,9 +140,9 @@ def read_bag(path: str | os.PathLike, topics: Iterable[str] | None = None,
     report = report if report is not None else BagReport()
     files = mcap_files(path)
     if files:
-        yield from _read_mcap(path, files, topics, required, report)
+        yield from _read_mcap(path, files, topics, required, report, decode)
     else:
-        yield from _read_rosbags(path, topics, required, report)
+        yield from _read_rosbags(path, topics, required, report, decode)
 
 
 def _check_connections(path, connections, topics, required):
@@ -160,20 +162,22 @@ def _check_connections(path, connections, topics, required):
 
 
 def _decoded(path, conn, log_time, raw, deserialize, report) -> BagMessage:
-    try:
-        msg = deserialize(raw, conn.msgtype)
-    except Exception as exc:  # noqa: BLE001
-        raise UserError(f'bag {path}: cannot decode a {conn.msgtype} message on '
-                        f'{conn.topic}: {exc}') from None
-    header = getattr(msg, 'header', None)
-    stamp = stamp_to_ns(header.stamp) if header is not None else None
+    msg = stamp = None
+    if deserialize is not None:
+        try:
+            msg = deserialize(raw, conn.msgtype)
+        except Exception as exc:  # noqa: BLE001
+            raise UserError(f'bag {path}: cannot decode a {conn.msgtype} message on '
+                            f'{conn.topic}: {exc}') from None
+        header = getattr(msg, 'header', None)
+        stamp = stamp_to_ns(header.stamp) if header is not None else None
     report.messages += 1
     report.first_ns = log_time if report.first_ns is None else min(report.first_ns, log_time)
     report.last_ns = log_time if report.last_ns is None else max(report.last_ns, log_time)
     return BagMessage(conn.topic, conn.msgtype, int(log_time), stamp, msg, bytes(raw))
 
 
-def _read_mcap(path, files, topics, required, report):
+def _read_mcap(path, files, topics, required, report, decode):
     from . import mcap_scan
     scans = []
     for file in files:
@@ -199,7 +203,8 @@ def _read_mcap(path, files, topics, required, report):
                    f'bag {path}: chunk at byte {offset} of {file_scan.path.name} skipped ({reason})')
 
     for index, channel_id, log_time, raw in mcap_scan.messages(scans, wanted, on_bad_chunk):
-        yield _decoded(path, connections[index, channel_id], log_time, raw, store.deserialize_cdr, report)
+        yield _decoded(path, connections[index, channel_id], log_time, raw,
+                       store.deserialize_cdr if decode else None, report)
     for file_scan in scans:
         if file_scan.cut_at is not None:
             report.cuts.append((str(file_scan.path), file_scan.cut_at, file_scan.cut_reason))
@@ -236,7 +241,7 @@ def _bag_typestore(path, scans):
     return store
 
 
-def _read_rosbags(path, topics, required, report):
+def _read_rosbags(path, topics, required, report, decode):
     from rosbags.highlevel import AnyReader
     try:
         reader = AnyReader([path], default_typestore=typestore())
@@ -251,7 +256,7 @@ def _read_rosbags(path, topics, required, report):
             return
         try:
             for conn, log_time, raw in reader.messages(connections=conns):
-                yield _decoded(path, conn, int(log_time), raw, reader.deserialize, report)
+                yield _decoded(path, conn, int(log_time), raw, reader.deserialize if decode else None, report)
         except UserError:
             raise
         except Exception as exc:  # noqa: BLE001 - corrupt storage

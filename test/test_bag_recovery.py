@@ -1,0 +1,187 @@
+"""Bags that survive a power cut: a killed recorder, a bag cut anywhere, a chunk with flipped bytes."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, run_exe, start_exe, stop_process, wait_for_line
+from friction_io.bag import TOPICS
+
+CALIBRATION = ROOT / 'bags' / 'calibration'
+
+
+def _messages(path, topics=None, report=None):
+    from friction_io.bag import read_bag
+    return [(m.topic, m.log_time_ns, m.rawdata) for m in read_bag(path, topics, report=report)]
+
+
+def _raw_messages(bag):
+    """(topic, log time, CDR bytes) straight from the tolerant MCAP walk, without decoding."""
+    from friction_io import mcap_scan
+    layout = mcap_scan.scan(next(bag.glob('*.mcap')))
+    return [(layout.channels[cid].topic, t, bytes(data))
+            for _, cid, t, data in mcap_scan.messages([layout], [set(layout.channels)], lambda *_: None)]
+
+
+def _cut_copy(source: Path, dest: Path, size: int) -> Path:
+    shutil.copytree(source, dest)
+    data = next(dest.glob('*.mcap'))
+    data.write_bytes(data.read_bytes()[:size])
+    return dest
+
+
+@pytest.fixture(scope='module')
+def full_calibration():
+    return _messages(CALIBRATION)
+
+
+def test_cut_at_seeded_offsets_reads_a_growing_prefix(tmp_path, full_calibration, capsys):
+    from friction_fusion.bag_info import main as bag_info
+    from friction_io.cli import run_cli
+    size = next(CALIBRATION.glob('*.mcap')).stat().st_size
+    rng = np.random.default_rng(12)
+    offsets = sorted({0, 5, 30, *rng.integers(0, size, 17).tolist()})
+    counts = []
+    for offset in offsets:
+        bag = _cut_copy(CALIBRATION, tmp_path / f'cut_{offset}', offset)
+        code = run_cli(bag_info, [str(bag), '--json'], prog='bag_info')
+        out, err = capsys.readouterr()
+        assert code == 0 and 'Traceback' not in err, err
+        summary = json.loads(out.strip().splitlines()[-1])
+        assert summary['truncated'] is True and summary['cut'][0]['byte'] <= offset
+        assert len([line for line in err.splitlines() if 'is cut at byte' in line]) == 1, err
+        read = _raw_messages(bag)
+        assert summary['messages'] == len(read)
+        # what is read is exactly the start of the drive: nothing invented, nothing skipped
+        assert read == full_calibration[:len(read)]
+        counts.append(len(read))
+        shutil.rmtree(bag)
+    assert counts == sorted(counts), counts
+    assert counts[0] == 0 and counts[-1] > 0.5 * len(full_calibration)
+
+
+def test_offline_on_a_cut_bag_gives_the_uncut_outputs_up_to_the_cut(tmp_path):
+    # The uncut drive: the first 12 s of calibration, reindexed into a complete bag.
+    uncut = _cut_copy(CALIBRATION, tmp_path / 'uncut', 210_000)
+    reindexed = run_exe('friction_fusion', 'reindex', uncut, check=True)
+    assert json.loads(reindexed.stdout.strip().splitlines()[-1])['files'][0]['rewritten'] is True
+    size = next(uncut.glob('*.mcap')).stat().st_size
+    cut = _cut_copy(uncut, tmp_path / 'cut', int(size * np.random.default_rng(3).uniform(0.4, 0.8)))
+    for bag, out in ((uncut, 'out_uncut'), (cut, 'out_cut')):
+        proc = run_exe('friction_fusion', 'offline', bag, '-o', tmp_path / out, '--particles', '10')
+        assert proc.returncode == 0 and 'Traceback' not in proc.stderr, proc.stderr[-2000:]
+    cut_inputs = _messages(cut)
+    last_input = cut_inputs[-1][1]
+    assert 0 < len(cut_inputs) < len(_messages(uncut))
+    # Every output up to the cut is the uncut run's, byte for byte; offline's smoothed topic is
+    # the retrospective history of the final best particle, which by design depends on what
+    # comes later, so it is left out.
+    live = [t for t in TOPICS if t.startswith(('/friction/', '/road/')) and t != '/road/classification_smoothed'
+            and t != '/road/surface']
+    uncut_outputs = [m for m in _messages(tmp_path / 'out_uncut', live) if m[1] <= last_input]
+    cut_outputs = _messages(tmp_path / 'out_cut', live)
+    assert len(cut_outputs) > 1000
+    assert cut_outputs == uncut_outputs
+
+
+def test_flipped_bytes_skip_one_chunk_and_reindex_drops_it(tmp_path, full_calibration, capsys):
+    from friction_io.bag import BagReport
+    from friction_io.bag_stream import FlushingBagWriter
+    from friction_io.mcap_scan import _chunk_records, scan
+    from mcap.records import Message
+    bag = tmp_path / 'chunked'
+    with FlushingBagWriter(bag, chunk_bytes=32 * 1024) as writer:
+        for topic, log_time, raw in full_calibration:
+            writer.write_raw(topic, raw, log_time, TOPICS[topic])
+    layout = scan(next(bag.glob('*.mcap')))
+    assert layout.complete and len(layout.chunks) > 20
+    victim = layout.chunks[len(layout.chunks) // 2]
+    in_victim = {(r.log_time, bytes(r.data)) for r in _chunk_records(victim) if isinstance(r, Message)}
+    data = bytearray(layout.path.read_bytes())
+    middle = victim.data_offset + len(victim.data) // 2
+    data[middle:middle + 4] = bytes(b ^ 0x5A for b in data[middle:middle + 4])
+    layout.path.write_bytes(bytes(data))
+    (bag / 'metadata.yaml').unlink()   # a bag whose metadata never got written is read too
+    capsys.readouterr()
+    report = BagReport()
+    read = _messages(bag, report=report)
+    err = capsys.readouterr().err
+    assert [offset for _, offset, _ in report.bad_chunks] == [victim.offset]
+    assert len([line for line in err.splitlines() if 'skipped' in line]) == 1, err
+    assert 'crc' in report.bad_chunks[0][2].lower()
+    kept = [m for m in full_calibration if (m[1], m[2]) not in in_victim]
+    assert 100 < len(full_calibration) - len(kept) < 1000 and read == kept
+
+    proc = run_exe('friction_fusion', 'reindex', bag, check=True)
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert summary['messages'] == len(kept)
+    assert [c['byte'] for c in summary['files'][0]['chunks_dropped']] == [victim.offset]
+    assert _rosbags_count(bag) == len(kept) == len(_messages(bag))
+
+
+def _rosbags_count(bag):
+    from rosbags.highlevel import AnyReader
+    from friction_io.bag import typestore
+    with AnyReader([bag], default_typestore=typestore()) as reader:
+        return sum(1 for _ in reader.messages())
+
+
+def test_recorder_killed_keeps_everything_up_to_its_last_flush(tmp_path, full_calibration):
+    flush_every = 0.5
+    out = tmp_path / 'rec'
+    topics = ('/vehicle/chassis', '/road/surface')
+    recorder = start_exe('friction_fusion', 'record', '-o', out, *topics, '--flush-every', flush_every,
+                         '--discover', '0')
+    replay = None
+    try:
+        wait_for_line(recorder.stderr, 'record: ready', timeout=60)
+        assert (out / 'metadata.yaml').exists()   # valid from the start
+        replay = start_exe('friction_fusion', 'replay', CALIBRATION, '--topics', *topics, '--rate', '2')
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and _recorded(out) < 800:
+            time.sleep(0.2)
+        time.sleep(1.3)
+        killed_ns = time.time_ns()
+        os.killpg(recorder.pid, signal.SIGKILL)
+        recorder.wait(timeout=10)
+    finally:
+        if replay is not None:
+            stop_process(replay)
+        stop_process(recorder)
+    info = run_exe('friction_fusion', 'bag_info', out, '--json')
+    assert info.returncode == 0 and 'Traceback' not in info.stderr, info.stderr
+    summary = json.loads(info.stdout.strip().splitlines()[-1])
+    assert summary['truncated'] is True
+    # Everything received up to the last flush is there: at most --flush-every (plus the time
+    # the flush takes and a loaded machine's scheduling) is lost.
+    lost_s = (killed_ns - summary['last_log_time_ns']) * 1e-9
+    assert 0 <= lost_s <= flush_every + 0.5, lost_s
+    # ... and it is the drive's start, gap-free.
+    from friction_io.bag import read_bag
+    read = _messages(out)
+    for topic in topics:
+        sent = [m.stamp_ns for m in read_bag(CALIBRATION, [topic])]
+        got = [m.stamp_ns for m in read_bag(out, [topic])]
+        assert len(got) > 100 and got == sent[:len(got)], topic
+    proc = run_exe('friction_fusion', 'reindex', out, check=True)
+    reindexed = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert reindexed['messages'] == summary['messages'] == len(read)
+    assert reindexed['files'][0]['cut_at_byte'] == summary['cut'][0]['byte']
+    assert _rosbags_count(out) == len(read)
+    assert json.loads(run_exe('friction_fusion', 'bag_info', out, '--json').stdout)['truncated'] is False
+
+
+def _recorded(bag: Path) -> int:
+    import yaml
+    try:
+        return yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']['message_count']
+    except (OSError, TypeError, KeyError, yaml.YAMLError):
+        return 0
