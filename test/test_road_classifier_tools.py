@@ -122,18 +122,18 @@ def test_classify_writes_every_measurement_and_counts_errors(trained, tmp_path):
 
 def test_classify_refuses_bad_bags_and_params_in_one_line(trained, tmp_path):
     tmp, _ = trained
-    truncated = tmp_path / 'truncated'
-    truncated.mkdir()
-    data = (tmp / 'calib' / 'calib.mcap').read_bytes()
-    (truncated / 'truncated.mcap').write_bytes(data[: len(data) // 3])
-    (truncated / 'metadata.yaml').write_text((tmp / 'calib' / 'metadata.yaml').read_text()
-                                             .replace('calib.mcap', 'truncated.mcap'))
+    # (a cut bag is read up to the cut: test_bad_bags.py; a file that is no MCAP is refused)
+    garbage = tmp_path / 'garbage'
+    garbage.mkdir()
+    (garbage / 'garbage.mcap').write_bytes(b'not an mcap file' * 10)
+    (garbage / 'metadata.yaml').write_text((tmp / 'calib' / 'metadata.yaml').read_text()
+                                           .replace('calib.mcap', 'garbage.mcap'))
     no_topic = tmp_path / 'no_topic'
     with BagWriter(no_topic) as writer:
         writer.write('/ground_truth/road', {'road_type': 1, 'mu_max': 1.0, 'clutter': False}, 1)
     bad_params = tmp_path / 'bad.yaml'
     bad_params.write_text('/**:\n  ros__parameters:\n    prior: sometimes\n')
-    cases = [(tmp_path / 'missing', [], 'not found'), (truncated, [], 'truncated'),
+    cases = [(tmp_path / 'missing', [], 'not found'), (garbage, [], 'not an MCAP file'),
              (no_topic, [], '/road/surface'),
              (tmp / 'calib', ['--params', bad_params], 'prior'),
              (tmp / 'calib', ['--particles', 0], 'particles')]

@@ -4,6 +4,7 @@
 #   tools/bench.sh offline      friction_fusion offline over bags/paper (100 particles)
 #   tools/bench.sh graph        live graph: --max-rate throughput, latency at 100 and 1000 particles
 #   tools/bench.sh memory       live graph over a one-hour drive at full rate: node memory
+#   tools/bench.sh record       recorder CPU at 4x the calibration drive's rate (mcap, sqlite3)
 # Run on a quiet machine; each prints JSON lines.
 set -euo pipefail
 source "$(dirname "$0")/local_graph.sh" 61
@@ -32,4 +33,9 @@ fi
 if [[ $what == memory || $what == all ]]; then
   [ -d "$work/hour" ] || ./run friction_fusion simulate --scenario tools/bench/hour.yaml --seed 1 -o "$work/hour" >/dev/null
   ./run friction_fusion bench_graph "$work/hour" --max-rate --particles 100 --rss-every 30
+fi
+if [[ $what == record || $what == all ]]; then
+  for storage in mcap sqlite3; do
+    .venv/bin/python tools/bench/record_cpu.py --rate 4 --storage "$storage"
+  done
 fi
