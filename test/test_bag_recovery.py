@@ -185,3 +185,28 @@ def _recorded(bag: Path) -> int:
         return yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']['message_count']
     except (OSError, TypeError, KeyError, yaml.YAMLError):
         return 0
+
+
+def test_sqlite3_recording_killed_keeps_its_last_commit(tmp_path, full_calibration):
+    """The flushing writer on sqlite3 storage commits at each flush; a process that dies right
+    after leaves every committed message, and reindex rebuilds a lost metadata.yaml."""
+    import sys
+    out = tmp_path / 'sq'
+    code = f'''
+import os
+from friction_io.bag import TOPICS, read_bag
+from friction_io.bag_stream import FlushingBagWriter
+writer = FlushingBagWriter({str(out)!r}, storage='sqlite3').__enter__()
+for n, m in enumerate(read_bag({str(CALIBRATION)!r}, decode=False), 1):
+    writer.write_raw(m.topic, m.rawdata, m.log_time_ns, TOPICS[m.topic])
+    if n % 1000 == 0:
+        writer.flush()
+    if n == 2500:
+        os._exit(0)   # killed: 500 messages after the last commit
+'''
+    subprocess.run([sys.executable, '-c', code], check=True, timeout=120)
+    assert _messages(out) == full_calibration[:2000]
+    (out / 'metadata.yaml').unlink()
+    proc = run_exe('friction_fusion', 'reindex', out, check=True)
+    assert json.loads(proc.stdout.strip().splitlines()[-1])['messages'] == 2000
+    assert _messages(out) == full_calibration[:2000]

@@ -4,7 +4,8 @@
 #   tools/bench.sh offline      friction_fusion offline over bags/paper (100 particles)
 #   tools/bench.sh graph        live graph: --max-rate throughput, latency at 100 and 1000 particles
 #   tools/bench.sh memory       live graph over a one-hour drive at full rate: node memory
-#   tools/bench.sh record       recorder CPU at 4x the calibration drive's rate (mcap, sqlite3)
+#   tools/bench.sh record       recorder CPU at 4x the calibration drive's rate (mcap, sqlite3),
+#                               and the writing cost alone against rosbags' writer
 # Run on a quiet machine; each prints JSON lines.
 set -euo pipefail
 source "$(dirname "$0")/local_graph.sh" 61
@@ -36,6 +37,7 @@ if [[ $what == memory || $what == all ]]; then
 fi
 if [[ $what == record || $what == all ]]; then
   for storage in mcap sqlite3; do
-    .venv/bin/python tools/bench/record_cpu.py --rate 4 --storage "$storage"
+    python tools/bench/record_cpu.py --rate 4 --storage "$storage"
   done
+  python tools/bench/record_writer.py --rate 4
 fi
