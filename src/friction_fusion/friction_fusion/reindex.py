@@ -23,7 +23,7 @@ from friction_io.cli import UserError, print_json_line, run_cli
 def reindex_mcap(bag_dir: Path, file: Path) -> dict:
     try:
         scan = mcap_scan.scan(file)
-    except (OSError, ValueError) as exc:
+    except Exception as exc:  # noqa: BLE001 - unreadable file, not an MCAP
         raise UserError(f'cannot read {file}: {exc}') from None
     wanted = set(scan.channels)
     tally = BagTally()

@@ -1,5 +1,8 @@
 """rosbag2 reading and writing with rosbags, friction_msgs types registered.
 
+MCAP files are read through the tolerant record walk of :mod:`friction_io.mcap_scan` (cut files,
+bad chunks; README "Power cuts"), sqlite3 bags through rosbags.
+
 Topic names and types the whole system uses are defined here once (``TOPICS``).
 """
 from __future__ import annotations
@@ -183,7 +186,7 @@ def _read_mcap(path, files, topics, required, report, decode):
     for file in files:
         try:
             scans.append(mcap_scan.scan(file))
-        except (OSError, ValueError) as exc:
+        except Exception as exc:  # noqa: BLE001 - unreadable file, not an MCAP
             raise UserError(f'cannot open bag {path}: {exc}') from None
     connections = {}   # (file index, channel id) -> _Connection
     for index, file_scan in enumerate(scans):

@@ -14,6 +14,7 @@ ties in file order (as rosbags orders them).
 from __future__ import annotations
 
 import heapq
+import io
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -62,7 +63,6 @@ def scan(path: str | Path) -> McapScan:
     """Walk ``path`` record by record; see the module docstring."""
     from mcap.data_stream import ReadDataStream
     from mcap.records import Channel, Schema
-    import io
     path = Path(path)
     data = memoryview(path.read_bytes())
     result = McapScan(path, len(data))
@@ -94,12 +94,13 @@ def scan(path: str | Path) -> McapScan:
                     result.cut_at = partial.data_offset + _complete_prefix(partial.data)
                     result.cut_reason = 'ends inside a chunk; its complete records are kept'
             break
-        if opcode == OP_SCHEMA:
-            schema = Schema.read(body_stream(start, end))
-            result.schemas[schema.id] = schema
-        elif opcode == OP_CHANNEL:
-            channel = Channel.read(body_stream(start, end))
-            result.channels[channel.id] = channel
+        if opcode in (OP_SCHEMA, OP_CHANNEL):
+            try:
+                record = (Schema if opcode == OP_SCHEMA else Channel).read(body_stream(start, end))
+            except Exception:  # noqa: BLE001 - damaged bytes: nothing after it can be trusted
+                result.cut_at, result.cut_reason = pos, 'unreadable schema or channel record'
+                break
+            (result.schemas if opcode == OP_SCHEMA else result.channels)[record.id] = record
         elif opcode == OP_MESSAGE:
             channel_id, _, log_time, _ = _MESSAGE_HEAD.unpack_from(data, start)
             result.loose.append((log_time, pos, 0, channel_id, bytes(data[start + _MESSAGE_HEAD.size:end])))
