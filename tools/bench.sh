@@ -7,6 +7,8 @@
 #   tools/bench.sh sensor       classifier on drives whose sensor noise is 1.0/1.3/1.6x its
 #                               calibration's, seeds 0-4, the default noise model and fixed
 #   tools/bench.sh goals        classifier goals of issue 11: misclassifications over drives and seeds
+#   tools/bench.sh record       recorder CPU at 4x the calibration drive's rate (mcap, sqlite3),
+#                               and the writing cost alone against rosbags' writer
 # Run on a quiet machine; each prints JSON lines.
 set -euo pipefail
 source "$(dirname "$0")/local_graph.sh" 61
@@ -41,4 +43,10 @@ if [[ $what == memory || $what == all ]]; then
 fi
 if [[ $what == sensor || $what == all ]]; then
   python tools/bench/sensor_noise.py --models default,fixed
+fi
+if [[ $what == record || $what == all ]]; then
+  for storage in mcap sqlite3; do
+    python tools/bench/record_cpu.py --rate 4 --storage "$storage"
+  done
+  python tools/bench/record_writer.py --rate 4
 fi
