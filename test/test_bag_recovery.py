@@ -81,15 +81,20 @@ def test_offline_on_a_cut_bag_gives_the_uncut_outputs_up_to_the_cut(tmp_path):
     cut_inputs = _messages(cut)
     last_input = cut_inputs[-1][1]
     assert 0 < len(cut_inputs) < len(_messages(uncut))
-    # Every output up to the cut is the uncut run's, byte for byte; offline's smoothed topic is
-    # the retrospective history of the final best particle, which by design depends on what
-    # comes later, so it is left out.
-    live = [t for t in TOPICS if t.startswith(('/friction/', '/road/')) and t != '/road/classification_smoothed'
-            and t != '/road/surface']
+    # Every output up to the cut is the uncut run's, byte for byte. Two topics depend by design
+    # on what comes later: the retrospective history of the final best particle (left out), and
+    # the fixed-lag marginal's last `fixed_lag` (20) messages, which the end of the bag publishes
+    # from the final posterior (all earlier smoothed messages must be equal).
+    smoothed, lag = '/road/classification_smoothed', 20
+    live = [t for t in TOPICS if t.startswith(('/friction/', '/road/'))
+            and t not in (smoothed, '/road/classification_retrospective', '/road/surface')]
     uncut_outputs = [m for m in _messages(tmp_path / 'out_uncut', live) if m[1] <= last_input]
     cut_outputs = _messages(tmp_path / 'out_cut', live)
     assert len(cut_outputs) > 1000
     assert cut_outputs == uncut_outputs
+    cut_smoothed = _messages(tmp_path / 'out_cut', [smoothed])[:-lag]
+    uncut_smoothed = _messages(tmp_path / 'out_uncut', [smoothed])[:len(cut_smoothed)]
+    assert len(cut_smoothed) > 100 and cut_smoothed == uncut_smoothed
 
 
 def test_flipped_bytes_skip_one_chunk_and_reindex_drops_it(tmp_path, full_calibration, capsys):

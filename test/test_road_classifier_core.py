@@ -329,7 +329,7 @@ def test_evidence_of_one_type_without_clutter_is_the_kalman_filter_evidence(orde
     R = np.array([[0.02, 0.004], [0.004, 0.01]])
     params = region_params([[0.3, 0.5]], [R], clutter_probability=0.0, process_noise=1e-3,
                            initial_mean_variance=0.5, resampling_order=order,
-                           resampling_threshold=1.0)
+                           resampling_threshold=1.0, noise_model='fixed')
     filt = RBMCDAFilter.from_params(params, n_particles=5, rng=np.random.default_rng(0))
     m, P, total = np.array([0.3, 0.5]), 0.5 * np.eye(2), 0.0
     for _ in range(100):
@@ -347,7 +347,8 @@ def test_evidence_and_posteriors_match_exact_enumeration(order):
     """log p(y_1:k) and p(c_k | y_1:k) by enumerating all 3^6 association sequences, for both
     resampling orders (resampling on at every step: threshold 1)."""
     params = region_params([[0.0, 0.0], [1.0, 0.5]], [np.eye(2) * 0.3, np.eye(2) * 0.4],
-                           resampling_order=order, resampling_threshold=1.0, **ENUMERATED)
+                           resampling_order=order, resampling_threshold=1.0, noise_model='fixed',
+                           **ENUMERATED)
     ys = np.array([[0.1, -0.2], [0.9, 0.6], [0.5, 0.2], [3.0, -2.5], [1.1, 0.4], [0.2, 0.1]])
     exact, log_evidence = exact_posteriors(params, ys, evidence=True)
     filt = RBMCDAFilter.from_params(params, n_particles=4000, rng=np.random.default_rng(3))
