@@ -7,7 +7,7 @@ from scipy.stats import norm
 
 from friction_fusion.fusion import FusionParameters, FusionPipeline
 from friction_fusion.fusion.alignment import StampAligner
-from friction_fusion.fusion.mixture import mixture_cdf, mixture_moments, mixture_quantile
+from friction_fusion.fusion.mixture import mixture_cdf, mixture_moments, mixture_quantile, positive_quantile
 
 MS = 1_000_000
 # no innovation gate: the random drives below jump mu across 0.1-1.2 to test the filter itself
@@ -144,10 +144,18 @@ def test_vectorised_particles_with_resampling_match_a_per_particle_loop():
         mean, variance = mixture_moments(s['weights'], m, P)
         np.testing.assert_allclose(estimate['type_mu'], mean, rtol=0, atol=1e-12)
         np.testing.assert_allclose(estimate['type_mu_variance'], variance, rtol=0, atol=1e-12)
-        best = int(np.argmax(s['weights']))
-        assert estimate['road_type'] == road[best]
-        if road[best]:
-            assert estimate['mu_best_particle'] == pytest.approx(m[best, road[best] - 1], abs=1e-12)
+        # road type: argmax of the marginal posterior; mu: the mixture of each particle's own type
+        posterior = np.bincount(road, weights=s['weights'], minlength=PARAMS.n_types + 1)
+        assert estimate['road_type'] == int(np.argmax(posterior))
+        if estimate['road_type']:
+            conservative = int(np.argmin(estimate['type_mu_lower_quantile']))
+            own = np.where(road > 0, road - 1, conservative)
+            rows = np.arange(road.size)
+            own_mean, own_var = mixture_moments(s['weights'], m[rows, own][:, None], P[rows, own][:, None])
+            assert estimate['mu'] == pytest.approx(own_mean[0], abs=1e-12)
+            assert estimate['mu_variance'] == pytest.approx(own_var[0], abs=1e-12)
+            best = int(np.argmax(s['weights']))
+            assert estimate['mu_best_particle'] == pytest.approx(m[best, own[best]], abs=1e-12)
     np.testing.assert_allclose(pipeline.fusion.m, reference[-1][0], rtol=0, atol=1e-12)
 
 
@@ -309,11 +317,13 @@ def test_estimate_fields_and_quantiles_are_consistent():
     last = estimates[-1]
     assert last['type_names'] == list(PARAMS.type_names)
     assert last['quantile_level'] == 0.05
-    j = last['road_type'] - 1
-    assert last['mu'] == last['type_mu'][j]
-    assert last['mu_variance'] == last['type_mu_variance'][j]
-    assert last['mu_lower_quantile'] == last['type_mu_lower_quantile'][j]
+    # the road under the car mixes every particle's own type: its mean lies within the type means
+    # it mixes, its quantile below its mean and at or above 0
+    assert last['road_type'] >= 1
+    assert min(last['type_mu']) - 1e-12 <= last['mu'] <= max(last['type_mu']) + 1e-12
+    assert 0.0 <= last['mu_lower_quantile'] < last['mu']
     assert np.all(last['type_mu_lower_quantile'] < last['type_mu'])
+    assert np.all(last['type_mu_lower_quantile'] >= 0.0)
     assert last['mu_measurements_fused'] == sum(t['mu_valid'] for t in tyres if t['stamp_ns'] < steps[-1]['stamp_ns'])
     assert all(e['synchronized'] for e in estimates)
 
@@ -558,3 +568,82 @@ def test_unknown_road_with_a_sensor_delay_and_without_spans():
     assert all(e['road_type'] == 3 for e in estimates)        # one clutter step: still snow
     assert pipeline.fusion.m[0, 2] == pytest.approx(0.3 + 0.1 / 0.11 * (0.25 - 0.3))
     assert pipeline.counters()['particle_drops_no_road_type'] == 0
+
+
+def test_positive_quantile_is_the_quantile_of_the_mixture_truncated_at_zero():
+    """Against numerical integration of the truncated mixture density on a fine grid."""
+    w = np.array([0.3, 0.7])
+    m = np.array([[0.1, 1.0], [0.3, 1.1]])
+    P = np.array([[0.1, 0.01], [0.05, 0.02]])
+    q = positive_quantile(0.05, w, m, P)
+    x = np.linspace(0.0, 4.0, 400001)
+    for k in range(2):
+        density = sum(w[i] * norm.pdf(x, m[i, k], np.sqrt(P[i, k])) for i in range(2))
+        cdf = np.cumsum(density) * (x[1] - x[0])
+        cdf /= cdf[-1]
+        assert q[k] == pytest.approx(np.interp(0.05, cdf, x), abs=2e-4)
+    # the snow prior 0.3 +- 0.32 gives a plain quantile below 0, the truncated one is positive
+    plain = mixture_quantile(0.05, np.array([1.0]), np.array([[0.3]]), np.array([[0.1]]))
+    assert plain[0] < -0.2 and 0.0 < positive_quantile(0.05, np.array([1.0]), np.array([[0.3]]),
+                                                       np.array([[0.1]]))[0] < 0.05
+    # no mass below 0: equal to the plain quantile
+    assert q[1] == pytest.approx(mixture_quantile(0.05, w, m, P)[1], abs=1e-9)
+
+
+def test_road_type_is_the_marginal_argmax_not_the_best_particle():
+    """One heavy particle on ice, many light ones on wet (together 0.7): the road is wet, and its
+    mu mixes the wet particles' own wet filters with the ice particle's ice filter."""
+    pipeline = FusionPipeline(FusionParameters())
+    weights = np.array([0.3] + [0.1] * 7)
+    pipeline.add_particles(particle_set(0, 0, [4] + [2] * 7, weights=weights))
+    (estimate,) = pipeline.flush()
+    assert estimate['road_type'] == 2
+    assert estimate['mu'] == pytest.approx(0.3 * 0.1 + 0.7 * 0.7, abs=1e-12)
+    assert estimate['mu_best_particle'] == pytest.approx(0.1)          # the best particle's own type
+    own_q = positive_quantile(0.05, weights, np.array([[0.1]] + [[0.7]] * 7), np.full((8, 1), 0.1))
+    assert estimate['mu_lower_quantile'] == pytest.approx(own_q[0], abs=1e-12)
+
+
+@pytest.mark.parametrize('bound', [-0.5, 0.2, 0.75, 1.3, 2.0])
+def test_censored_update_moments_equal_numerical_integration(bound):
+    """mu >= bound on N(m, P): mean and variance of the truncated Gaussian, by quadrature."""
+    from friction_fusion.fusion import kalman
+    m = np.array([[0.7, 0.3]])
+    P = np.array([[0.04, 0.1]])
+    post_m, post_P = m.copy(), P.copy()
+    assert kalman.update_lower_bound(post_m, post_P, np.array([0]), bound) == 1
+    x = np.linspace(max(bound, -3.0), 4.0, 800001)
+    density = norm.pdf(x, 0.7, 0.2)
+    mass = np.trapezoid(density, x)
+    mean = np.trapezoid(x * density, x) / mass
+    variance = np.trapezoid((x - mean) ** 2 * density, x) / mass
+    assert post_m[0, 0] == pytest.approx(mean, abs=1e-6)
+    factor = variance / 0.04
+    assert post_P[0, 0] == pytest.approx(0.04 * max(factor, 1e-3), rel=1e-4)
+    assert post_m[0, 1] == 0.3 and post_P[0, 1] == 0.1       # another type is untouched
+    assert post_m[0, 0] >= bound
+
+
+def test_a_lower_bound_message_is_fused_for_the_type_under_the_car():
+    """An episode's bound (mu_valid false, mu_lower_bound_valid true) truncates, in every particle,
+    the type it holds over the span; NaN or missing bounds are no information; the same bound again
+    changes nothing (the truncated Gaussian already stands for it)."""
+    pipeline = FusionPipeline(FusionParameters())
+    pipeline.add_particles(particle_set(10 * MS, 0, [1, 1, 2]))
+    pipeline.add_tyre(tyre(10 * MS))
+    bound = {**tyre(20 * MS, span=(10 * MS, 15 * MS)), 'mu_lower_bound': 1.1, 'mu_lower_bound_valid': True}
+    pipeline.add_tyre(bound)
+    pipeline.add_tyre({**tyre(21 * MS), 'mu_lower_bound': float('nan'), 'mu_lower_bound_valid': True})
+    (estimate,) = pipeline.add_particles(particle_set(60 * MS, 1, [1, 1, 2])) + pipeline.add_tyre(tyre(60 * MS))
+    m = pipeline.fusion.m
+    assert m[0, 0] > 1.1 and m[1, 0] > 1.1          # dry particles: truncated at 1.1
+    assert m[2, 0] == pytest.approx(1.0) and m[2, 1] > 1.1     # the particle on wet: its wet type
+    assert m[0, 1] == pytest.approx(0.7)                       # the dry ones' wet: untouched
+    assert pipeline.counters()['lower_bounds'] == 1 and pipeline.counters()['lower_bounds_fused'] == 1
+    before = pipeline.fusion.m.copy()
+    pipeline.add_tyre({**bound, 'stamp_ns': 70 * MS, 'excitation_start_ns': 60 * MS, 'excitation_end_ns': 65 * MS})
+    pipeline.add_particles(particle_set(110 * MS, 2, [1, 1, 2]))
+    pipeline.add_tyre(tyre(110 * MS))
+    np.testing.assert_array_equal(pipeline.fusion.m, before)
+    prior_q = positive_quantile(0.05, np.array([1.0]), np.array([[1.0]]), np.array([[0.1]]))[0]
+    assert estimate["type_mu_lower_quantile"][0] > prior_q + 0.15      # 2/3 of the weight now >= 1.1

@@ -198,7 +198,9 @@ def test_valid_mu_names_the_excitation_that_identified_it():
     est = VehicleDynamicsEstimator.from_params(None)
     outputs = run(est, rows)
     assert all({'excitation_start_ns', 'excitation_end_ns'} <= set(o) for o in outputs)
-    assert all(o['excitation_start_ns'] == o['excitation_end_ns'] == 0 for o in outputs if not o['mu_valid'])
+    assert all(o['excitation_start_ns'] == o['excitation_end_ns'] == 0 for o in outputs
+               if not o['mu_valid'] and not o['mu_lower_bound_valid'])
+    assert not any(o['mu_valid'] and o['mu_lower_bound_valid'] for o in outputs)
     stamps = np.array([o['stamp_ns'] for o in outputs])
     forces = np.array([o['normalized_force'] for o in outputs])
     valid = [o for o in outputs if o['mu_valid']]
@@ -389,3 +391,44 @@ def test_mu_errors_judge_a_valid_mu_on_the_road_of_its_excitation():
                             truth_stamps, truth_mu)
     np.testing.assert_allclose(err, [-0.05, 1.1, 0.4, 0.4])   # the middle of [150, 250] is on ice
     np.testing.assert_allclose(excess, [-0.05, -0.05, 0.4, 0.4])
+
+
+def test_brush_fit_jacobian_is_exact_and_the_fit_reaches_its_own_minimum():
+    """The residual weights depend on (mu, C, delta): the Jacobian includes their derivative
+    (central differences agree), so the fit stops where no small step lowers its cost."""
+    from vehicle_dynamics_estimator.brush_fit import BrushCost, fit_brush
+    rng = np.random.default_rng(4)
+    slip = np.concatenate([rng.uniform(0.0, 0.01, 150), rng.uniform(0.01, 0.045, 150)])
+    force = brush_force(slip, 0.75, 30.0, 0.0005) + rng.normal(0.0, 0.004, slip.size)
+    slip_noise = np.full(slip.size, 0.002)
+    slip = slip + rng.normal(0.0, 0.002, slip.size)
+    cost = BrushCost(slip, force, slip_noise ** 2, np.full(slip.size, 0.004 ** 2), 0.0, 0.001)
+    theta = np.array([0.8, 25.0, 0.0003])
+    numeric = np.column_stack([(cost.residuals(theta + h) - cost.residuals(theta - h)) / (2 * h[j])
+                               for j, h in enumerate(np.diag([1e-6, 1e-4, 1e-8]))])
+    np.testing.assert_allclose(cost.jacobian(theta), numeric, rtol=1e-4, atol=1e-6)
+    fit = fit_brush(slip, force, slip_noise, 0.004, 0.0, 0.001, 2.0, 0.07)
+    best = float(np.sum(cost.residuals((fit.mu, fit.stiffness, fit.offset)) ** 2))
+    for step in ([1e-3, 0, 0], [-1e-3, 0, 0], [0, 0.05, 0], [0, -0.05, 0], [0, 0, 1e-5], [0, 0, -1e-5]):
+        moved = np.array([fit.mu, fit.stiffness, fit.offset]) + step
+        assert float(np.sum(cost.residuals(moved) ** 2)) >= best - 1e-6
+    assert fit.identifiable and abs(fit.mu - 0.75) < 0.05
+
+
+@pytest.mark.parametrize('seed', [0, 1])
+def test_every_excitation_episode_without_a_valid_mu_publishes_a_lower_bound(seed):
+    """Utilisations 0.1-0.2 of mu 1.25 identify no mu, but each episode proves mu >= ~its peak
+    force: one bound per episode, below the truth, within the noise margin of the peak."""
+    utilisations = (0.1, 0.2, 0.2, 0.15)
+    rows = traction_drive(np.random.default_rng(seed), mu=1.25, stiffness=25.0,
+                          utilisations=utilisations, ratio=1.004)
+    est = VehicleDynamicsEstimator.from_params(None)
+    outputs = run(est, rows)
+    bounds = [o for o in outputs if o['mu_lower_bound_valid']]
+    assert valid_mu(outputs) == []
+    assert len(bounds) == est.counters['lower_bounds'] >= 2
+    for o in bounds:
+        assert 0.0 < o['mu_lower_bound'] <= 1.25
+        assert 0 < o['excitation_start_ns'] <= o['excitation_end_ns'] <= o['stamp_ns']
+    top = max(o['mu_lower_bound'] for o in bounds)
+    assert 0.8 * 0.2 * 1.25 <= top <= 0.2 * 1.25 + 0.02

@@ -51,17 +51,29 @@ def test_valid_mu_median_error_and_overestimates(paper_run):
     errors = np.array([outputs[k]['mu'] for k in valid]) - drive.true_mu[valid]
     assert np.median(np.abs(errors)) <= 0.08
     assert np.sum(errors > 0.2) <= 0.01 * len(valid)
-    assert all(outputs[k]['mu_variance'] <= est.p['mu_variance_max'] for k in valid)
+    # the fit's own std under mu_relative_std_max of mu, plus the model-error floor
+    limit = est.p['mu_relative_std_max'] ** 2 + est.p['mu_model_error_relative'] ** 2
+    assert all(outputs[k]['mu_variance'] <= limit * outputs[k]['mu'] ** 2 for k in valid)
+    assert all(outputs[k]['mu_variance'] >= (est.p['mu_model_error_relative'] * outputs[k]['mu']) ** 2
+               for k in valid)
 
 
 def test_valid_mu_in_most_acceleration_episodes_reaching_half_utilisation(paper_run):
-    drive, _, _, valid = paper_run
+    """Most episodes give a valid mu; every one gives a valid mu or a lower bound below the truth
+    (a fit whose std exceeds mu_relative_std_max of mu, e.g. snow's 16 %, only bounds mu)."""
+    drive, _, outputs, valid = paper_run
     episodes = acceleration_episodes(drive)
     assert len(episodes) >= 5
     starts = [a for a, _ in episodes] + [len(drive.true_mu)]
     # an episode's fit comes when it ends (or once the radius ratio is known): until the next one
     covered = [np.any((valid >= a) & (valid < starts[i + 1])) for i, (a, _) in enumerate(episodes)]
-    assert np.mean(covered) >= 0.8, covered
+    assert np.mean(covered) >= 0.7, covered
+    bounds = np.array([k for k, o in enumerate(outputs) if o['mu_lower_bound_valid']])
+    bounded = [np.any((bounds >= a) & (bounds < starts[i + 1])) for i, (a, _) in enumerate(episodes)]
+    assert all(c or b for c, b in zip(covered, bounded)), (covered, bounded)
+    # below the truth of the road the bound's excitation was on (its span; it is output later)
+    at_peak = np.searchsorted(drive.chassis_stamp_ns, [outputs[k]['excitation_end_ns'] for k in bounds])
+    assert np.all(np.array([outputs[k]['mu_lower_bound'] for k in bounds]) <= drive.true_mu[at_peak])
 
 
 def test_wet_never_gets_a_higher_mu_than_dry(paper_run):

@@ -25,7 +25,7 @@ float64 mu_variance
 # --- additional outputs ---
 uint8 driving_condition
 float64 utilization             # |normalized_force| / mu, NaN without a mu
-float64 mu_lower_bound          # physical lower bound: mu_max >= utilised friction seen recently
+float64 mu_lower_bound          # mu_max >= this: the latest excitation episode's highest resultant utilisation less its noise margin (held)
 bool low_friction_detected      # moderate force already needs large slip
 float64 ground_speed            # [m/s], from the non-driven rear wheels
 float64 longitudinal_acceleration_used  # [m/s^2], sensor or differentiated rear wheel speed
@@ -38,4 +38,6 @@ float64 yaw_rate_nominal        # [rad/s], single-track model from steering angl
 float64 yaw_rate_error          # [rad/s], measured minus nominal
 # --- the data that identified mu (read by the fusion to attribute mu to a road type) ---
 int64 excitation_start_ns       # header-clock stamp [ns] of the first chassis sample of the excitation
-int64 excitation_end_ns         # ... and of its last one; both 0 when mu_valid is false
+int64 excitation_end_ns         # ... and of its last one; both 0 unless mu_valid or mu_lower_bound_valid
+# --- one-sided information (read by the fusion as a censored update of the type under the car) ---
+bool mu_lower_bound_valid       # true on the one output that closes an excitation episode without a valid mu: mu_lower_bound is its bound, excitation_start_ns..end_ns its span

@@ -31,6 +31,21 @@ def brush_slope(slip, mu, stiffness, offset):
     return np.where(x < 1.0, stiffness * (1.0 - np.minimum(x, 1.0)) ** 2, 0.0)
 
 
+def brush_slope_jacobian(slip, mu, stiffness, offset):
+    """d (dF/dkappa) / d (mu, C, delta), columns in that order (zero on the plateau)."""
+    s = np.asarray(slip, dtype=float) - offset
+    sign = np.sign(s)
+    a = np.abs(s)
+    x = stiffness * a / (3.0 * mu)
+    inside = x < 1.0
+    one_minus = 1.0 - np.minimum(x, 1.0)
+    # slope = C (1 - x)^2, x = C a / (3 mu)
+    d_mu = np.where(inside, 2.0 * stiffness * one_minus * x / mu, 0.0)
+    d_c = np.where(inside, one_minus ** 2 - 2.0 * one_minus * x, 0.0)
+    d_delta = np.where(inside, 2.0 * stiffness * one_minus * stiffness * sign / (3.0 * mu), 0.0)
+    return np.column_stack((d_mu, d_c, d_delta))
+
+
 def brush_jacobian(slip, mu, stiffness, offset):
     """d F / d (mu, C, delta), columns in that order."""
     s = np.asarray(slip, dtype=float) - offset
@@ -44,6 +59,37 @@ def brush_jacobian(slip, mu, stiffness, offset):
     d_c = np.where(inside, one_minus ** 2 * a, 0.0)
     d_delta = np.where(inside, -one_minus ** 2 * stiffness, 0.0)
     return np.column_stack((sign * d_mu, sign * d_c, d_delta))
+
+
+class BrushCost:
+    """Residuals of one window, each divided by its effective standard deviation
+    sqrt(sigma_F^2 + (dF/dkappa sigma_kappa)^2), plus the slip offset's prior; and their exact
+    Jacobian, weights included (they depend on theta through the slope): least_squares then stops
+    at the minimum of this cost, not at the fixed point of a reweighting that holds them constant."""
+
+    def __init__(self, slip, force, slip_var, force_var, offset_prior, offset_prior_std):
+        self.slip, self.force = slip, force
+        self.slip_var, self.force_var = slip_var, force_var
+        self.offset_prior, self.offset_prior_std = offset_prior, offset_prior_std
+
+    def weights(self, theta):
+        return 1.0 / np.sqrt(self.force_var + brush_slope(self.slip, *theta) ** 2 * self.slip_var)
+
+    def residuals(self, theta):
+        mu, c, delta = theta
+        r = (brush_force(self.slip, mu, c, delta) - self.force) * self.weights(theta)
+        return np.append(r, (delta - self.offset_prior) / self.offset_prior_std)
+
+    def jacobian(self, theta):
+        mu, c, delta = theta
+        slip = self.slip
+        w = self.weights(theta)
+        slope = brush_slope(slip, mu, c, delta)
+        d_w = -(w ** 3 * slope * self.slip_var)[:, None] * brush_slope_jacobian(slip, mu, c, delta)
+        J = (brush_jacobian(slip, mu, c, delta) * w[:, None]
+             + (brush_force(slip, mu, c, delta) - self.force)[:, None] * d_w)
+        prior = np.array([[0.0, 0.0, 1.0 / self.offset_prior_std]])
+        return np.vstack((J, prior))
 
 
 @dataclass
@@ -62,7 +108,7 @@ class BrushFit:
 
 
 def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_prior_std: float,
-              mu_upper: float, mu_variance_max: float, stiffness_guess: float = 20.0,
+              mu_upper: float, mu_relative_std_max: float, stiffness_guess: float = 20.0,
               stiffness_relative_std_max: float = 0.3, saturated_fraction_max: float = 0.1,
               force_span: float = 0.5, residual_scale_max: float = 1.5) -> BrushFit:
     """Fit (mu, C, delta) to one window; decide identifiability from mu's variance.
@@ -75,7 +121,8 @@ def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_
 
     The slip offset has a Gaussian prior (from the rolling-radius identification); mu and C have
     none, so a high slip stiffness can never raise mu by itself. mu at its upper bound, or a
-    variance over ``mu_variance_max``, means the data bound mu only from below. So does a fit
+    standard deviation over ``mu_relative_std_max`` of mu (relative: an absolute variance would be
+    +-6 % on dry and +-70 % on ice), means the data bound mu only from below. So does a fit
     that leaves C undetermined or puts many samples on the plateau: one cluster of samples at
     constant torque is matched exactly by 'mu = that force' (x >= 1), whose local curvature
     looks sharp but whose shape was never observed.
@@ -88,20 +135,8 @@ def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_
     peak = float(np.max(np.abs(force)))
     mu_lower = max(peak, 0.02)
 
-    def weights(theta):
-        return 1.0 / np.sqrt(force_var + brush_slope(slip, *theta) ** 2 * slip_var)
-
-    def residuals(theta):
-        mu, c, delta = theta
-        r = (brush_force(slip, mu, c, delta) - force) * weights(theta)
-        return np.append(r, (delta - offset_prior) / offset_prior_std)
-
-    def jacobian(theta):
-        # weights held fixed within a step (iteratively reweighted Gauss-Newton)
-        mu, c, delta = theta
-        J = brush_jacobian(slip, mu, c, delta) * weights(theta)[:, None]
-        prior = np.array([[0.0, 0.0, 1.0 / offset_prior_std]])
-        return np.vstack((J, prior))
+    cost = BrushCost(slip, force, slip_var, force_var, offset_prior, offset_prior_std)
+    residuals, jacobian = cost.residuals, cost.jacobian
 
     lower = np.array([0.05, 1.0, offset_prior - 5 * offset_prior_std])
     upper = np.array([mu_upper, 200.0, offset_prior + 5 * offset_prior_std])
@@ -144,7 +179,7 @@ def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_
         reason = 'no_force_span'     # a cluster: the curve between low slip and the peak is unseen
     elif mu >= 0.98 * mu_upper or mu <= 1.02 * lower[0]:
         reason = 'mu_at_bound'
-    elif mu_var > mu_variance_max:
+    elif mu_var > (mu_relative_std_max * mu) ** 2:
         reason = 'variance'
     elif not c_var ** 0.5 <= stiffness_relative_std_max * c:
         reason = 'stiffness_undetermined'
@@ -155,7 +190,7 @@ def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_
     rise_low = rise_high = float('nan')
     if not reason:
         rise_low, rise_high = profile_rises(residuals, best.cost, lower, upper, mu, delta, mu_lower,
-                                            2.0 * np.sqrt(mu_variance_max), scale, c_grid)
+                                            2.0 * mu_relative_std_max * mu, scale, c_grid)
         if rise_low < 4.0:
             reason = 'profile_low'
         elif rise_high < 4.0:

@@ -33,6 +33,7 @@ from .condition import ConditionClassifier
 from .identification import (RadiusRatioFilter, SpeedAccelerationFilter, dynamic_radius, front_axle_load,
                              front_slip, normalized_force, rear_axle_load)
 from .lateral import LateralEstimator
+from .lower_bound import ExcitationBound
 from .noise import NoiseMonitor
 from .params import resolve, vehicle_parameters
 from .signals import REJECTION_REASONS, SignalValidator
@@ -60,13 +61,17 @@ class VehicleDynamicsEstimator:
         self.classifier = ConditionClassifier(p)
         self.noise = NoiseMonitor(p['noise_monitor_window'])
         self.lateral = LateralEstimator(self.vehicle, p)
+        self.bound = ExcitationBound(p)
+        self.bound_f = NAN                    # filtered utilisation max(|f_x|, |f_y|) of usable samples
+        self.last_valid_fit_t = -math.inf
         self.counters = {'samples': 0, 'accepted': 0, 'rejected': 0,
                          **{f'rejected_{r}': 0 for r in REJECTION_REASONS},
                          'acceleration_from_wheels': 0, 'filter_restarts': 0,
                          **{f'condition_{n}': 0 for n in cond.CONDITION_NAMES.values()},
                          'fits': 0, 'fits_valid': 0,
                          **{f'fits_rejected_{r}': 0 for r in FIT_REJECTIONS},
-                         'lateral_outputs': 0, 'lateral_mu_valid': 0, 'low_friction_samples': 0}
+                         'lateral_outputs': 0, 'lateral_mu_valid': 0, 'low_friction_samples': 0,
+                         'lower_bounds': 0, 'lower_bounds_superseded': 0}
         self.last_t: float | None = None
         self.rear_braked = False
         self.front_speed_prev = NAN
@@ -196,6 +201,14 @@ class VehicleDynamicsEstimator:
         mu_valid = self._collect_and_fit(stamp_ns, t, condition, slip, force, ground_speed, slip_noise,
                                          force_noise)
         excitation_start_ns, excitation_end_ns = self.excitation_ns if mu_valid else (0, 0)
+        if mu_valid:
+            self.last_valid_fit_t = t
+        episode = self._episode_bound(t, dt, stamp_ns, condition, torque, force, lateral_acc, load_front,
+                                      force_noise)
+        bound_valid = episode is not None and not mu_valid
+        if bound_valid:
+            lower_bound = episode.bound
+            excitation_start_ns, excitation_end_ns = episode.start_ns, episode.end_ns
 
         nominal = self.lateral.nominal_yaw_rate(ground_speed, steer) if moving else NAN
         out = {
@@ -205,7 +218,8 @@ class VehicleDynamicsEstimator:
             'excitation_start_ns': excitation_start_ns, 'excitation_end_ns': excitation_end_ns,
             'driving_condition': condition,
             'utilization': abs(force) / self.mu if self.mu == self.mu else NAN,
-            'mu_lower_bound': lower_bound, 'low_friction_detected': low_friction,
+            'mu_lower_bound': lower_bound, 'mu_lower_bound_valid': bound_valid,
+            'low_friction_detected': low_friction,
             'ground_speed': ground_speed, 'longitudinal_acceleration_used': acc,
             'front_axle_load': load_front, 'longitudinal_force': torque / r_front,
             'rolling_radius_ratio': self.ratio.rho, 'rolling_radius_ratio_variance': self.ratio.P,
@@ -221,7 +235,7 @@ class VehicleDynamicsEstimator:
                 outputs.append({**out, **lateral, 'source': SOURCE_LATERAL,
                                 'utilization': abs(lateral['normalized_force']) / lateral['mu']
                                 if lateral['mu'] == lateral['mu'] else NAN,
-                                'low_friction_detected': False})
+                                'low_friction_detected': False, 'mu_lower_bound_valid': False})
         return outputs
 
     # -- blocks ---------------------------------------------------------------------------------
@@ -300,7 +314,7 @@ class VehicleDynamicsEstimator:
         slip = self.ratio.rho * speed_ratio - 1.0
         excited = stamps[np.abs(force) >= p['excitation_force_ratio'] * self.window_peak]
         fit = fit_brush(slip, force, slip_noise, force_noise, 0.0, offset_std,
-                        p['mu_max_bound'], p['mu_variance_max'],
+                        p['mu_max_bound'], p['mu_relative_std_max'],
                         stiffness_guess=min(max(self.stiffness.stiffness, 2.0), 150.0),
                         stiffness_relative_std_max=p['stiffness_relative_std_max'],
                         saturated_fraction_max=p['saturated_fraction_max'],
@@ -311,7 +325,10 @@ class VehicleDynamicsEstimator:
         self.counters['fits'] += 1
         if fit.identifiable:
             self.counters['fits_valid'] += 1
-            self.mu, self.mu_variance = fit.mu, fit.mu_variance
+            # the fit's variance covers the noise; a tyre that is not a brush tyre and a vehicle
+            # whose mass or torque map is off by a few per cent move mu by a share of itself
+            self.mu = fit.mu
+            self.mu_variance = fit.mu_variance + (p['mu_model_error_relative'] * fit.mu) ** 2
             self.excitation_ns = (int(excited[0]), int(excited[-1]))
             return True
         self.counters[f'fits_rejected_{fit.reason}'] += 1
@@ -321,6 +338,40 @@ class VehicleDynamicsEstimator:
         self.window.clear()
         self.pending = False
         self.window_peak = 0.0
+
+    def _episode_bound(self, t: float, dt: float, stamp_ns: int, condition: int, torque: float, force: float,
+                       lateral_acc: float, load_front: float, force_noise: float):
+        """Feed the episode tracker (lower_bound.py) with the filtered utilisation of usable samples
+        (traction, and cornering under engine torque: not wheel spin or a torque transient, whose
+        driveshaft torque also accelerates the wheels); return the bound of an episode that ended,
+        unless a valid mu was fitted since it began (that mu says more)."""
+        p, vehicle = self.p, self.vehicle
+        usable = (condition == cond.TRACTION
+                  or (condition == cond.CORNERING and torque > p['free_rolling_torque']))
+        if usable and force == force:
+            lateral = 0.0
+            if math.isfinite(lateral_acc) and load_front > 0:
+                lateral = abs(vehicle.mass * lateral_acc * vehicle.cg_to_rear_axle / (vehicle.wheelbase * load_front))
+            utilisation = max(abs(force), lateral)
+            tau = p['force_filter_time']
+            beta = dt / (tau + dt) if tau > 0 and dt > 0 else 1.0
+            if self.bound_f != self.bound_f:
+                self.bound_f = utilisation
+            else:
+                self.bound_f += beta * (utilisation - self.bound_f)
+            lateral_noise = p['acceleration_noise'] / vehicle.gravity
+            std = math.hypot(force_noise, lateral_noise) * math.sqrt(beta / (2.0 - beta))
+            self.bound.add(t, stamp_ns, self.bound_f, std)
+        else:
+            self.bound_f = NAN
+        episode = self.bound.poll(t)
+        if episode is None:
+            return None
+        if self.last_valid_fit_t >= episode.episode_start_t:
+            self.counters['lower_bounds_superseded'] += 1
+            return None
+        self.counters['lower_bounds'] += 1
+        return episode
 
     def _lower_bound(self, t: float, condition: int) -> float:
         """mu_max >= the utilised friction: sliding max of the filtered |F_norm| in traction."""
@@ -357,6 +408,8 @@ class VehicleDynamicsEstimator:
         self.front_speed_prev = NAN
         self.front_acc = 0.0
         self.force_f = self.slip_f = NAN
+        self.bound_f = NAN
+        self.bound.reset()
         self._clear_window()
 
     def _invalid(self, stamp_ns: int) -> dict:
@@ -366,6 +419,7 @@ class VehicleDynamicsEstimator:
             'mu_valid': False, 'mu': self.mu, 'mu_variance': self.mu_variance,
             'excitation_start_ns': 0, 'excitation_end_ns': 0,
             'driving_condition': cond.INVALID_INPUT, 'utilization': NAN, 'mu_lower_bound': NAN,
+            'mu_lower_bound_valid': False,
             'low_friction_detected': False, 'ground_speed': NAN, 'longitudinal_acceleration_used': NAN,
             'front_axle_load': NAN, 'longitudinal_force': NAN,
             'rolling_radius_ratio': self.ratio.rho, 'rolling_radius_ratio_variance': self.ratio.P,

@@ -101,7 +101,17 @@ PARAMETERS: dict[str, Parameter] = {
                                       'window of the online measurement of the CAN noise (second differences of '
                                       'steady samples, robust scale; noise.py): the wheel-speed, torque and '
                                       'acceleration noise parameters are floors it can only raise. 0: off'),
-    'mu_variance_max': Parameter(0.005, '-', 1e-6, 1.0, 'mu is valid only when its fit variance is under this'),
+    'mu_relative_std_max': Parameter(0.1, '-', 1e-3, 1.0,
+                                     'mu is valid only when its fit standard deviation is under this fraction of mu'),
+    'mu_model_error_relative': Parameter(0.05, '-', 0.0, 1.0,
+                                         'relative std of tyre-model and vehicle-parameter error added to every valid '
+                                         'mu\'s variance, (this * mu)^2 (measured: README, model error)'),
+    'force_scale_error_relative': Parameter(0.05, '-', 0.0, 0.5,
+                                            'relative error of F_norm from torque map, mass and radius: an episode\'s '
+                                            'lower bound is its peak utilisation less this fraction'),
+    'bound_force_min': Parameter(0.03, '-', 0.0, 2.0, 'utilisation from which a usable sample starts an excitation episode'),
+    'bound_noise_sigmas': Parameter(2.0, '-', 0.0, 10.0,
+                                    'noise margin of an episode\'s lower bound, in std of the filtered utilisation'),
     'lower_bound_window': Parameter(2.0, 's', 0.05, 60.0, 'window of the utilised-friction lower bound'),
     'force_filter_time': Parameter(0.1, 's', 0.0, 5.0, 'low-pass time constant of F_norm for the lower bound'),
     'low_friction_force_max': Parameter(0.4, '-', 0.01, 2.0, 'largest F_norm still counted as moderate force'),

@@ -15,7 +15,7 @@ import numpy as np
 from . import kalman
 from .alignment import StampAligner
 from .history import RoadTypeHistory
-from .mixture import mixture_moments, mixture_quantile
+from .mixture import mixture_moments, positive_quantile
 from .params import FusionParameters
 
 NS_PER_S = 1_000_000_000
@@ -37,6 +37,7 @@ class FrictionFusion:
         self.history: RoadTypeHistory | None = None
         self.m: np.ndarray | None = None
         self.P: np.ndarray | None = None
+        self.bound_floor: np.ndarray | None = None   # (N, T) highest lower bound fused per type
         self.road_type: np.ndarray | None = None   # last non-clutter association, 1..T, 0 = none yet
         self.clutter_since: np.ndarray | None = None   # stamp [ns] a particle's clutter run began, -1: none
         self.unknown: np.ndarray | None = None   # (N,) bool: the road under the particle is unknown
@@ -56,7 +57,8 @@ class FrictionFusion:
         self.gated = 0                 # measurements at least one particle gated out
         self.particle_gated = 0
         self.resyncs = 0
-        self.unknown_road_steps = 0    # steps whose best particle held an unknown road
+        self.unknown_road_steps = 0    # steps whose most probable road was an unknown one
+        self.bounds_fused = 0          # lower bounds mu >= u fused into at least one particle
 
     @property
     def n_particles(self) -> int:
@@ -84,21 +86,10 @@ class FrictionFusion:
             self.dropped += 1
             return 0
         self._predict_to(stamp_ns)
-        columns = self.known - 1        # the latest step's road type, that of the message stamp
-        type_change = None
-        if excitation_start_ns > 0 and self.history is not None:
-            span = self.history.span_types(excitation_start_ns, excitation_end_ns)
-            if span is None:
-                self.dropped_outside_horizon += 1
-                return 0
-            lowest, highest = span
-            type_change = lowest != highest
-            columns = np.where(type_change, -1, lowest.astype(np.int64) - 1)
-            changed = int(np.count_nonzero(type_change))
-            self.particle_skips_type_change += changed
-            self.skipped_type_change += int(changed > 0)
-        no_type = columns < 0 if type_change is None else (columns < 0) & ~type_change
-        self.particle_drops += int(np.count_nonzero(no_type))
+        attributed = self._attributed_columns(excitation_start_ns, excitation_end_ns)
+        if attributed is None:
+            return 0
+        columns, no_type = attributed
         updated, gated = kalman.update(self.m, self.P, columns, float(mu), float(variance),
                                        self.params.innovation_gate)
         self.particle_gated += gated
@@ -109,6 +100,53 @@ class FrictionFusion:
             self.dropped += 1
         return updated
 
+    def fuse_lower_bound(self, stamp_ns: int, bound: float, excitation_start_ns: int = 0,
+                         excitation_end_ns: int = 0) -> int:
+        """Censored update mu >= ``bound`` of each particle's road type over the excitation span
+        (attributed as :meth:`fuse_measurement` attributes a valid mu; no innovation gate: a
+        bound below the mean changes nothing). Returns the number of particles updated."""
+        if self.m is None:
+            return 0
+        self._predict_to(stamp_ns)
+        attributed = self._attributed_columns(excitation_start_ns, excitation_end_ns)
+        if attributed is None:
+            return 0
+        columns = attributed[0]
+        # the Gaussian of a type already truncated at a bound stands for that truncation: the same
+        # bound again is no new information (re-truncating its Gaussian would creep the mean up)
+        rows = np.flatnonzero(columns >= 0)
+        news = bound > self.bound_floor[rows, columns[rows]]
+        columns = columns.copy()
+        columns[rows[~news]] = -1
+        updated = kalman.update_lower_bound(self.m, self.P, columns, float(bound))
+        rows = rows[news]
+        self.bound_floor[rows, columns[rows]] = bound
+        self.bounds_fused += int(updated > 0)
+        return updated
+
+    def _attributed_columns(self, excitation_start_ns: int, excitation_end_ns: int):
+        """(columns (N,), no_type (N,) bool) of the road type each particle held over the span, -1
+        where it has none or its type changed inside the span; None for a span outside the history.
+
+        Without a span (0) it is the particle's road type at the latest step.
+        """
+        columns = self.known - 1        # the latest step's road type, that of the message stamp
+        type_change = None
+        if excitation_start_ns > 0 and self.history is not None:
+            span = self.history.span_types(excitation_start_ns, excitation_end_ns)
+            if span is None:
+                self.dropped_outside_horizon += 1
+                return None
+            lowest, highest = span
+            type_change = lowest != highest
+            columns = np.where(type_change, -1, lowest.astype(np.int64) - 1)
+            changed = int(np.count_nonzero(type_change))
+            self.particle_skips_type_change += changed
+            self.skipped_type_change += int(changed > 0)
+        no_type = columns < 0 if type_change is None else (columns < 0) & ~type_change
+        self.particle_drops += int(np.count_nonzero(no_type))
+        return columns, no_type
+
     def _reinitialise(self, n_particles: int) -> None:
         """A fresh mirror of n particles; every type starts from the type-level mixture so far."""
         if self.m is None:
@@ -117,6 +155,8 @@ class FrictionFusion:
             mean, variance = mixture_moments(self.weights, self.m, self.P)
         self.m = np.tile(mean, (n_particles, 1))
         self.P = np.tile(variance, (n_particles, 1))
+        # the type-level mixture so far carries the bounds fused before, not their floors
+        self.bound_floor = np.zeros((n_particles, self.n_types))
         self.road_type = np.zeros(n_particles, dtype=np.int64)
         self.clutter_since = np.full(n_particles, -1, dtype=np.int64)
         self.unknown = np.zeros(n_particles, dtype=bool)
@@ -144,6 +184,7 @@ class FrictionFusion:
         if consistent:
             self.m = self.m[ancestors]
             self.P = self.P[ancestors]
+            self.bound_floor = self.bound_floor[ancestors]
             self.road_type = self.road_type[ancestors]
             self.clutter_since = self.clutter_since[ancestors]
             self.unknown = self.unknown[ancestors]
@@ -181,34 +222,59 @@ class FrictionFusion:
             return np.zeros(self.road_type.size, dtype=bool)
         return (self.clutter_since >= 0) & (int(stamp_ns) - self.clutter_since >= self.unknown_ns)
 
-    def estimate(self, stamp_ns: int) -> dict:
-        """FrictionEstimate fields: per-type mixtures (eq. 17) and the road type under the car.
+    def road_type_posterior(self) -> np.ndarray:
+        """(T + 1,) marginal posterior of the road type under the car from the particle weights and
+        each particle's current road type: entry 0 is the weight of particles with none (no
+        association yet, or an unknown road), entry j that of type j."""
+        return np.bincount(self.known, weights=self.weights, minlength=self.n_types + 1)
 
-        The road type is the highest-weight particle's last non-clutter association; while it
-        has none (no association yet, or a road unknown for ``unknown_road_after``), the type with
-        the lowest lower quantile is reported (the conservative choice) with road_type 0.
+    def estimate(self, stamp_ns: int) -> dict:
+        """FrictionEstimate fields: per-type mixtures (eq. 17) and the road under the car.
+
+        ``road_type`` is the most probable entry of the marginal road-type posterior
+        (:meth:`road_type_posterior`). mu, its variance and lower quantile are those of the mixture
+        over particles of each particle's own current type, sum_i w_i N(m_{i,k_i}, P_{i,k_i}); a
+        particle without a type (none yet, or an unknown road) contributes the type with the
+        lowest lower quantile (the conservative choice). When "no type" is the most probable
+        entry, road_type is 0 and the figures are the conservative type's mixture, as before.
+        Quantiles are of the mixtures conditioned on mu >= 0 (:func:`.mixture.positive_quantile`).
         """
         level = self.params.quantile_level
         type_mu, type_variance = mixture_moments(self.weights, self.m, self.P)
-        type_quantile = mixture_quantile(level, self.weights, self.m, self.P)
+        type_quantile = positive_quantile(level, self.weights, self.m, self.P)
+        conservative = int(np.argmin(type_quantile))
+        posterior = self.road_type_posterior()
+        road_type = int(np.argmax(posterior))
+        # an unknown road (not merely none yet) holds most of the "no type" weight
+        none_yet = float(self.weights[(self.known == 0) & ~self.unknown].sum())
+        self.unknown_road_steps += int(road_type == 0 and float(self.weights[self.unknown].sum()) > none_yet)
         best = int(np.argmax(self.weights))
-        road_type = int(self.known[best])
-        self.unknown_road_steps += int(bool(self.unknown[best]))
-        column = road_type - 1 if road_type > 0 else int(np.argmin(type_quantile))
+        columns = np.where(self.known > 0, self.known - 1, conservative)
+        if road_type == 0:
+            mu, variance, quantile = (type_mu[conservative], type_variance[conservative],
+                                      type_quantile[conservative])
+        else:
+            rows = np.arange(columns.size)
+            own_m = self.m[rows, columns][:, None]
+            own_P = self.P[rows, columns][:, None]
+            mean, var = mixture_moments(self.weights, own_m, own_P)
+            mu, variance = mean[0], var[0]
+            quantile = positive_quantile(level, self.weights, own_m, own_P)[0]
         return {
             'stamp_ns': int(stamp_ns),
             'road_type': road_type,
-            'mu': float(type_mu[column]),
-            'mu_variance': float(type_variance[column]),
+            'mu': float(mu),
+            'mu_variance': float(variance),
             'type_mu': type_mu,
             'type_mu_variance': type_variance,
-            'mu_lower_quantile': float(type_quantile[column]),
+            'mu_lower_quantile': float(quantile),
             'quantile_level': float(level),
-            'mu_best_particle': float(self.m[best, column]),
+            'mu_best_particle': float(self.m[best, columns[best]]),
             'type_mu_lower_quantile': type_quantile,
             'type_names': list(self.type_names),
             'mu_measurements_fused': int(self.fused),
             'synchronized': bool(self.synchronized),
+            'road_type_probability': float(posterior[road_type]),
         }
 
 
@@ -257,6 +323,23 @@ def check_tyre(fields: Mapping):
     return stamp_ns, (mu, variance, start_ns, end_ns)
 
 
+def check_lower_bound(fields: Mapping):
+    """(bound, excitation_start_ns, excitation_end_ns) of a TyreFrictionMeasurement that closes an
+    excitation episode (``mu_lower_bound_valid``), or None. A missing or unusable bound (NaN, <= 0)
+    is None: it carries no information; a span that is not an interval before the stamp is (0, 0)."""
+    if not fields.get('mu_lower_bound_valid', False) or fields.get('mu_valid', False):
+        return None
+    bound = float(fields.get('mu_lower_bound', math.nan))
+    if not (math.isfinite(bound) and bound > 0.0):
+        return None
+    stamp_ns = int(fields['stamp_ns'])
+    start_ns = int(fields.get('excitation_start_ns', 0))
+    end_ns = int(fields.get('excitation_end_ns', 0))
+    if not (start_ns > 0 and start_ns <= end_ns <= stamp_ns):
+        start_ns = end_ns = 0
+    return bound, start_ns, end_ns
+
+
 class FusionPipeline:
     """Both input streams in, estimates out, in the one order live and offline share.
 
@@ -273,6 +356,7 @@ class FusionPipeline:
                                     self.params.max_buffered_tyre)
         self.tyre_count = 0
         self.valid_mu_count = 0
+        self.lower_bound_count = 0
         self.step_count = 0
         self.estimate_count = 0
         self.rejected: dict[str, int] = {}
@@ -289,10 +373,16 @@ class FusionPipeline:
             self.reject('tyre_bad_values')
             raise
         self.tyre_count += 1
+        payload = None
         if measurement is not None:
             self.valid_mu_count += 1
-            measurement = (stamp_ns, *measurement)
-        self.aligner.add_tyre(stamp_ns, measurement)
+            payload = ('mu', (stamp_ns, *measurement))
+        else:
+            bound = check_lower_bound(fields)
+            if bound is not None:
+                self.lower_bound_count += 1
+                payload = ('bound', (stamp_ns, *bound))
+        self.aligner.add_tyre(stamp_ns, payload)
         return self._run(self.aligner.pop_ready())
 
     def add_particles(self, fields: Mapping) -> list[dict]:
@@ -316,7 +406,11 @@ class FusionPipeline:
         estimates = []
         for kind, payload in events:
             if kind == 'tyre':
-                self.fusion.fuse_measurement(*payload)
+                what, values = payload
+                if what == 'mu':
+                    self.fusion.fuse_measurement(*values)
+                else:
+                    self.fusion.fuse_lower_bound(*values)
             else:
                 estimates.append(self.fusion.apply_step(*payload))
         self.estimate_count += len(estimates)
@@ -327,6 +421,7 @@ class FusionPipeline:
         fusion, aligner = self.fusion, self.aligner
         return {
             'tyre_messages': self.tyre_count, 'valid_mu': self.valid_mu_count,
+            'lower_bounds': self.lower_bound_count, 'lower_bounds_fused': fusion.bounds_fused,
             'particle_sets': self.step_count, 'estimates': self.estimate_count,
             'mu_fused': fusion.fused, 'mu_dropped_no_road_type': fusion.dropped,
             'particle_drops_no_road_type': fusion.particle_drops,

@@ -5,6 +5,7 @@ State: means ``m`` and variances ``P``, both shaped (N particles, T road types).
 from __future__ import annotations
 
 import numpy as np
+from scipy.special import log_ndtr
 
 
 def predict(P: np.ndarray, process_noise: np.ndarray | float, dt: float) -> None:
@@ -46,3 +47,33 @@ def update(m: np.ndarray, P: np.ndarray, columns: np.ndarray, y: float, r: float
     # P r / (P + r) instead of (1 - K) P: positive by construction.
     P[rows, cols] = prior_P * r / innovation_variance
     return int(rows.size), gated
+
+
+def update_lower_bound(m: np.ndarray, P: np.ndarray, columns: np.ndarray, bound: float) -> int:
+    """Censored update with the one-sided information mu >= ``bound``, in place.
+
+    Particle i's Gaussian N(m, P) of its type ``columns[i]`` (-1: skip) is truncated to
+    [bound, inf) and replaced by the truncated distribution's mean and variance (moment
+    matching, the assumed-density filter for a censored measurement):
+
+        alpha = (bound - m) / sqrt(P),  lambda = phi(alpha) / (1 - Phi(alpha)),
+        m' = m + sqrt(P) lambda,         P' = P (1 + alpha lambda - lambda^2).
+
+    A bound far below the mean changes nothing; one above it moves the mean above the bound and
+    shrinks the variance. The variance factor is kept >= 1e-3 (its closed form cancels for a
+    bound many sigma above the mean, and a wider figure is the safe side). Returns the number of
+    particles updated.
+    """
+    rows = np.flatnonzero(columns >= 0)
+    if rows.size == 0 or not np.isfinite(bound):
+        return 0
+    cols = columns[rows]
+    prior_m, prior_P = m[rows, cols], P[rows, cols]
+    std = np.sqrt(prior_P)
+    alpha = (bound - prior_m) / std
+    # lambda = phi(alpha) / Phi(-alpha), in logs: stable far in the tail
+    lam = np.exp(-0.5 * alpha * alpha - 0.5 * np.log(2.0 * np.pi) - log_ndtr(-alpha))
+    factor = np.clip(1.0 + alpha * lam - lam * lam, 1e-3, 1.0)
+    m[rows, cols] = prior_m + std * lam
+    P[rows, cols] = prior_P * factor
+    return int(rows.size)

@@ -3,6 +3,10 @@
 p(mu_j | y_1:k) = sum_i w_i N(mu_j | m_ij, P_ij), mixing proportions = importance weights.
 All functions take weights (N,) and component means / variances (N, K) and work on K mixtures
 at once (K = the road types).
+
+Friction is never negative: :func:`positive_quantile` is the quantile of the mixture conditioned
+on mu >= 0 (the Gaussian mixture truncated at 0 and renormalised), so a wide prior reports a lower
+quantile of at least 0 instead of a negative friction.
 """
 from __future__ import annotations
 
@@ -22,7 +26,7 @@ def mixture_cdf(x: np.ndarray, weights: np.ndarray, means: np.ndarray, stds: np.
     return weights @ ndtr((x - means) / stds)
 
 
-def mixture_quantile(level: float, weights: np.ndarray, means: np.ndarray, variances: np.ndarray,
+def mixture_quantile(level, weights: np.ndarray, means: np.ndarray, variances: np.ndarray,
                      tolerance: float = 1e-10, max_iterations: int = 100) -> np.ndarray:
     """The ``level`` quantile of each of K mixtures: bisection on the mixture CDF, accelerated.
 
@@ -31,9 +35,11 @@ def mixture_quantile(level: float, weights: np.ndarray, means: np.ndarray, varia
     (``ndtr``) at the current point of every mixture, shrinks its bracket like a bisection, and
     takes a Newton step (CDF slope = mixture density) when that stays inside the bracket and
     converges fast, the bisection midpoint otherwise: the bracket guarantees convergence, Newton
-    makes it take a handful of iterations instead of thirty. All K mixtures are solved together.
+    makes it take a handful of iterations instead of thirty. All K mixtures are solved together;
+    ``level`` is one probability or one per mixture (K,).
     """
-    if not 0.0 < level < 1.0:
+    level = np.asarray(level, dtype=float)
+    if not np.all((level > 0.0) & (level < 1.0)):
         raise ValueError(f'quantile level must be in (0, 1), got {level}')
     active = weights > 0.0
     if not active.any():
@@ -68,3 +74,18 @@ def mixture_quantile(level: float, weights: np.ndarray, means: np.ndarray, varia
         if np.max(np.abs(step)) <= tolerance or np.max(high - low) <= tolerance:
             break
     return x
+
+
+def positive_quantile(level: float, weights: np.ndarray, means: np.ndarray, variances: np.ndarray) -> np.ndarray:
+    """The ``level`` quantile of each of K mixtures conditioned on mu >= 0.
+
+    With F the mixture CDF, the truncated CDF is (F(x) - F(0)) / (1 - F(0)), so its quantile is
+    F^-1(F(0) + level (1 - F(0))): always >= 0, and equal to the plain quantile when the mixture
+    has no mass below 0.
+    """
+    active = weights > 0.0
+    mass_below = mixture_cdf(np.zeros(means.shape[1]), weights[active], means[active],
+                             np.sqrt(variances[active]))
+    shifted = mass_below + level * (1.0 - mass_below)
+    shifted = np.clip(shifted, 1e-12, 1.0 - 1e-12)
+    return np.maximum(mixture_quantile(shifted, weights, means, variances), 0.0)

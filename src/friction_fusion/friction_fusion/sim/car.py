@@ -12,7 +12,11 @@ Per 10 ms step (quasi-static tyres, explicit Euler for speed and the two lags):
 - dynamic rolling radius of each wheel r = r0 (1 + mismatch on the front) - s (F_z,wheel - F_z,wheel static),
   s = ``radius_load_sensitivity``: unloading the front in traction makes its radius grow (Fig. 4 shift);
 - the rear wheels carry no torque: without braking their slip is exactly 0;
-- slip of each axle from the brush model's inverse (:func:`.tyre.slip_from_force`);
+- slip of each axle from its surface's tyre curve inverted (:func:`.tyre.slip_from_force`: brush
+  or Magic Formula);
+- with ``combined_slip`` (friction ellipse) a curve's lateral share f_y = |a_y| / g of each axle's
+  friction leaves mu_x = sqrt(mu^2 - f_y^2) for longitudinal force: traction control, ABS and the
+  longitudinal curve scale by mu_x / mu (a_y of the step before: the forces are decided first);
 - yaw: the driver steers the road's curves through a linear single-track model with per-surface
   cornering stiffness (understeer gradient K), yaw rate lags its steady state and lateral
   acceleration saturates at ``lateral_limit`` * mu * g.
@@ -25,7 +29,7 @@ import numpy as np
 
 from .driver import ACCELERATE, BRAKE, CRUISE, LAUNCH, LAUNCH_MAX_BRAKING, DriverSchedule
 from .scenario import Scenario
-from .tyre import slip_from_force
+from .tyre import MAGIC_FORMULA, longitudinal_share, slip_from_force
 
 _BRAKE_THRESHOLD = 0.5   # [m/s^2] cruising decelerations below this are left to rolling resistance
 
@@ -63,6 +67,7 @@ def run_car(scenario: Scenario, schedule: DriverSchedule, surface_index: np.ndar
     brake_active = np.zeros(n, dtype=bool)
     tc_active = np.zeros(n, dtype=bool)
     abs_active = np.zeros(n, dtype=bool)
+    share_arr = np.ones(n)
 
     v, torque_lag, yaw = car.initial_speed, 0.0, 0.0
     r_front, r_rear = r0_front, r0
@@ -76,6 +81,9 @@ def run_car(scenario: Scenario, schedule: DriverSchedule, surface_index: np.ndar
             last_episode, launch_braking, episode_start = episode_arr[k], True, k
         resistance = resist_const + drag * v * v
         mu = mu_of[surface_index[k]]
+        # friction left for the longitudinal force beside the lateral share (friction ellipse)
+        share = longitudinal_share(mu, yaw * v / g) if car.combined_slip else 1.0
+        share_arr[k] = share
         caution = min(1.0, mu / drv.caution_mu)   # the driver sees a slippery road and goes gently
         # --- driver: force demand (>= 0: engine, < 0: brakes) ---
         force_demand, brake = 0.0, 0.0
@@ -112,9 +120,9 @@ def run_car(scenario: Scenario, schedule: DriverSchedule, surface_index: np.ndar
             rear_load = m * g - front_load
             r_front = r0_front - sens * 0.5 * (front_load - static_front)
             r_rear = r0 - sens * 0.5 * (rear_load - static_rear)
-            cap_front = car.traction_control_limit * mu * front_load
-            cap_front_brake = car.abs_limit * mu * front_load
-            cap_rear = car.abs_limit * mu * rear_load
+            cap_front = car.traction_control_limit * share * mu * front_load
+            cap_front_brake = car.abs_limit * share * mu * front_load
+            cap_rear = car.abs_limit * share * mu * rear_load
             front_force = torque_lag / r_front - brake_front
             tc = front_force > cap_front
             ab = front_force < -cap_front_brake or brake_rear > cap_rear
@@ -151,8 +159,15 @@ def run_car(scenario: Scenario, schedule: DriverSchedule, surface_index: np.ndar
     stiffness = np.array([s.slip_stiffness for s in surfaces])[surface_index]
     out['front_normalized_force'] = out['front_force'] / out['front_load']
     out['rear_normalized_force'] = out['rear_force'] / out['rear_load']
-    out['front_slip'] = slip_from_force(out['front_normalized_force'], mu, stiffness)
-    out['rear_slip'] = slip_from_force(out['rear_normalized_force'], mu, stiffness)
+    magic = np.array([s.tyre.model == MAGIC_FORMULA for s in surfaces])[surface_index]
+    shape = np.array([s.tyre.shape for s in surfaces])[surface_index]
+    curvature = np.array([s.tyre.curvature for s in surfaces])[surface_index]
+    # the whole longitudinal curve scales by the share: F(kappa) = share F0(kappa)
+    out['front_slip'] = slip_from_force(out['front_normalized_force'] / share_arr, mu, stiffness,
+                                        shape, curvature, magic)
+    out['rear_slip'] = slip_from_force(out['rear_normalized_force'] / share_arr, mu, stiffness,
+                                       shape, curvature, magic)
+    out['longitudinal_share'] = share_arr
     half_track = 0.5 * car.track_width * out['yaw_rate']
     front = (1.0 + out['front_slip']) / out['front_radius']
     rear = (1.0 + out['rear_slip']) / out['rear_radius']

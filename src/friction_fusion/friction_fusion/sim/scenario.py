@@ -18,6 +18,8 @@ import yaml
 from friction_io.cli import UserError
 from vehicle_dynamics_estimator.vehicle import VehicleParameters
 
+from .tyre import MAGIC_FORMULA, TYRE_MODELS, TyreModel
+
 SCENARIO_DIR = Path(__file__).resolve().parent / 'scenarios'
 STANDARD_IDS = {'dry_tarmac': 1, 'wet_tarmac': 2, 'snow': 3, 'ice': 4}  # RoadTruth constants
 
@@ -42,6 +44,7 @@ class Surface:
     slip_stiffness: float
     cornering_stiffness: float
     region: Region
+    tyre: TyreModel = TyreModel()   # the longitudinal curve (brush unless the surface says)
 
 
 @dataclass(frozen=True)
@@ -61,6 +64,7 @@ class CarParameters:
     yaw_time_constant: float
     lateral_limit: float
     initial_speed: float
+    combined_slip: bool = False     # friction ellipse: curves take their share of the friction
 
 
 @dataclass(frozen=True)
@@ -231,7 +235,7 @@ def _surfaces(check: '_Checker', table) -> tuple:
     for name, spec in table.items():
         where = f'surfaces.{name}'
         spec = check.mapping(spec, where)
-        check.keys(spec, {'id', 'mu', 'slip_stiffness', 'cornering_stiffness', 'region'}, where,
+        check.keys(spec, {'id', 'mu', 'slip_stiffness', 'cornering_stiffness', 'region', 'tyre'}, where,
                    required={'mu', 'slip_stiffness', 'cornering_stiffness', 'region'})
         surface_id = spec.get('id', STANDARD_IDS.get(name))
         if surface_id is None:
@@ -250,8 +254,31 @@ def _surfaces(check: '_Checker', table) -> tuple:
                            slip_stiffness=check.positive(spec['slip_stiffness'], f'{where}.slip_stiffness'),
                            cornering_stiffness=check.positive(spec['cornering_stiffness'],
                                                               f'{where}.cornering_stiffness'),
-                           region=region))
+                           region=region, tyre=_tyre(check, spec.get('tyre'), f'{where}.tyre')))
     return tuple(sorted(out, key=lambda s: s.id))
+
+
+def _tyre(check: '_Checker', spec, where: str) -> TyreModel:
+    """``tyre: {model: brush}`` (the default) or ``{model: magic_formula, shape: S, curvature: E}``."""
+    if spec is None:
+        return TyreModel()
+    spec = check.mapping(spec, where)
+    check.keys(spec, {'model', 'shape', 'curvature'}, where, required={'model'})
+    model = spec['model']
+    if model not in TYRE_MODELS:
+        check.fail(f'{where}.model', f'must be one of {", ".join(TYRE_MODELS)}, got {model!r}')
+    if model != MAGIC_FORMULA:
+        if set(spec) - {'model'}:
+            check.fail(where, 'shape and curvature belong to model magic_formula')
+        return TyreModel()
+    default = TyreModel()
+    shape = check.number(spec.get('shape', default.shape), f'{where}.shape')
+    curvature = check.number(spec.get('curvature', default.curvature), f'{where}.curvature')
+    if not 1.0 < shape < 2.0:
+        check.fail(f'{where}.shape', f'must be in (1, 2) (a peak, then a fall), got {shape}')
+    if not -5.0 <= curvature < 1.0:
+        check.fail(f'{where}.curvature', f'must be in [-5, 1), got {curvature}')
+    return TyreModel(MAGIC_FORMULA, shape, curvature)
 
 
 def _region(check: '_Checker', spec, where: str) -> Region:

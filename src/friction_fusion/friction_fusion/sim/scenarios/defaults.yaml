@@ -20,11 +20,14 @@ car:
   yaw_time_constant: 0.1          # first-order yaw-rate lag behind its steady state [s]
   lateral_limit: 0.9              # lateral acceleration saturates at this fraction of mu*g
   initial_speed: 20.0             # [m/s]
+  combined_slip: false            # true: friction ellipse, a curve's lateral force takes its share of mu
 
 # Road surfaces. id: 1 dry_tarmac, 2 wet_tarmac, 3 snow, 4 ice (RoadTruth constants); further
 # surfaces get the next free ids unless they give one. region: the road sensor's measurement
 # region, a Gaussian (mean, std per dimension, one correlation coefficient or a full covariance),
-# or `modes`: a list of such Gaussians with a `weight` each.
+# or `modes`: a list of such Gaussians with a `weight` each. tyre (optional): the longitudinal
+# curve, {model: brush} (default, the estimator's own model) or {model: magic_formula, shape: S,
+# curvature: E} (peak mu, same slip stiffness; sim/tyre.py).
 surfaces:
   dry_tarmac:
     mu: 1.25                      # friction potential (paper Fig. 7)
