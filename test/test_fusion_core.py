@@ -7,7 +7,8 @@ from scipy.stats import norm
 
 from friction_fusion.fusion import FusionParameters, FusionPipeline
 from friction_fusion.fusion.alignment import StampAligner
-from friction_fusion.fusion.mixture import mixture_cdf, mixture_moments, mixture_quantile, positive_quantile
+from friction_fusion.fusion.mixture import (mixture_cdf, mixture_moments, mixture_quantile, truncated_mixture_moments,
+                                           truncated_mixture_quantile, truncated_moments)
 
 MS = 1_000_000
 # no innovation gate: the random drives below jump mu across 0.1-1.2 to test the filter itself
@@ -127,8 +128,10 @@ def test_one_particle_known_associations_is_an_exact_kalman_filter_per_type():
     reference = reference_particle_filters(PARAMS, steps, tyres)
     assert len(estimates) == len(steps)
     for estimate, (m, P, road) in zip(estimates, reference):
-        np.testing.assert_allclose(estimate['type_mu'], m[0], rtol=0, atol=1e-12)
-        np.testing.assert_allclose(estimate['type_mu_variance'], P[0], rtol=0, atol=1e-12)
+        # the outputs are the moments of each Gaussian truncated at 0 (friction is not negative)
+        mean, variance = truncated_moments(m[0], P[0], np.zeros_like(m[0]))
+        np.testing.assert_allclose(estimate['type_mu'], mean, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(estimate['type_mu_variance'], variance, rtol=0, atol=1e-12)
         assert estimate['road_type'] == road[0]
     # the drive really moved every type away from its prior
     assert np.all(np.abs(estimates[-1]['type_mu'] - np.array(PARAMS.prior_mu)) > 0.05)
@@ -141,7 +144,7 @@ def test_vectorised_particles_with_resampling_match_a_per_particle_loop():
     estimates = run_in_stamp_order(pipeline, steps, tyres)
     reference = reference_particle_filters(PARAMS, steps, tyres)
     for s, estimate, (m, P, road) in zip(steps, estimates, reference):
-        mean, variance = mixture_moments(s['weights'], m, P)
+        mean, variance = truncated_mixture_moments(s['weights'], m, P, np.zeros_like(m))
         np.testing.assert_allclose(estimate['type_mu'], mean, rtol=0, atol=1e-12)
         np.testing.assert_allclose(estimate['type_mu_variance'], variance, rtol=0, atol=1e-12)
         # road type: argmax of the marginal posterior; mu: the mixture of each particle's own type
@@ -151,11 +154,13 @@ def test_vectorised_particles_with_resampling_match_a_per_particle_loop():
             conservative = int(np.argmin(estimate['type_mu_lower_quantile']))
             own = np.where(road > 0, road - 1, conservative)
             rows = np.arange(road.size)
-            own_mean, own_var = mixture_moments(s['weights'], m[rows, own][:, None], P[rows, own][:, None])
+            own_mean, own_var = truncated_mixture_moments(s['weights'], m[rows, own][:, None], P[rows, own][:, None],
+                                                          np.zeros((road.size, 1)))
             assert estimate['mu'] == pytest.approx(own_mean[0], abs=1e-12)
             assert estimate['mu_variance'] == pytest.approx(own_var[0], abs=1e-12)
             best = int(np.argmax(s['weights']))
-            assert estimate['mu_best_particle'] == pytest.approx(m[best, own[best]], abs=1e-12)
+            assert estimate['mu_best_particle'] == pytest.approx(
+                truncated_moments(m[best, own[best]], P[best, own[best]], 0.0)[0], abs=1e-12)
     np.testing.assert_allclose(pipeline.fusion.m, reference[-1][0], rtol=0, atol=1e-12)
 
 
@@ -175,7 +180,7 @@ def test_attribution_by_span_and_gate_match_a_per_particle_loop(horizon, gate):
                                                                 if not k.startswith('excitation')}
                                                                for t in tyres])
     for s, estimate, (m, P, _) in zip(steps, estimates, reference):
-        mean, variance = mixture_moments(s['weights'], m, P)
+        mean, variance = truncated_mixture_moments(s['weights'], m, P, np.zeros_like(m))
         np.testing.assert_allclose(estimate['type_mu'], mean, rtol=0, atol=1e-12)
         np.testing.assert_allclose(estimate['type_mu_variance'], variance, rtol=0, atol=1e-12)
     counters = pipeline.counters()
@@ -335,16 +340,19 @@ def test_zero_order_hold_and_clutter_keep_the_last_road_type():
     assert pipeline.add_tyre(tyre(0, 0.5, 0.01, True)) == []
     assert pipeline.add_particles(particle_set(10 * MS, 0, [2])) == []   # waits for the tyre stream
     (e0,) = pipeline.add_tyre(tyre(10 * MS, 0.5, 0.01, True))             # stamp == s_0 -> step 0 (wet)
-    assert e0['road_type'] == 2 and e0['type_mu'][1] == 0.7                # nothing fused yet
+    # nothing fused yet: the wet prior N(0.7, 0.1) truncated at 0
+    assert e0['road_type'] == 2 and e0['type_mu'][1] == pytest.approx(truncated_moments(0.7, 0.1, 0.0)[0])
     assert pipeline.fusion.dropped == 1
     (e1,) = pipeline.add_particles(particle_set(60 * MS, 1, [0])) + pipeline.add_tyre(tyre(60 * MS))
     expected = 0.7 + 0.1 / 0.11 * (0.5 - 0.7)
-    assert e1['type_mu'][1] == pytest.approx(expected, abs=1e-12)
+    assert pipeline.fusion.m[0, 1] == pytest.approx(expected, abs=1e-12)
+    assert e1['type_mu'][1] == pytest.approx(truncated_moments(expected, 0.1 * 0.01 / 0.11, 0.0)[0], abs=1e-12)
     assert e1['road_type'] == 2                                            # clutter keeps wet
     pipeline.add_tyre(tyre(70 * MS, 0.4, 0.01, True))                      # clutter step -> still wet
     (e2,) = pipeline.add_particles(particle_set(110 * MS, 2, [4])) + pipeline.add_tyre(tyre(110 * MS))
-    assert e2['type_mu'][1] < expected and e2['type_mu'][3] == 0.1
-    assert e2['road_type'] == 4 and e2['mu'] == 0.1
+    ice_prior = truncated_moments(0.1, 0.1, 0.0)[0]
+    assert e2['type_mu'][1] < expected and e2['type_mu'][3] == pytest.approx(ice_prior)
+    assert e2['road_type'] == 4 and e2['mu'] == pytest.approx(ice_prior)
 
 
 def test_road_sensor_delay_shifts_the_association():
@@ -352,7 +360,8 @@ def test_road_sensor_delay_shifts_the_association():
         pipeline = FusionPipeline(FusionParameters(road_sensor_delay=delay, process_noise=(0.0,) * 4))
         steps = [particle_set(0, 0, [2]), particle_set(50 * MS, 1, [4]), particle_set(100 * MS, 2, [4])]
         tyres = [tyre(10 * MS * j) for j in range(20)] + [tyre(60 * MS, 0.3, 0.01, True)]
-        return run_in_stamp_order(pipeline, steps, tyres)[-1]['type_mu'][[1, 3]]
+        run_in_stamp_order(pipeline, steps, tyres)
+        return pipeline.fusion.m[0, [1, 3]]
     wet, ice = final_wet_and_ice(0.0)
     assert wet == 0.7 and ice != 0.1          # 60 ms is on step 1 (ice)
     wet, ice = final_wet_and_ice(0.02)
@@ -392,8 +401,10 @@ def test_new_run_or_step_gap_resynchronises_keeping_the_type_mixture():
     restart = particle_set(steps[-1]['stamp_ns'], 0, np.ones(7, dtype=int), run_id='run2')
     (e,) = pipeline.add_particles(restart) + pipeline.flush()
     assert e['synchronized'] is False and pipeline.fusion.resyncs == 1
-    np.testing.assert_allclose(e['type_mu'], before['type_mu'], atol=1e-12)
-    np.testing.assert_allclose(e['type_mu_variance'], before['type_mu_variance'], atol=1e-12)
+    # the new particles start from the type mixture's Gaussian moments, truncated at the lowest
+    # floor all particles agreed on: the reported mixture is kept up to that moment matching
+    np.testing.assert_allclose(e['type_mu'], before['type_mu'], atol=2e-3)
+    np.testing.assert_allclose(e['type_mu_variance'], before['type_mu_variance'], atol=2e-3)
     assert pipeline.fusion.m.shape == (7, 4)
     (e,) = pipeline.add_particles(particle_set(restart['stamp_ns'] + 50 * MS, 1, np.ones(7, dtype=int),
                                                run_id='run2')) + pipeline.flush()
@@ -534,7 +545,7 @@ def test_a_road_only_clutter_explains_becomes_unknown_and_teaches_no_type():
     tyres[240] = tyre(2400 * MS, 0.35, 0.01, True, (1800 * MS, 2200 * MS))
     estimates = run_in_stamp_order(pipeline, steps, tyres)
     by_step = {e['stamp_ns'] // (50 * MS): e for e in estimates}
-    assert by_step[5]['road_type'] == 2 and by_step[5]['mu'] == pytest.approx(0.7)
+    assert by_step[5]['road_type'] == 2 and by_step[5]['mu'] == pytest.approx(truncated_moments(0.7, 0.1, 0.0)[0])
     # clutter for less than a second from the first of them: still wet
     assert all(by_step[k]['road_type'] == 2 for k in range(10, 30))
     # from 1 s of clutter on (the 21st in a row at 20 Hz): unknown road, the lowest lower
@@ -570,24 +581,28 @@ def test_unknown_road_with_a_sensor_delay_and_without_spans():
     assert pipeline.counters()['particle_drops_no_road_type'] == 0
 
 
-def test_positive_quantile_is_the_quantile_of_the_mixture_truncated_at_zero():
-    """Against numerical integration of the truncated mixture density on a fine grid."""
+def test_truncated_mixture_quantile_and_moments_equal_numerical_integration():
+    """Components truncated at their floors (0, or a lower bound): quantile, mean and variance of
+    the mixture against quadrature of its density on a fine grid."""
     w = np.array([0.3, 0.7])
     m = np.array([[0.1, 1.0], [0.3, 1.1]])
     P = np.array([[0.1, 0.01], [0.05, 0.02]])
-    q = positive_quantile(0.05, w, m, P)
+    floors = np.array([[0.0, 0.9], [0.0, 0.0]])
+    q = truncated_mixture_quantile(0.05, w, m, P, floors)
+    mean, variance = truncated_mixture_moments(w, m, P, floors)
     x = np.linspace(0.0, 4.0, 400001)
     for k in range(2):
-        density = sum(w[i] * norm.pdf(x, m[i, k], np.sqrt(P[i, k])) for i in range(2))
+        density = sum(w[i] * norm.pdf(x, m[i, k], np.sqrt(P[i, k])) * (x >= floors[i, k])
+                      / norm.sf(floors[i, k], m[i, k], np.sqrt(P[i, k])) for i in range(2))
         cdf = np.cumsum(density) * (x[1] - x[0])
-        cdf /= cdf[-1]
-        assert q[k] == pytest.approx(np.interp(0.05, cdf, x), abs=2e-4)
-    # the snow prior 0.3 +- 0.32 gives a plain quantile below 0, the truncated one is positive
+        assert q[k] == pytest.approx(np.interp(0.05, cdf / cdf[-1], x), abs=2e-4)
+        assert mean[k] == pytest.approx(np.trapezoid(x * density, x), abs=1e-4)
+        assert variance[k] == pytest.approx(np.trapezoid((x - mean[k]) ** 2 * density, x), abs=1e-4)
+    # the snow prior 0.3 +- 0.32: its plain Gaussian quantile is negative, the truncated one is not
     plain = mixture_quantile(0.05, np.array([1.0]), np.array([[0.3]]), np.array([[0.1]]))
-    assert plain[0] < -0.2 and 0.0 < positive_quantile(0.05, np.array([1.0]), np.array([[0.3]]),
-                                                       np.array([[0.1]]))[0] < 0.05
-    # no mass below 0: equal to the plain quantile
-    assert q[1] == pytest.approx(mixture_quantile(0.05, w, m, P)[1], abs=1e-9)
+    truncated = truncated_mixture_quantile(0.05, np.array([1.0]), np.array([[0.3]]), np.array([[0.1]]),
+                                           np.zeros((1, 1)))
+    assert plain[0] < -0.2 and 0.0 < truncated[0] < 0.05
 
 
 def test_road_type_is_the_marginal_argmax_not_the_best_particle():
@@ -598,30 +613,31 @@ def test_road_type_is_the_marginal_argmax_not_the_best_particle():
     pipeline.add_particles(particle_set(0, 0, [4] + [2] * 7, weights=weights))
     (estimate,) = pipeline.flush()
     assert estimate['road_type'] == 2
-    assert estimate['mu'] == pytest.approx(0.3 * 0.1 + 0.7 * 0.7, abs=1e-12)
-    assert estimate['mu_best_particle'] == pytest.approx(0.1)          # the best particle's own type
-    own_q = positive_quantile(0.05, weights, np.array([[0.1]] + [[0.7]] * 7), np.full((8, 1), 0.1))
+    own = (np.array([[0.1]] + [[0.7]] * 7), np.full((8, 1), 0.1), np.zeros((8, 1)))
+    assert estimate['mu'] == pytest.approx(truncated_mixture_moments(weights, *own)[0][0], abs=1e-12)
+    assert estimate['mu_best_particle'] == pytest.approx(truncated_moments(0.1, 0.1, 0.0)[0])   # its own type
+    own_q = truncated_mixture_quantile(0.05, weights, *own)
     assert estimate['mu_lower_quantile'] == pytest.approx(own_q[0], abs=1e-12)
 
 
 @pytest.mark.parametrize('bound', [-0.5, 0.2, 0.75, 1.3, 2.0])
 def test_censored_update_moments_equal_numerical_integration(bound):
-    """mu >= bound on N(m, P): mean and variance of the truncated Gaussian, by quadrature."""
+    """mu >= bound on N(0.7, 0.04) truncated at 0: the floor rises to the bound (only upwards),
+    and the reported moments equal quadrature of the truncated density."""
     from friction_fusion.fusion import kalman
-    m = np.array([[0.7, 0.3]])
-    P = np.array([[0.04, 0.1]])
-    post_m, post_P = m.copy(), P.copy()
-    assert kalman.update_lower_bound(post_m, post_P, np.array([0]), bound) == 1
-    x = np.linspace(max(bound, -3.0), 4.0, 800001)
+    floor = np.zeros((1, 2))
+    updated = kalman.update_lower_bound(floor, np.array([0]), bound)
+    assert updated == int(bound > 0.0) and floor[0, 0] == max(bound, 0.0) and floor[0, 1] == 0.0
+    mean, variance = truncated_moments(np.array([0.7]), np.array([0.04]), floor[0, :1])
+    x = np.linspace(max(bound, 0.0), 4.0, 800001)
     density = norm.pdf(x, 0.7, 0.2)
     mass = np.trapezoid(density, x)
-    mean = np.trapezoid(x * density, x) / mass
-    variance = np.trapezoid((x - mean) ** 2 * density, x) / mass
-    assert post_m[0, 0] == pytest.approx(mean, abs=1e-6)
-    factor = variance / 0.04
-    assert post_P[0, 0] == pytest.approx(0.04 * max(factor, 1e-3), rel=1e-4)
-    assert post_m[0, 1] == 0.3 and post_P[0, 1] == 0.1       # another type is untouched
-    assert post_m[0, 0] >= bound
+    expected_mean = np.trapezoid(x * density, x) / mass
+    expected_variance = np.trapezoid((x - expected_mean) ** 2 * density, x) / mass
+    assert mean[0] == pytest.approx(expected_mean, abs=1e-6)
+    assert variance[0] == pytest.approx(max(expected_variance, 0.04e-3), rel=1e-4)
+    assert mean[0] >= bound
+    assert kalman.update_lower_bound(floor, np.array([0]), bound - 0.1) == 0   # a lower bound: nothing
 
 
 def test_a_lower_bound_message_is_fused_for_the_type_under_the_car():
@@ -635,15 +651,17 @@ def test_a_lower_bound_message_is_fused_for_the_type_under_the_car():
     pipeline.add_tyre(bound)
     pipeline.add_tyre({**tyre(21 * MS), 'mu_lower_bound': float('nan'), 'mu_lower_bound_valid': True})
     (estimate,) = pipeline.add_particles(particle_set(60 * MS, 1, [1, 1, 2])) + pipeline.add_tyre(tyre(60 * MS))
-    m = pipeline.fusion.m
-    assert m[0, 0] > 1.1 and m[1, 0] > 1.1          # dry particles: truncated at 1.1
-    assert m[2, 0] == pytest.approx(1.0) and m[2, 1] > 1.1     # the particle on wet: its wet type
-    assert m[0, 1] == pytest.approx(0.7)                       # the dry ones' wet: untouched
+    floor = pipeline.fusion.floor
+    assert floor[0, 0] == floor[1, 0] == 1.1              # dry particles: truncated at 1.1
+    assert floor[2, 0] == 0.0 and floor[2, 1] == 1.1      # the particle on wet: its wet type
+    assert floor[0, 1] == 0.0                             # the dry ones' wet: untouched
+    np.testing.assert_allclose(pipeline.fusion.m, [[1.0, 0.7, 0.3, 0.1]] * 3)   # means untouched
     assert pipeline.counters()['lower_bounds'] == 1 and pipeline.counters()['lower_bounds_fused'] == 1
-    before = pipeline.fusion.m.copy()
+    before = pipeline.fusion.floor.copy()
     pipeline.add_tyre({**bound, 'stamp_ns': 70 * MS, 'excitation_start_ns': 60 * MS, 'excitation_end_ns': 65 * MS})
     pipeline.add_particles(particle_set(110 * MS, 2, [1, 1, 2]))
     pipeline.add_tyre(tyre(110 * MS))
-    np.testing.assert_array_equal(pipeline.fusion.m, before)
-    prior_q = positive_quantile(0.05, np.array([1.0]), np.array([[1.0]]), np.array([[0.1]]))[0]
+    np.testing.assert_array_equal(pipeline.fusion.floor, before)
+    prior_q = truncated_mixture_quantile(0.05, np.array([1.0]), np.array([[1.0]]), np.array([[0.1]]),
+                                         np.zeros((1, 1)))[0]
     assert estimate["type_mu_lower_quantile"][0] > prior_q + 0.15      # 2/3 of the weight now >= 1.1

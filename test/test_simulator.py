@@ -370,3 +370,43 @@ def test_cli_errors_one_line_exit_2(tmp_path, args, message):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0] and lines[0].startswith('friction_fusion simulate: error:')
     assert not (tmp_path / 'never').exists()
+
+
+def test_magic_formula_tyre_peak_slope_and_inverse():
+    """Peak mu, initial slope C (the brush tyre's), the force falls after its peak (S > 1), and
+    slip_from_force inverts it on the adhesion branch; brush samples in the same call stay brush."""
+    from friction_fusion.sim.tyre import magic_formula_force
+    mu, c, shape, curvature = 0.7, 28.0, 1.5, -0.5
+    kappa = np.linspace(0.0, 0.5, 200001)
+    force = magic_formula_force(kappa, mu, c, shape, curvature)
+    assert force.max() == pytest.approx(mu, abs=1e-6)
+    assert force[-1] < 0.97 * mu                                          # a fall after the peak
+    assert (force[1] - force[0]) / (kappa[1] - kappa[0]) == pytest.approx(c, rel=1e-3)
+    target = np.array([0.1, 0.4, 0.6, -0.5, 0.3])
+    magic = np.array([True, True, True, True, False])
+    slip = slip_from_force(target, mu, c, shape, curvature, magic)
+    np.testing.assert_allclose(magic_formula_force(slip[:4], mu, c, shape, curvature), target[:4], atol=1e-9)
+    assert slip[4] == pytest.approx(slip_from_force(0.3, mu, c))
+    peak_slip = kappa[np.argmax(force)]
+    assert np.all(np.abs(slip[:4]) < peak_slip)
+
+
+def test_combined_slip_scenario_shrinks_traction_in_curves(tmp_path):
+    """test/scenarios/magic_formula_curves.yaml: with the friction ellipse the front utilisation
+    (longitudinal and lateral together) never exceeds mu; bad tyre keys are refused by name."""
+    scenario = load_scenario(ROOT / 'test' / 'scenarios' / 'magic_formula_curves.yaml')
+    assert scenario.car.combined_slip
+    assert all(s.tyre.model == 'magic_formula' for s in scenario.surfaces)
+    drive = simulate_drive(scenario, seed=3)
+    lateral = np.abs(drive.true_lateral_acceleration) / 9.81
+    resultant = np.hypot(np.maximum(drive.true_normalized_force, 0.0), lateral)
+    assert np.all(resultant <= drive.true_mu * 1.001)
+    curving = lateral > 0.3 * drive.true_mu
+    assert curving.sum() > 200                       # the drive really corners hard
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('surfaces:\n  snow: {tyre: {model: magic_formula, shape: 2.5}}\n')
+    with pytest.raises(ScenarioError, match='surfaces.snow.tyre.shape'):
+        load_scenario(bad)
+    bad.write_text('surfaces:\n  snow: {tyre: {model: pacejka}}\n')
+    with pytest.raises(ScenarioError, match='surfaces.snow.tyre.model'):
+        load_scenario(bad)

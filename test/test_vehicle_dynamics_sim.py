@@ -129,3 +129,37 @@ def test_low_friction_detected_on_snow_and_ice_never_on_tarmac(paper_run):
             flags.setdefault(int(drive.true_surface[k]), []).append(o['low_friction_detected'])
     assert not any(flags[1]) and not any(flags[2])          # dry and wet tarmac
     assert np.mean(flags[3]) > 0.4 and np.mean(flags[4]) > 0.4
+
+
+def test_a_tyre_the_estimator_does_not_assume_magic_formula_with_combined_slip():
+    """test/scenarios/magic_formula_curves.yaml, seed 0: Magic Formula tyres, frequent curves with
+    the friction ellipse. Valid mu: median |error| <= 0.05, none above its truth by more than 0.1,
+    each error within 3 of its published std (which carries the model-error floor); every lower
+    bound below the truth of its span."""
+    from pathlib import Path
+    from vehicle_dynamics_estimator.truth import mu_errors
+    scenario = load_scenario(Path(__file__).parent / 'scenarios' / 'magic_formula_curves.yaml')
+    drive = simulate_drive(scenario, seed=0)
+    est = VehicleDynamicsEstimator.from_params(None)
+    valid, bounds = [], []
+    for k in range(len(drive.chassis_stamp_ns)):
+        sample = dict(stamp_ns=int(drive.chassis_stamp_ns[k]), wheel_speed=drive.wheel_speed[k],
+                      driveshaft_torque=float(drive.driveshaft_torque[k]),
+                      steering_angle=float(drive.steering_angle[k]), yaw_rate=float(drive.yaw_rate[k]),
+                      longitudinal_acceleration=float(drive.longitudinal_acceleration[k]),
+                      lateral_acceleration=float(drive.lateral_acceleration[k]),
+                      brake_active=bool(drive.brake_active[k]))
+        for o in est.process(sample):
+            if o['mu_valid'] and o['source'] == SOURCE_LONGITUDINAL:
+                valid.append(o)
+            if o['mu_lower_bound_valid']:
+                bounds.append(o)
+    assert len(valid) >= 3 and len(bounds) >= 10
+    err, excess = mu_errors([o['mu'] for o in valid], [o['stamp_ns'] for o in valid],
+                            [o['excitation_start_ns'] for o in valid], [o['excitation_end_ns'] for o in valid],
+                            drive.chassis_stamp_ns, drive.true_mu)
+    assert np.median(np.abs(err)) <= 0.05
+    assert np.max(excess) <= 0.1
+    assert np.all(np.abs(err) <= 3.0 * np.sqrt([o['mu_variance'] for o in valid]))
+    at_peak = np.searchsorted(drive.chassis_stamp_ns, [o['excitation_end_ns'] for o in bounds])
+    assert np.all(np.array([o['mu_lower_bound'] for o in bounds]) <= drive.true_mu[at_peak])

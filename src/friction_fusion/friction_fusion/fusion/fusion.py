@@ -15,7 +15,7 @@ import numpy as np
 from . import kalman
 from .alignment import StampAligner
 from .history import RoadTypeHistory
-from .mixture import mixture_moments, positive_quantile
+from .mixture import mixture_moments, truncated_mixture_moments, truncated_mixture_quantile, truncated_moments
 from .params import FusionParameters
 
 NS_PER_S = 1_000_000_000
@@ -37,7 +37,7 @@ class FrictionFusion:
         self.history: RoadTypeHistory | None = None
         self.m: np.ndarray | None = None
         self.P: np.ndarray | None = None
-        self.bound_floor: np.ndarray | None = None   # (N, T) highest lower bound fused per type
+        self.floor: np.ndarray | None = None   # (N, T) each Gaussian is truncated at this (0, or a bound)
         self.road_type: np.ndarray | None = None   # last non-clutter association, 1..T, 0 = none yet
         self.clutter_since: np.ndarray | None = None   # stamp [ns] a particle's clutter run began, -1: none
         self.unknown: np.ndarray | None = None   # (N,) bool: the road under the particle is unknown
@@ -111,16 +111,7 @@ class FrictionFusion:
         attributed = self._attributed_columns(excitation_start_ns, excitation_end_ns)
         if attributed is None:
             return 0
-        columns = attributed[0]
-        # the Gaussian of a type already truncated at a bound stands for that truncation: the same
-        # bound again is no new information (re-truncating its Gaussian would creep the mean up)
-        rows = np.flatnonzero(columns >= 0)
-        news = bound > self.bound_floor[rows, columns[rows]]
-        columns = columns.copy()
-        columns[rows[~news]] = -1
-        updated = kalman.update_lower_bound(self.m, self.P, columns, float(bound))
-        rows = rows[news]
-        self.bound_floor[rows, columns[rows]] = bound
+        updated = kalman.update_lower_bound(self.floor, attributed[0], float(bound))
         self.bounds_fused += int(updated > 0)
         return updated
 
@@ -153,10 +144,12 @@ class FrictionFusion:
             mean, variance = self.prior_m, self.prior_P
         else:
             mean, variance = mixture_moments(self.weights, self.m, self.P)
+        # every type starts from the mixture's Gaussian moments, truncated at the lowest floor
+        # all particles agreed on (0 at the start: friction is not negative)
+        floor = np.zeros(self.n_types) if self.floor is None else self.floor.min(axis=0)
         self.m = np.tile(mean, (n_particles, 1))
         self.P = np.tile(variance, (n_particles, 1))
-        # the type-level mixture so far carries the bounds fused before, not their floors
-        self.bound_floor = np.zeros((n_particles, self.n_types))
+        self.floor = np.tile(floor, (n_particles, 1))
         self.road_type = np.zeros(n_particles, dtype=np.int64)
         self.clutter_since = np.full(n_particles, -1, dtype=np.int64)
         self.unknown = np.zeros(n_particles, dtype=bool)
@@ -184,7 +177,7 @@ class FrictionFusion:
         if consistent:
             self.m = self.m[ancestors]
             self.P = self.P[ancestors]
-            self.bound_floor = self.bound_floor[ancestors]
+            self.floor = self.floor[ancestors]
             self.road_type = self.road_type[ancestors]
             self.clutter_since = self.clutter_since[ancestors]
             self.unknown = self.unknown[ancestors]
@@ -237,11 +230,12 @@ class FrictionFusion:
         particle without a type (none yet, or an unknown road) contributes the type with the
         lowest lower quantile (the conservative choice). When "no type" is the most probable
         entry, road_type is 0 and the figures are the conservative type's mixture, as before.
-        Quantiles are of the mixtures conditioned on mu >= 0 (:func:`.mixture.positive_quantile`).
+        Every component is its Gaussian truncated at its floor (0, or the highest lower bound fused):
+        moments and quantiles are of mixtures of truncated Gaussians, never below 0.
         """
         level = self.params.quantile_level
-        type_mu, type_variance = mixture_moments(self.weights, self.m, self.P)
-        type_quantile = positive_quantile(level, self.weights, self.m, self.P)
+        type_mu, type_variance = truncated_mixture_moments(self.weights, self.m, self.P, self.floor)
+        type_quantile = truncated_mixture_quantile(level, self.weights, self.m, self.P, self.floor)
         conservative = int(np.argmin(type_quantile))
         posterior = self.road_type_posterior()
         road_type = int(np.argmax(posterior))
@@ -255,11 +249,11 @@ class FrictionFusion:
                                       type_quantile[conservative])
         else:
             rows = np.arange(columns.size)
-            own_m = self.m[rows, columns][:, None]
-            own_P = self.P[rows, columns][:, None]
-            mean, var = mixture_moments(self.weights, own_m, own_P)
+            own = (self.m[rows, columns][:, None], self.P[rows, columns][:, None],
+                   self.floor[rows, columns][:, None])
+            mean, var = truncated_mixture_moments(self.weights, *own)
             mu, variance = mean[0], var[0]
-            quantile = positive_quantile(level, self.weights, own_m, own_P)[0]
+            quantile = truncated_mixture_quantile(level, self.weights, *own)[0]
         return {
             'stamp_ns': int(stamp_ns),
             'road_type': road_type,
@@ -269,7 +263,8 @@ class FrictionFusion:
             'type_mu_variance': type_variance,
             'mu_lower_quantile': float(quantile),
             'quantile_level': float(level),
-            'mu_best_particle': float(self.m[best, columns[best]]),
+            'mu_best_particle': float(truncated_moments(self.m[best, columns[best]], self.P[best, columns[best]],
+                                                        self.floor[best, columns[best]])[0]),
             'type_mu_lower_quantile': type_quantile,
             'type_names': list(self.type_names),
             'mu_measurements_fused': int(self.fused),

@@ -5,7 +5,6 @@ State: means ``m`` and variances ``P``, both shaped (N particles, T road types).
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import log_ndtr
 
 
 def predict(P: np.ndarray, process_noise: np.ndarray | float, dt: float) -> None:
@@ -49,31 +48,23 @@ def update(m: np.ndarray, P: np.ndarray, columns: np.ndarray, y: float, r: float
     return int(rows.size), gated
 
 
-def update_lower_bound(m: np.ndarray, P: np.ndarray, columns: np.ndarray, bound: float) -> int:
-    """Censored update with the one-sided information mu >= ``bound``, in place.
 
-    Particle i's Gaussian N(m, P) of its type ``columns[i]`` (-1: skip) is truncated to
-    [bound, inf) and replaced by the truncated distribution's mean and variance (moment
-    matching, the assumed-density filter for a censored measurement):
+def update_lower_bound(floor: np.ndarray, columns: np.ndarray, bound: float) -> int:
+    """Censored update with the one-sided information mu >= ``bound``, in place on the floors.
 
-        alpha = (bound - m) / sqrt(P),  lambda = phi(alpha) / (1 - Phi(alpha)),
-        m' = m + sqrt(P) lambda,         P' = P (1 + alpha lambda - lambda^2).
-
-    A bound far below the mean changes nothing; one above it moves the mean above the bound and
-    shrinks the variance. The variance factor is kept >= 1e-3 (its closed form cancels for a
-    bound many sigma above the mean, and a wider figure is the safe side). Returns the number of
-    particles updated.
+    Each particle's type is a Gaussian N(m, P) truncated to [floor, inf) (floor 0 at the start:
+    friction is not negative). The likelihood of a bound is the indicator 1[mu >= bound], so the
+    exact posterior is the same Gaussian truncated at max(floor, bound): the update raises the
+    floor of particle i's type ``columns[i]`` (-1: skip) and leaves m, P alone. The family is
+    closed under the Kalman update too (a Gaussian likelihood times a truncated Gaussian is the
+    Kalman posterior truncated at the same floor), so bounds and valid mu combine exactly; the
+    outputs are its moments (:func:`.mixture.truncated_moments`, moment matching per component).
+    Returns the number of particles whose floor rose.
     """
     rows = np.flatnonzero(columns >= 0)
     if rows.size == 0 or not np.isfinite(bound):
         return 0
     cols = columns[rows]
-    prior_m, prior_P = m[rows, cols], P[rows, cols]
-    std = np.sqrt(prior_P)
-    alpha = (bound - prior_m) / std
-    # lambda = phi(alpha) / Phi(-alpha), in logs: stable far in the tail
-    lam = np.exp(-0.5 * alpha * alpha - 0.5 * np.log(2.0 * np.pi) - log_ndtr(-alpha))
-    factor = np.clip(1.0 + alpha * lam - lam * lam, 1e-3, 1.0)
-    m[rows, cols] = prior_m + std * lam
-    P[rows, cols] = prior_P * factor
-    return int(rows.size)
+    rising = bound > floor[rows, cols]
+    floor[rows[rising], cols[rising]] = bound
+    return int(np.count_nonzero(rising))

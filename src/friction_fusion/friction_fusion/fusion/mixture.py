@@ -4,14 +4,15 @@ p(mu_j | y_1:k) = sum_i w_i N(mu_j | m_ij, P_ij), mixing proportions = importanc
 All functions take weights (N,) and component means / variances (N, K) and work on K mixtures
 at once (K = the road types).
 
-Friction is never negative: :func:`positive_quantile` is the quantile of the mixture conditioned
-on mu >= 0 (the Gaussian mixture truncated at 0 and renormalised), so a wide prior reports a lower
-quantile of at least 0 instead of a negative friction.
+Friction is never negative, and every excitation proves a lower bound: each component is a
+Gaussian truncated at its own floor (0 to start with, raised by the fusion's lower bounds), and the
+reported moments and quantiles are those of the mixture of truncated Gaussians
+(:func:`truncated_mixture_moments`, :func:`truncated_mixture_quantile`).
 """
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import ndtr, ndtri
+from scipy.special import log_ndtr, ndtr, ndtri
 
 
 def mixture_moments(weights: np.ndarray, means: np.ndarray, variances: np.ndarray):
@@ -76,16 +77,52 @@ def mixture_quantile(level, weights: np.ndarray, means: np.ndarray, variances: n
     return x
 
 
-def positive_quantile(level: float, weights: np.ndarray, means: np.ndarray, variances: np.ndarray) -> np.ndarray:
-    """The ``level`` quantile of each of K mixtures conditioned on mu >= 0.
 
-    With F the mixture CDF, the truncated CDF is (F(x) - F(0)) / (1 - F(0)), so its quantile is
-    F^-1(F(0) + level (1 - F(0))): always >= 0, and equal to the plain quantile when the mixture
-    has no mass below 0.
+def truncated_moments(means, variances, floors):
+    """Mean and variance of N(m, P) truncated to [floor, inf), elementwise:
+
+        alpha = (floor - m) / sqrt(P),  lambda = phi(alpha) / (1 - Phi(alpha)),
+        mean = m + sqrt(P) lambda,       variance = P (1 + alpha lambda - lambda^2).
+
+    lambda in logs (stable far in the tail); the variance factor is kept >= 1e-3 (its closed form
+    cancels for a floor many sigma above m, and a wider figure is the safe side).
     """
+    std = np.sqrt(variances)
+    alpha = (floors - means) / std
+    lam = np.exp(-0.5 * alpha * alpha - 0.5 * np.log(2.0 * np.pi) - log_ndtr(-alpha))
+    factor = np.clip(1.0 + alpha * lam - lam * lam, 1e-3, 1.0)
+    return means + std * lam, variances * factor
+
+
+def truncated_mixture_moments(weights, means, variances, floors):
+    """Mean and variance of each of K mixtures of truncated Gaussians sum_i w_i TN(m_i, P_i, f_i)."""
+    mean, variance = truncated_moments(means, variances, floors)
+    return mixture_moments(weights, mean, variance)
+
+
+def truncated_mixture_quantile(level: float, weights, means, variances, floors,
+                               iterations: int = 60) -> np.ndarray:
+    """The ``level`` quantile of each of K mixtures of truncated Gaussians (bisection on the CDF).
+
+    Component i's CDF is (Phi(z) - Phi(alpha_i)) / (1 - Phi(alpha_i)) above its floor, 0 below;
+    the quantile lies between the lowest floor and the highest component mean + 10 sigma. It is
+    never below the lowest floor, hence never negative with floors >= 0.
+    """
+    if not 0.0 < level < 1.0:
+        raise ValueError(f'quantile level must be in (0, 1), got {level}')
     active = weights > 0.0
-    mass_below = mixture_cdf(np.zeros(means.shape[1]), weights[active], means[active],
-                             np.sqrt(variances[active]))
-    shifted = mass_below + level * (1.0 - mass_below)
-    shifted = np.clip(shifted, 1e-12, 1.0 - 1e-12)
-    return np.maximum(mixture_quantile(shifted, weights, means, variances), 0.0)
+    if not active.any():
+        raise ValueError('mixture has no positive weight')
+    weights, means, floors = weights[active], means[active], floors[active]
+    stds = np.sqrt(variances[active])
+    below_floor = ndtr((floors - means) / stds)
+    mass = ndtr((means - floors) / stds)           # 1 - Phi(alpha), accurate in the tail
+    low = floors.min(axis=0)
+    high = (np.maximum(means, floors) + 10.0 * stds).max(axis=0)
+    for _ in range(iterations):
+        x = 0.5 * (low + high)
+        cdf = np.maximum(ndtr((x - means) / stds) - below_floor, 0.0) / np.maximum(mass, 1e-300)
+        below = weights @ np.minimum(cdf, 1.0) < level
+        low = np.where(below, x, low)
+        high = np.where(below, high, x)
+    return 0.5 * (low + high)
