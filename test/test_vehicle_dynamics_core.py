@@ -432,3 +432,12 @@ def test_every_excitation_episode_without_a_valid_mu_publishes_a_lower_bound(see
         assert 0 < o['excitation_start_ns'] <= o['excitation_end_ns'] <= o['stamp_ns']
     top = max(o['mu_lower_bound'] for o in bounds)
     assert 0.8 * 0.2 * 1.25 <= top <= 0.2 * 1.25 + 0.02
+
+
+def test_an_ill_posed_window_is_a_counted_invalid_fit_not_an_exception():
+    n = 80
+    for slip, force in [(np.full(n, np.nan), np.linspace(0.0, 0.5, n)),
+                        (np.linspace(0.0, 0.05, n), np.full(n, np.inf)),
+                        (np.linspace(0.0, 0.05, 3), np.linspace(0.0, 0.3, 3))]:
+        fit = fit_brush(slip, force, np.full(slip.size, 0.002), 0.004, 0.0, 0.001, 2.0, 0.1)
+        assert not fit.identifiable and fit.reason == 'failed' and fit.mu_variance == float('inf')

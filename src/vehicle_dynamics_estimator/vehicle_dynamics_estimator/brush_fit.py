@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-FIT_REJECTIONS = ('no_force_span', 'mu_at_bound', 'variance', 'stiffness_undetermined', 'saturated_plateau',
+FIT_REJECTIONS = ('failed', 'no_force_span', 'mu_at_bound', 'variance', 'stiffness_undetermined', 'saturated_plateau',
                   'misfit', 'profile_low', 'profile_high')
 
 
@@ -132,6 +132,11 @@ def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_
     slip_var = np.asarray(slip_noise, dtype=float) ** 2
     force_var = np.asarray(force_noise, dtype=float) ** 2
     n = slip.size
+    nan = float('nan')
+    if n < 4 or not (np.all(np.isfinite(slip)) and np.all(np.isfinite(force)) and np.all(np.isfinite(slip_var))
+                     and np.all(np.isfinite(force_var)) and np.all(force_var > 0)):
+        # an ill-posed window is a counted invalid fit, never an exception or a NaN downstream
+        return BrushFit(nan, nan, nan, float('inf'), float('inf'), n, False, 'failed')
     peak = float(np.max(np.abs(force)))
     mu_lower = max(peak, 0.02)
 
@@ -150,9 +155,14 @@ def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_
             cost = float(np.sum(residuals((mu0, c0, offset_prior)) ** 2))
             if cost < best_cost:
                 best_cost, x0 = cost, (mu0, c0, offset_prior)
+    if x0 is None:
+        return BrushFit(nan, nan, nan, float('inf'), float('inf'), n, False, 'failed')
     x0 = np.clip(x0, lower + 1e-9, upper - 1e-9)
-    best = least_squares(residuals, x0, jac=jacobian, bounds=(lower, upper), method='trf',
-                         x_scale=[0.1, 5.0, 0.002], max_nfev=200)
+    try:
+        best = least_squares(residuals, x0, jac=jacobian, bounds=(lower, upper), method='trf',
+                             x_scale=[0.1, 5.0, 0.002], max_nfev=200)
+    except (ValueError, np.linalg.LinAlgError):
+        return BrushFit(nan, nan, nan, float('inf'), float('inf'), n, False, 'failed')
     mu, c, delta = (float(v) for v in best.x)
     J = best.jac
     r = best.fun[:-1]
