@@ -73,7 +73,8 @@ def test_each_excited_type_ends_within_0_05_of_truth(paper_run):
 
 def test_mixture_uncertainty_shrinks_where_a_type_is_measured(paper_run):
     """Fig. 8 on the chained pipeline: each type the drive excited has a narrower mixture at the end
-    than its prior, and its 5 % quantile lies below its mean; unexcited types keep their prior."""
+    than its prior, and its 5 % quantile lies below its mean; a type without valid μ keeps its
+    prior's mean or, bounded from below by an excitation (a censored update), only rises."""
     summary, topics = paper_run
     first, last = topics['/friction/estimate'][0], topics['/friction/estimate'][-1]
     per_type = summary['truth']['per_type']
@@ -81,7 +82,8 @@ def test_mixture_uncertainty_shrinks_where_a_type_is_measured(paper_run):
         if entry['valid_mu_on_type'] >= 1:
             assert last['type_mu_variance'][j] < 0.5 * first['type_mu_variance'][j], name
         else:
-            assert last['type_mu'][j] == pytest.approx(first['type_mu'][j], abs=1e-12), name
+            assert last['type_mu'][j] >= first['type_mu'][j] - 1e-12, name
+            assert last['type_mu_lower_quantile'][j] >= first['type_mu_lower_quantile'][j] - 1e-12, name
         assert last['type_mu_lower_quantile'][j] < last['type_mu'][j]
 
 
