@@ -53,7 +53,7 @@ estimator_node:
     saturated_fraction_max: 0.1   # [-] a fit placing more of its samples on the saturated plateau (x >= 1) is refused
     fit_residual_scale_max: 1.5   # [-] residual variance (x AR(1) inflation) over the noise model above which the brush model does not describe the window
     noise_monitor_window: 60.0   # [s] window of the online measurement of the CAN noise (second differences of steady samples, robust scale; noise.py): the wheel-speed, torque and acceleration noise parameters are floors it can only raise. 0: off
-    mu_relative_std_max: 0.1   # [-] mu is valid only when its fit standard deviation is under this fraction of mu
+    mu_relative_std_max: 0.07   # [-] mu is valid only when its fit standard deviation is under this fraction of mu
     mu_model_error_relative: 0.05   # [-] relative std of tyre-model and vehicle-parameter error added to every valid mu's variance, (this * mu)^2 (measured: README, model error)
     force_scale_error_relative: 0.05   # [-] relative error of F_norm from torque map, mass and radius: an episode's lower bound is its peak utilisation less this fraction
     bound_force_min: 0.03   # [-] utilisation from which a usable sample starts an excitation episode

@@ -101,7 +101,7 @@ PARAMETERS: dict[str, Parameter] = {
                                       'window of the online measurement of the CAN noise (second differences of '
                                       'steady samples, robust scale; noise.py): the wheel-speed, torque and '
                                       'acceleration noise parameters are floors it can only raise. 0: off'),
-    'mu_relative_std_max': Parameter(0.1, '-', 1e-3, 1.0,
+    'mu_relative_std_max': Parameter(0.07, '-', 1e-3, 1.0,
                                      'mu is valid only when its fit standard deviation is under this fraction of mu'),
     'mu_model_error_relative': Parameter(0.05, '-', 0.0, 1.0,
                                          'relative std of tyre-model and vehicle-parameter error added to every valid '
