@@ -46,7 +46,8 @@ def tyre_fields(stamp_ns, rng):
             'mu_lower_bound': 0.0, 'low_friction_detected': False, 'ground_speed': 20.0,
             'longitudinal_acceleration_used': 0.0, 'front_axle_load': 8000.0, 'longitudinal_force': 0.0,
             'rolling_radius_ratio': 1.0, 'rolling_radius_ratio_variance': 0.0, 'slip_offset': 0.0,
-            'yaw_rate_nominal': 0.0, 'yaw_rate_error': 0.0, 'excitation_start_ns': 0, 'excitation_end_ns': 0}
+            'yaw_rate_nominal': 0.0, 'yaw_rate_error': 0.0, 'excitation_start_ns': 0, 'excitation_end_ns': 0,
+            'mu_lower_bound_valid': False}
 
 
 @pytest.fixture
@@ -140,7 +141,11 @@ def test_a_silent_tyre_stream_releases_the_step_after_the_wait(graph):
     assert time.monotonic() - start > PATIENT
     estimate = received['estimates'][0]
     assert estimate.header.stamp.sec == 0 and estimate.header.stamp.nanosec == 0
-    np.testing.assert_allclose(estimate.type_mu, [1.0, 0.7, 0.3, 0.1])
+    # the priors (variance 0.1 each), truncated at 0: friction is not negative
+    from friction_fusion.fusion.mixture import truncated_moments
+    prior = np.array([1.0, 0.7, 0.3, 0.1])
+    np.testing.assert_allclose(estimate.type_mu, truncated_moments(prior, np.full(4, 0.1), np.zeros(4))[0])
+    assert np.all(np.asarray(estimate.type_mu_lower_quantile) >= 0.0)
     assert node.pipeline.counters()['forced_steps'] == 1
 
 

@@ -51,17 +51,29 @@ def test_valid_mu_median_error_and_overestimates(paper_run):
     errors = np.array([outputs[k]['mu'] for k in valid]) - drive.true_mu[valid]
     assert np.median(np.abs(errors)) <= 0.08
     assert np.sum(errors > 0.2) <= 0.01 * len(valid)
-    assert all(outputs[k]['mu_variance'] <= est.p['mu_variance_max'] for k in valid)
+    # the fit's own std under mu_relative_std_max of mu, plus the model-error floor
+    limit = est.p['mu_relative_std_max'] ** 2 + est.p['mu_model_error_relative'] ** 2
+    assert all(outputs[k]['mu_variance'] <= limit * outputs[k]['mu'] ** 2 for k in valid)
+    assert all(outputs[k]['mu_variance'] >= (est.p['mu_model_error_relative'] * outputs[k]['mu']) ** 2
+               for k in valid)
 
 
 def test_valid_mu_in_most_acceleration_episodes_reaching_half_utilisation(paper_run):
-    drive, _, _, valid = paper_run
+    """Most episodes give a valid mu; every one gives a valid mu or a lower bound below the truth
+    (a fit whose std exceeds mu_relative_std_max of mu, e.g. snow's 16 %, only bounds mu)."""
+    drive, _, outputs, valid = paper_run
     episodes = acceleration_episodes(drive)
     assert len(episodes) >= 5
     starts = [a for a, _ in episodes] + [len(drive.true_mu)]
     # an episode's fit comes when it ends (or once the radius ratio is known): until the next one
     covered = [np.any((valid >= a) & (valid < starts[i + 1])) for i, (a, _) in enumerate(episodes)]
-    assert np.mean(covered) >= 0.8, covered
+    assert np.mean(covered) >= 0.7, covered
+    bounds = np.array([k for k, o in enumerate(outputs) if o['mu_lower_bound_valid']])
+    bounded = [np.any((bounds >= a) & (bounds < starts[i + 1])) for i, (a, _) in enumerate(episodes)]
+    assert all(c or b for c, b in zip(covered, bounded)), (covered, bounded)
+    # below the truth of the road the bound's excitation was on (its span; it is output later)
+    at_peak = np.searchsorted(drive.chassis_stamp_ns, [outputs[k]['excitation_end_ns'] for k in bounds])
+    assert np.all(np.array([outputs[k]['mu_lower_bound'] for k in bounds]) <= drive.true_mu[at_peak])
 
 
 def test_wet_never_gets_a_higher_mu_than_dry(paper_run):
@@ -117,3 +129,37 @@ def test_low_friction_detected_on_snow_and_ice_never_on_tarmac(paper_run):
             flags.setdefault(int(drive.true_surface[k]), []).append(o['low_friction_detected'])
     assert not any(flags[1]) and not any(flags[2])          # dry and wet tarmac
     assert np.mean(flags[3]) > 0.4 and np.mean(flags[4]) > 0.4
+
+
+def test_a_tyre_the_estimator_does_not_assume_magic_formula_with_combined_slip():
+    """test/scenarios/magic_formula_curves.yaml, seed 0: Magic Formula tyres, frequent curves with
+    the friction ellipse. Valid mu: median |error| <= 0.05, none above its truth by more than 0.1,
+    each error within 3 of its published std (which carries the model-error floor); every lower
+    bound below the truth of its span."""
+    from pathlib import Path
+    from vehicle_dynamics_estimator.truth import mu_errors
+    scenario = load_scenario(Path(__file__).parent / 'scenarios' / 'magic_formula_curves.yaml')
+    drive = simulate_drive(scenario, seed=0)
+    est = VehicleDynamicsEstimator.from_params(None)
+    valid, bounds = [], []
+    for k in range(len(drive.chassis_stamp_ns)):
+        sample = dict(stamp_ns=int(drive.chassis_stamp_ns[k]), wheel_speed=drive.wheel_speed[k],
+                      driveshaft_torque=float(drive.driveshaft_torque[k]),
+                      steering_angle=float(drive.steering_angle[k]), yaw_rate=float(drive.yaw_rate[k]),
+                      longitudinal_acceleration=float(drive.longitudinal_acceleration[k]),
+                      lateral_acceleration=float(drive.lateral_acceleration[k]),
+                      brake_active=bool(drive.brake_active[k]))
+        for o in est.process(sample):
+            if o['mu_valid'] and o['source'] == SOURCE_LONGITUDINAL:
+                valid.append(o)
+            if o['mu_lower_bound_valid']:
+                bounds.append(o)
+    assert len(valid) >= 3 and len(bounds) >= 10
+    err, excess = mu_errors([o['mu'] for o in valid], [o['stamp_ns'] for o in valid],
+                            [o['excitation_start_ns'] for o in valid], [o['excitation_end_ns'] for o in valid],
+                            drive.chassis_stamp_ns, drive.true_mu)
+    assert np.median(np.abs(err)) <= 0.05
+    assert np.max(excess) <= 0.1
+    assert np.all(np.abs(err) <= 3.0 * np.sqrt([o['mu_variance'] for o in valid]))
+    at_peak = np.searchsorted(drive.chassis_stamp_ns, [o['excitation_end_ns'] for o in bounds])
+    assert np.all(np.array([o['mu_lower_bound'] for o in bounds]) <= drive.true_mu[at_peak])
