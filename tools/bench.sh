@@ -4,12 +4,19 @@
 #   tools/bench.sh offline      friction_fusion offline over bags/paper (100 particles)
 #   tools/bench.sh graph        live graph: --max-rate throughput, latency at 100 and 1000 particles
 #   tools/bench.sh memory       live graph over a one-hour drive at full rate: node memory
+#   tools/bench.sh mass [ARGS]  car mass / torque gain off the configuration, offline + evaluate
+#                               (tools/bench/effective_mass.py; --before: configured mass exact)
 # Run on a quiet machine; each prints JSON lines.
 set -euo pipefail
 source "$(dirname "$0")/local_graph.sh" 61
 work="${BENCH_OUT:-/tmp/friction_bench}"
 mkdir -p "$work"
 what="${1:-all}"
+
+if [[ $what == mass ]]; then   # not part of 'all': about a minute per drive
+  shift
+  exec python tools/bench/effective_mass.py "$@"
+fi
 
 if [[ $what == classifier || $what == all ]]; then
   for noise in fixed vb-diag vb-full; do

@@ -39,3 +39,6 @@ float64 yaw_rate_error          # [rad/s], measured minus nominal
 # --- the data that identified mu (read by the fusion to attribute mu to a road type) ---
 int64 excitation_start_ns       # header-clock stamp [ns] of the first chassis sample of the excitation
 int64 excitation_end_ns         # ... and of its last one; both 0 when mu_valid is false
+# --- the car as it is today: effective mass M = m / g_T learnt on line (vehicle_dynamics_estimator README) ---
+float64 effective_mass          # [kg] vehicle mass over the torque signal's gain; F_z (eq. 3) and F_norm use it
+float64 effective_mass_std      # [kg] its standard deviation (the prior's, vehicle.mass x effective_mass_prior_std, at start)

@@ -60,6 +60,18 @@ estimator_node:
     low_friction_force_min: 0.04   # [-] smallest F_norm for the low-friction detection
     low_friction_secant_ratio: 0.5   # [-] secant stiffness F/kappa under this fraction of the reference: large slip
     reference_stiffness: 20.0   # [-] slip stiffness of a grippy road, reference of the detection
+    effective_mass_prior_std: 0.1   # [-] prior relative standard deviation of the effective mass around vehicle.mass (passengers, load, torque-signal gain); 0: the configured mass is exact and nothing is learnt
+    effective_mass_converged_std: 0.02   # [-] the effective mass has converged once its relative standard deviation is this or less; until then mu carries the prior's uncertainty
+    effective_mass_drift: 0.001   # [1/sqrt(s)] relative random-walk drift of the effective mass while driving
+    effective_mass_forget_time: 5.0   # [s] standstill (or a data gap) this long may be a load change: the effective mass variance returns to the prior's
+    effective_mass_block_time: 0.2   # [s] consecutive eligible samples averaged into one effective-mass measurement
+    effective_mass_model_force_std: 30.0   # [N] unmodelled force of one block (wheel inertia, pitch, wind), std
+    rolling_resistance: 0.012   # [-] prior rolling-resistance coefficient c_rr (F_0 = c_rr m g)
+    rolling_resistance_std: 0.006   # [-] prior standard deviation of c_rr
+    rolling_resistance_drift: 0.0005   # [1/sqrt(s)] random-walk drift of c_rr (it changes with the road)
+    drag_area: 0.65   # [m^2] prior drag area C_d A (drag force 0.5 rho C_d A v^2)
+    drag_area_std: 0.2   # [m^2] prior standard deviation of the drag area
+    air_density: 1.2   # [kg/m^3] air density rho
     rear_cornering_stiffness_ratio: 1.3   # [-] rear / front normalised cornering stiffness of the car
     nominal_cornering_stiffness: 15.0   # [1/rad] initial normalised front cornering stiffness C_alpha (F_y/F_z per rad)
     lateral_linear_acceleration: 4.0   # [m/s^2] |a_y| under which the tyres are in their linear range (C_alpha updates)

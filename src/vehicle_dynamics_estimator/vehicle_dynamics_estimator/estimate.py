@@ -47,6 +47,15 @@ def error_summary(valid, truth_stamps, truth_mu) -> dict:
             'overestimate_fraction': over / errors.size}
 
 
+def effective_mass_summary(estimator) -> dict:
+    """The effective mass at the end of the bag: mass, std [kg], converged, prior [kg], the
+    resistance force F_0 [N] and drag coefficient D [kg/m] learnt alongside."""
+    s = estimator.effective_mass.summary()
+    return {'mass': s['effective_mass'], 'std': s['effective_mass_std'],
+            'converged': s['effective_mass_converged'], 'prior': s['effective_mass_prior'],
+            'resistance_force': s['resistance_force'], 'drag_coefficient': s['drag_coefficient']}
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     try:
@@ -94,6 +103,8 @@ def main(argv=None) -> int:
         # noisier than its noise parameters say
         'noise_ratio': {'wheel_speed': estimator.noise.wheel_scale, 'torque': estimator.noise.torque_scale,
                         'acceleration': estimator.noise.acceleration_scale},
+        # the car as it is today (effective_mass.py): M = m / g_T, its std, converged, F_0, D
+        'effective_mass': effective_mass_summary(estimator),
         'mean_step_us': 1e6 * float(np.mean(step_times)) if step_times else None,
         'max_step_us': 1e6 * float(np.max(step_times)) if step_times else None,
         'mean_fit_ms': 1e3 * float(np.mean(fit_times)) if fit_times else None,

@@ -30,6 +30,7 @@ import numpy as np
 from . import condition as cond
 from .brush_fit import FIT_REJECTIONS, BrushFit, fit_brush
 from .condition import ConditionClassifier
+from .effective_mass import effective_mass_filter
 from .identification import (RadiusRatioFilter, SpeedAccelerationFilter, dynamic_radius, front_axle_load,
                              front_slip, normalized_force, rear_axle_load)
 from .lateral import LateralEstimator
@@ -67,6 +68,7 @@ class VehicleDynamicsEstimator:
                          'fits': 0, 'fits_valid': 0,
                          **{f'fits_rejected_{r}': 0 for r in FIT_REJECTIONS},
                          'lateral_outputs': 0, 'lateral_mu_valid': 0, 'low_friction_samples': 0}
+        self.effective_mass = effective_mass_filter(self.vehicle, p, self.counters)   # M = m / g_T on line
         self.last_t: float | None = None
         self.rear_braked = False
         self.front_speed_prev = NAN
@@ -147,6 +149,7 @@ class VehicleDynamicsEstimator:
         r_rear = dynamic_radius(vehicle, rear_axle_load(vehicle, acc), self.static_rear)
         r_front_unit = dynamic_radius(vehicle, load_front, self.static_front)
         r_front = self.ratio.rho * r_front_unit
+        load_front = self.effective_mass.axle_load(load_front)          # eq. 3 with the on-line effective mass
         ground_speed = 0.5 * rear_sum * r_rear
         force = normalized_force(torque, r_front, load_front)           # eq. 2
         moving = ground_speed >= p['standstill_speed'] and speed_filtered >= 0.5 * p['standstill_speed']
@@ -195,6 +198,7 @@ class VehicleDynamicsEstimator:
 
         mu_valid = self._collect_and_fit(stamp_ns, t, condition, slip, force, ground_speed, slip_noise,
                                          force_noise)
+        self._learn_mass(t, condition, torque, r_front, acc_sensor, ground_speed)   # after: F_norm used M so far
         excitation_start_ns, excitation_end_ns = self.excitation_ns if mu_valid else (0, 0)
 
         nominal = self.lateral.nominal_yaw_rate(ground_speed, steer) if moving else NAN
@@ -211,6 +215,7 @@ class VehicleDynamicsEstimator:
             'rolling_radius_ratio': self.ratio.rho, 'rolling_radius_ratio_variance': self.ratio.P,
             'slip_offset': self.stiffness.slip_offset,
             'yaw_rate_nominal': nominal, 'yaw_rate_error': yaw_rate - nominal,
+            'effective_mass': self.effective_mass.mass, 'effective_mass_std': self.effective_mass.std,
         }
         outputs = [out]
         if condition == cond.CORNERING and moving:
@@ -238,6 +243,18 @@ class VehicleDynamicsEstimator:
         self.ratio.wheel_speed_noise = wheel_noise
         self.speed_filter.R = (p['vehicle.wheel_radius'] * wheel_noise / math.sqrt(2.0)) ** 2
 
+    def _learn_mass(self, t: float, condition: int, torque: float, r_front: float, acc_sensor: float,
+                    speed: float) -> None:
+        """Feed the effective-mass filter (effective_mass.py): T/r = M a_x + F_0 + D v^2 holds on a
+        straight road in traction and free rolling; a_x must be the accelerometer's (grade)."""
+        p = self.p
+        eligible = condition in (cond.TRACTION, cond.FREE_ROLLING) and math.isfinite(acc_sensor)
+        torque_std = self.noise.torque_scale * math.hypot(p['torque_noise_relative'] * torque,
+                                                          p['torque_noise_absolute'])
+        acc_std = p['acceleration_noise'] * self.noise.acceleration_scale
+        self.effective_mass.step(t, condition == cond.STANDSTILL, eligible, torque / r_front, acc_sensor, speed,
+                                 (torque_std / r_front) ** 2, acc_std ** 2)
+
     def _relative_slip_noise(self, front_sum: float, speed_filtered: float) -> float:
         """Relative noise of the front/rear speed ratio of eq. 1: raw front wheels over the
         filtered rear reference (its Kalman variance)."""
@@ -261,7 +278,8 @@ class VehicleDynamicsEstimator:
             return self._fit()
         if condition in (cond.TRACTION, cond.FREE_ROLLING) and slip == slip and speed >= p['fit_min_speed'] \
                 and not (self.pending and len(window) >= p['fit_window_samples']):
-            window.append(((slip + 1.0) / self.ratio.rho, force, slip_noise, force_noise, stamp_ns))
+            window.append(((slip + 1.0) / self.ratio.rho, force, slip_noise, force_noise, stamp_ns,
+                           self.effective_mass.mass))
             if abs(force) > self.window_peak:
                 self.window_peak = abs(force)
             if abs(force) >= p['episode_end_ratio'] * self.window_peak:
@@ -296,9 +314,11 @@ class VehicleDynamicsEstimator:
     def _fit(self) -> bool:
         p = self.p
         offset_std = math.hypot(p['slip_offset_prior_std'], math.sqrt(self.ratio.P) / self.ratio.rho)
-        speed_ratio, force, slip_noise, force_noise, stamps = (np.array(c) for c in zip(*self.window))
+        speed_ratio, force, slip_noise, force_noise, stamps, mass = (np.array(c) for c in zip(*self.window))
+        mass_scale = mass / self.effective_mass.mass      # every F_norm with today's effective mass
+        force, force_noise = force * mass_scale, force_noise * mass_scale
         slip = self.ratio.rho * speed_ratio - 1.0
-        excited = stamps[np.abs(force) >= p['excitation_force_ratio'] * self.window_peak]
+        excited = stamps[np.abs(force) >= p['excitation_force_ratio'] * np.max(np.abs(force))]
         fit = fit_brush(slip, force, slip_noise, force_noise, 0.0, offset_std,
                         p['mu_max_bound'], p['mu_variance_max'],
                         stiffness_guess=min(max(self.stiffness.stiffness, 2.0), 150.0),
@@ -311,7 +331,7 @@ class VehicleDynamicsEstimator:
         self.counters['fits'] += 1
         if fit.identifiable:
             self.counters['fits_valid'] += 1
-            self.mu, self.mu_variance = fit.mu, fit.mu_variance
+            self.mu, self.mu_variance = fit.mu, self.effective_mass.mu_variance(fit.mu, fit.mu_variance)
             self.excitation_ns = (int(excited[0]), int(excited[-1]))
             return True
         self.counters[f'fits_rejected_{fit.reason}'] += 1
@@ -370,6 +390,7 @@ class VehicleDynamicsEstimator:
             'front_axle_load': NAN, 'longitudinal_force': NAN,
             'rolling_radius_ratio': self.ratio.rho, 'rolling_radius_ratio_variance': self.ratio.P,
             'slip_offset': self.stiffness.slip_offset, 'yaw_rate_nominal': NAN, 'yaw_rate_error': NAN,
+            'effective_mass': self.effective_mass.mass, 'effective_mass_std': self.effective_mass.std,
         }
 
 

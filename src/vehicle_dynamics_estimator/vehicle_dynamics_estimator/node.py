@@ -106,6 +106,7 @@ class EstimatorNode(Node):
             'rolling_radius_ratio': est.ratio.rho, 'slip_stiffness': est.stiffness.stiffness,
             'noise_ratio_wheel_speed': est.noise.wheel_scale, 'noise_ratio_torque': est.noise.torque_scale,
             'noise_ratio_acceleration': est.noise.acceleration_scale,
+            **est.effective_mass.summary(),
             **est.counters,
             **link_counts(self),
         }

@@ -109,6 +109,30 @@ PARAMETERS: dict[str, Parameter] = {
     'low_friction_secant_ratio': Parameter(0.5, '-', 0.01, 1.0,
                                            'secant stiffness F/kappa under this fraction of the reference: large slip'),
     'reference_stiffness': Parameter(20.0, '-', 1.0, 500.0, 'slip stiffness of a grippy road, reference of the detection'),
+    # on-line effective mass M = m / g_T (effective_mass.py)
+    'effective_mass_prior_std': Parameter(0.1, '-', 0.0, 1.0,
+                                          'prior relative standard deviation of the effective mass around vehicle.mass '
+                                          '(passengers, load, torque-signal gain); 0: the configured mass is exact and '
+                                          'nothing is learnt'),
+    'effective_mass_converged_std': Parameter(0.02, '-', 0.0, 1.0,
+                                              'the effective mass has converged once its relative standard deviation '
+                                              'is this or less; until then mu carries the prior\'s uncertainty'),
+    'effective_mass_drift': Parameter(0.001, '1/sqrt(s)', 0.0, 0.1,
+                                      'relative random-walk drift of the effective mass while driving'),
+    'effective_mass_forget_time': Parameter(5.0, 's', 0.1, 3600.0,
+                                            'standstill (or a data gap) this long may be a load change: the effective '
+                                            'mass variance returns to the prior\'s'),
+    'effective_mass_block_time': Parameter(0.2, 's', 0.01, 10.0,
+                                           'consecutive eligible samples averaged into one effective-mass measurement'),
+    'effective_mass_model_force_std': Parameter(30.0, 'N', 0.0, 10000.0,
+                                                'unmodelled force of one block (wheel inertia, pitch, wind), std'),
+    'rolling_resistance': Parameter(0.012, '-', 0.0, 0.2, 'prior rolling-resistance coefficient c_rr (F_0 = c_rr m g)'),
+    'rolling_resistance_std': Parameter(0.006, '-', 0.0, 0.2, 'prior standard deviation of c_rr'),
+    'rolling_resistance_drift': Parameter(0.0005, '1/sqrt(s)', 0.0, 0.1,
+                                          'random-walk drift of c_rr (it changes with the road)'),
+    'drag_area': Parameter(0.65, 'm^2', 0.0, 20.0, 'prior drag area C_d A (drag force 0.5 rho C_d A v^2)'),
+    'drag_area_std': Parameter(0.2, 'm^2', 0.0, 20.0, 'prior standard deviation of the drag area'),
+    'air_density': Parameter(1.2, 'kg/m^3', 0.5, 2.0, 'air density rho'),
     # lateral branch
     'rear_cornering_stiffness_ratio': Parameter(1.3, '-', 1.01, 10.0,
                                                 'rear / front normalised cornering stiffness of the car'),

@@ -44,6 +44,7 @@ class Drive:
     ``traction_control_active``, ``abs_active`` (n,) bool; ``driver_mode`` (n,) (driver.MODE_NAMES).
 
     ``radius_ratio``: true static front/rear dynamic-radius ratio (the unknown mismatch).
+    ``effective_mass`` (property): vehicle mass x ``car.torque_signal_gain`` [kg].
     Surfaces table: ``surface_names``, ``surface_ids``, ``surface_mu``, ``surface_slip_stiffness``
     (index-aligned, by id). ``clutter_low``, ``clutter_high``: the clutter box (d,).
     """
@@ -77,6 +78,12 @@ class Drive:
         if name in truth:
             return truth[name]
         raise AttributeError(name)
+
+    @property
+    def effective_mass(self) -> float:
+        """The mass the CAN torque signal shows, m x torque_signal_gain [kg]: what the estimator's
+        on-line effective mass should learn (its F_x/F_z = signal / (r F_z(effective mass)) is exact)."""
+        return self.scenario.vehicle.mass * self.scenario.car.torque_signal_gain
 
     @property
     def duration(self) -> float:
@@ -118,7 +125,8 @@ def simulate_drive(scenario: Scenario, seed: int = 0) -> Drive:
     normal = rng_noise.standard_normal((n, 10))
     torque = car['driveshaft_torque']
     wheel_speed = car['wheel_speed'] + noise.wheel_speed * normal[:, :4]
-    measured_torque = (torque + noise.driveshaft_torque_relative * np.abs(torque) * normal[:, 4]
+    signal = scenario.car.torque_signal_gain * torque          # the torque map's gain error
+    measured_torque = (signal + noise.driveshaft_torque_relative * np.abs(signal) * normal[:, 4]
                        + noise.driveshaft_torque_absolute * normal[:, 5])
     ax = car['acceleration'] + noise.longitudinal_acceleration * normal[:, 6]
     if not noise.longitudinal_acceleration_available:

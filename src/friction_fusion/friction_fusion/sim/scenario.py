@@ -61,6 +61,7 @@ class CarParameters:
     yaw_time_constant: float
     lateral_limit: float
     initial_speed: float
+    torque_signal_gain: float
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,8 @@
 # key, lists and scalars replace). Units: SI (m, s, N, N m, W, rad).
 description: ''
 
-vehicle: {}                       # overrides of vehicle_dynamics_estimator.vehicle.VehicleParameters
+vehicle: {}                       # overrides of vehicle_dynamics_estimator.vehicle.VehicleParameters: the
+                                  # simulated car (e.g. mass: 1725.0, a loaded car), not the estimator's configuration
 
 car:
   radius_mismatch: 0.003          # front/rear static dynamic-radius ratio - 1, unknown to the estimator
@@ -20,6 +21,7 @@ car:
   yaw_time_constant: 0.1          # first-order yaw-rate lag behind its steady state [s]
   lateral_limit: 0.9              # lateral acceleration saturates at this fraction of mu*g
   initial_speed: 20.0             # [m/s]
+  torque_signal_gain: 1.0         # CAN driveshaft torque = this x the delivered torque (a torque map a few % off)
 
 # Road surfaces. id: 1 dry_tarmac, 2 wet_tarmac, 3 snow, 4 ice (RoadTruth constants); further
 # surfaces get the next free ids unless they give one. region: the road sensor's measurement
