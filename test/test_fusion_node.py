@@ -46,7 +46,8 @@ def tyre_fields(stamp_ns, rng):
             'mu_lower_bound': 0.0, 'low_friction_detected': False, 'ground_speed': 20.0,
             'longitudinal_acceleration_used': 0.0, 'front_axle_load': 8000.0, 'longitudinal_force': 0.0,
             'rolling_radius_ratio': 1.0, 'rolling_radius_ratio_variance': 0.0, 'slip_offset': 0.0,
-            'yaw_rate_nominal': 0.0, 'yaw_rate_error': 0.0, 'excitation_start_ns': 0, 'excitation_end_ns': 0}
+            'yaw_rate_nominal': 0.0, 'yaw_rate_error': 0.0, 'excitation_start_ns': 0, 'excitation_end_ns': 0,
+            'effective_mass': 1500.0, 'effective_mass_std': 150.0}
 
 
 @pytest.fixture

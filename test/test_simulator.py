@@ -152,6 +152,37 @@ driver:
     assert np.all(drive.true_rear_slip[hard] < 0) and np.all(drive.true_front_slip[hard] < 0)
 
 
+def test_vehicle_mass_and_torque_signal_gain_per_scenario(tmp_path, paper):
+    """A loaded car with a torque map 5 % high: heavier axle loads, the same accelerations asked,
+    the CAN torque 1.05 x the delivered one; the effective mass m x gain is what F_norm needs."""
+    scenario = load_scenario(_write_yaml(tmp_path, """
+        vehicle: {mass: 1725.0}
+        car: {torque_signal_gain: 1.05}
+        segments: [{surface: dry_tarmac, duration: 60}]
+        driver: {strong_episodes_per_segment: 1}
+        """))
+    drive = simulate_drive(scenario, seed=3)
+    veh = scenario.vehicle
+    assert drive.effective_mass == pytest.approx(1725.0 * 1.05)
+    calm = np.abs(drive.true_acceleration) < 0.01
+    static = 1725.0 * veh.gravity * veh.cg_to_rear_axle / veh.wheelbase
+    assert np.allclose(drive.true_front_axle_load[calm], static, rtol=2e-3)
+    strong = drive.true_driveshaft_torque > 300.0
+    ratio = drive.driveshaft_torque[strong] / drive.true_driveshaft_torque[strong]
+    assert np.median(ratio) == pytest.approx(1.05, abs=0.003)
+    assert paper.effective_mass == 1500.0
+    assert np.median(paper.driveshaft_torque[paper.true_driveshaft_torque > 300.0]
+                     / paper.true_driveshaft_torque[paper.true_driveshaft_torque > 300.0]) == pytest.approx(1.0, abs=0.003)
+    # the car's dynamics: F_x = T / r with the delivered torque, m a_x = F_x - F_res
+    car = scenario.car
+    traction = strong & ~drive.brake_active
+    resistance = car.rolling_resistance * 1725.0 * veh.gravity + 0.5 * car.air_density * car.drag_area * drive.true_speed ** 2
+    force = drive.true_driveshaft_torque / drive.true_front_radius
+    assert np.allclose(1725.0 * drive.true_acceleration[traction], (force - resistance)[traction], rtol=1e-6, atol=1e-6)
+    with pytest.raises(ScenarioError, match='torque_signal_gain'):
+        load_scenario(_write_yaml(tmp_path, 'car: {torque_signal_gain: 0}\nsegments: [{surface: ice, duration: 5}]\n'))
+
+
 def test_cornering_yaw_and_lateral_limits(drive):
     g = drive.scenario.vehicle.gravity
     limit = drive.scenario.car.lateral_limit

@@ -60,6 +60,8 @@ def test_node_publishes_one_measurement_per_sample_with_stamps_and_diagnostics(r
     assert int(values['inputs']) == len(rows)
     assert int(values['rejected_nan_torque']) == 1
     assert 'mean_step_us' in values and 'input_rate_hz' in values
+    assert float(values['effective_mass_prior']) == 1500.0 and float(values['effective_mass_std']) > 0
+    assert longitudinal()[-1].effective_mass == pytest.approx(float(values['effective_mass']), rel=0.01)
 
 
 def test_node_refuses_an_invalid_parameter_with_one_clear_line():
@@ -99,6 +101,9 @@ def test_estimate_tool_summary_and_output_bag(small_bag, tmp_path):
     assert summary['mean_step_us'] > 0
     # the simulator's CAN noise is what the default parameters assume: measured ratios near 1
     assert all(1.0 <= r < 1.1 for r in summary['noise_ratio'].values()), summary['noise_ratio']
+    mass = summary['effective_mass']      # the synthetic car is the configured one: 1500 kg
+    assert mass['prior'] == 1500.0 and mass['converged'] is True
+    assert abs(mass['mass'] - 1500.0) <= max(3.0 * mass['std'], 15.0) and 0 < mass['std'] < 30.0
     outputs = list(read_bag(out, ['/friction/tyre']))
     assert len(outputs) == n
     valid = [m.msg.mu for m in outputs if m.msg.mu_valid]

@@ -13,6 +13,9 @@ from vehicle_dynamics_estimator.identification import dynamic_radius, front_axle
 from vehicle_dynamics_estimator.vehicle import VehicleParameters
 
 
+ROLLING_DRAG = 0.1     # [m/s^2] resistance / mass of the synthetic car
+
+
 def slip_for_force(force, mu, stiffness):
     u = np.clip(np.abs(force) / mu, 0.0, 0.999)
     return np.sign(force) * 3.0 * mu * (1.0 - np.cbrt(1.0 - u)) / stiffness
@@ -37,9 +40,10 @@ def traction_drive(rng, mu=1.25, stiffness=25.0, utilisations=(0.6,), forces=Non
         for i in range(n):
             u = u0 + (u1 - u0) * (i + 1) / n
             force = u * mu
-            # a = F_norm F_zf / m with F_zf from eq. 3, solved for a
-            a = force * front_axle_load(vehicle, 0.0) / (vehicle.mass + force * vehicle.mass * vehicle.cg_height / vehicle.wheelbase)
-            a -= 0.1 if force == 0 else 0.0        # rolling drag while coasting
+            # m a = F_norm F_zf - F_res with F_zf from eq. 3, solved for a; F_res = 0.1 m (rolling drag,
+            # in traction as when coasting: the estimator's effective mass reads m a = F_x - F_res)
+            a = ((force * front_axle_load(vehicle, 0.0) - ROLLING_DRAG * vehicle.mass)
+                 / (vehicle.mass + force * vehicle.mass * vehicle.cg_height / vehicle.wheelbase))
             load_f = front_axle_load(vehicle, a)
             r_f = ratio * dynamic_radius(vehicle, load_f, vehicle.static_front_axle_load)
             r_r = dynamic_radius(vehicle, rear_axle_load(vehicle, a), vehicle.static_rear_axle_load)

@@ -11,6 +11,9 @@ Per 10 ms step (quasi-static tyres, explicit Euler for speed and the two lags):
   actually delivered is what the CAN bus reports); ABS caps each axle's braking force likewise;
 - dynamic rolling radius of each wheel r = r0 (1 + mismatch on the front) - s (F_z,wheel - F_z,wheel static),
   s = ``radius_load_sensitivity``: unloading the front in traction makes its radius grow (Fig. 4 shift);
+- m is the scenario's ``vehicle.mass`` (the simulated car, e.g. loaded; the estimator keeps its own
+  configured mass); the CAN torque signal is ``car.torque_signal_gain`` x the delivered torque
+  (applied with the CAN noise in :mod:`.drive`);
 - the rear wheels carry no torque: without braking their slip is exactly 0;
 - slip of each axle from the brush model's inverse (:func:`.tyre.slip_from_force`);
 - yaw: the driver steers the road's curves through a linear single-track model with per-surface
