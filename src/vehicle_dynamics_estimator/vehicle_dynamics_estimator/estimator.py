@@ -315,10 +315,10 @@ class VehicleDynamicsEstimator:
         p = self.p
         offset_std = math.hypot(p['slip_offset_prior_std'], math.sqrt(self.ratio.P) / self.ratio.rho)
         speed_ratio, force, slip_noise, force_noise, stamps, mass = (np.array(c) for c in zip(*self.window))
+        slip = self.ratio.rho * speed_ratio - 1.0
+        excited = stamps[np.abs(force) >= p['excitation_force_ratio'] * self.window_peak]
         mass_scale = mass / self.effective_mass.mass      # every F_norm with today's effective mass
         force, force_noise = force * mass_scale, force_noise * mass_scale
-        slip = self.ratio.rho * speed_ratio - 1.0
-        excited = stamps[np.abs(force) >= p['excitation_force_ratio'] * np.max(np.abs(force))]
         fit = fit_brush(slip, force, slip_noise, force_noise, 0.0, offset_std,
                         p['mu_max_bound'], p['mu_variance_max'],
                         stiffness_guess=min(max(self.stiffness.stiffness, 2.0), 150.0),
