@@ -55,7 +55,10 @@ def test_node_publishes_one_measurement_per_sample_with_stamps_and_diagnostics(r
     assert longitudinal()[0].header.frame_id == 'base_link'
     assert longitudinal()[50].driving_condition == TyreFrictionMeasurement.CONDITION_INVALID_INPUT
     assert longitudinal()[-1].ground_speed == pytest.approx(rows[-1]['true_speed'], rel=0.01)
-    assert spin_until(executor, lambda: len(diagnostics) > 0, 3.0)
+    # a diagnostics message published while the burst was still being processed counts fewer inputs:
+    # wait for one from after the last sample (published once per second)
+    inputs = lambda: int({kv.key: kv.value for kv in diagnostics[-1].status[0].values}['inputs'])
+    assert spin_until(executor, lambda: len(diagnostics) > 0 and inputs() == len(rows), 5.0)
     values = {kv.key: kv.value for kv in diagnostics[-1].status[0].values}
     assert int(values['inputs']) == len(rows)
     assert int(values['rejected_nan_torque']) == 1
