@@ -1,5 +1,9 @@
-"""Core-only figures (in-process estimator on simulated paper drives): effective mass at 60 s,
-valid mu median |error| and largest overestimate, per case and seed."""
+"""Core-only figures of issue 16 (not a test; prints one JSON line per drive): the estimator in
+process on simulated paper drives of a car MASS x GAIN off its 1500 kg configuration; effective
+mass error at 60 s and at the end, valid mu, median |error| and largest overestimate.
+
+usage: source tools/env.sh; python tools/bench/effective_mass_core.py 1350x0.95,1875x1.05 0,1,2,3,4
+"""
 import json, sys
 from dataclasses import replace
 import numpy as np
