@@ -9,12 +9,19 @@
 #   tools/bench.sh goals        classifier goals of issue 11: misclassifications over drives and seeds
 #   tools/bench.sh record       recorder CPU at 4x the calibration drive's rate (mcap, sqlite3),
 #                               and the writing cost alone against rosbags' writer
+#   tools/bench.sh mass [ARGS]  car mass / torque gain off the configuration, offline + evaluate
+#                               (tools/bench/effective_mass.py; --before: configured mass exact)
 # Run on a quiet machine; each prints JSON lines.
 set -euo pipefail
 source "$(dirname "$0")/local_graph.sh" 61
 work="${BENCH_OUT:-/tmp/friction_bench}"
 mkdir -p "$work"
 what="${1:-all}"
+
+if [[ $what == mass ]]; then   # not part of 'all': about a minute per drive
+  shift
+  exec python tools/bench/effective_mass.py "$@"
+fi
 
 if [[ $what == classifier || $what == all ]]; then
   for noise in fixed vb-diag vb-full; do

@@ -41,3 +41,6 @@ int64 excitation_start_ns       # header-clock stamp [ns] of the first chassis s
 int64 excitation_end_ns         # ... and of its last one; both 0 unless mu_valid or mu_lower_bound_valid
 # --- one-sided information (read by the fusion as a censored update of the type under the car) ---
 bool mu_lower_bound_valid       # true on the one output that closes an excitation episode without a valid mu: mu_lower_bound is its bound, excitation_start_ns..end_ns its span
+# --- the car as it is today: effective mass M = m / g_T learnt on line (vehicle_dynamics_estimator README) ---
+float64 effective_mass          # [kg] vehicle mass over the torque signal's gain; F_z (eq. 3) and F_norm use it
+float64 effective_mass_std      # [kg] its standard deviation (the prior's, vehicle.mass x effective_mass_prior_std, at start)

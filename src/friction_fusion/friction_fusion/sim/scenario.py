@@ -64,6 +64,7 @@ class CarParameters:
     yaw_time_constant: float
     lateral_limit: float
     initial_speed: float
+    torque_signal_gain: float
     combined_slip: bool = False     # friction ellipse: curves take their share of the friction
 
 
