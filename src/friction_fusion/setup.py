@@ -31,6 +31,8 @@ setup(
             'offline = friction_fusion.offline:entry',
             'simulate = friction_fusion.sim.cli:entry',
             'bench_graph = friction_fusion.bench_graph:entry',
+            'batch = friction_fusion.batch.cli:entry',
+            'plot-sweep = friction_fusion.plot_sweep:entry',
             # ENTRY POINTS
         ],
     },

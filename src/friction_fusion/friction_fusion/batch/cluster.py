@@ -1,0 +1,68 @@
+"""Where the tasks run: an embedded ``LocalCluster`` on localhost or an existing Dask scheduler.
+
+The embedded cluster is N worker processes of one thread each (one drive per worker at a time:
+memory is bounded by the largest drive, not by the number of drives), listening on 127.0.0.1
+only, without dashboards. On a cluster, start workers with ``--nthreads 1`` for the same bound.
+Tasks are submitted all at once (each is a few hundred bytes) and gathered as they finish,
+each future released as soon as its row is read.
+"""
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import sys
+from typing import Callable, Iterator
+
+from friction_io.cli import UserError
+
+# Exceptions a task raises are tried this many more times (user errors never reach Dask: they
+# are failed rows). A worker dying mid-task is the scheduler's business: it reruns the task
+# elsewhere up to distributed.scheduler.allowed-failures (3) times, then gives KilledWorker.
+RETRIES = 2
+
+
+@contextlib.contextmanager
+def dask_client(workers: int | None, scheduler: str | None) -> Iterator:
+    """A connected ``distributed.Client``: to ``scheduler`` if given, else to a new LocalCluster."""
+    from distributed import Client, LocalCluster
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout='20s', set_as_default=False)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise UserError(f'cannot connect to the Dask scheduler at {scheduler}: {exc}') from None
+        with client:
+            threads = client.nthreads()
+            if not threads:
+                raise UserError(f'the Dask scheduler at {scheduler} has no workers')
+            if max(threads.values()) > 1:
+                print('batch: warning: workers with more than one thread run several drives at once '
+                      '(start them with `dask worker --nthreads 1` to bound memory)', file=sys.stderr)
+            yield client
+        return
+    n = workers or os.cpu_count() or 1
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host='127.0.0.1',
+                           scheduler_port=0, dashboard_address=None, silence_logs=logging.ERROR)
+    try:
+        with Client(cluster, set_as_default=False) as client:
+            yield client
+    finally:
+        cluster.close()
+
+
+def run_tasks(client, tasks: list, function: Callable, on_error: Callable, on_row: Callable) -> None:
+    """Run ``function(task)`` for every task on the cluster; ``on_row(task, row)`` as each
+    finishes, ``on_error(task, exception)`` for a task Dask gave up on (retries exhausted,
+    KilledWorker) so that it becomes a failed row."""
+    from distributed import as_completed
+    futures = {client.submit(function, task, key=f'friction-batch-{i}-{task.config}', pure=False,
+                             retries=RETRIES): task
+               for i, task in enumerate(tasks)}
+    for future in as_completed(futures):
+        task = futures[future]
+        try:
+            row = future.result()
+        except Exception as exc:  # noqa: BLE001 - any failure of one task is that task's row
+            row = on_error(task, exc)
+        future.release()
+        on_row(task, row)
