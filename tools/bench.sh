@@ -4,6 +4,8 @@
 #   tools/bench.sh offline      friction_fusion offline over bags/paper (100 particles)
 #   tools/bench.sh graph        live graph: --max-rate throughput, latency at 100 and 1000 particles
 #   tools/bench.sh memory       live graph over a one-hour drive at full rate: node memory
+#   tools/bench.sh batch        batch --workers 2 against offline one drive after another (20 drives),
+#                               and each worker's memory over them (tools/bench/batch.py)
 # Run on a quiet machine; each prints JSON lines.
 set -euo pipefail
 source "$(dirname "$0")/local_graph.sh" 61
@@ -32,4 +34,7 @@ fi
 if [[ $what == memory || $what == all ]]; then
   [ -d "$work/hour" ] || ./run friction_fusion simulate --scenario tools/bench/hour.yaml --seed 1 -o "$work/hour" >/dev/null
   ./run friction_fusion bench_graph "$work/hour" --max-rate --particles 100 --rss-every 30
+fi
+if [[ $what == batch || $what == all ]]; then
+  python tools/bench/batch.py --work "$work/batch"
 fi

@@ -2,8 +2,11 @@
 run against the swept parameter: the median over drives, the band between their quartiles, their
 range, and each drive as a thin line.
 
-Metrics: ``wall_s``, ``clutter_alarm_steps`` and every ``eval.*`` figure of the run (not the
-drive's own descriptors: its measurement counts and true μ). Only ``ok`` rows count. With one
+Metrics (default): ``wall_s``, ``clutter_alarm_steps`` and the ``eval.*`` figures of the run:
+misclassified (filtered, smoothed), friction coverage, RMSE, lower quantile above truth, final μ
+error per type, valid μ and their errors; not the drive's own descriptors (measurement counts,
+true μ) nor what another figure already says (classified, missing, final μ estimate and std).
+``--metric COLUMN`` (repeatable) plots any numeric column instead. Only ``ok`` rows count. With one
 numeric sweep key the x axis is its value (logarithmic when the values span more than 20x);
 otherwise each sweep point is one place on it, in the order of the summary.
 """
@@ -22,6 +25,8 @@ from .batch.summary import read_summary
 RUN_METRICS = ('wall_s', 'clutter_alarm_steps')
 # columns that describe the drive, not the run: the same at every sweep point
 DRIVE_DESCRIPTORS = re.compile(r'(^eval\.(road|clutter)_measurements$|\.steps$|\.truth$|^eval\.vehicle_dynamics\.samples$)')
+# figures another one already conveys
+REDUNDANT = re.compile(r'(\.classified$|\.missing$|\.estimate$|\.std$|\.valid_lateral$)')
 
 
 def is_number(value) -> bool:
@@ -32,7 +37,8 @@ def metric_columns(rows: list[dict]) -> list[str]:
     names = []
     for row in rows:
         names += [k for k in row if k not in names]
-    return [k for k in names if (k in RUN_METRICS or (k.startswith('eval.') and not DRIVE_DESCRIPTORS.search(k)))
+    return [k for k in names if (k in RUN_METRICS or (k.startswith('eval.') and not DRIVE_DESCRIPTORS.search(k)
+                                                       and not REDUNDANT.search(k)))
             and any(is_number(row.get(k)) for row in rows)]
 
 
@@ -104,6 +110,8 @@ def main(argv=None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('summary', help='summary.csv of a batch run with --sweep')
     parser.add_argument('-o', '--output', required=True, help='directory for the PNG files')
+    parser.add_argument('--metric', action='append', default=None, metavar='COLUMN',
+                        help='a numeric column of the summary to plot (repeatable; default: the run\'s figures)')
     args = parser.parse_args(argv)
     try:
         rows = read_summary(args.summary)
@@ -114,6 +122,11 @@ def main(argv=None) -> int:
         raise UserError(f'{args.summary} has no ok rows to plot')
     axis, xs, x_of, numeric = sweep_axis(ok)
     metrics = metric_columns(ok)
+    if args.metric:
+        unknown = [m for m in args.metric if not any(is_number(row.get(m)) for row in ok)]
+        if unknown:
+            raise UserError(f'no numeric column {unknown[0]!r} in {args.summary}')
+        metrics = args.metric
     directory = Path(args.output)
     directory.mkdir(parents=True, exist_ok=True)
     for metric in metrics:

@@ -58,7 +58,7 @@ def run_tasks(client, tasks: list, function: Callable, on_error: Callable, on_ro
     futures = {client.submit(function, task, key=f'friction-batch-{i}-{task.config}', pure=False,
                              retries=RETRIES): task
                for i, task in enumerate(tasks)}
-    for future in as_completed(futures):
+    for future in as_completed(futures, loop=client.loop):
         task = futures[future]
         try:
             row = future.result()
