@@ -1,12 +1,13 @@
 """friction_fusion batch on a LocalCluster of 2 workers and plot-sweep: outputs equal offline's,
 a broken bag is one failed row, --resume reruns nothing complete, a sweep gives a row per point,
-a worker killed mid-task is replaced and its drive still completes, bad sweep keys are refused."""
+a worker killed mid-task is replaced and the run completes, bad sweep keys are refused."""
 from __future__ import annotations
 
 import json
 import shutil
 import signal
 import time
+from pathlib import Path
 
 import pytest
 
@@ -124,64 +125,61 @@ def test_an_existing_output_needs_resume(fleet, first_run, capsys):
     assert code == 2 and len(lines) == 1 and 'exists; pass --resume' in lines[0]
 
 
-def test_sweep_over_particles_gives_a_row_per_drive_and_point_and_plots(fleet, first_run):
-    base, drives, _ = fleet
-    out = base / 'sweep'
-    proc = run_exe('friction_fusion', 'batch', *drives, '-o', out, '--workers', 2,
-                   '--sweep', f'particles=10,{PARTICLES}', timeout=300)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    rows = read_rows(out / 'summary.csv')
-    assert len(rows) == 8 and all(row['status'] == 'ok' for row in rows)
-    assert [(row['name'], row['sweep.particles']) for row in rows] == [
-        (d.name, p) for d in drives for p in (10, PARTICLES)]
-    assert all((out / row['name'] / f'particles={row["sweep.particles"]}' / 'batch.json').exists() for row in rows)
-    # the point particles=20 is the first run's configuration: the same figures
-    first = {row['name']: row for row in read_rows(first_run[0] / 'summary.csv')}
-    for row in rows:
-        if row['sweep.particles'] == PARTICLES:
-            assert row['eval.friction.rmse'] == first[row['name']]['eval.friction.rmse']
-            assert row['eval.classification_filtered.misclassified'] == \
-                first[row['name']]['eval.classification_filtered.misclassified']
-    plots = run_exe('friction_fusion', 'plot-sweep', out / 'summary.csv', '-o', base / 'plots', timeout=120)
-    assert plots.returncode == 0, plots.stderr[-2000:]
-    names = {line.rsplit('/', 1)[-1] for line in plots.stdout.split()}
-    assert {'eval.friction.rmse.png', 'eval.classification_smoothed.misclassified.png', 'wall_s.png'} <= names
-    assert not any('.truth' in name or 'road_measurements' in name for name in names)
-    data = (base / 'plots' / 'eval.friction.rmse.png').read_bytes()
-    assert data[:8] == b'\x89PNG\r\n\x1a\n' and len(data) > 10_000
-    from friction_fusion.plot_sweep import main
-    from friction_io.cli import run_cli
-    assert run_cli(main, [str(first_run[0] / 'summary.csv'), '-o', str(base / 'p2')]) == 2   # no sweep in it
-
-
-def test_a_worker_killed_mid_task_is_replaced_and_the_run_completes(fleet, first_run):
+def kill_a_worker_writing_under(proc, out, timeout: float = 120.0) -> int | None:
+    """SIGKILL the first child process of ``proc`` seen with an output bag under ``out`` open
+    (a worker mid-task); its pid, or None if the run ended first."""
     import psutil
-    base, drives, _ = fleet
-    out = base / 'killed'
-    proc = start_exe('friction_fusion', 'batch', *drives[:2], '-o', out, '--workers', 2,
-                     '--particles', PARTICLES)
-    killed = None
-    deadline = time.monotonic() + 120
-    while killed is None and proc.poll() is None and time.monotonic() < deadline:
+    deadline = time.monotonic() + timeout
+    while proc.poll() is None and time.monotonic() < deadline:
         for child in psutil.Process(proc.pid).children(recursive=True):
             try:
                 if any(f.path.startswith(str(out)) and f.path.endswith('.mcap') for f in child.open_files()):
-                    killed = child.pid
                     child.send_signal(signal.SIGKILL)
-                    break
+                    return child.pid
             except psutil.Error:
                 continue
         time.sleep(0.05)
+    return None
+
+
+def test_sweep_over_particles_a_row_per_point_with_a_worker_killed_mid_task(fleet, first_run, capsys):
+    """8 rows for 4 drives x 2 values; one worker is killed while writing an output: Dask runs
+    its task again on another worker, and the run completes with every output as offline's."""
+    base, drives, _ = fleet
+    out = base / 'sweep'
+    proc = start_exe('friction_fusion', 'batch', *drives, '-o', out, '--workers', 2,
+                     '--sweep', f'particles=10,{PARTICLES}')
+    killed = kill_a_worker_writing_under(proc, out)
     stdout, stderr = proc.communicate(timeout=300)
     assert killed is not None, 'no worker was seen writing an output'
     assert proc.returncode == 0, stderr[-2000:]
     rows = read_rows(out / 'summary.csv')
-    assert [row['status'] for row in rows] == ['ok', 'ok']
-    assert all(not row['worker'].endswith(f':{killed}') for row in rows)
+    assert len(rows) == 8 and all(row['status'] == 'ok' for row in rows)
+    assert not any(row['worker'].endswith(f':{killed}') for row in rows)
+    assert [(row['name'], row['sweep.particles']) for row in rows] == [
+        (d.name, p) for d in drives for p in (10, PARTICLES)]
+    assert all(row['output'] == str(out / row['name'] / f'particles={row["sweep.particles"]}') for row in rows)
+    assert all((Path(row['output']) / 'batch.json').exists() for row in rows)
+    # the point particles=20 is the first run's configuration: the same outputs, the same figures
     first = {row['name']: row for row in read_rows(first_run[0] / 'summary.csv')}
     for row in rows:
-        assert estimates(out / row['name']) == estimates(first_run[0] / row['name'])
-        assert row['eval.friction.rmse'] == first[row['name']]['eval.friction.rmse']
+        if row['sweep.particles'] == PARTICLES:
+            assert estimates(row['output']) == estimates(first_run[0] / row['name'])
+            assert row['eval.friction.rmse'] == first[row['name']]['eval.friction.rmse']
+    ten = [row['eval.classification_filtered.misclassified'] for row in rows if row['sweep.particles'] == 10]
+    twenty = [row['eval.classification_filtered.misclassified'] for row in rows if row['sweep.particles'] == 20]
+    assert ten != twenty                      # the swept parameter reached the classifier
+
+    from friction_fusion.plot_sweep import main
+    from friction_io.cli import run_cli
+    assert run_cli(main, [str(out / 'summary.csv'), '-o', str(base / 'plots')]) == 0
+    names = {line.rsplit('/', 1)[-1] for line in capsys.readouterr().out.split()}
+    assert {'eval.friction.rmse.png', 'eval.classification_smoothed.misclassified.png', 'wall_s.png'} <= names
+    assert not any('.truth' in name or 'road_measurements' in name for name in names)
+    data = (base / 'plots' / 'eval.friction.rmse.png').read_bytes()
+    assert data[:8] == b'\x89PNG\r\n\x1a\n' and len(data) > 10_000
+    assert run_cli(main, [str(first_run[0] / 'summary.csv'), '-o', str(base / 'p2')]) == 2   # no sweep in it
+    assert 'no swept parameter' in capsys.readouterr().err
 
 
 @pytest.mark.parametrize('sweep, message', [
