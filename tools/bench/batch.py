@@ -38,9 +38,14 @@ def main() -> None:
     drives = []
     for seed in range(1, args.drives + 1):
         path = work / 'drives' / f'{args.scenario}_{seed:03d}'
-        if not path.exists():
-            path.parent.mkdir(parents=True, exist_ok=True)
-            run('friction_fusion', 'simulate', '--scenario', args.scenario, '--seed', seed, '-o', path)
+        if not path.exists():     # simulated under another name, renamed when complete
+            partial = path.with_name(path.name + '.partial')
+            shutil.rmtree(partial, ignore_errors=True)
+            partial.parent.mkdir(parents=True, exist_ok=True)
+            proc = run('friction_fusion', 'simulate', '--scenario', args.scenario, '--seed', seed, '-o', partial)
+            if proc.returncode:
+                raise SystemExit(f'simulate failed: {proc.stderr.strip()}')
+            partial.rename(path)
         drives.append(path)
 
     sequential = work / 'sequential'

@@ -71,9 +71,10 @@ def plot_metric(rows, metric, axis, xs, x_of, numeric, path: Path) -> None:
     for row in rows:
         if is_number(row.get(metric)):
             by_drive.setdefault(row['drive'], []).append((x_of[row['point']], row[metric]))
-    for series in by_drive.values():
+    for i, series in enumerate(by_drive.values()):
         series.sort()
-        ax.plot([x for x, _ in series], [y for _, y in series], color='0.75', lw=0.8, zorder=1)
+        ax.plot([x for x, _ in series], [y for _, y in series], color='0.75', lw=0.8, zorder=1,
+                label='each drive' if i == 0 else None)
     stats = []
     for point in points:
         values = np.array([row[metric] for row in rows if row['point'] == point and is_number(row.get(metric))])
