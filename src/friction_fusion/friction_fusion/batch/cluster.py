@@ -1,8 +1,8 @@
 """Where the tasks run: an embedded ``LocalCluster`` on localhost or an existing Dask scheduler.
 
 The embedded cluster is N worker processes of one thread each (one drive per worker at a time:
-memory is bounded by the largest drive, not by the number of drives), listening on 127.0.0.1
-only, without dashboards. On a cluster, start workers with ``--nthreads 1`` for the same bound.
+memory is bounded by the largest drive, not by the number of drives); scheduler, nannies and
+workers listen on 127.0.0.1 only, without dashboards. On a cluster, start workers with ``--nthreads 1`` for the same bound.
 Tasks are submitted all at once (each is a few hundred bytes) and gathered as they finish,
 each future released as soon as its row is read.
 """
@@ -41,8 +41,11 @@ def dask_client(workers: int | None, scheduler: str | None) -> Iterator:
             yield client
         return
     n = workers or os.cpu_count() or 1
+    # no dashboard; the scheduler's small HTTP server (health, metrics) on a free localhost port,
+    # not on 8787, which another cluster on this machine may hold
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host='127.0.0.1',
-                           scheduler_port=0, dashboard_address=None, silence_logs=logging.ERROR)
+                           scheduler_port=0, dashboard_address=None, silence_logs=logging.ERROR,
+                           scheduler_kwargs={'dashboard': False, 'dashboard_address': '127.0.0.1:0'})
     try:
         with Client(cluster, set_as_default=False) as client:
             yield client
