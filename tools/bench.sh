@@ -11,6 +11,8 @@
 #                               and the writing cost alone against rosbags' writer
 #   tools/bench.sh mass [ARGS]  car mass / torque gain off the configuration, offline + evaluate
 #                               (tools/bench/effective_mass.py; --before: configured mass exact)
+#   tools/bench.sh batch        batch --workers 2 against offline one drive after another (20 drives),
+#                               and each worker's memory over them (tools/bench/batch.py)
 # Run on a quiet machine; each prints JSON lines.
 set -euo pipefail
 source "$(dirname "$0")/local_graph.sh" 61
@@ -56,4 +58,7 @@ if [[ $what == record || $what == all ]]; then
     python tools/bench/record_cpu.py --rate 4 --storage "$storage"
   done
   python tools/bench/record_writer.py --rate 4
+fi
+if [[ $what == batch || $what == all ]]; then
+  python tools/bench/batch.py --work "$work/batch"
 fi
