@@ -31,6 +31,7 @@ setup(
             'offline = friction_fusion.offline:entry',
             'simulate = friction_fusion.sim.cli:entry',
             'bench_graph = friction_fusion.bench_graph:entry',
+            'graph = friction_fusion.graph:entry',
             # ENTRY POINTS
         ],
     },

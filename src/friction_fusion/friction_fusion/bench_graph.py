@@ -1,15 +1,23 @@
-"""``friction_fusion bench_graph IN_BAG [--particles N] [--rate R | --max-rate] [--params FILE]``.
+"""``friction_fusion bench_graph IN_BAG [--particles N] [--rate R | --max-rate] [--params FILE] [--composed]``.
 
 A benchmark of the live graph, not a test: starts the three nodes as separate processes (the
-installed executables, as ``ros2 run`` would), publishes the bag's chassis and road messages
-itself, and prints one JSON line with
+installed executables, as ``ros2 run`` would), or with ``--composed`` the one process of
+``friction_fusion graph``, publishes the bag's chassis and road messages itself, and prints one
+JSON line with
 - ``latency_ms``: p50/p99/max from publishing a road measurement to receiving its
   FrictionEstimate (matched by stamp), the whole graph in between;
 - ``messages_per_s``: input messages published per wall second (with ``--max-rate`` the graph's
   throughput: the window keeps at most ``--window`` road measurements unanswered);
 - ``lost``: road measurements without an estimate at the end;
-- ``rss_mb``: resident memory of each node sampled every ``--rss-every`` seconds (first, last, max),
-  to show it stays flat over a long drive.
+- ``graph_cpu_s``: user + system CPU seconds the graph's processes (not this publisher) spent
+  from the first published message to the last answer; ``graph_cpu_per_drive_s`` is that per
+  second of the drive (the fraction of a core the graph needs at the recorded rate, with
+  ``--rate 1``), ``graph_cpu_per_message_ms`` per input message; ``publisher_cpu_s`` this
+  process's own;
+- ``rss_mb``: resident memory of each process sampled every ``--rss-every`` seconds (first, last,
+  max), to show it stays flat over a long drive.
+
+``--executor`` runs the nodes on another executor (friction_io.spin), to compare them.
 """
 from __future__ import annotations
 
@@ -25,6 +33,7 @@ import numpy as np
 
 from friction_io.cli import UserError, print_json_line, progress, run_cli
 from friction_io.convert import NS_PER_S, message_class
+from friction_io.spin import EXECUTOR_VARIABLE, EXECUTORS
 
 from .replay import ROAD_TOPIC, load_messages, reliable_qos, wait_for_graph
 
@@ -53,7 +62,29 @@ def rss_mb(pid: int) -> float:
     return float('nan')
 
 
-def start_nodes(params: str | None, particles: int, seed: int, log_dir: Path):
+def cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process (all its threads) so far."""
+    try:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    except OSError:
+        return float('nan')
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')   # utime, stime
+
+
+def start_graph(params: str | None, particles: int, seed: int, log_dir: Path, env: dict):
+    """``friction_fusion graph``: the three nodes in one process."""
+    ros_args = ['--ros-args']
+    if params:
+        ros_args += ['--params-file', params]
+    ros_args += ['-p', f'classifier_node:particles:={particles}', '-p', f'classifier_node:seed:={seed}']
+    with open(log_dir / 'graph.log', 'w') as log:
+        proc = subprocess.Popen([executable('friction_fusion', 'graph'), *ros_args], stdout=log,
+                                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                start_new_session=True, env=env)
+    return {'graph': proc}
+
+
+def start_nodes(params: str | None, particles: int, seed: int, log_dir: Path, env: dict):
     procs = {}
     for package, name in NODES:
         ros_args = ['--ros-args']
@@ -64,7 +95,7 @@ def start_nodes(params: str | None, particles: int, seed: int, log_dir: Path):
         with open(log_dir / f'{name}.log', 'w') as log:   # the child keeps its own descriptor
             procs[name] = subprocess.Popen([executable(package, name), *ros_args], stdout=log,
                                            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                           start_new_session=True)
+                                           start_new_session=True, env=env)
     return procs
 
 
@@ -95,6 +126,10 @@ def main(argv=None) -> int:
     parser.add_argument('--window', type=int, default=20)
     parser.add_argument('--rss-every', type=float, default=5.0)
     parser.add_argument('--log-dir', default=None, help='directory for node logs (default: a temporary one)')
+    parser.add_argument('--composed', action='store_true',
+                        help='the graph in one process (friction_fusion graph) instead of three')
+    parser.add_argument('--executor', choices=EXECUTORS, default=None,
+                        help='executor of the nodes (default: friction_io.spin\'s)')
     args = parser.parse_args(argv)
     if args.rate <= 0 or args.particles < 1:
         raise UserError('--rate and --particles must be positive')
@@ -104,7 +139,11 @@ def main(argv=None) -> int:
     import tempfile
     log_dir = Path(args.log_dir or tempfile.mkdtemp(prefix='bench_graph_'))
     log_dir.mkdir(parents=True, exist_ok=True)
-    procs = start_nodes(args.params, args.particles, args.seed, log_dir)
+    env = dict(os.environ)
+    if args.executor:
+        env[EXECUTOR_VARIABLE] = args.executor
+    start = start_graph if args.composed else start_nodes
+    procs = start(args.params, args.particles, args.seed, log_dir, env)
     try:
         result = run(messages, args, procs)
     finally:
@@ -130,6 +169,8 @@ def run(messages, args, procs) -> dict:
     rss = {name: [] for name in procs}
     try:
         wait_for_graph(node, pubs, 30.0, '/friction/estimate')
+        cpu_start = {name: cpu_s(proc.pid) for name, proc in procs.items()}
+        own_start = _own_cpu_s()
         t0_bag, t0 = messages[0][2], time.monotonic()
         next_rss = t0
         road_sent = 0
@@ -158,14 +199,23 @@ def run(messages, args, procs) -> dict:
         limit = time.monotonic() + 10
         while len(latency) < len(sent_at) and time.monotonic() < limit:
             rclpy.spin_once(node, timeout_sec=0.01)
+        cpu = {name: cpu_s(proc.pid) - cpu_start[name] for name, proc in procs.items()}
+        own = _own_cpu_s() - own_start
         for name, proc in procs.items():
             rss[name].append(rss_mb(proc.pid))
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
     lat = np.array(latency) * 1e3
+    drive_s = (messages[-1][2] - messages[0][2]) / NS_PER_S
+    graph_cpu = sum(cpu.values())
     return {
         'bag': str(args.bag), 'particles': args.particles, 'mode': 'max-rate' if args.max_rate else f'rate {args.rate}',
+        'graph': 'composed' if args.composed else 'three processes', 'executor': args.executor or 'default',
+        'graph_cpu_s': round(graph_cpu, 2), 'graph_cpu_by_process_s': {k: round(v, 2) for k, v in cpu.items()},
+        'graph_cpu_per_drive_s': round(graph_cpu / drive_s, 4) if drive_s > 0 else None,
+        'graph_cpu_per_message_ms': round(1e3 * graph_cpu / len(messages), 3),
+        'publisher_cpu_s': round(own, 2), 'drive_s': round(drive_s, 3),
         'messages': len(messages), 'road_measurements': len(sent_at), 'estimates': len(latency),
         'lost': len(sent_at) - len(latency), 'wall_s': round(wall, 3),
         'messages_per_s': round(len(messages) / wall, 1),
@@ -173,6 +223,11 @@ def run(messages, args, procs) -> dict:
         'rss_mb': {name: {'first': round(v[0], 1), 'last': round(v[-1], 1), 'max': round(max(v), 1),
                           'samples': len(v)} for name, v in rss.items() if v},
     }
+
+
+def _own_cpu_s() -> float:
+    times = os.times()
+    return times.user + times.system
 
 
 def _pct(values, q):

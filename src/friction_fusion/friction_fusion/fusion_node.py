@@ -15,6 +15,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from friction_io.cli import run_cli
 from friction_io.convert import message_to_fields, to_rclpy
+from friction_io.handover import create_subscription
 from friction_io.links import link_counts
 from friction_io.spin import spin, steady_timer
 from friction_msgs.msg import FrictionEstimate, ParticleSet, RoadClassification, TyreFrictionMeasurement
@@ -58,7 +59,9 @@ class _Input:
 
 
 class FusionNode(Node):
-    def __init__(self, **kwargs):
+    def __init__(self, handover=None, **kwargs):
+        """``handover``: a friction_io.handover.Handover when the node shares its process with
+        the producers of its inputs (``friction_fusion graph``): those are fed in process."""
         super().__init__('fusion_node', **kwargs)
         defaults = FusionParameters().as_dict()
         for name, default in defaults.items():
@@ -85,10 +88,11 @@ class FusionNode(Node):
                              reliability=ReliabilityPolicy.RELIABLE)
         self.estimate_pub = self.create_publisher(FrictionEstimate, '/friction/estimate', outputs)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(TyreFrictionMeasurement, '/friction/tyre', self.on_tyre, inputs)
-        self.create_subscription(ParticleSet, '/road/particles', self.on_particles, inputs)
+        create_subscription(self, TyreFrictionMeasurement, '/friction/tyre', self.on_tyre, inputs, handover)
+        create_subscription(self, ParticleSet, '/road/particles', self.on_particles, inputs, handover)
         # only to check that the classifier's road types are the ones fused here
-        self.create_subscription(RoadClassification, '/road/classification', self.on_classification, inputs)
+        create_subscription(self, RoadClassification, '/road/classification', self.on_classification,
+                            inputs, handover)
         self.classifier_types: list | None = None
         self.inputs = {'tyre': _Input(), 'particles': _Input()}
         self.published = 0

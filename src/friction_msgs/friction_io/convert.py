@@ -102,35 +102,24 @@ def _normalise_ftype(ftype):
 
 def to_rclpy(msg_cls, fields: Mapping[str, Any], stamp_ns: int | None = None, frame_id: str = ''):
     """Build an rclpy message of class ``msg_cls`` from ``fields`` (same dict as :func:`to_rosbags`)."""
-    msg = msg_cls()
-    for name, slot_type in msg_cls.get_fields_and_field_types().items():
-        if name == 'header' and 'header' not in fields:
-            sec, nanosec = split_ns(stamp_ns or 0)
-            msg.header.stamp.sec = sec
-            msg.header.stamp.nanosec = nanosec
-            msg.header.frame_id = frame_id
-            continue
-        if name not in fields:
-            raise KeyError(f'{msg_cls.__name__}: field {name!r} missing from core output')
-        value = fields[name]
-        if slot_type.startswith('sequence<') or '[' in slot_type:
-            if 'string' in slot_type:
-                value = [str(v) for v in value]
-            elif 'double' in slot_type or 'float' in slot_type:
-                value = np.asarray(value, dtype=np.float64 if 'double' in slot_type else np.float32)
-            elif 'boolean' in slot_type:
-                value = [bool(v) for v in value]
-            else:
-                value = np.asarray(value).astype(_RCLPY_INT[slot_type.split('<')[-1].split('[')[0].rstrip('>')])
-        elif slot_type in ('double', 'float'):
-            value = float(value)
-        elif slot_type == 'boolean':
-            value = bool(value)
-        elif slot_type == 'string':
-            value = str(value)
-        else:
-            value = int(value)
-        setattr(msg, name, value)
+    kwargs = {}
+    stamped = False
+    for name, convert in _rclpy_plan(msg_cls):
+        if convert is None:          # the header
+            if 'header' not in fields:
+                stamped = True       # from stamp_ns and frame_id, into the message's own header
+                continue
+            convert = _same
+        try:
+            value = fields[name]
+        except KeyError:
+            raise KeyError(f'{msg_cls.__name__}: field {name!r} missing from core output') from None
+        kwargs[name] = convert(value)
+    msg = msg_cls(**kwargs)
+    if stamped:
+        header = msg.header
+        header.stamp.sec, header.stamp.nanosec = split_ns(stamp_ns or 0)
+        header.frame_id = frame_id
     return msg
 
 
@@ -138,25 +127,118 @@ _RCLPY_INT = {
     'octet': np.uint8, 'uint8': np.uint8, 'int8': np.int8, 'uint16': np.uint16, 'int16': np.int16,
     'uint32': np.uint32, 'int32': np.int32, 'uint64': np.uint64, 'int64': np.int64,
 }
+_RCLPY_PLANS: dict = {}
+
+
+def _same(value):
+    return value
+
+
+def _rclpy_plan(msg_cls):
+    """[(field name, converter of a core value to what the field holds)] of an rclpy message
+    class, made once per class; the header's converter is None.
+
+    A numeric sequence is built as an ``array.array`` from the numpy array's bytes: the message
+    keeps it as it is (copying an array.array is a memcpy), where handing it a numpy array costs
+    a Python-level loop over its elements (100 µs for a 100-particle weight vector).
+    """
+    plan = _RCLPY_PLANS.get(msg_cls)
+    if plan is not None:
+        return plan
+    import array
+    default = msg_cls()
+    plan = []
+    for name, slot_type in msg_cls.get_fields_and_field_types().items():
+        if name == 'header':
+            plan.append((name, None))
+            continue
+        if slot_type.startswith('sequence<') or '[' in slot_type:
+            if 'string' in slot_type:
+                convert = _strings
+            elif 'boolean' in slot_type:
+                convert = _booleans
+            else:
+                if 'double' in slot_type or 'float' in slot_type:
+                    dtype = np.float64 if 'double' in slot_type else np.float32
+                else:
+                    dtype = _RCLPY_INT[slot_type.split('<')[-1].split('[')[0].rstrip('>')]
+                held = getattr(default, name)
+                if isinstance(held, array.array):       # a sequence: array.array of the C type
+                    convert = _array_converter(array.array, held.typecode, dtype)
+                else:                                    # a fixed-size array: numpy
+                    convert = _numpy_converter(dtype)
+        elif slot_type in ('double', 'float'):
+            convert = float
+        elif slot_type == 'boolean':
+            convert = bool
+        elif slot_type == 'string':
+            convert = str
+        else:
+            convert = int
+        plan.append((name, convert))
+    _RCLPY_PLANS[msg_cls] = plan
+    return plan
+
+
+def _strings(value):
+    return [str(v) for v in value]
+
+
+def _booleans(value):
+    return [bool(v) for v in value]
+
+
+def _array_converter(array_cls, typecode, dtype):
+    if np.dtype(typecode).itemsize != np.dtype(dtype).itemsize:     # never on these platforms
+        raise TypeError(f'array typecode {typecode!r} does not hold {np.dtype(dtype)}')
+
+    def convert(value):
+        return array_cls(typecode, np.asarray(value).astype(dtype, copy=False).tobytes())
+    return convert
+
+
+def _numpy_converter(dtype):
+    def convert(value):
+        return np.asarray(value).astype(dtype, copy=False)
+    return convert
+
+
+_FIELD_KINDS: dict = {}
+_HEADER, _SEQUENCE, _SCALAR = 0, 1, 2
 
 
 def message_to_fields(msg) -> dict:
     """A rosbags or rclpy message -> dict of its top-level fields (arrays as numpy), header as stamp_ns."""
-    if hasattr(msg, 'get_fields_and_field_types'):
-        names = list(msg.get_fields_and_field_types())
-    else:
-        names = list(msg.__dataclass_fields__)
+    kinds = _FIELD_KINDS.get(type(msg))
+    if kinds is None:
+        kinds = _FIELD_KINDS[type(msg)] = _field_kinds(msg)
     out = {}
-    for name in names:
+    for name, kind in kinds:
         value = getattr(msg, name)
-        if name == 'header':
+        if kind == _SCALAR:
+            out[name] = value
+        elif kind == _HEADER:
             out['stamp_ns'] = stamp_to_ns(value.stamp)
             out['frame_id'] = value.frame_id
-        elif isinstance(value, (list, tuple, np.ndarray)) or type(value).__name__ == 'array':
-            out[name] = list(value) if (len(value) and isinstance(value[0], str)) else np.asarray(value)
         else:
-            out[name] = value
+            out[name] = list(value) if (len(value) and isinstance(value[0], str)) else np.asarray(value)
     return out
+
+
+def _field_kinds(msg) -> list:
+    """[(field name, header/sequence/scalar)] of a message's class: rclpy from its slot types,
+    rosbags (dataclasses) from its field types."""
+    if hasattr(msg, 'get_fields_and_field_types'):
+        def sequence(name, slot_type):
+            return slot_type.startswith('sequence<') or '[' in slot_type
+        items = msg.get_fields_and_field_types().items()
+    else:
+        def sequence(name, _field):
+            value = getattr(msg, name)
+            return isinstance(value, (list, tuple, np.ndarray)) or type(value).__name__ == 'array'
+        items = msg.__dataclass_fields__.items()
+    return [(name, _HEADER if name == 'header' else _SEQUENCE if sequence(name, detail) else _SCALAR)
+            for name, detail in items]
 
 
 def message_class(typename: str):

@@ -5,20 +5,57 @@ One place for what keeps a node's per-message latency low and steady on a small 
 - the start-up heap (rclpy, numpy, scipy, the node's own tables: some 10^5 objects) is frozen
   out of the cyclic garbage collector (``gc.freeze``), so a full collection, which otherwise
   walks all of them and stalls a callback for milliseconds, only sees what the node allocated
-  since. Nothing is leaked by this: frozen objects are the ones that live as long as the node.
+  since. Nothing is leaked by this: frozen objects are the ones that live as long as the node;
+- the callbacks run in :class:`~friction_io.waitset.WaitSetExecutor`, a wait-set loop of ours,
+  the cheapest executor per message measured here (``tools/bench.sh executors``). The
+  environment variable ``FRICTION_EXECUTOR`` (``waitset``, ``single``, ``multi``, ``events``)
+  selects another, so a benchmark can compare them on the real graph.
 """
 from __future__ import annotations
 
 import gc
+import os
+
+EXECUTORS = ('waitset', 'single', 'multi', 'events')
+EXECUTOR_VARIABLE = 'FRICTION_EXECUTOR'
 
 
-def spin(node) -> None:
-    """Spin ``node`` until shutdown; KeyboardInterrupt and ExternalShutdownException propagate
-    to the caller, which owns the node's and rclpy's clean-up."""
-    import rclpy
+def spin(*nodes) -> None:
+    """Spin ``nodes`` (one process, one executor) until shutdown; KeyboardInterrupt and
+    ExternalShutdownException propagate to the caller, which owns the nodes' and rclpy's
+    clean-up."""
+    name = os.environ.get(EXECUTOR_VARIABLE) or 'waitset'
+    if name == 'multi' and len(nodes) > 1:
+        # it runs different nodes' callbacks in parallel threads: nodes that hand messages over
+        # to each other (friction_io.handover) would then be entered from two threads at once
+        raise ValueError(f'{EXECUTOR_VARIABLE}=multi: not for several nodes in one process')
+    executor = make_executor(name, nodes[0].context)
+    for node in nodes:
+        executor.add_node(node)
     gc.collect()
     gc.freeze()
-    rclpy.spin(node)
+    try:
+        executor.spin()
+    finally:
+        for node in nodes:
+            executor.remove_node(node)
+
+
+def make_executor(name: str, context):
+    """The executor called ``name`` (one of :data:`EXECUTORS`) on ``context``."""
+    if name == 'waitset':
+        from .waitset import WaitSetExecutor
+        return WaitSetExecutor(context=context)
+    if name == 'single':
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor(context=context)
+    if name == 'multi':
+        from rclpy.executors import MultiThreadedExecutor
+        return MultiThreadedExecutor(context=context)
+    if name == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    raise ValueError(f'{EXECUTOR_VARIABLE}={name!r}: not one of {", ".join(EXECUTORS)}')
 
 
 def steady_timer(node, period_s: float, callback):

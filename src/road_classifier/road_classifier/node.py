@@ -19,6 +19,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from friction_io.cli import UserError, run_cli
 from friction_io.convert import stamp_to_ns, to_rclpy
+from friction_io.handover import create_publisher
 from friction_io.links import link_counts
 from friction_io.spin import spin, steady_timer
 from friction_msgs.msg import ParticleSet, RoadClassification, RoadSurfaceMeasurement
@@ -68,7 +69,9 @@ def _descriptor(name: str, spec, default) -> tuple[ParameterDescriptor, object]:
 
 
 class ClassifierNode(Node):
-    def __init__(self, **kwargs):
+    def __init__(self, handover=None, **kwargs):
+        """``handover``: a friction_io.handover.Handover when the node shares its process with
+        consumers of its outputs (``friction_fusion graph``)."""
         super().__init__('classifier_node', **kwargs)
         try:
             file_values = read_parameter_file(default_params_path())
@@ -108,10 +111,10 @@ class ClassifierNode(Node):
         self.run_id = secrets.token_hex(8)
         qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST)
-        self.pub_class = self.create_publisher(RoadClassification, '/road/classification', qos)
-        self.pub_smooth = self.create_publisher(RoadClassification,
-                                                '/road/classification_smoothed', qos)
-        self.pub_particles = self.create_publisher(ParticleSet, '/road/particles', qos)
+        self.pub_class = create_publisher(self, RoadClassification, '/road/classification', qos, handover)
+        self.pub_smooth = create_publisher(self, RoadClassification, '/road/classification_smoothed',
+                                           qos, handover)
+        self.pub_particles = create_publisher(self, ParticleSet, '/road/particles', qos, handover)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(RoadSurfaceMeasurement, '/road/surface', self.on_surface, qos)
         steady_timer(self, 1.0, self.publish_diagnostics)

@@ -19,6 +19,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from friction_io.cli import run_cli
 from friction_io.convert import message_to_fields, to_rclpy
+from friction_io.handover import create_publisher
 from friction_io.links import link_counts
 from friction_io.spin import spin, steady_timer
 from friction_msgs.msg import ChassisSignals, TyreFrictionMeasurement
@@ -30,7 +31,9 @@ SILENT_AFTER_S = 2.0
 
 
 class EstimatorNode(Node):
-    def __init__(self, **kwargs):
+    def __init__(self, handover=None, **kwargs):
+        """``handover``: a friction_io.handover.Handover when the node shares its process with
+        consumers of /friction/tyre (``friction_fusion graph``)."""
         super().__init__('estimator_node', **kwargs)
         self.declare_parameter('input_queue_depth', 1000, ParameterDescriptor(
             description='depth of the reliable chassis subscription and /friction/tyre publisher queues (a --max-rate replay and a slow recorder lose nothing)',
@@ -51,7 +54,7 @@ class EstimatorNode(Node):
         # as deep as the input: a KEEP_LAST writer drops what a slow reliable reader (a recorder)
         # has not acknowledged once the depth is exceeded
         qos_out = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE)
-        self.publisher = self.create_publisher(TyreFrictionMeasurement, '/friction/tyre', qos_out)
+        self.publisher = create_publisher(self, TyreFrictionMeasurement, '/friction/tyre', qos_out, handover)
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.subscription = self.create_subscription(ChassisSignals, '/vehicle/chassis', self.on_chassis, qos_in)
         self.inputs = self.outputs = self.errors = 0

@@ -1,0 +1,68 @@
+"""``friction_fusion graph [--ros-args --params-file FILE -p k:=v]``: the whole graph in one process.
+
+The three nodes of the system (the same classes as ``estimator_node``, ``classifier_node`` and
+``fusion_node``, with the same names, so a parameter file's sections configure them as they
+configure the separate processes; ``-p node_name:key:=value`` sets one node's parameter) in one
+process and one executor (friction_io.spin). The links between them are handed over in process
+(friction_io.handover): the estimator's /friction/tyre and the classifier's /road/particles and
+/road/classification reach the fusion as the message objects the producers built, with no DDS
+round trip. Every topic is still published over DDS for observers outside (a recorder,
+``ros2 topic echo``) whenever one is listening; inputs and /friction/estimate are DDS topics as
+before.
+"""
+from __future__ import annotations
+
+import sys
+
+HANDED_OVER = ('/friction/tyre', '/road/particles', '/road/classification')
+
+
+def make_nodes(handover):
+    """The estimator, classifier and fusion nodes sharing ``handover``; an invalid parameter is
+    a UserError naming the node (the nodes built so far are destroyed)."""
+    from friction_io.cli import UserError
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+    from road_classifier.node import ClassifierNode
+    from vehicle_dynamics_estimator.node import EstimatorNode
+
+    from .fusion_node import FusionNode, ParameterError
+    nodes = []
+    try:
+        for name, cls in (('estimator_node', EstimatorNode), ('classifier_node', ClassifierNode),
+                          ('fusion_node', FusionNode)):
+            try:
+                nodes.append(cls(handover=handover))
+            except (ValueError, ParameterError, InvalidParameterTypeException,
+                    InvalidParameterValueException) as exc:
+                raise UserError(f'{name}: invalid parameter: {exc}') from None
+            except UserError as exc:
+                raise UserError(f'{name}: {exc}') from None
+    except BaseException:
+        for node in nodes:
+            node.destroy_node()
+        raise
+    return nodes
+
+
+def main(args=None) -> int:
+    import rclpy
+    from friction_io.handover import Handover
+    from friction_io.spin import spin
+    from rclpy.executors import ExternalShutdownException
+    rclpy.init(args=args)
+    nodes = []
+    try:
+        nodes = make_nodes(Handover(HANDED_OVER))
+        spin(*nodes)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def entry() -> None:
+    from friction_io.cli import run_cli
+    sys.exit(run_cli(main, prog='friction_fusion graph'))
