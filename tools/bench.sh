@@ -4,6 +4,9 @@
 #   tools/bench.sh offline      friction_fusion offline over bags/paper (100 particles)
 #   tools/bench.sh graph        live graph: --max-rate throughput, latency at 100 and 1000 particles
 #   tools/bench.sh memory       live graph over a one-hour drive at full rate: node memory
+#   tools/bench.sh composed     the graph in one process against three, at 1x, 4x and --max-rate
+#                               (bags/calibration, trained parameters, 100 particles; CPU, latency)
+#   tools/bench.sh executors    the same at 4x on each executor rclpy offers and our wait-set loop
 # Run on a quiet machine; each prints JSON lines.
 set -euo pipefail
 source "$(dirname "$0")/local_graph.sh" 61
@@ -32,4 +35,19 @@ fi
 if [[ $what == memory || $what == all ]]; then
   [ -d "$work/hour" ] || ./run friction_fusion simulate --scenario tools/bench/hour.yaml --seed 1 -o "$work/hour" >/dev/null
   ./run friction_fusion bench_graph "$work/hour" --max-rate --particles 100 --rss-every 30
+fi
+if [[ $what == composed || $what == executors || $what == all ]]; then
+  params="$work/calibration_params.yaml"
+  ./run road_classifier train bags/calibration -o "$params" >/dev/null
+  bench() { ./run friction_fusion bench_graph bags/calibration --particles 100 --params "$params" "$@"; }
+fi
+if [[ $what == composed || $what == all ]]; then
+  for speed in "--rate 1" "--rate 4" "--max-rate"; do
+    bench $speed            # three processes
+    bench $speed --composed
+  done
+fi
+if [[ $what == executors || $what == all ]]; then
+  for executor in waitset single events; do bench --rate 4 --composed --executor "$executor"; done
+  for executor in waitset single multi events; do bench --rate 4 --executor "$executor"; done
 fi

@@ -35,7 +35,13 @@ def spin(*nodes) -> None:
     gc.collect()
     gc.freeze()
     try:
-        executor.spin()
+        if name == 'events':
+            # its spin() delivers nothing with these wheels (no message, no timer, deaf to
+            # SIGTERM); spin_once does
+            while nodes[0].context.ok():
+                executor.spin_once(timeout_sec=0.1)
+        else:
+            executor.spin()
     finally:
         for node in nodes:
             executor.remove_node(node)
