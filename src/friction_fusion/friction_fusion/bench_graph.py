@@ -169,6 +169,12 @@ def run(messages, args, procs) -> dict:
     rss = {name: [] for name in procs}
     try:
         wait_for_graph(node, pubs, 30.0, '/friction/estimate')
+        # our own loop for this publisher too: rclpy.spin_once would cost it the most CPU on a
+        # 2-core machine, taken from the graph it measures
+        from friction_io.waitset import WaitSetExecutor
+        executor = WaitSetExecutor(context=node.context)
+        executor.add_node(node)
+        spin_once = executor.spin_once
         cpu_start = {name: cpu_s(proc.pid) for name, proc in procs.items()}
         own_start = _own_cpu_s()
         t0_bag, t0 = messages[0][2], time.monotonic()
@@ -184,21 +190,21 @@ def run(messages, args, procs) -> dict:
                 if topic == ROAD_TOPIC:
                     limit = time.monotonic() + 10
                     while road_sent - len(latency) >= args.window and time.monotonic() < limit:
-                        rclpy.spin_once(node, timeout_sec=0.005)
+                        spin_once(timeout_sec=0.005)
                     road_sent += 1
             else:
                 delay = t0 + (log_time - t0_bag) / NS_PER_S / args.rate - time.monotonic()
                 while delay > 0:
-                    rclpy.spin_once(node, timeout_sec=min(delay, 0.002))
+                    spin_once(timeout_sec=delay)
                     delay = t0 + (log_time - t0_bag) / NS_PER_S / args.rate - time.monotonic()
             if topic == ROAD_TOPIC:
                 sent_at[stamp] = time.monotonic()
             pubs[topic].publish(raw)
-            rclpy.spin_once(node, timeout_sec=0)
+            spin_once(timeout_sec=0)
         wall = time.monotonic() - t0
         limit = time.monotonic() + 10
         while len(latency) < len(sent_at) and time.monotonic() < limit:
-            rclpy.spin_once(node, timeout_sec=0.01)
+            spin_once(timeout_sec=0.01)
         cpu = {name: cpu_s(proc.pid) - cpu_start[name] for name, proc in procs.items()}
         own = _own_cpu_s() - own_start
         for name, proc in procs.items():

@@ -5,10 +5,16 @@ from every node's entities, wraps each ready callback in a Task and a coroutine,
 message per subscription before waiting again (``tools/bench.sh executors`` measures them). The
 nodes of this system need none of that: one thread, plain callbacks, no futures. This loop
 
-- builds the rcl wait set once and rebuilds it only when a node's entities change;
-- waits on it; then fires ready timers, answers ready services (parameters), runs ready
-  waitables (QoS events), and takes from each ready subscription every message already queued
-  (at most ``max_batch``), in order, calling its callback directly with each.
+- builds the rcl wait set once and rebuilds it only when a node's entities change (looked at
+  once per ``check_period``, 1 s: an entity created later, say a /clock subscription when
+  ``use_sim_time`` is switched on, is served within a second);
+- waits on it; then fires ready timers, answers ready services (parameters) and takes from each
+  ready subscription every message already queued (at most ``max_batch``), in order, calling its
+  callback directly with each;
+- serves the waitables (the QoS event handlers rclpy gives each publisher and subscription, 26
+  in the composed graph, whose only job is to log an incompatible peer) once per
+  ``check_period`` too, in a wait set of their own: in every wake-up they cost more than the
+  rest of the wait together.
 
 Every message is taken and delivered once, in the order its subscription queued it; timers,
 services and the other subscriptions get their turn at least every ``max_batch`` messages.
@@ -18,21 +24,24 @@ one. Shutdown of the context (SIGINT, SIGTERM, ``rclpy.shutdown``) ends :meth:`s
 """
 from __future__ import annotations
 
+import time
+
 
 class WaitSetExecutor:
-    def __init__(self, context=None, max_batch: int = 100):
+    def __init__(self, context=None, max_batch: int = 100, check_period: float = 1.0):
         import rclpy
         from rclpy.guard_condition import GuardCondition
         from rclpy.signals import SignalHandlerGuardCondition
         self.context = context or rclpy.get_default_context()
         self.max_batch = max_batch
+        self.check_period = check_period
+        self._next_check = 0.0
         self.nodes: list = []
         self._wake = GuardCondition(None, None, context=self.context)
         self._sigint = SignalHandlerGuardCondition(self.context)
         self.context.on_shutdown(self._wake.trigger)
         self._key = None
-        self._wait_set = None
-        self._plan = None
+        self._plan = self._wait_set = self._waitables = self._waitable_set = None
 
     def add_node(self, node) -> None:
         if node.context is not self.context:
@@ -41,11 +50,13 @@ class WaitSetExecutor:
             raise ValueError(f'node {node.get_name()} has service clients, which the wait-set loop does not serve')
         if node not in self.nodes:
             self.nodes.append(node)
+            self._next_check = 0.0
             self._wake.trigger()
 
     def remove_node(self, node) -> None:
         if node in self.nodes:
             self.nodes.remove(node)
+            self._next_check = 0.0
             self._wake.trigger()
 
     def get_nodes(self) -> list:
@@ -61,8 +72,16 @@ class WaitSetExecutor:
     def spin_once(self, timeout_sec: float | None = None) -> None:
         """Wait (at most ``timeout_sec``; None: until something is ready) and run what is ready."""
         from rclpy.exceptions import InvalidHandle
-        timeout_ns = -1 if timeout_sec is None else int(timeout_sec * 1e9)
-        wait_set, (subscriptions, timers, services, waitables) = self._current_wait_set()
+        now = time.monotonic()
+        if now >= self._next_check:
+            self._next_check = now + self.check_period
+            self._refresh()
+            self._serve_waitables()
+        # wake up for the next check at the latest
+        timeout_ns = int(max(self._next_check - time.monotonic(), 0.0) * 1e9)
+        if timeout_sec is not None:
+            timeout_ns = min(timeout_ns, int(timeout_sec * 1e9))
+        wait_set, (subscriptions, timers, services) = self._wait_set, self._plan
         wait_set.clear_entities()
         try:
             for sub, _ in subscriptions:
@@ -73,10 +92,8 @@ class WaitSetExecutor:
                 wait_set.add_service(srv.handle)
             wait_set.add_guard_condition(self._wake.handle)
             wait_set.add_guard_condition(self._sigint.handle)
-            for waitable in waitables:
-                waitable.add_to_wait_set(wait_set)
         except InvalidHandle:   # an entity destroyed since the plan was made
-            self._key = None
+            self._key, self._next_check = None, 0.0
             return
         wait_set.wait(timeout_ns)
         if not self.context.ok():
@@ -94,17 +111,16 @@ class WaitSetExecutor:
                     request, header = srv.handle.service_take_request(srv.srv_type.Request)
                     if header is not None:
                         srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
-        for waitable in waitables:
-            if waitable.is_ready(wait_set):
-                _run_coroutine(waitable.execute(waitable.take_data()))
         ready = wait_set.get_ready_entities('subscription')
         if ready:
-            batch = self.max_batch
+            batch, ok = self.max_batch, self.context.ok
             for sub, with_info in subscriptions:
                 if sub.handle.pointer not in ready:
                     continue
                 take, callback, msg_type, raw = sub.handle.take_message, sub.callback, sub.msg_type, sub.raw
                 for _ in range(batch):
+                    if not ok():        # shut down (SIGINT) mid-batch: publishers are gone
+                        return
                     taken = take(msg_type, raw)
                     if taken is None:
                         break
@@ -113,17 +129,16 @@ class WaitSetExecutor:
                     else:
                         callback(taken[0])
 
-    def _current_wait_set(self):
-        """The rcl wait set and the entities it holds, remade when a node's entities changed."""
+    def _refresh(self) -> None:
+        """Remake the wait sets when a node's entities have changed."""
         entities = tuple(tuple(getattr(node, kind)) for node in self.nodes
                          for kind in ('subscriptions', 'timers', 'services', 'waitables'))
         key = tuple(map(id, (e for group in entities for e in group)))
         if key != self._key:
-            self._plan, self._wait_set = self._make_wait_set()
+            self._plan, self._wait_set, self._waitables, self._waitable_set = self._make_wait_sets()
             self._key = key
-        return self._wait_set, self._plan
 
-    def _make_wait_set(self):
+    def _make_wait_sets(self):
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
         from rclpy.subscription import Subscription
         from rclpy.waitable import NumberOfEntities
@@ -134,13 +149,33 @@ class WaitSetExecutor:
             timers += list(node.timers)
             services += list(node.services)
             waitables += list(node.waitables)
-        count = NumberOfEntities(len(subscriptions), 2, len(timers), 0, len(services), 0)
+        handle = self.context.handle
+        wait_set = _rclpy.WaitSet(len(subscriptions), 2, len(timers), 0, len(services), 0, handle)
+        count = NumberOfEntities()
         for waitable in waitables:
             count += waitable.get_num_entities()
-        wait_set = _rclpy.WaitSet(count.num_subscriptions, count.num_guard_conditions, count.num_timers,
-                                  count.num_clients, count.num_services, count.num_events,
-                                  self.context.handle)
-        return (subscriptions, timers, services, waitables), wait_set
+        waitable_set = _rclpy.WaitSet(count.num_subscriptions, count.num_guard_conditions,
+                                      count.num_timers, count.num_clients, count.num_services,
+                                      count.num_events, handle)
+        return (subscriptions, timers, services), wait_set, waitables, waitable_set
+
+    def _serve_waitables(self) -> None:
+        """Run the waitables that are ready now (no waiting)."""
+        from rclpy.exceptions import InvalidHandle
+        if not self._waitables:
+            return
+        wait_set = self._waitable_set
+        wait_set.clear_entities()
+        try:
+            for waitable in self._waitables:
+                waitable.add_to_wait_set(wait_set)
+        except InvalidHandle:
+            self._key = None
+            return
+        wait_set.wait(0)
+        for waitable in self._waitables:
+            if waitable.is_ready(wait_set):
+                _run_coroutine(waitable.execute(waitable.take_data()))
 
     def shutdown(self, timeout_sec: float | None = None) -> bool:
         self.nodes.clear()

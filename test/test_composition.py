@@ -1,0 +1,120 @@
+"""The parts of the composed graph: links handed over in process (friction_io.handover) and the
+wait-set loop every node spins in (friction_io.waitset)."""
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from friction_io.handover import Handover, HandedOverPublisher, create_publisher, create_subscription
+
+
+class FakePublisher:
+    topic_name = '/friction/tyre'
+
+    def __init__(self, subscribers):
+        self.subscribers, self.published = subscribers, []
+
+    def get_subscription_count(self):
+        return self.subscribers
+
+    def publish(self, msg):
+        self.published.append(msg)
+
+
+class FakeNode:
+    def __init__(self):
+        self.errors, self.subscriptions = [], []
+
+    def get_logger(self):
+        node = self
+
+        class Logger:
+            def error(self, text, **_):
+                node.errors.append(text)
+        return Logger()
+
+    def create_publisher(self, _type, topic, _qos):
+        publisher = FakePublisher(0)
+        publisher.topic_name = topic
+        return publisher
+
+    def create_subscription(self, _type, topic, callback, _qos):
+        self.subscriptions.append((topic, callback))
+        return topic
+
+
+def test_handed_over_messages_reach_each_consumer_once_in_order():
+    handover = Handover(['/friction/tyre'])
+    node = FakeNode()
+    got, other = [], []
+    assert create_subscription(node, None, '/friction/tyre', got.append, None, handover) is None
+    assert node.subscriptions == []                     # no DDS subscription: fed only in process
+    create_subscription(node, None, '/road/surface', other.append, None, handover)
+    assert [topic for topic, _ in node.subscriptions] == ['/road/surface']
+    publisher = create_publisher(node, None, '/friction/tyre', None, handover)
+    assert isinstance(publisher, HandedOverPublisher)
+    assert not isinstance(create_publisher(node, None, '/friction/estimate', None, handover), HandedOverPublisher)
+    messages = [object() for _ in range(5)]
+    for msg in messages:
+        publisher.publish(msg)
+    assert got == messages and all(a is b for a, b in zip(got, messages))     # the objects themselves
+    assert publisher.publisher.published == []       # nobody outside listens: nothing serialised
+    assert handover.counts() == {'/friction/tyre': 1}
+
+
+def test_observers_outside_get_every_message_and_a_failing_consumer_harms_no_one():
+    dds = FakePublisher(subscribers=1)
+    node = FakeNode()
+    got = []
+
+    def broken(_msg):
+        raise ValueError('bad')
+    publisher = HandedOverPublisher(dds, [(broken, node), (got.append, node)])
+    for i in range(3):
+        publisher.publish(i)
+    assert dds.published == [0, 1, 2] and got == [0, 1, 2]
+    assert publisher.consumer_errors == 3 and len(node.errors) == 3 and 'bad' in node.errors[0]
+
+
+@pytest.fixture
+def context():
+    import rclpy
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    yield context
+    rclpy.try_shutdown(context=context)
+
+
+def test_wait_set_loop_delivers_every_message_once_in_order_and_fires_timers(context):
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import UInt32
+    from std_srvs.srv import Trigger
+
+    from friction_io.waitset import WaitSetExecutor
+    node = rclpy.create_node('waitset_probe', context=context)
+    try:
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        got, ticks = [], []
+        node.create_subscription(UInt32, '/waitset_probe', lambda msg: got.append(msg.data), qos)
+        publisher = node.create_publisher(UInt32, '/waitset_probe', qos)
+        node.create_timer(0.05, lambda: ticks.append(time.monotonic()))
+        executor = WaitSetExecutor(context=context, max_batch=7)
+        executor.add_node(node)
+        deadline = time.monotonic() + 10
+        while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        for i in range(500):
+            publisher.publish(UInt32(data=i))
+        while (len(got) < 500 or len(ticks) < 3) and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert got == list(range(500))           # none lost, none twice, in order, in batches of 7
+        assert len(ticks) >= 3
+        client_node = rclpy.create_node('waitset_client', context=context)
+        client_node.create_client(Trigger, '/nothing')
+        with pytest.raises(ValueError, match='clients'):
+            executor.add_node(client_node)
+        client_node.destroy_node()
+    finally:
+        node.destroy_node()
