@@ -98,6 +98,14 @@ class WaitSetExecutor:
         wait_set.wait(timeout_ns)
         if not self.context.ok():
             return
+        try:
+            self._run_ready(wait_set, subscriptions, timers, services)
+        except Exception:
+            if self.context.ok():
+                raise
+            # shut down (SIGINT, SIGTERM) in the middle of a callback: its publishers are gone
+
+    def _run_ready(self, wait_set, subscriptions, timers, services) -> None:
         ready = wait_set.get_ready_entities('timer')
         if ready:
             for timer in timers:
@@ -119,7 +127,7 @@ class WaitSetExecutor:
                     continue
                 take, callback, msg_type, raw = sub.handle.take_message, sub.callback, sub.msg_type, sub.raw
                 for _ in range(batch):
-                    if not ok():        # shut down (SIGINT) mid-batch: publishers are gone
+                    if not ok():        # shut down mid-batch: leave the rest in the queue
                         return
                     taken = take(msg_type, raw)
                     if taken is None:
