@@ -74,6 +74,7 @@ def test_observers_outside_get_every_message_and_a_failing_consumer_harms_no_one
     for i in range(3):
         publisher.publish(i)
     assert dds.published == [0, 1, 2] and got == [0, 1, 2]
+    assert publisher.topic_name == '/friction/tyre' and publisher.get_subscription_count() == 1
     assert publisher.consumer_errors == 3 and len(node.errors) == 3 and 'bad' in node.errors[0]
 
 

@@ -54,12 +54,9 @@ class HandedOverPublisher:
         self.consumers = consumers
         self.consumer_errors = 0
 
-    @property
-    def topic_name(self) -> str:
-        return self.publisher.topic_name
-
-    def get_subscription_count(self) -> int:
-        return self.publisher.get_subscription_count()
+    def __getattr__(self, name):
+        """Everything else an rclpy Publisher offers (topic_name, wait_for_all_acked, ...)."""
+        return getattr(self.publisher, name)
 
     def publish(self, msg) -> None:
         if self.publisher.get_subscription_count():

@@ -16,6 +16,8 @@ from __future__ import annotations
 import gc
 import os
 
+from .cli import UserError
+
 EXECUTORS = ('waitset', 'single', 'multi', 'events')
 EXECUTOR_VARIABLE = 'FRICTION_EXECUTOR'
 
@@ -28,7 +30,7 @@ def spin(*nodes) -> None:
     if name == 'multi' and len(nodes) > 1:
         # it runs different nodes' callbacks in parallel threads: nodes that hand messages over
         # to each other (friction_io.handover) would then be entered from two threads at once
-        raise ValueError(f'{EXECUTOR_VARIABLE}=multi: not for several nodes in one process')
+        raise UserError(f'{EXECUTOR_VARIABLE}=multi: not for several nodes in one process')
     executor = make_executor(name, nodes[0].context)
     for node in nodes:
         executor.add_node(node)
@@ -61,7 +63,7 @@ def make_executor(name: str, context):
     if name == 'events':
         from rclpy.experimental import EventsExecutor
         return EventsExecutor(context=context)
-    raise ValueError(f'{EXECUTOR_VARIABLE}={name!r}: not one of {", ".join(EXECUTORS)}')
+    raise UserError(f'{EXECUTOR_VARIABLE}={name!r}: not one of {", ".join(EXECUTORS)}')
 
 
 def steady_timer(node, period_s: float, callback):
