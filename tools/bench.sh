@@ -13,6 +13,9 @@
 #                               (tools/bench/effective_mass.py; --before: configured mass exact)
 #   tools/bench.sh batch        batch --workers 2 against offline one drive after another (20 drives),
 #                               and each worker's memory over them (tools/bench/batch.py)
+#   tools/bench.sh composed     the graph in one process against three, at 1x, 4x and --max-rate
+#                               (bags/calibration, trained parameters, 100 particles; CPU, latency)
+#   tools/bench.sh executors    the same at 4x on each executor rclpy offers and our wait-set loop
 # Run on a quiet machine; each prints JSON lines.
 set -euo pipefail
 source "$(dirname "$0")/local_graph.sh" 61
@@ -61,4 +64,19 @@ if [[ $what == record || $what == all ]]; then
 fi
 if [[ $what == batch || $what == all ]]; then
   python tools/bench/batch.py --work "$work/batch"
+fi
+if [[ $what == composed || $what == executors || $what == all ]]; then
+  params="$work/calibration_params.yaml"
+  ./run road_classifier train bags/calibration -o "$params" >/dev/null
+  bench() { ./run friction_fusion bench_graph bags/calibration --particles 100 --params "$params" "$@"; }
+fi
+if [[ $what == composed || $what == all ]]; then
+  for speed in "--rate 1" "--rate 4" "--max-rate"; do
+    bench $speed            # three processes
+    bench $speed --composed
+  done
+fi
+if [[ $what == executors || $what == all ]]; then
+  for executor in waitset single events; do bench --rate 4 --composed --executor "$executor"; done
+  for executor in waitset single multi events; do bench --rate 4 --executor "$executor"; done
 fi

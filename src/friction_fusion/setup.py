@@ -34,6 +34,7 @@ setup(
             'bench_graph = friction_fusion.bench_graph:entry',
             'batch = friction_fusion.batch.cli:entry',
             'plot-sweep = friction_fusion.plot_sweep:entry',
+            'graph = friction_fusion.graph:entry',
             # ENTRY POINTS
         ],
     },

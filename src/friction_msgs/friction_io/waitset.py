@@ -1,0 +1,203 @@
+"""A wait-set loop that runs a fixed set of nodes' callbacks: the executor of every node here.
+
+rclpy's executors pay for their generality on every message: each wake-up rebuilds a wait set
+from every node's entities, wraps each ready callback in a Task and a coroutine, and takes one
+message per subscription before waiting again (``tools/bench.sh executors`` measures them). The
+nodes of this system need none of that: one thread, plain callbacks, no futures. This loop
+
+- builds the rcl wait set once and rebuilds it only when a node's entities change (looked at
+  once per ``check_period``, 1 s: an entity created later, say a /clock subscription when
+  ``use_sim_time`` is switched on, is served within a second);
+- waits on it; then fires ready timers, answers ready services (parameters) and takes from each
+  ready subscription every message already queued (at most ``max_batch``), in order, calling its
+  callback directly with each;
+- serves the waitables (the QoS event handlers rclpy gives each publisher and subscription, 26
+  in the composed graph, whose only job is to log an incompatible peer) once per
+  ``check_period`` too, in a wait set of their own: in every wake-up they cost more than the
+  rest of the wait together.
+
+Every message is taken and delivered once, in the order its subscription queued it; timers,
+services and the other subscriptions get their turn at least every ``max_batch`` messages.
+Clients (whose responses complete futures) are not served: :meth:`add_node` refuses a node with
+one. Shutdown of the context (SIGINT, SIGTERM, ``rclpy.shutdown``) ends :meth:`spin` with
+``ExternalShutdownException``, as rclpy's executors do.
+"""
+from __future__ import annotations
+
+import time
+
+
+class WaitSetExecutor:
+    def __init__(self, context=None, max_batch: int = 100, check_period: float = 1.0):
+        import rclpy
+        from rclpy.guard_condition import GuardCondition
+        from rclpy.signals import SignalHandlerGuardCondition
+        self.context = context or rclpy.get_default_context()
+        self.max_batch = max_batch
+        self.check_period = check_period
+        self._next_check = 0.0
+        self.nodes: list = []
+        self._wake = GuardCondition(None, None, context=self.context)
+        self._sigint = SignalHandlerGuardCondition(self.context)
+        self.context.on_shutdown(self._wake.trigger)
+        self._key = None
+        self._plan = self._wait_set = self._waitables = self._waitable_set = None
+
+    def add_node(self, node) -> None:
+        if node.context is not self.context:
+            raise ValueError(f'node {node.get_name()} belongs to another context')
+        if any(True for _ in node.clients):
+            raise ValueError(f'node {node.get_name()} has service clients, which the wait-set loop does not serve')
+        if node not in self.nodes:
+            self.nodes.append(node)
+            self._next_check = 0.0
+            self._wake.trigger()
+
+    def remove_node(self, node) -> None:
+        if node in self.nodes:
+            self.nodes.remove(node)
+            self._next_check = 0.0
+            self._wake.trigger()
+
+    def get_nodes(self) -> list:
+        return list(self.nodes)
+
+    def spin(self) -> None:
+        """Run callbacks until the context shuts down."""
+        from rclpy.executors import ExternalShutdownException
+        while self.context.ok():
+            self.spin_once()
+        raise ExternalShutdownException()
+
+    def spin_once(self, timeout_sec: float | None = None) -> None:
+        """Wait (at most ``timeout_sec``; None: until something is ready) and run what is ready."""
+        from rclpy.exceptions import InvalidHandle
+        now = time.monotonic()
+        if now >= self._next_check:
+            self._next_check = now + self.check_period
+            self._refresh()
+            self._serve_waitables()
+        # wake up for the next check at the latest
+        timeout_ns = int(max(self._next_check - time.monotonic(), 0.0) * 1e9)
+        if timeout_sec is not None:
+            timeout_ns = min(timeout_ns, int(timeout_sec * 1e9))
+        wait_set, (subscriptions, timers, services) = self._wait_set, self._plan
+        wait_set.clear_entities()
+        try:
+            for sub, _ in subscriptions:
+                wait_set.add_subscription(sub.handle)
+            for timer in timers:
+                wait_set.add_timer(timer.handle)
+            for srv in services:
+                wait_set.add_service(srv.handle)
+            wait_set.add_guard_condition(self._wake.handle)
+            wait_set.add_guard_condition(self._sigint.handle)
+        except InvalidHandle:   # an entity destroyed since the plan was made
+            self._key, self._next_check = None, 0.0
+            return
+        wait_set.wait(timeout_ns)
+        if not self.context.ok():
+            return
+        try:
+            self._run_ready(wait_set, subscriptions, timers, services)
+        except Exception:
+            if self.context.ok():
+                raise
+            # shut down (SIGINT, SIGTERM) in the middle of a callback: its publishers are gone
+
+    def _run_ready(self, wait_set, subscriptions, timers, services) -> None:
+        ready = wait_set.get_ready_entities('timer')
+        if ready:
+            for timer in timers:
+                if timer.handle.pointer in ready and timer.handle.is_timer_ready():
+                    timer.handle.call_timer()
+                    timer.callback()
+        ready = wait_set.get_ready_entities('service')
+        if ready:
+            for srv in services:
+                if srv.handle.pointer in ready:
+                    request, header = srv.handle.service_take_request(srv.srv_type.Request)
+                    if header is not None:
+                        srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
+        ready = wait_set.get_ready_entities('subscription')
+        if ready:
+            batch, ok = self.max_batch, self.context.ok
+            for sub, with_info in subscriptions:
+                if sub.handle.pointer not in ready:
+                    continue
+                take, callback, msg_type, raw = sub.handle.take_message, sub.callback, sub.msg_type, sub.raw
+                for _ in range(batch):
+                    if not ok():        # shut down mid-batch: leave the rest in the queue
+                        return
+                    taken = take(msg_type, raw)
+                    if taken is None:
+                        break
+                    if with_info:
+                        callback(*taken)
+                    else:
+                        callback(taken[0])
+
+    def _refresh(self) -> None:
+        """Remake the wait sets when a node's entities have changed."""
+        entities = tuple(tuple(getattr(node, kind)) for node in self.nodes
+                         for kind in ('subscriptions', 'timers', 'services', 'waitables'))
+        key = tuple(map(id, (e for group in entities for e in group)))
+        if key != self._key:
+            self._plan, self._wait_set, self._waitables, self._waitable_set = self._make_wait_sets()
+            self._key = key
+
+    def _make_wait_sets(self):
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        from rclpy.subscription import Subscription
+        from rclpy.waitable import NumberOfEntities
+        subscriptions, timers, services, waitables = [], [], [], []
+        for node in self.nodes:
+            subscriptions += [(sub, sub._callback_type is Subscription.CallbackType.WithMessageInfo)
+                              for sub in node.subscriptions]
+            timers += list(node.timers)
+            services += list(node.services)
+            waitables += list(node.waitables)
+        handle = self.context.handle
+        wait_set = _rclpy.WaitSet(len(subscriptions), 2, len(timers), 0, len(services), 0, handle)
+        count = NumberOfEntities()
+        for waitable in waitables:
+            count += waitable.get_num_entities()
+        waitable_set = _rclpy.WaitSet(count.num_subscriptions, count.num_guard_conditions,
+                                      count.num_timers, count.num_clients, count.num_services,
+                                      count.num_events, handle)
+        return (subscriptions, timers, services), wait_set, waitables, waitable_set
+
+    def _serve_waitables(self) -> None:
+        """Run the waitables that are ready now (no waiting)."""
+        from rclpy.exceptions import InvalidHandle
+        if not self._waitables:
+            return
+        wait_set = self._waitable_set
+        wait_set.clear_entities()
+        try:
+            for waitable in self._waitables:
+                waitable.add_to_wait_set(wait_set)
+        except InvalidHandle:
+            self._key = None
+            return
+        wait_set.wait(0)
+        for waitable in self._waitables:
+            if waitable.is_ready(wait_set):
+                _run_coroutine(waitable.execute(waitable.take_data()))
+
+    def shutdown(self, timeout_sec: float | None = None) -> bool:
+        self.nodes.clear()
+        self._wake.trigger()
+        return True
+
+
+def _run_coroutine(coroutine) -> None:
+    """Run a coroutine that awaits nothing pending (a waitable's execute) to its end."""
+    if coroutine is None:
+        return
+    try:
+        coroutine.send(None)
+    except StopIteration:
+        return
+    coroutine.close()
+    raise RuntimeError('a waitable awaited something the wait-set loop cannot complete')
