@@ -41,10 +41,11 @@ def dask_client(workers: int | None, scheduler: str | None) -> Iterator:
             yield client
         return
     n = workers or os.cpu_count() or 1
-    # no dashboard; the scheduler's small HTTP server (health, metrics) on a free localhost port,
+    # Dask's own log (e.g. a heartbeat traceback while workers shut down) is kept off stderr:
+    # what a task did is its row. No dashboard; the scheduler's small HTTP server (health, metrics) on a free localhost port,
     # not on 8787, which another cluster on this machine may hold
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host='127.0.0.1',
-                           scheduler_port=0, dashboard_address=None, silence_logs=logging.ERROR,
+                           scheduler_port=0, dashboard_address=None, silence_logs=logging.CRITICAL,
                            scheduler_kwargs={'dashboard': False, 'dashboard_address': '127.0.0.1:0'})
     try:
         with Client(cluster, set_as_default=False) as client:
