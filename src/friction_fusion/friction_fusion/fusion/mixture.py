@@ -11,8 +11,13 @@ reported moments and quantiles are those of the mixture of truncated Gaussians
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.special import log_ndtr, ndtr, ndtri
+
+_SQRT2 = math.sqrt(2.0)
+_SQRT2PI = math.sqrt(2.0 * math.pi)
 
 
 def mixture_moments(weights: np.ndarray, means: np.ndarray, variances: np.ndarray):
@@ -100,29 +105,79 @@ def truncated_mixture_moments(weights, means, variances, floors):
     return mixture_moments(weights, mean, variance)
 
 
+def _distinct_components(weights, means, variances, floors):
+    """One mixture's distinct components (m, P, floor) with their summed weights.
+
+    Resampling copies particles, and a particle's mu filter changes only when it fuses a
+    measurement, so most of the N components of a road type are exact copies."""
+    order = np.lexsort((floors, variances, means))
+    m, P, f, w = means[order], variances[order], floors[order], weights[order]
+    new = np.ones(len(m), dtype=bool)
+    new[1:] = (m[1:] != m[:-1]) | (P[1:] != P[:-1]) | (f[1:] != f[:-1])
+    starts = np.flatnonzero(new)
+    return np.add.reduceat(w, starts), m[starts], P[starts], f[starts]
+
+
+def _truncated_quantile_of_one(level: float, w, m, P, f, tolerance: float, max_iterations: int) -> float:
+    """The level quantile of one mixture of Gaussians truncated at their floors (scalar code:
+    after merging copies a road type has a handful of components, too few for array calls)."""
+    s = [math.sqrt(v) for v in P]
+    below = [0.5 * math.erfc(-(fi - mi) / (si * _SQRT2)) for mi, si, fi in zip(m, s, f)]
+    mass = [max(0.5 * math.erfc((fi - mi) / (si * _SQRT2)), 1e-300) for mi, si, fi in zip(m, s, f)]
+    if len(w) == 1:   # closed form: 1 - Phi(z) = (1 - level)(1 - Phi(alpha)), in the upper tail
+        return max(float(m[0] - s[0] * ndtri((1.0 - level) * mass[0])), f[0])
+    low = min(f)
+    high = max(max(mi, fi) + 10.0 * si for mi, si, fi in zip(m, s, f))
+    mean_t, var_t = truncated_moments(np.asarray(m), np.asarray(P), np.asarray(f))
+    mean = float(np.dot(w, mean_t))
+    variance = float(np.dot(w, var_t + (mean_t - mean) ** 2))
+    x = min(max(mean + float(ndtri(level)) * math.sqrt(variance), low), high)
+    components = list(zip(w, m, s, f, below, mass))
+    older_step = previous_step = high - low
+    for _ in range(max_iterations):
+        cdf = density = 0.0
+        for wi, mi, si, fi, bi, qi in components:
+            if x >= fi:
+                z = (x - mi) / si
+                cdf += wi * min((0.5 * math.erfc(-z / _SQRT2) - bi) / qi, 1.0)
+                density += wi * math.exp(-0.5 * z * z) / (_SQRT2PI * si * qi)
+        excess = cdf - level
+        if excess < 0.0:
+            low = x
+        else:
+            high = x
+        newton = x - excess / density if density > 0.0 else math.nan
+        if math.isfinite(newton) and low <= newton <= high and abs(newton - x) <= 0.5 * abs(older_step):
+            step = newton - x
+        else:
+            step = 0.5 * (low + high) - x
+        x += step
+        older_step, previous_step = previous_step, step
+        if abs(step) <= tolerance or high - low <= tolerance:
+            break
+    return x
+
+
 def truncated_mixture_quantile(level: float, weights, means, variances, floors,
-                               iterations: int = 60) -> np.ndarray:
-    """The ``level`` quantile of each of K mixtures of truncated Gaussians (bisection on the CDF).
+                               tolerance: float = 1e-10, max_iterations: int = 100) -> np.ndarray:
+    """The ``level`` quantile of each of K mixtures of truncated Gaussians.
 
     Component i's CDF is (Phi(z) - Phi(alpha_i)) / (1 - Phi(alpha_i)) above its floor, 0 below;
-    the quantile lies between the lowest floor and the highest component mean + 10 sigma. It is
-    never below the lowest floor, hence never negative with floors >= 0.
+    the quantile lies between the lowest floor and the highest component mean + 10 sigma, so it
+    is never below the lowest floor, hence never negative with floors >= 0. Per road type: the
+    distinct components (copies merged), the closed form for one, otherwise a bracket shrunk as by
+    bisection with safeguarded Newton steps (slope = the mixture density) from the moment-matched
+    Gaussian's quantile (a handful of CDF evaluations).
     """
     if not 0.0 < level < 1.0:
         raise ValueError(f'quantile level must be in (0, 1), got {level}')
     active = weights > 0.0
     if not active.any():
         raise ValueError('mixture has no positive weight')
-    weights, means, floors = weights[active], means[active], floors[active]
-    stds = np.sqrt(variances[active])
-    below_floor = ndtr((floors - means) / stds)
-    mass = ndtr((means - floors) / stds)           # 1 - Phi(alpha), accurate in the tail
-    low = floors.min(axis=0)
-    high = (np.maximum(means, floors) + 10.0 * stds).max(axis=0)
-    for _ in range(iterations):
-        x = 0.5 * (low + high)
-        cdf = np.maximum(ndtr((x - means) / stds) - below_floor, 0.0) / np.maximum(mass, 1e-300)
-        below = weights @ np.minimum(cdf, 1.0) < level
-        low = np.where(below, x, low)
-        high = np.where(below, high, x)
-    return 0.5 * (low + high)
+    weights, means, variances, floors = weights[active], means[active], variances[active], floors[active]
+    out = np.empty(means.shape[1])
+    for k in range(means.shape[1]):
+        w, m, P, f = _distinct_components(weights, means[:, k], variances[:, k], floors[:, k])
+        out[k] = _truncated_quantile_of_one(level, w.tolist(), m.tolist(), P.tolist(), f.tolist(),
+                                            tolerance, max_iterations)
+    return out
