@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from friction_fusion.sim import load_scenario, simulate_drive
+from friction_fusion.sim.drive import chassis_fields
 from vehicle_dynamics_estimator import condition as cond
 from vehicle_dynamics_estimator.estimator import SOURCE_LONGITUDINAL, VehicleDynamicsEstimator
 
@@ -20,12 +21,7 @@ def paper_run():
     n = len(drive.chassis_stamp_ns)
     longitudinal = []
     for k in range(n):
-        sample = dict(stamp_ns=int(drive.chassis_stamp_ns[k]), wheel_speed=drive.wheel_speed[k],
-                      driveshaft_torque=float(drive.driveshaft_torque[k]),
-                      steering_angle=float(drive.steering_angle[k]), yaw_rate=float(drive.yaw_rate[k]),
-                      longitudinal_acceleration=float(drive.longitudinal_acceleration[k]),
-                      lateral_acceleration=float(drive.lateral_acceleration[k]),
-                      brake_active=bool(drive.brake_active[k]))
+        sample = {**chassis_fields(drive, k), 'stamp_ns': int(drive.chassis_stamp_ns[k])}
         outputs = est.process(sample)
         assert outputs[0]['source'] == SOURCE_LONGITUDINAL and outputs[0]['stamp_ns'] == sample['stamp_ns']
         longitudinal.append(outputs[0])
@@ -143,12 +139,7 @@ def test_a_tyre_the_estimator_does_not_assume_magic_formula_with_combined_slip()
     est = VehicleDynamicsEstimator.from_params(None)
     valid, bounds = [], []
     for k in range(len(drive.chassis_stamp_ns)):
-        sample = dict(stamp_ns=int(drive.chassis_stamp_ns[k]), wheel_speed=drive.wheel_speed[k],
-                      driveshaft_torque=float(drive.driveshaft_torque[k]),
-                      steering_angle=float(drive.steering_angle[k]), yaw_rate=float(drive.yaw_rate[k]),
-                      longitudinal_acceleration=float(drive.longitudinal_acceleration[k]),
-                      lateral_acceleration=float(drive.lateral_acceleration[k]),
-                      brake_active=bool(drive.brake_active[k]))
+        sample = {**chassis_fields(drive, k), 'stamp_ns': int(drive.chassis_stamp_ns[k])}
         for o in est.process(sample):
             if o['mu_valid'] and o['source'] == SOURCE_LONGITUDINAL:
                 valid.append(o)

@@ -25,6 +25,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def run_case(scenario_name, seed, mass_factor, floor):
     from friction_fusion.sim import load_scenario, simulate_drive
+    from friction_fusion.sim.drive import chassis_fields
     from vehicle_dynamics_estimator.estimator import VehicleDynamicsEstimator
     from vehicle_dynamics_estimator.truth import mu_errors
     scenario = load_scenario(scenario_name)
@@ -34,12 +35,7 @@ def run_case(scenario_name, seed, mass_factor, floor):
     est = VehicleDynamicsEstimator.from_params(params)
     mu, var, stamp, start, end = [], [], [], [], []
     for k in range(len(drive.chassis_stamp_ns)):
-        sample = dict(stamp_ns=int(drive.chassis_stamp_ns[k]), wheel_speed=drive.wheel_speed[k],
-                      driveshaft_torque=float(drive.driveshaft_torque[k]),
-                      steering_angle=float(drive.steering_angle[k]), yaw_rate=float(drive.yaw_rate[k]),
-                      longitudinal_acceleration=float(drive.longitudinal_acceleration[k]),
-                      lateral_acceleration=float(drive.lateral_acceleration[k]),
-                      brake_active=bool(drive.brake_active[k]))
+        sample = {**chassis_fields(drive, k), 'stamp_ns': int(drive.chassis_stamp_ns[k])}
         for o in est.process(sample):
             if o['mu_valid'] and o['source'] == 0:
                 mu.append(o['mu']); var.append(o['mu_variance']); stamp.append(o['stamp_ns'])
