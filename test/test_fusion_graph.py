@@ -36,21 +36,23 @@ def read_sorted(path, topic):
 
 
 class Listener:
-    """Collects /friction/estimate and /diagnostics on the test's domain, spinning in a thread."""
+    """Collects /friction/estimate, /road/classification_smoothed and /diagnostics on the test's
+    domain, spinning in a thread."""
 
     def __init__(self):
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
-        from friction_msgs.msg import FrictionEstimate
+        from friction_msgs.msg import FrictionEstimate, RoadClassification
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=int(ENV['ROS_DOMAIN_ID']))
         self.node = rclpy.create_node('graph_listener', context=self.context)
-        self.estimates, self.diagnostics = [], []
+        self.estimates, self.diagnostics, self.smoothed = [], [], []
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self.node.create_subscription(FrictionEstimate, '/friction/estimate', self.estimates.append, qos)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append, qos)
+        self.node.create_subscription(RoadClassification, '/road/classification_smoothed', self.smoothed.append, qos)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
@@ -67,6 +69,10 @@ class Listener:
         self.thread.join(timeout=5)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+def stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
 def replay(bag):
@@ -93,8 +99,11 @@ def test_live_graph_equals_offline_and_survives_restarts_of_its_neighbours(tmp_p
     try:
         time.sleep(2.0)
         replay(first)
-        # both neighbours restart
-        stop_process(processes['classifier'])
+        # both neighbours restart; the classifier, stopped by SIGINT, first publishes the
+        # fixed-lag marginals it still owed: one smoothed classification per measurement
+        classifier_out = stop_process(processes['classifier'])
+        time.sleep(0.2)
+        smoothed_first_run = sorted(stamp_ns(m) for m in listener.smoothed)
         stop_process(processes['estimator'])
         processes['classifier'] = start_exe(*classifier_args, env=ENV)
         processes['estimator'] = start_exe('vehicle_dynamics_estimator', 'estimator_node', env=ENV)
@@ -107,10 +116,12 @@ def test_live_graph_equals_offline_and_survives_restarts_of_its_neighbours(tmp_p
         outputs = {name: stop_process(proc) for name, proc in reversed(list(processes.items()))}
     for name in ('estimator', 'classifier', 'fusion'):
         assert 'Traceback' not in outputs[name][1], (name, outputs[name][1])
+    assert 'Traceback' not in classifier_out[1], classifier_out[1]
 
     live = sorted((message_to_fields(m) for m in listener.estimates), key=lambda f: f['stamp_ns'])
     expected = read_sorted(tmp_path / 'offline', '/friction/estimate')
     assert len(expected) == 300 and len(live) == 500
+    assert smoothed_first_run == [e['stamp_ns'] for e in expected]
     for got, want in zip(live[:300], expected):
         assert got['stamp_ns'] == want['stamp_ns']
         for key in ('type_mu', 'type_mu_variance', 'type_mu_lower_quantile'):
@@ -132,7 +143,7 @@ def test_live_graph_equals_offline_and_survives_restarts_of_its_neighbours(tmp_p
     assert int(values['matched_subscribers /friction/estimate']) >= 1      # the listener
     classifier = last['road_classifier: classifier_node']
     assert int(classifier['matched_subscribers /road/particles']) == 1       # the fusion node
-    assert int(classifier['matched_subscribers /road/classification_smoothed']) == 0
+    assert int(classifier['matched_subscribers /road/classification_smoothed']) == 1    # the listener
     estimator = last['vehicle_dynamics_estimator: estimator']
     assert int(estimator['matched_subscribers /friction/tyre']) == 1
     assert not any(key.endswith(('/rosout', '/parameter_events', '/diagnostics')) for key in estimator)

@@ -17,6 +17,7 @@ from friction_io.cli import run_cli
 from friction_io.convert import message_to_fields, to_rclpy
 from friction_io.handover import create_subscription
 from friction_io.links import link_counts
+from friction_io.spin import init as init_ros
 from friction_io.spin import spin, steady_timer
 from friction_msgs.msg import FrictionEstimate, ParticleSet, RoadClassification, TyreFrictionMeasurement
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -211,7 +212,7 @@ class FusionNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
+    init_ros(args)
     try:
         node = FusionNode()
     except ParameterError as exc:

@@ -47,13 +47,18 @@ def make_nodes(handover):
 def main(args=None) -> int:
     import rclpy
     from friction_io.handover import Handover
+    from friction_io.spin import init as init_ros
     from friction_io.spin import spin
     from rclpy.executors import ExternalShutdownException
-    rclpy.init(args=args)
+    from road_classifier.node import ClassifierNode
+    init_ros(args)
     nodes = []
     try:
         nodes = make_nodes(Handover(HANDED_OVER))
-        spin(*nodes)
+        spin(*nodes)                   # returns on SIGINT/SIGTERM with the publishers still up
+        for node in nodes:
+            if isinstance(node, ClassifierNode):
+                node.publish_final_fixed_lag()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -9,23 +9,59 @@ One place for what keeps a node's per-message latency low and steady on a small 
 - the callbacks run in :class:`~friction_io.waitset.WaitSetExecutor`, a wait-set loop of ours,
   the cheapest executor per message measured here (``tools/bench.sh executors``). The
   environment variable ``FRICTION_EXECUTOR`` (``waitset``, ``single``, ``multi``, ``events``)
-  selects another, so a benchmark can compare them on the real graph.
+  selects another, so a benchmark can compare them on the real graph;
+- SIGINT and SIGTERM (with :func:`init`) are a request to stop, not a shutdown: :func:`spin`
+  returns with the context and every publisher still up, so a node can publish what it owes
+  at the end (the classifier's last fixed-lag marginals) before it is destroyed. rclpy's own
+  handlers shut the context down from another thread at a moment of their choosing, so a
+  publication after Ctrl-C raced against it and sometimes failed.
 """
 from __future__ import annotations
 
 import gc
 import os
+import signal
+import threading
 
 from .cli import UserError
 
 EXECUTORS = ('waitset', 'single', 'multi', 'events')
 EXECUTOR_VARIABLE = 'FRICTION_EXECUTOR'
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+# How long a wait may block before the stop request is looked at: a signal's Python handler
+# runs only when the main thread is back from the rcl wait.
+STOP_POLL_S = 0.1
+
+_stop = threading.Event()
+
+
+def _request_stop(signum, _frame) -> None:
+    if _stop.is_set():          # the second Ctrl-C: do not wait for the orderly end
+        raise KeyboardInterrupt
+    _stop.set()
+
+
+def init(args=None) -> None:
+    """``rclpy.init`` with SIGINT and SIGTERM as a stop request (see the module's docstring)
+    instead of rclpy's handlers; a second signal raises KeyboardInterrupt."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    _stop.clear()
+    if threading.current_thread() is threading.main_thread():
+        for sig in STOP_SIGNALS:
+            signal.signal(sig, _request_stop)
+
+
+def stop_requested() -> bool:
+    return _stop.is_set()
 
 
 def spin(*nodes) -> None:
-    """Spin ``nodes`` (one process, one executor) until shutdown; KeyboardInterrupt and
-    ExternalShutdownException propagate to the caller, which owns the nodes' and rclpy's
-    clean-up."""
+    """Spin ``nodes`` (one process, one executor) until a stop signal (returns) or a shutdown
+    of the context (ExternalShutdownException); KeyboardInterrupt propagates too. The caller
+    owns the nodes' and rclpy's clean-up."""
+    from rclpy.executors import ExternalShutdownException
     name = os.environ.get(EXECUTOR_VARIABLE) or 'waitset'
     if name == 'multi' and len(nodes) > 1:
         # it runs different nodes' callbacks in parallel threads: nodes that hand messages over
@@ -36,14 +72,14 @@ def spin(*nodes) -> None:
         executor.add_node(node)
     gc.collect()
     gc.freeze()
+    context = nodes[0].context
     try:
-        if name == 'events':
-            # its spin() delivers nothing with these wheels (no message, no timer, deaf to
-            # SIGTERM); spin_once does
-            while nodes[0].context.ok():
-                executor.spin_once(timeout_sec=0.1)
-        else:
-            executor.spin()
+        # spin_once, not spin: the events executor's spin() delivers nothing with these wheels
+        # (no message, no timer, deaf to SIGTERM), and every loop must look at the stop request
+        while context.ok() and not _stop.is_set():
+            executor.spin_once(timeout_sec=STOP_POLL_S)
+        if not context.ok():
+            raise ExternalShutdownException()
     finally:
         for node in nodes:
             executor.remove_node(node)

@@ -23,6 +23,7 @@ from friction_io.cli import UserError, run_cli
 from friction_io.convert import stamp_to_ns, to_rclpy
 from friction_io.handover import create_publisher
 from friction_io.links import link_counts
+from friction_io.spin import init as init_ros
 from friction_io.spin import spin, steady_timer
 from friction_msgs.msg import ParticleSet, RoadClassification, RoadSurfaceMeasurement
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -260,15 +261,13 @@ def ros_arguments(args: list) -> list:
 
 def main(args=None):
     args = ros_arguments(list(sys.argv if args is None else args))
-    rclpy.init(args=args)
+    init_ros(args)
     node = None
     try:
         node = ClassifierNode()
-        spin(node)
-    except KeyboardInterrupt:          # SIGINT: the context is still up, the publishers too
-        if node is not None:
-            node.publish_final_fixed_lag()
-    except ExternalShutdownException:
+        spin(node)                     # returns on SIGINT/SIGTERM with the publishers still up
+        node.publish_final_fixed_lag()
+    except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except UserError:
         raise   # run_cli prints it: one line, exit 2

@@ -21,6 +21,7 @@ from friction_io.cli import run_cli
 from friction_io.convert import message_to_fields, to_rclpy
 from friction_io.handover import create_publisher
 from friction_io.links import link_counts
+from friction_io.spin import init as init_ros
 from friction_io.spin import spin, steady_timer
 from friction_msgs.msg import ChassisSignals, TyreFrictionMeasurement
 
@@ -121,7 +122,7 @@ class EstimatorNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
+    init_ros(args)
     node = None
     try:
         try:
