@@ -78,6 +78,23 @@ def test_bag_round_trip_through_rosbags(tmp_path, storage):
                                               np.asarray(value, dtype=float))
 
 
+def test_bags_with_the_same_definitions_share_one_typestore(tmp_path):
+    """A long-lived reader (a batch worker) builds the decoding classes of a set of definitions
+    once: reading more bags of the same recorder makes no new message classes."""
+    from friction_io import bag as bag_module
+    from friction_io.bag import BagWriter, read_bag
+    samples = _sample_fields()
+    for name in ('a', 'b', 'c'):
+        with BagWriter(tmp_path / name) as writer:
+            for i, (topic, fields) in enumerate(samples.items()):
+                writer.write(topic, fields, stamp_ns=1_000_000_123 + i)
+    first = {m.topic: type(m.msg) for m in read_bag(tmp_path / 'a')}
+    stores = len(bag_module._BAG_STORES)
+    for name in ('b', 'c'):
+        assert {m.topic: type(m.msg) for m in read_bag(tmp_path / name)} == first
+    assert len(bag_module._BAG_STORES) == stores >= 1
+
+
 def test_bag_errors_are_one_clear_line(tmp_path):
     from friction_io.bag import BagWriter, read_bag
     from friction_io.cli import UserError

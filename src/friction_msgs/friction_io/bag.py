@@ -220,22 +220,41 @@ def _read_mcap(path, files, topics, required, report, decode):
                        f'{report.messages} messages read, up to {up_to}')
 
 
+# Typestores built from bags' own definitions, by those definitions: a fleet's bags, written by
+# the same recorder, share one. Building a store makes a class per message type, which a long-
+# lived process (a batch worker) would otherwise pile up, one set per bag it reads.
+_BAG_STORES: dict = {}
+_BAG_STORES_MAX = 16
+
+
 def _bag_typestore(path, scans):
     """A typestore with the bag's own definitions (as rosbags' AnyReader builds it), else ours."""
+    key = tuple(sorted({(schema.name, schema.encoding, bytes(schema.data))
+                        for file_scan in scans for schema in file_scan.schemas.values()}))
+    store = _BAG_STORES.get(key)
+    if store is None:
+        store = _build_bag_typestore(path, key)
+        if len(_BAG_STORES) >= _BAG_STORES_MAX:
+            _BAG_STORES.pop(next(iter(_BAG_STORES)))
+        _BAG_STORES[key] = store
+    return store
+
+
+def _build_bag_typestore(path, schemas):
+    """A typestore of ``schemas`` ((name, encoding, definition) each), ours if there are none."""
     from rosbags.typesys import Stores, get_typestore, get_types_from_idl, get_types_from_msg
     types = {}
     try:
-        for file_scan in scans:
-            for schema in file_scan.schemas.values():
-                text = schema.data.decode()
-                if schema.encoding == 'ros2msg':
-                    types.update(get_types_from_msg(text, schema.name))
-                elif schema.encoding in ('ros2idl', 'omgidl'):
-                    sep = '=' * 80 + '\n'
-                    parts = text.split(sep)[1:] if text.startswith(f'{sep}IDL: ') else [text]
-                    for part in parts:
-                        types.update(get_types_from_idl(part.split('\n', 1)[1] if part.startswith('IDL: ')
-                                                        else part))
+        for name, encoding, data in schemas:
+            text = data.decode()
+            if encoding == 'ros2msg':
+                types.update(get_types_from_msg(text, name))
+            elif encoding in ('ros2idl', 'omgidl'):
+                sep = '=' * 80 + '\n'
+                parts = text.split(sep)[1:] if text.startswith(f'{sep}IDL: ') else [text]
+                for part in parts:
+                    types.update(get_types_from_idl(part.split('\n', 1)[1] if part.startswith('IDL: ')
+                                                    else part))
     except Exception as exc:  # noqa: BLE001 - a definition rosbags cannot parse
         raise UserError(f'bag {path}: unreadable message definition: {exc}') from None
     if not types:
