@@ -16,6 +16,11 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_DOMAIN_ID', '73')
+# Under pytest-xdist (tools/test.sh runs two workers) each worker gets a domain of its own, the
+# next ids after the suite's: two suites' graphs on one domain would hear each other.
+if os.environ.get('PYTEST_XDIST_WORKER', '').startswith('gw'):
+    os.environ['ROS_DOMAIN_ID'] = str(int(os.environ['ROS_DOMAIN_ID']) + 1
+                                      + int(os.environ['PYTEST_XDIST_WORKER'][2:]))
 os.environ.pop('ROS_STATIC_PEERS', None)
 
 

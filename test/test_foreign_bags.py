@@ -19,6 +19,8 @@ from conftest import ROOT, run_exe
 
 INPUTS = ('/vehicle/chassis', '/road/surface', '/ground_truth/road')
 SECONDS = 40.0
+# what is compared is reading, not filtering: few particles do (the same seed on both sides)
+OFFLINE = ('--particles', '10', '--seed', '0')
 
 
 def _source_messages():
@@ -76,7 +78,7 @@ def ours(tmp_path_factory):
     with BagWriter(tmp / 'in') as writer:
         for m in _source_messages():
             writer.write_raw(m.topic, m.rawdata, m.log_time_ns, m.msgtype)
-    proc = run_exe('friction_fusion', 'offline', tmp / 'in', '-o', tmp / 'out', check=True, timeout=300)
+    proc = run_exe('friction_fusion', 'offline', tmp / 'in', '-o', tmp / 'out', *OFFLINE, check=True, timeout=300)
     return _estimates(tmp / 'out'), json.loads(proc.stdout.strip().splitlines()[-1])
 
 
@@ -91,7 +93,7 @@ VARIANTS = {
 def test_foreign_bag_gives_our_estimates(ours, tmp_path, variant):
     expected, summary = ours
     _rewrite(_source_messages(), tmp_path / 'in', **VARIANTS[variant])
-    proc = run_exe('friction_fusion', 'offline', tmp_path / 'in', '-o', tmp_path / 'out', timeout=300)
+    proc = run_exe('friction_fusion', 'offline', tmp_path / 'in', '-o', tmp_path / 'out', *OFFLINE, timeout=300)
     assert proc.returncode == 0, proc.stderr
     got = _estimates(tmp_path / 'out')
     assert len(got) == len(expected) == summary['written']['/friction/estimate'] > 700

@@ -45,11 +45,21 @@ class Graph:
         return {name: stop_process(proc) for name, proc in self.procs.items()}
 
 
+def winter(directory, total_s: float):
+    """The simulator's winter scenario (random surface changes every 5-30 s) cut to ``total_s``."""
+    path = directory / f'winter_{total_s:g}.yaml'
+    path.write_text('segments:\n  random: {surfaces: [dry_tarmac, wet_tarmac, snow, ice], '
+                    f'duration: [5.0, 30.0], total: {total_s}}}\n')
+    return path
+
+
 @pytest.fixture(scope='module')
 def short_drive(tmp_path_factory):
-    """The simulator's winter drive (180 s, frequent surface changes), written by its CLI."""
-    path = tmp_path_factory.mktemp('drive') / 'winter'
-    run_exe('friction_fusion', 'simulate', '--scenario', 'winter', '--seed', '5', '-o', path, check=True)
+    """A 60 s winter drive (frequent surface changes), written by the simulator's CLI."""
+    base = tmp_path_factory.mktemp('drive')
+    path = base / 'winter'
+    run_exe('friction_fusion', 'simulate', '--scenario', winter(base, 60.0), '--seed', '5', '-o', path,
+            check=True)
     return path
 
 
@@ -191,9 +201,10 @@ class Probe:
 
 
 @pytest.fixture(scope='module')
-def sim_drive():
+def sim_drive(tmp_path_factory):
+    """40 s of winter drive: the 4000 chassis samples the tests below publish."""
     from friction_fusion.sim import load_scenario, simulate_drive
-    return simulate_drive(load_scenario('winter'), seed=6)
+    return simulate_drive(load_scenario(winter(tmp_path_factory.mktemp('scenario'), 40.0)), seed=6)
 
 
 def _restarted(probe, old_run_id, old_published):
