@@ -40,26 +40,6 @@ def task_row(task: Task) -> dict:
     return row
 
 
-def release_free_memory() -> None:
-    """Give the heap's free pages back to the system (glibc ``malloc_trim``; elsewhere nothing).
-
-    A worker runs one drive after another in a thread of Dask's pool. What a drive allocates is
-    freed when it ends, but glibc keeps freed pages in that thread's arena, fragmented, so the
-    worker's resident memory grew by 10-13 MB per drive (80 s drives, 100 particles) although
-    nothing was kept: trimmed after every task, it stays flat.
-    """
-    import ctypes
-    import ctypes.util
-    name = ctypes.util.find_library('c')
-    try:
-        libc = ctypes.CDLL(name) if name else None
-        trim = getattr(libc, 'malloc_trim', None)
-    except OSError:
-        trim = None
-    if trim is not None:
-        trim(0)
-
-
 def memory_mb() -> tuple[float | None, float]:
     """(resident set size now, peak resident set size) of this process, MB."""
     import resource
@@ -134,7 +114,6 @@ def run_task(task: Task) -> dict:
         raise
     row['wall_s'] = round(time.perf_counter() - started, 3)
     gc.collect()
-    release_free_memory()
     rss, peak = memory_mb()
     row.update({'worker': f'{socket.gethostname()}:{os.getpid()}',
                 'worker_rss_mb': None if rss is None else round(rss, 1), 'worker_peak_rss_mb': round(peak, 1)})
