@@ -26,6 +26,7 @@ setup(
             'classify = road_classifier.classify:entry_point',
             'train = road_classifier.train:entry_point',
             'bench = road_classifier.bench:entry_point',
+            'tune = road_classifier.tune:entry_point',
         ],
     },
 )

@@ -111,6 +111,10 @@ def main(argv=None):
     parser.add_argument('--particles', type=int, nargs='+', default=[10, 100])
     parser.add_argument('--drives', nargs='+', default=['paper', 'calibration', 'shifted', 'five_surfaces'])
     parser.add_argument('--label', default='', help='printed with each line (e.g. before / after)')
+    parser.add_argument('--reference', type=int, metavar='N',
+                        help='also count, per seed, the non-clutter measurements whose filtered and '
+                             'smoothed types differ from an N-particle run (seed 0): the distance to '
+                             'the converged posterior, which a consistent estimator shrinks with N')
     parser.add_argument('--order', choices=('previous', 'adapted'),
                         help='resampling_order (default: the parameter file\'s)')
     args = parser.parse_args(argv)
@@ -123,19 +127,31 @@ def main(argv=None):
     for name in args.drives:
         values, types, clutter = data[name]
         road = ~clutter
+        reference = run(models[name], values, args.reference, 0, overrides) if args.reference else None
         for particles in args.particles:
             figures = {key: [] for key in ('filtered', 'smoothed', 'retrospective', 'best_particle')}
             finite, evidence = True, []
+            apart = {'filtered': [], 'smoothed': []}
             for seed in args.seeds:
                 result = run(models[name], values, particles, seed, overrides)
                 for key in figures:
                     figures[key].append(int(np.sum(result[key][road] != types[road])))
+                if reference is not None:
+                    for key in apart:
+                        apart[key].append(int(np.sum(result[key][road] != reference[key][road])))
                 finite &= result['finite_log_evidence']
                 evidence.append(result['log_evidence'])
             line = {'label': args.label, 'order': args.order, 'drive': name, 'particles': particles,
                     'non_clutter': int(road.sum()), 'seeds': args.seeds}
             for key, counts in figures.items():
-                line[key] = {'mean': float(np.mean(counts)), 'per_seed': counts}
+                # standard error of the mean over the seeds
+                line[key] = {'mean': float(np.mean(counts)), 'per_seed': counts,
+                             'std_error': round(float(np.std(counts, ddof=1) / np.sqrt(len(counts))), 2)
+                             if len(counts) > 1 else None}
+            if reference is not None:
+                line['reference_particles'] = args.reference
+                line['differ_from_reference'] = {key: {'mean': float(np.mean(c)), 'per_seed': c}
+                                                 for key, c in apart.items()}
             line['smoothed_percent'] = round(100.0 * np.mean(figures['smoothed']) / road.sum(), 3)
             line['finite_log_evidence'] = finite
             line['log_evidence'] = [round(e, 1) for e in evidence]
