@@ -340,6 +340,10 @@ def main(argv=None):
         'seeds': seeds, 'tuned': chosen, 'start': {k: params[k] for k in keys},
         'per_seed': per_seed,
         'spread': {k: [min(v), max(v)] for k, v in per_seed.items()},
+        # keys whose chosen value is a bound of the search: the evidence is flat or still rising
+        # there (the prior family's limit), not a maximum inside the space
+        'at_bound': [d.key for d in dims if any(math.isclose(chosen[d.key], b, rel_tol=1e-9)
+                                                for b in (d.low, d.high))],
         'log_evidence_start': _stats(found['start_evidence']),
         'log_evidence_tuned': _stats(final),
         'evaluations': evaluator.count,
