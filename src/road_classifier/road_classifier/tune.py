@@ -328,6 +328,7 @@ def main(argv=None):
     finally:
         evaluator.close()
         if bar is not None:
+            bar.total = bar.n          # the estimate of the search's length, now known
             bar.close()
     tuned = dict(params)
     tuned.update(chosen)
