@@ -65,6 +65,16 @@ SETTINGS = {
                              "each particle's predictive likelihood of the new measurement, "
                              'then draw: fully adapted)', choices=('previous', 'adapted')),
     'fixed_lag': Spec(20, 'lag L of the on-line fixed-lag classification [steps]', 0, 100_000),
+    # road types born on line (births.py, README "Road types born on line"); 0: off
+    'birth_probability': Spec(0.0, 'prior probability p_b that a measurement starts a new road '
+                              'type (0: no births)', 0.0, 0.5),
+    'birth_max_types': Spec(4, 'born types (slots) each particle can hold', 1, 64),
+    'birth_confirm_count': Spec(10, 'associations M a born type needs within '
+                                'birth_confirm_window of its birth to be confirmed', 1, 100_000),
+    'birth_confirm_window': Spec(2.0, 'S [s at nominal_rate_hz]: an unnamed birth dies this long '
+                                 'after it was born', 0.05, 3600.0),
+    'birth_share': Spec(0.5, 'weight of the particles holding a confirmed birth at which it is '
+                        'named (new_1, new_2, ...)', 0.0, 1.0),
 }
 
 MODEL_KEYS = {

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .births import Births, extend_model
 from .model import RoadModel
 from .noise import NOISE_MODELS
 from .params import validate_params
@@ -80,7 +81,8 @@ class RBMCDAFilter:
     def __init__(self, model: RoadModel, prior, noise, n_particles: int,
                  rng: np.random.Generator, resampling: str = 'systematic',
                  resampling_threshold: float = 0.5, fixed_lag: int = 20,
-                 keep_history: bool = True, resampling_order: str = 'previous'):
+                 keep_history: bool = True, resampling_order: str = 'previous',
+                 births: Births | None = None):
         if n_particles < 1:
             raise ValueError('n_particles must be at least 1')
         if model.n_types > 255:
@@ -101,6 +103,7 @@ class RBMCDAFilter:
         C = model.n_components
         self._d, self._C = d, C
         self.regions = make_regions(model, noise, n)
+        self.births = births    # road types born on line (births.py), None: a fixed set
         self.q = model.process_noise
         self.logw = np.full(n, -math.log(n))
         self._weights = np.full(n, 1.0 / n)
@@ -108,6 +111,9 @@ class RBMCDAFilter:
         self._ess_limit = self.threshold * self.n - 1e-9
         self.prior_state = prior.initial_state(n)
         self.noise_state = noise.initial_state(n)
+        if births is not None:                      # every slot starts free: the broad prior
+            rows, slots = np.divmod(np.arange(n * births.B), births.B)
+            births.reset_slots(rows, births.C + slots, self.regions, noise, self.noise_state)
         self.k = 0
         self.log_evidence = 0.0
         self.ring = np.zeros((n, self.lag + 1), dtype=np.uint8)   # last lag+1 associations
@@ -149,12 +155,19 @@ class RBMCDAFilter:
         if rng is None:
             rng = np.random.default_rng(None if params['seed'] < 0 else params['seed'])
         model = RoadModel.from_params(params)
+        births = None
+        if params['birth_probability'] > 0:         # births.py: slots after the trained types
+            births = Births(model, params['particles'], params['birth_probability'],
+                            params['birth_max_types'], params['birth_confirm_count'],
+                            round(params['birth_confirm_window'] * params['nominal_rate_hz']),
+                            params['birth_share'])
+            model = extend_model(model, params['birth_max_types'])
         noise = NOISE_MODELS[params['noise_model']](
             model.covariances, forgetting=params['vb_forgetting'],
             iterations=params['vb_iterations'], prior_strength=params['vb_prior_strength'])
         return cls(model, make_prior(params, model.n_types), noise, params['particles'], rng,
                    params['resampling'], params['resampling_threshold'], params['fixed_lag'],
-                   keep_history, params['resampling_order'])
+                   keep_history, params['resampling_order'], births)
 
     @property
     def m(self) -> np.ndarray:
@@ -168,7 +181,12 @@ class RBMCDAFilter:
 
     @property
     def type_names(self) -> list:
-        return self.model.type_names
+        return self.model.type_names if self.births is None else self.births.type_names
+
+    @property
+    def n_types(self) -> int:
+        """Road types of the outputs (trained, plus those born so far)."""
+        return self.model.n_types if self.births is None else self.births.n_types
 
     @property
     def weights(self) -> np.ndarray:
@@ -207,12 +225,16 @@ class RBMCDAFilter:
         n, k, C = self.n, self.k, self._C
         log_lik = self.regions.log_likelihood(y, self.noise_state)           # (C, N)
         log_type_prior = self.prior.log_prior(self.prior_state, k, n)          # (N,T)
+        if self.births is not None:
+            log_type_prior = self.births.log_type_prior(log_type_prior)
         if self._comp_index is not None:
             log_type_prior = log_type_prior[:, self._comp_index]
         log_joint = self._log_joint                               # (C+1, N), row 0 clutter
         comp = log_joint[1:]
         np.add(log_lik, log_type_prior.T, out=comp)
         np.add(comp, self._comp_weight_col, out=comp)
+        if self.births is not None:
+            self.births.birth_choices(comp)               # free slots: the birth hypothesis
         top = log_joint.max(axis=0)                  # log-sum-exp, exp kept for reuse
         joint = np.subtract(log_joint, top, out=self._joint)
         np.exp(joint, out=joint)
@@ -281,13 +303,17 @@ class RBMCDAFilter:
         target = self.regions.columns(self._identity[chosen], component)   # after the step
         source = target if not resampled else self.regions.columns(ancestors[chosen], component)
         update = self.regions.propose(source, y, self.noise_state)
+        if self.births is None:
+            marginal = association_marginal(marginal_weights,
+                                            np.ascontiguousarray(marginal_choices.T),
+                                            self._indicator)
+        else:
+            marginal = self.births.marginal(marginal_weights, marginal_choices,
+                                            ancestors if resampled and not self.adapted else None)
         return {'ancestors': ancestors, 'resampled': resampled, 'logw': logw, 'weights': weights,
                 'types': types, 'target': target, 'update': update,
                 'chosen': (self._identity[chosen], component),
-                'step_log_likelihood': step_log_likelihood,
-                'marginal': association_marginal(marginal_weights,
-                                                 np.ascontiguousarray(marginal_choices.T),
-                                                 self._indicator)}
+                'step_log_likelihood': step_log_likelihood, 'marginal': marginal}
 
     def _commit(self, p: dict) -> StepResult:
         """The proposal becomes the filter's state (nothing here can fail)."""
@@ -305,6 +331,11 @@ class RBMCDAFilter:
             for key, values in changes.items():
                 self.noise_state[key][rows, comps] = values
         self.prior_state = self.prior.update(self.prior_state, types, k)
+        if self.births is not None:                # births.py: confirm, name, free; output ids
+            if p['resampled']:
+                self.births.resample(ancestors)
+            types = self.births.commit(types, k, p['weights'], self.regions, self.noise,
+                                       self.noise_state)
         self.logw = p['logw']
         self._weights = weights = p['weights']
         self._ess = ess = effective_sample_size(weights)
@@ -319,19 +350,25 @@ class RBMCDAFilter:
             smoothed = self._lagged_marginal(k - self.lag)
         marginal = p['marginal']
         R = self.noise.covariance(self.noise_state)
+        means = self.regions.weighted_means(weights)
+        if self.births is None:
+            covariances = R if R.ndim == 3 else (weights @ R.reshape(n, -1)).reshape(R.shape[1:])
+            component_type = self.model.component_type.copy()
+        else:
+            means, covariances, component_type = self.births.outputs(means, R, weights,
+                                                                     self.regions)
         return StepResult(
             step=k, road_type=int(marginal.argmax()), best_particle_type=int(types[best]),
             probabilities=marginal, ess=ess, ancestors=ancestors, associations=types,
-            weights=weights, means=self.regions.weighted_means(weights),
-            covariances=R if R.ndim == 3 else (weights @ R.reshape(n, -1)).reshape(R.shape[1:]),
-            component_type=self.model.component_type.copy(), resampled=p['resampled'],
+            weights=weights, means=means, covariances=covariances,
+            component_type=component_type, resampled=p['resampled'],
             smoothed=smoothed, step_log_likelihood=p['step_log_likelihood'],
             log_evidence=self.log_evidence)
 
     def _lagged_marginal(self, step: int) -> tuple:
         """(step, fixed-lag marginal, best particle's association) of a step in the ring."""
         lagged = self.ring[:, step % (self.lag + 1)]
-        return (step, fixed_lag_marginal(self._weights, lagged, self.model.n_types),
+        return (step, fixed_lag_marginal(self._weights, lagged, self.n_types),
                 int(lagged[self._weights.argmax()]))
 
     def best_history(self) -> np.ndarray:

@@ -110,6 +110,11 @@ class EigenRegions:
         state[:d, target] = m
         p_all[:, target] = p
 
+    def reset(self, columns: np.ndarray, variance: float) -> None:
+        """P = variance I in ``columns`` (a freed born-type slot, births.py); I commutes with
+        every R, so the eigenbasis holds."""
+        self._buffers[0][self.d:2 * self.d, columns] = variance
+
     def weighted_means(self, weights: np.ndarray) -> np.ndarray:
         """(C, d) Σ_i w_i m_ic."""
         d, n, C = self.d, self.n, self.C
@@ -209,6 +214,10 @@ class FullRegions:
         m, P, _ = proposal
         self._state[:d, target] = m
         self._state[d:, target] = P
+
+    def reset(self, columns: np.ndarray, variance: float) -> None:
+        """P = variance I in ``columns`` (a freed born-type slot, births.py)."""
+        self._state[self.d:, columns] = (variance * np.eye(self.d)).reshape(-1, 1)
 
     def weighted_means(self, weights: np.ndarray) -> np.ndarray:
         d, n, C = self.d, self.n, self.C

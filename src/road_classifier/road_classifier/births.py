@@ -1,0 +1,232 @@
+"""Road types born on line: RBMCDA with an unknown number of targets (Särkkä, Vehtari &
+Lampinen 2007, sec. 5; paper sec. 4, "an unknown number of road types").
+
+Every particle owns ``max_types`` preallocated *slots*, extra Gaussian components after the
+trained ones (the filter's arrays are sized for them once, so the step stays vectorised). A
+slot is free, tentative or a born type. Next to clutter and the known types, the optimal
+importance distribution of each particle gets one more choice, **birth**: the measurement
+starts a new road type, in the particle's first free slot. Its prior probability is
+``birth_probability`` (p_b) and its predictive density that of a region mean uniform over the
+measurement volume, p_b / V (the density of y under a broad region prior: the clutter term's
+form, so a birth competes with clutter on the first measurement and wins on the next ones only
+if they gather where it was born). The slot's region filter holds a broad prior, variance
+P_b = (V^(1/d))² / 12 per axis (a uniform over the volume's side), so the ordinary Kalman update
+of the birth puts its mean at the measurement (a broad region prior centred on it) with
+covariance ≈ R_b, the born region's noise: the mean of the trained types' covariances (a new
+surface seen through the same sensor), learnt further by the VB noise models. The known types
+share 1 − p_c − p_b; the association prior is renormalised over each particle's active types.
+
+**Confirmation** (per particle, then by the particle system):
+- a slot that has taken ``birth_confirm_count`` (M) associations, the birth included, within
+  ``birth_confirm_window`` seconds (S, at ``nominal_rate_hz``) of its birth is confirmed;
+- a confirmed slot becomes a born type of the outputs when the particles holding a confirmed
+  slot of the same birth (same birth step) carry at least ``birth_share`` of the weight: it is
+  given the next id T + 1, T + 2, … and the name new_1, new_2, …; a confirmed slot whose region
+  mean lies within ``MATCH_DISTANCE`` region standard deviations (Mahalanobis under R_b) of an
+  existing born type's weighted mean is that type (another particle's birth of the same
+  surface, a step later);
+- a slot that is not a born type S seconds after its birth dies: its slot is freed (broad prior
+  and the noise model's prior again). Born types do not die.
+Until a birth is named, its associations are reported as clutter (id 0), so the fusion's
+unknown-road rule covers that time. All of this is array work over (N, max_types); the only
+Python loops run over distinct births awaiting a name and over the named types, on the steps
+that have such candidates.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .model import RoadModel
+
+MATCH_DISTANCE = 2.0       # region standard deviations: a confirmed slot this close is that born type
+NAME_PREFIX = 'new_'
+
+
+def extend_model(model: RoadModel, slots: int) -> RoadModel:
+    """The filter's model with ``slots`` born-type components after the trained ones (ids T+1..)."""
+    T, d = model.n_types, model.dimension
+    born_R = model.covariances.mean(axis=0)
+    return RoadModel(
+        [*model.type_names, *(f'slot_{b + 1}' for b in range(slots))],
+        np.concatenate([model.component_type, T + 1 + np.arange(slots)]),
+        np.concatenate([model.component_weight, np.ones(slots)]),
+        np.vstack([model.means, np.broadcast_to(model.means.mean(axis=0), (slots, d))]),
+        np.concatenate([model.covariances, np.broadcast_to(born_R, (slots, d, d))]),
+        model.volume, model.clutter_probability, model.process_noise, model.initial_mean_variance)
+
+
+class Births:
+    """Birth, confirmation, naming and death of road types over all particles (see module)."""
+
+    def __init__(self, model: RoadModel, n: int, probability: float, max_types: int,
+                 confirm_count: int, window_steps: int, share: float):
+        if not 0.0 < probability < 1.0 - model.clutter_probability:
+            raise ValueError(f'birth_probability: {probability} must be in (0, 1 - '
+                             f'clutter_probability)')
+        self.known = model                      # the trained model (outputs)
+        self.T, self.C, self.B = model.n_types, model.n_components, int(max_types)
+        self.n, self.d = n, model.dimension
+        self.M, self.window, self.share = int(confirm_count), int(window_steps), float(share)
+        self.log_birth = math.log(probability) - math.log(model.volume)
+        p_c = model.clutter_probability
+        self.log_keep = math.log1p(-p_c - probability) - math.log1p(-p_c)
+        self.born_R = model.covariances.mean(axis=0)
+        self._born_R_inv = np.linalg.inv(self.born_R)
+        self.prior_variance = model.volume ** (2.0 / self.d) / 12.0
+        self.indicator = None if np.array_equal(model.component_type, np.arange(1, self.T + 1)) \
+            else model.type_indicator()
+        shape = (n, self.B)
+        self.birth_step = np.full(shape, -1, dtype=np.int64)     # -1: free
+        self.count = np.zeros(shape, dtype=np.int64)             # associations since birth
+        self.confirmed = np.zeros(shape, dtype=bool)
+        self.type_id = np.zeros(shape, dtype=np.int64)           # output id of a born type, 0: none
+        self.names: list[str] = []
+        self._last_regions: list[tuple] = []    # (mean, R) of each born type when last held
+        self.confirmed_births = 0
+        self.deaths = 0
+
+    # -- the proposal: the birth hypothesis in the optimal importance distribution --
+
+    @property
+    def n_types(self) -> int:
+        """Road types of the outputs: trained plus born."""
+        return self.T + len(self.names)
+
+    @property
+    def type_names(self) -> list:
+        return [*self.known.type_names, *self.names]
+
+    def log_type_prior(self, log_prior: np.ndarray) -> np.ndarray:
+        """(N, T+B) association prior renormalised over each particle's active types and scaled
+        by (1 - p_c - p_b) / (1 - p_c) (the filter applies 1 - p_c); free slots -inf."""
+        log_prior = log_prior.copy()
+        slots = log_prior[:, self.T:]
+        slots[self.birth_step < 0] = -np.inf
+        top = log_prior.max(axis=1, keepdims=True)
+        norm = np.log(np.exp(log_prior - top).sum(axis=1, keepdims=True)) + top
+        log_prior -= norm - self.log_keep
+        return log_prior
+
+    def birth_choices(self, comp: np.ndarray) -> None:
+        """In place on the (C+B, N) component rows: each particle's first free slot takes the
+        birth hypothesis log(p_b / V), its other free slots -inf; active slots stay."""
+        free = self.birth_step < 0
+        first = free & (np.cumsum(free, axis=1) == 1)
+        slots = comp[self.C:]
+        slots[free.T] = -np.inf
+        slots[first.T] = self.log_birth
+
+    def marginal(self, weights: np.ndarray, choices: np.ndarray, ancestors) -> np.ndarray:
+        """(T+1+G,) association marginal over the output types: known components summed into
+        their types, a slot into its born type (tentative: clutter, id 0). ``choices`` (C+B+1, N),
+        ``ancestors`` the particles whose slots the choices belong to (None: as they are)."""
+        known = choices[:self.C + 1].T
+        marginal = np.zeros(self.n_types + 1)
+        known_marginal = weights @ known if self.indicator is None \
+            else (weights @ known) @ self.indicator
+        marginal[:self.T + 1] = known_marginal
+        ids = self.type_id if ancestors is None else self.type_id[ancestors]
+        marginal += np.bincount(ids.T.ravel(), weights=(choices[self.C + 1:] * weights).ravel(),
+                                minlength=self.n_types + 1)
+        return marginal
+
+    # -- the commit: bookkeeping, confirmation, naming, death --
+
+    def resample(self, ancestors: np.ndarray) -> None:
+        for name in ('birth_step', 'count', 'confirmed', 'type_id'):
+            setattr(self, name, getattr(self, name)[ancestors])
+
+    def commit(self, types: np.ndarray, k: int, weights: np.ndarray, regions, noise,
+               noise_state: dict) -> np.ndarray:
+        """Record step k's associations ``types`` (filter ids: slot b is T+1+b), confirm, name
+        and free slots, reset the freed slots' regions; returns the output ids of ``types``."""
+        T, B = self.T, self.B
+        rows = np.flatnonzero(types > T)
+        slot = types[rows] - T - 1
+        born = self.birth_step[rows, slot] < 0
+        self.birth_step[rows[born], slot[born]] = k
+        self.count[rows, slot] += 1
+        age = k - self.birth_step
+        active = self.birth_step >= 0
+        self.confirmed |= active & (self.count >= self.M) & (age <= self.window)
+        if np.any(self.confirmed & (self.type_id == 0)):
+            self._name(weights, regions)
+        dead = active & (self.type_id == 0) & (age >= self.window)
+        if dead.any():
+            self._free(dead, regions, noise, noise_state)
+        out = types.copy()
+        if rows.size:
+            out[rows] = self.type_id[rows, slot]
+        return out
+
+    def _name(self, weights: np.ndarray, regions) -> None:
+        """Confirmed slots without a name: an existing born type if close to it, else a new one
+        when their birth holds ``share`` of the weight."""
+        candidates = self.confirmed & (self.type_id == 0)
+        means = regions.m[:, self.C:]                                   # (N, B, d)
+        for j in range(len(self.names)):
+            type_id = self.T + 1 + j
+            centre = self.type_mean(type_id, weights, means)
+            if centre is None:
+                continue
+            diff = means - centre
+            close = np.einsum('nbi,ij,nbj->nb', diff, self._born_R_inv, diff) \
+                <= MATCH_DISTANCE ** 2
+            self.type_id[candidates & close] = type_id
+            candidates &= ~close
+        if not candidates.any():
+            return
+        for step in np.unique(self.birth_step[candidates]):
+            group = candidates & (self.birth_step == step)
+            if weights[group.any(axis=1)].sum() >= self.share and self.n_types < 255:
+                self.names.append(f'{NAME_PREFIX}{len(self.names) + 1}')
+                self._last_regions.append((np.zeros(self.d), self.born_R))
+                self.type_id[group] = self.n_types
+                self.confirmed_births += 1
+
+    def type_mean(self, type_id: int, weights: np.ndarray, means: np.ndarray):
+        """Weighted mean (d,) of the slots holding born type ``type_id``, None if none does."""
+        holding = (self.type_id == type_id) * weights[:, None]
+        total = holding.sum()
+        return None if total <= 0 else np.einsum('nb,nbd->d', holding, means) / total
+
+    def _free(self, dead: np.ndarray, regions, noise, noise_state: dict) -> None:
+        rows, slot = np.nonzero(dead)
+        self.deaths += rows.size
+        self.birth_step[dead] = -1
+        self.count[dead] = 0
+        self.confirmed[dead] = False
+        comps = self.C + slot
+        self.reset_slots(rows, comps, regions, noise, noise_state)
+
+    def reset_slots(self, rows, comps, regions, noise, noise_state: dict) -> None:
+        """The slots' broad region prior and the noise model's prior again."""
+        regions.reset(regions.columns(rows, comps), self.prior_variance)
+        if noise_state:
+            initial = noise.initial_state(1)
+            for key, values in noise_state.items():
+                values[rows, comps] = initial[key][0, comps]
+
+    def outputs(self, means: np.ndarray, R: np.ndarray, weights: np.ndarray, regions):
+        """Region means (C+G, d), covariances (C+G, d, d) and component types (C+G,) of the
+        outputs: the trained components, then each born type weighted over the particles."""
+        known_R = R[:self.C] if R.ndim == 3 else (weights @ R[:, :self.C].reshape(
+            self.n, -1)).reshape((self.C,) + R.shape[2:])
+        if not self.names:
+            return means[:self.C], known_R, self.known.component_type.copy()
+        slot_means = regions.m[:, self.C:]
+        for j in range(len(self.names)):
+            holding = (self.type_id == self.T + 1 + j) * weights[:, None]
+            total = holding.sum()
+            if total > 0:                # else the region last seen (no particle holds it now)
+                holding /= total
+                self._last_regions[j] = (
+                    np.einsum('nb,nbd->d', holding, slot_means),
+                    self.born_R if R.ndim == 3 else np.einsum('nb,nbij->ij', holding, R[:, self.C:]))
+        born_means = [mean for mean, _ in self._last_regions]
+        born_R = [cov for _, cov in self._last_regions]
+        return (np.vstack([means[:self.C], born_means]), np.concatenate([known_R, born_R]),
+                np.concatenate([self.known.component_type,
+                                self.T + 1 + np.arange(len(self.names))]))
