@@ -35,7 +35,8 @@ def particle_fields(stamp_ns, step, n, rng, run_id='run-a'):
     weights = rng.random(n) + 0.05
     ancestors = np.sort(rng.integers(0, n, n)) if step % 7 == 3 else np.arange(n)
     return {'stamp_ns': stamp_ns, 'run_id': run_id, 'step': step, 'ancestors': ancestors.astype(np.uint32),
-            'associations': rng.integers(0, 5, n).astype(np.uint8), 'weights': weights / weights.sum()}
+            'associations': rng.integers(0, 5, n).astype(np.uint8), 'weights': weights / weights.sum(),
+            'type_names': []}
 
 
 def tyre_fields(stamp_ns, rng):

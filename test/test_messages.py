@@ -52,7 +52,7 @@ def _sample_fields():
             'region_means': np.arange(6.0), 'region_covariances': np.arange(12.0), 'smoothed': False,
             'best_particle_type': 2, 'step_log_likelihood': -3.5, 'log_evidence': -120.25},
         '/road/particles': {'run_id': 'abc', 'step': 7, 'ancestors': [0, 0, 2], 'associations': [1, 0, 4],
-                            'weights': [0.5, 0.25, 0.25]},
+                            'weights': [0.5, 0.25, 0.25], 'type_names': ['a', 'b', 'c', 'new_1']},
     }
 
 

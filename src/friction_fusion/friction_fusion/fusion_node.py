@@ -148,11 +148,16 @@ class FusionNode(Node):
                                       f'{self.pipeline.fusion.step} do not continue the mirrored run: '
                                       're-synchronised')
 
+    def _classifier_types_match(self) -> bool:
+        """The classifier's road types begin with the fused ones (types born on line follow)."""
+        configured = list(self.params.type_names)
+        return self.classifier_types[:len(configured)] == configured
+
     def on_classification(self, msg):
         names = list(msg.type_names)[1:]
         if names != self.classifier_types:
             self.classifier_types = names
-            if names != list(self.params.type_names):
+            if not self._classifier_types_match():
                 self.get_logger().error(f'classifier road types {names} differ from the fused ones '
                                         f'{list(self.params.type_names)}: set type_names')
 
@@ -198,7 +203,7 @@ class FusionNode(Node):
         status.level, status.message = DiagnosticStatus.OK, 'fusing'
         if not counters['synchronized'] and counters['particle_sets']:
             status.level, status.message = DiagnosticStatus.WARN, 're-synchronising with the classifier'
-        if self.classifier_types is not None and self.classifier_types != list(self.params.type_names):
+        if self.classifier_types is not None and not self._classifier_types_match():
             status.level = DiagnosticStatus.ERROR
             status.message = (f'classifier road types {self.classifier_types} differ from type_names '
                               f'{list(self.params.type_names)}')

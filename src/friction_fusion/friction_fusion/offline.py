@@ -192,7 +192,7 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
                     continue
                 classification = classification_fields(result, classifier.type_names)
                 writer.write('/road/classification', classification, stamp_ns)
-                particles = particle_set_fields(result, run_id)
+                particles = particle_set_fields(result, run_id, classifier.type_names)
                 writer.write('/road/particles', particles, stamp_ns)
                 results.append((stamp_ns, result))
                 classifications.append(classification)

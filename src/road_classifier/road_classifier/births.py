@@ -38,8 +38,11 @@ import math
 
 import numpy as np
 
+from scipy.stats import chi2
+
 from .model import RoadModel
 
+GATE_PROBABILITY = 0.999   # a measurement inside this ellipsoid of any active region starts no type
 MATCH_DISTANCE = 2.0       # region standard deviations: a confirmed slot this close is that born type
 NAME_PREFIX = 'new_'
 
@@ -70,6 +73,12 @@ class Births:
         self.n, self.d = n, model.dimension
         self.M, self.window, self.share = int(confirm_count), int(window_steps), float(share)
         self.log_birth = math.log(probability) - math.log(model.volume)
+        self.gate = float(chi2.ppf(GATE_PROBABILITY, self.d))
+        covariances = np.concatenate([model.covariances, np.broadcast_to(
+            model.covariances.mean(axis=0), (self.B, self.d, self.d))])
+        log_peak = -0.5 * (np.linalg.slogdet(covariances)[1] + self.d * math.log(2 * math.pi))
+        self._log_gate = (log_peak - 0.5 * self.gate)[:, None]          # (C+B, 1)
+        self._known_R_inv = np.linalg.inv(model.covariances)
         p_c = model.clutter_probability
         self.log_keep = math.log1p(-p_c - probability) - math.log1p(-p_c)
         self.born_R = model.covariances.mean(axis=0)
@@ -102,21 +111,30 @@ class Births:
         """(N, T+B) association prior renormalised over each particle's active types and scaled
         by (1 - p_c - p_b) / (1 - p_c) (the filter applies 1 - p_c); free slots -inf."""
         log_prior = log_prior.copy()
-        slots = log_prior[:, self.T:]
-        slots[self.birth_step < 0] = -np.inf
+        np.copyto(log_prior[:, self.T:], -np.inf, where=self.birth_step < 0)
         top = log_prior.max(axis=1, keepdims=True)
-        norm = np.log(np.exp(log_prior - top).sum(axis=1, keepdims=True)) + top
-        log_prior -= norm - self.log_keep
+        norm = np.exp(log_prior - top).sum(axis=1, keepdims=True)
+        np.log(norm, out=norm)
+        norm += top
+        norm -= self.log_keep
+        log_prior -= norm
         return log_prior
 
-    def birth_choices(self, comp: np.ndarray) -> None:
+    def birth_choices(self, comp: np.ndarray, log_lik: np.ndarray) -> None:
         """In place on the (C+B, N) component rows: each particle's first free slot takes the
-        birth hypothesis log(p_b / V), its other free slots -inf; active slots stay."""
-        free = self.birth_step < 0
-        first = free & (np.cumsum(free, axis=1) == 1)
+        birth hypothesis log(p_b / V), its other free slots -inf; active slots stay. The birth
+        gate: only where y lies outside the ``GATE_PROBABILITY`` ellipsoid of every active region
+        of the particle (``log_lik`` (C+B, N); the Mahalanobis distance read off the density
+        against the region's peak under its prior R)."""
+        free = (self.birth_step < 0).T                              # (B, N)
         slots = comp[self.C:]
-        slots[free.T] = -np.inf
-        slots[first.T] = self.log_birth
+        np.copyto(slots, -np.inf, where=free)
+        inside = np.greater_equal(log_lik, self._log_gate)          # (C+B, N)
+        inside[self.C:] &= ~free
+        may_birth = free.any(axis=0) & ~inside.any(axis=0)
+        if may_birth.any():
+            particles = np.flatnonzero(may_birth)
+            slots[free[:, particles].argmax(axis=0), particles] = self.log_birth
 
     def marginal(self, weights: np.ndarray, choices: np.ndarray, ancestors) -> np.ndarray:
         """(T+1+G,) association marginal over the output types: known components summed into
@@ -142,18 +160,22 @@ class Births:
                noise_state: dict) -> np.ndarray:
         """Record step k's associations ``types`` (filter ids: slot b is T+1+b), confirm, name
         and free slots, reset the freed slots' regions; returns the output ids of ``types``."""
-        T, B = self.T, self.B
+        T = self.T
         rows = np.flatnonzero(types > T)
         slot = types[rows] - T - 1
-        born = self.birth_step[rows, slot] < 0
-        self.birth_step[rows[born], slot[born]] = k
-        self.count[rows, slot] += 1
+        if rows.size:
+            born = self.birth_step[rows, slot] < 0
+            self.birth_step[rows[born], slot[born]] = k
+            self.count[rows, slot] += 1
+        # only births not yet named are confirmed or die: their slots have type_id 0
+        pending = (self.birth_step >= 0) & (self.type_id == 0)
+        if not pending.any():
+            return types
         age = k - self.birth_step
-        active = self.birth_step >= 0
-        self.confirmed |= active & (self.count >= self.M) & (age <= self.window)
-        if np.any(self.confirmed & (self.type_id == 0)):
+        self.confirmed |= pending & (self.count >= self.M) & (age <= self.window)
+        if np.any(self.confirmed & pending):
             self._name(weights, regions)
-        dead = active & (self.type_id == 0) & (age >= self.window)
+        dead = pending & (self.type_id == 0) & (age >= self.window)
         if dead.any():
             self._free(dead, regions, noise, noise_state)
         out = types.copy()
@@ -165,7 +187,12 @@ class Births:
         """Confirmed slots without a name: an existing born type if close to it, else a new one
         when their birth holds ``share`` of the weight."""
         candidates = self.confirmed & (self.type_id == 0)
-        means = regions.m[:, self.C:]                                   # (N, B, d)
+        m = regions.m
+        means = m[:, self.C:]                                           # (N, B, d)
+        # distinct from every trained region of its particle (else a clone of a known type)
+        diff = means[:, :, None, :] - m[:, None, :self.C, :]             # (N, B, C, d)
+        clone = np.einsum('nbci,cij,nbcj->nbc', diff, self._known_R_inv, diff) < self.gate
+        candidates &= ~clone.any(axis=2)
         for j in range(len(self.names)):
             type_id = self.T + 1 + j
             centre = self.type_mean(type_id, weights, means)

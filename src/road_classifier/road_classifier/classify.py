@@ -71,7 +71,7 @@ def main(argv=None):
             best_particle.append(result.best_particle_type)
             writer.write('/road/classification',
                          classification_fields(result, filt.type_names), item.stamp_ns)
-            writer.write('/road/particles', particle_set_fields(result, run_id), item.stamp_ns)
+            writer.write('/road/particles', particle_set_fields(result, run_id, filt.type_names), item.stamp_ns)
             if result.smoothed is not None:
                 write_smoothed(writer, result, filt.type_names, result.smoothed, stamps, smoothed)
         for lagged in (filt.fixed_lag() if stamps else []):    # the end: the final posterior

@@ -46,9 +46,11 @@ def retrospective_fields(result, type_names, road_type: int) -> dict:
     return _fields(result, type_names, road_type, probabilities, road_type, True)
 
 
-def particle_set_fields(result, run_id: str) -> dict:
-    """ParticleSet of one step (ancestors, associations, weights with RBMCDAFilter's semantics)."""
+def particle_set_fields(result, run_id: str, type_names=()) -> dict:
+    """ParticleSet of one step (ancestors, associations, weights with RBMCDAFilter's semantics);
+    ``type_names`` the filter's road types then (they grow when a type is born)."""
     return {'run_id': run_id, 'step': int(result.step),
             'ancestors': np.asarray(result.ancestors, dtype=np.uint32),
             'associations': np.asarray(result.associations, dtype=np.uint8),
-            'weights': np.asarray(result.weights, dtype=float)}
+            'weights': np.asarray(result.weights, dtype=float),
+            'type_names': [str(name) for name in type_names]}

@@ -164,7 +164,7 @@ class ClassifierNode(Node):
         self.lag_frames[slot] = frame
         names = self.filter.type_names
         # the particle set first: it is on the fusion's critical path to the friction estimate
-        self.pub_particles.publish(to_rclpy(ParticleSet, particle_set_fields(result, self.run_id),
+        self.pub_particles.publish(to_rclpy(ParticleSet, particle_set_fields(result, self.run_id, names),
                                             stamp, frame))
         self.pub_class.publish(to_rclpy(RoadClassification, classification_fields(result, names),
                                         stamp, frame))

@@ -234,7 +234,7 @@ class RBMCDAFilter:
         np.add(log_lik, log_type_prior.T, out=comp)
         np.add(comp, self._comp_weight_col, out=comp)
         if self.births is not None:
-            self.births.birth_choices(comp)               # free slots: the birth hypothesis
+            self.births.birth_choices(comp, log_lik)      # free slots: the birth hypothesis
         top = log_joint.max(axis=0)                  # log-sum-exp, exp kept for reuse
         joint = np.subtract(log_joint, top, out=self._joint)
         np.exp(joint, out=joint)

@@ -158,8 +158,31 @@ class FrictionFusion:
         # the new particles have no past: spans before this step are dropped
         self.history = RoadTypeHistory(n_particles, self.horizon_ns) if self.horizon_ns > 0 else None
 
+    def match_types(self, type_names) -> None:
+        """Follow the classifier's road types (a ParticleSet's ``type_names``; empty: as
+        configured): a type born there gets a column in every particle, mu from the broad born
+        prior (``born_prior_mu``, ``born_prior_mu_variance``) and the mean process noise, so its
+        lower quantile stays low until measured; a new run without them drops them."""
+        names = list(type_names) or list(self.params.type_names)
+        if names == self.type_names:
+            return
+        keep = min(len(names), len(self.type_names))
+        born = len(names) - keep
+        self.type_names, self.n_types = names, len(names)
+        columns = [(self.prior_m, self.params.born_prior_mu),
+                   (self.prior_P, self.params.born_prior_mu_variance),
+                   (self.process_noise, float(np.mean(self.params.process_noise)))]
+        self.prior_m, self.prior_P, self.process_noise = (
+            np.concatenate([values[:keep], np.full(born, fill)]) for values, fill in columns)
+        if self.m is not None:
+            n = self.n_particles
+            self.m = np.hstack([self.m[:, :keep], np.full((n, born), self.params.born_prior_mu)])
+            self.P = np.hstack([self.P[:, :keep],
+                                np.full((n, born), self.params.born_prior_mu_variance)])
+            self.floor = np.hstack([self.floor[:, :keep], np.zeros((n, born))])
+
     def apply_step(self, stamp_ns: int, run_id: str, step: int, ancestors: np.ndarray,
-                   associations: np.ndarray, weights: np.ndarray) -> dict:
+                   associations: np.ndarray, weights: np.ndarray, type_names=()) -> dict:
         """Mirror one classifier step (checked arrays, see :func:`check_particle_set`) and estimate.
 
         Resampling is carried along by indexing every per-particle array with ``ancestors`` once;
@@ -168,6 +191,7 @@ class FrictionFusion:
         A new run, a step gap or a particle-count change re-initialises the mirror
         (``synchronized`` false for this step).
         """
+        self.match_types(type_names)
         n = int(weights.size)
         first = self.m is None
         consistent = (not first and run_id == self.run_id and self.step is not None
@@ -273,8 +297,10 @@ class FrictionFusion:
         }
 
 
-def check_particle_set(fields: Mapping, n_types: int):
-    """ParticleSet fields -> (stamp_ns, run_id, step, ancestors, associations, weights) or ValueError."""
+def check_particle_set(fields: Mapping, configured_names):
+    """ParticleSet fields -> (stamp_ns, run_id, step, ancestors, associations, weights,
+    type_names) or ValueError. ``type_names`` (the classifier's, born types after the trained
+    ones; empty in older messages) must begin with ``configured_names``."""
     try:
         stamp_ns = int(fields['stamp_ns'])
         run_id = str(fields['run_id'])
@@ -282,8 +308,14 @@ def check_particle_set(fields: Mapping, n_types: int):
         ancestors = np.asarray(fields['ancestors'], dtype=np.int64).reshape(-1)
         associations = np.asarray(fields['associations'], dtype=np.int64).reshape(-1)
         weights = np.asarray(fields['weights'], dtype=float).reshape(-1)
+        type_names = tuple(str(name) for name in fields.get('type_names', ()) or ())
     except (KeyError, TypeError, ValueError) as exc:
         raise ValueError(f'malformed particle set: {exc}') from None
+    configured = tuple(configured_names)
+    if type_names and type_names[:len(configured)] != configured:
+        raise ValueError(f'particle set road types ({", ".join(type_names)}) do not begin with the '
+                         f'configured ones ({", ".join(configured)})')
+    n_types = max(len(type_names), len(configured))
     n = weights.size
     if n == 0:
         raise ValueError('empty particle set')
@@ -294,7 +326,7 @@ def check_particle_set(fields: Mapping, n_types: int):
         raise ValueError(f'particle set association outside 0..{n_types} or negative ancestor')
     if not np.all(np.isfinite(weights)) or weights.min() < 0.0 or weights.sum() <= 0.0:
         raise ValueError('particle set weights must be finite, non-negative, not all zero')
-    return stamp_ns, run_id, step, ancestors, associations, weights / weights.sum()
+    return stamp_ns, run_id, step, ancestors, associations, weights / weights.sum(), type_names
 
 
 def check_tyre(fields: Mapping):
@@ -383,7 +415,7 @@ class FusionPipeline:
     def add_particles(self, fields: Mapping) -> list[dict]:
         """One ParticleSet; ValueError (and no state change) for a malformed one."""
         try:
-            checked = check_particle_set(fields, self.fusion.n_types)
+            checked = check_particle_set(fields, self.params.type_names)
         except ValueError:
             self.reject('particles_malformed')
             raise

@@ -28,6 +28,8 @@ class FusionParameters:
     attribution_horizon: float = 20.0                     # [s] road-type history for excitation spans (0: off)
     innovation_gate: float = 0.0                          # |mu - m| > gate sqrt(P + R) skips a particle (0: off)
     unknown_road_after: float = 1.0                       # [s] of clutter in a row: road unknown (0: never)
+    born_prior_mu: float = 0.65                           # prior mean of mu of a road type born on line
+    born_prior_mu_variance: float = 0.16                  # its prior variance (std 0.4: train's unnamed surface)
 
     DESCRIPTIONS = {
         'type_names': 'road type names, type 1 first (the classifier\'s order)',
@@ -48,6 +50,9 @@ class FusionParameters:
                                'clutter before the road under it counts as unknown: no valid mu is '
                                'attributed to it and, for the best particle, the estimate falls back to '
                                'the type with the lowest lower quantile, road_type 0 (0: never)'),
+        'born_prior_mu': ('prior mean of mu_max of a road type the classifier gives birth to on line '
+                          '(new_1, new_2, ...) [-]'),
+        'born_prior_mu_variance': 'prior variance of a born road type\'s mu_max [-^2]',
     }
 
     @property
@@ -98,6 +103,11 @@ class FusionParameters:
             raise ValueError(f'tyre_wait_timeout must be > 0 s, got {self.tyre_wait_timeout}')
         if not (isinstance(self.max_buffered_tyre, int) and self.max_buffered_tyre >= 1):
             raise ValueError(f'max_buffered_tyre must be an integer >= 1, got {self.max_buffered_tyre}')
+        if not (isinstance(self.born_prior_mu, (int, float)) and math.isfinite(self.born_prior_mu)):
+            raise ValueError(f'born_prior_mu must be a finite number, got {self.born_prior_mu!r}')
+        if not (isinstance(self.born_prior_mu_variance, (int, float))
+                and math.isfinite(self.born_prior_mu_variance) and self.born_prior_mu_variance > 0.0):
+            raise ValueError(f'born_prior_mu_variance must be > 0, got {self.born_prior_mu_variance!r}')
         for name, upper in (('attribution_horizon', 3600.0), ('innovation_gate', 100.0),
                             ('unknown_road_after', 3600.0)):
             value = getattr(self, name)
