@@ -112,7 +112,8 @@ def test_the_fusion_follows_a_born_type_from_its_broad_prior():
     sd = params.born_prior_mu_variance ** 0.5               # the broad prior, truncated at 0
     prior = truncnorm(-params.born_prior_mu / sd, np.inf, params.born_prior_mu, sd)
     assert born['type_mu'][4] == pytest.approx(prior.mean(), rel=1e-5)   # + 50 ms of process noise
-    assert born['mu_lower_quantile'] < 0.1                 # conservative until measured
+    # until measured, the estimate on it is the conservative type's (ice's prior here)
+    assert born['mu_lower_quantile'] == pytest.approx(min(born['type_mu_lower_quantile'][:4]))
     for j in range(10):                                    # valid mu 0.22 on the born type
         pipeline.add_tyre({'stamp_ns': 50 * ms * 2 + 10 * ms * j, 'mu': 0.22,
                            'mu_variance': 0.001, 'mu_valid': True})
@@ -120,7 +121,7 @@ def test_the_fusion_follows_a_born_type_from_its_broad_prior():
     estimates += pipeline.flush()
     learnt = estimates[-1]
     assert learnt['type_mu'][4] == pytest.approx(0.22, abs=0.01)
-    assert learnt['type_mu'][0] == pytest.approx(params.prior_mu[0])       # dry untouched
+    assert learnt['type_mu'][0] == pytest.approx(born['type_mu'][0], rel=1e-4)   # dry untouched
     assert 0.15 < learnt['mu_lower_quantile'] < 0.22
     with pytest.raises(ValueError, match='do not begin with'):
         check_particle_set(step(3, 1, ['a', 'b', 'c', 'd', 'new_1']), params.type_names)

@@ -38,6 +38,10 @@ class FrictionFusion:
         self.m: np.ndarray | None = None
         self.P: np.ndarray | None = None
         self.floor: np.ndarray | None = None   # (N, T) each Gaussian is truncated at this (0, or a bound)
+        # (N, T) the type has a measured mu in the particle: configured types by their prior, a type
+        # born on line once a valid mu or a bound reached it (until then its estimate is the
+        # conservative type's, as an unknown road's)
+        self.measured: np.ndarray | None = None
         self.road_type: np.ndarray | None = None   # last non-clutter association, 1..T, 0 = none yet
         self.clutter_since: np.ndarray | None = None   # stamp [ns] a particle's clutter run began, -1: none
         self.unknown: np.ndarray | None = None   # (N,) bool: the road under the particle is unknown
@@ -90,6 +94,7 @@ class FrictionFusion:
         if attributed is None:
             return 0
         columns, no_type = attributed
+        self._mark_measured(columns)
         updated, gated = kalman.update(self.m, self.P, columns, float(mu), float(variance),
                                        self.params.innovation_gate)
         self.particle_gated += gated
@@ -111,9 +116,14 @@ class FrictionFusion:
         attributed = self._attributed_columns(excitation_start_ns, excitation_end_ns)
         if attributed is None:
             return 0
+        self._mark_measured(attributed[0])
         updated = kalman.update_lower_bound(self.floor, attributed[0], float(bound))
         self.bounds_fused += int(updated > 0)
         return updated
+
+    def _mark_measured(self, columns: np.ndarray) -> None:
+        rows = np.flatnonzero(columns >= 0)
+        self.measured[rows, columns[rows]] = True
 
     def _attributed_columns(self, excitation_start_ns: int, excitation_end_ns: int):
         """(columns (N,), no_type (N,) bool) of the road type each particle held over the span, -1
@@ -150,6 +160,10 @@ class FrictionFusion:
         self.m = np.tile(mean, (n_particles, 1))
         self.P = np.tile(variance, (n_particles, 1))
         self.floor = np.tile(floor, (n_particles, 1))
+        measured = np.arange(self.n_types) < len(self.params.type_names)
+        if self.measured is not None:
+            measured |= self.measured.all(axis=0)
+        self.measured = np.tile(measured, (n_particles, 1))
         self.road_type = np.zeros(n_particles, dtype=np.int64)
         self.clutter_since = np.full(n_particles, -1, dtype=np.int64)
         self.unknown = np.zeros(n_particles, dtype=bool)
@@ -180,6 +194,7 @@ class FrictionFusion:
             self.P = np.hstack([self.P[:, :keep],
                                 np.full((n, born), self.params.born_prior_mu_variance)])
             self.floor = np.hstack([self.floor[:, :keep], np.zeros((n, born))])
+            self.measured = np.hstack([self.measured[:, :keep], np.zeros((n, born), dtype=bool)])
 
     def apply_step(self, stamp_ns: int, run_id: str, step: int, ancestors: np.ndarray,
                    associations: np.ndarray, weights: np.ndarray, type_names=()) -> dict:
@@ -202,6 +217,7 @@ class FrictionFusion:
             self.m = self.m[ancestors]
             self.P = self.P[ancestors]
             self.floor = self.floor[ancestors]
+            self.measured = self.measured[ancestors]
             self.road_type = self.road_type[ancestors]
             self.clutter_since = self.clutter_since[ancestors]
             self.unknown = self.unknown[ancestors]
@@ -252,7 +268,8 @@ class FrictionFusion:
         (:meth:`road_type_posterior`). mu, its variance and lower quantile are those of the mixture
         over particles of each particle's own current type, sum_i w_i N(m_{i,k_i}, P_{i,k_i}); a
         particle without a type (none yet, or an unknown road) contributes the type with the
-        lowest lower quantile (the conservative choice). When "no type" is the most probable
+        lowest lower quantile (the conservative choice), and so does one on a type born on line
+        that no valid mu or bound has reached yet. When "no type" is the most probable
         entry, road_type is 0 and the figures are the conservative type's mixture, as before.
         Every component is its Gaussian truncated at its floor (0, or the highest lower bound fused):
         moments and quantiles are of mixtures of truncated Gaussians, never below 0.
@@ -268,6 +285,8 @@ class FrictionFusion:
         self.unknown_road_steps += int(road_type == 0 and float(self.weights[self.unknown].sum()) > none_yet)
         best = int(np.argmax(self.weights))
         columns = np.where(self.known > 0, self.known - 1, conservative)
+        # a born type no mu has reached yet is as unknown as an unknown road: the conservative type
+        columns = np.where(self.measured[np.arange(columns.size), columns], columns, conservative)
         if road_type == 0:
             mu, variance, quantile = (type_mu[conservative], type_variance[conservative],
                                       type_quantile[conservative])
