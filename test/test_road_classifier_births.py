@@ -125,3 +125,19 @@ def test_the_fusion_follows_a_born_type_from_its_broad_prior():
     assert 0.15 < learnt['mu_lower_quantile'] < 0.22
     with pytest.raises(ValueError, match='do not begin with'):
         check_particle_set(step(3, 1, ['a', 'b', 'c', 'd', 'new_1']), params.type_names)
+
+
+def test_a_saved_model_keeps_the_born_type_for_the_next_drive(tmp_path):
+    from road_classifier.model_file import write_model
+    values, _ = drive([(0, 40), (1, 80)], 0)
+    filt, results = run(values, 0, **BIRTHS)
+    write_model(tmp_path / 'saved.yaml', filt.params, results[-1], filt.type_names)
+    saved = load_params(tmp_path / 'saved.yaml')
+    assert saved['type_names'][-1] == 'new_1' and saved['birth_probability'] == 0.002
+    assert np.linalg.norm(saved['region_means'][-1] - SLUSH) < 0.02
+    again = RBMCDAFilter.from_params(saved, n_particles=20, rng=np.random.default_rng(1))
+    slush, labels = drive([(1, 40)], 5, clutter=0.0)
+    road_types = [again.step(y).road_type for y in slush]
+    assert np.mean(np.array(road_types) == 5) >= 0.9         # known from the first step on
+    assert again.births.names == []                           # no second birth of it
+    assert again.births._next_name() == 'new_2'

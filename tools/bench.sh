@@ -16,6 +16,9 @@
 #   tools/bench.sh composed     the graph in one process against three, at 1x, 4x and --max-rate
 #                               (bags/calibration, trained parameters, 100 particles; CPU, latency)
 #   tools/bench.sh executors    the same at 4x on each executor rclpy offers and our wait-set loop
+#   tools/bench.sh births       road types born on line (issue 14): slush visited twice, births
+#                               off/on, seeds 0-4; no birth on the drives without a new surface;
+#                               classifier step cost births on / off at N = 100 (tools/bench/births.py)
 # Run on a quiet machine; each prints JSON lines.
 set -euo pipefail
 source "$(dirname "$0")/local_graph.sh" 61
@@ -35,6 +38,9 @@ if [[ $what == classifier || $what == all ]]; then
       ./run road_classifier bench --particles "$n" --steps "$steps" --noise "$noise"
     done
   done
+fi
+if [[ $what == births || $what == all ]]; then
+  (set +u; source tools/env.sh; python tools/bench/births.py)
 fi
 if [[ $what == goals || $what == all ]]; then
   (set +u; source tools/env.sh; python tools/bench/classifier_goals.py --label "$(git rev-parse --short HEAD)")

@@ -134,7 +134,7 @@ def load_inputs(path):
 
 
 def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, particles: int | None = None,
-                storage: str = 'mcap', show_progress: bool | None = None) -> dict:
+                storage: str = 'mcap', show_progress: bool | None = None, save_model=None) -> dict:
     """Run the chained cores over ``in_bag`` into ``out_bag``; returns the summary dict."""
     started = time.perf_counter()
     from road_classifier.intake import Intake
@@ -236,6 +236,15 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
     }
     if ignored:
         summary['ignored_parameters'] = ignored
+    if save_model and last is not None:     # road types born on line kept, with the fusion's mu
+        from road_classifier.model_file import write_model
+        try:
+            write_model(save_model, classifier.params, last, classifier.type_names,
+                        estimates[-1] if estimates else None, comment=f'offline {in_bag}')
+        except OSError as exc:
+            raise UserError(f'--save-model: {exc}') from None
+        summary['saved_model'] = str(save_model)
+        summary['type_names'] = list(classifier.type_names)
     if truths:
         summary['truth'] = truth_metrics(truths, results, classifications,
                                          [smoothed[k] for k in range(len(results))], retrospective,
@@ -298,12 +307,16 @@ def main(argv=None) -> int:
     parser.add_argument('--particles', type=int, default=None,
                         help='classifier particles (default: the classifier parameter, 100)')
     parser.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap', help='output storage (default mcap)')
+    parser.add_argument('--save-model', metavar='FILE',
+                        help='write the final road model (trained and born types, with the fusion\'s mu '
+                             'of each) as a parameter file that --params and the nodes accept')
     args = parser.parse_args(argv)
     if args.particles is not None and args.particles < 1:
         raise UserError('--particles must be at least 1')
     if args.seed is not None and args.seed < 0:
         raise UserError('--seed must be >= 0')
-    print_json_line(run_offline(args.bag, args.output, args.params, args.seed, args.particles, args.storage))
+    print_json_line(run_offline(args.bag, args.output, args.params, args.seed, args.particles, args.storage,
+                                save_model=args.save_model))
     return 0
 
 

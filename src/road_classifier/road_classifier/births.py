@@ -208,10 +208,17 @@ class Births:
         for step in np.unique(self.birth_step[candidates]):
             group = candidates & (self.birth_step == step)
             if weights[group.any(axis=1)].sum() >= self.share and self.n_types < 255:
-                self.names.append(f'{NAME_PREFIX}{len(self.names) + 1}')
+                self.names.append(self._next_name())
                 self._last_regions.append((np.zeros(self.d), self.born_R))
                 self.type_id[group] = self.n_types
                 self.confirmed_births += 1
+
+    def _next_name(self) -> str:
+        """new_1, new_2, ...: the first not taken (a saved model may have kept some)."""
+        taken, j = set(self.type_names), 1
+        while f'{NAME_PREFIX}{j}' in taken:
+            j += 1
+        return f'{NAME_PREFIX}{j}'
 
     def type_mean(self, type_id: int, weights: np.ndarray, means: np.ndarray):
         """Weighted mean (d,) of the slots holding born type ``type_id``, None if none does."""

@@ -34,10 +34,12 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
 
 from .messages import classification_fields, particle_set_fields, smoothed_fields
 from .intake import Intake
 from .params import ALL_KEYS, default_params_path, read_parameter_file, validate_params
+from .model_file import write_model
 from .rbmcda import RBMCDAFilter
 
 SILENCE_WARN_S = 2.0
@@ -104,6 +106,13 @@ class ClassifierNode(Node):
                 integer_range=[IntegerRange(from_value=1, to_value=100000, step=1)])).value
         except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
             raise UserError(f'invalid parameter qos_depth: {exc}') from None
+        try:
+            self.save_model_path = self.declare_parameter('save_model', '', ParameterDescriptor(
+                description='parameter file the current road model (trained and born types) is '
+                'written to at shutdown and on the ~/save_model service ("": never)')).value
+        except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
+            raise UserError(f'invalid parameter save_model: {exc}') from None
+        self.create_service(Trigger, '~/save_model', self.on_save_model)
         try:
             params = validate_params(values)
             self.filter = RBMCDAFilter.from_params(params, keep_history=False)
@@ -192,6 +201,23 @@ class ClassifierNode(Node):
             self.pub_smooth.wait_for_all_acked(Duration(seconds=2.0))
         return len(remaining)
 
+    def save_model(self) -> str:
+        """Write the current road model to ``save_model`` (model_file); the path written."""
+        if not self.save_model_path:
+            raise ValueError('the save_model parameter names no file')
+        if self.last_result is None:
+            raise ValueError('no measurement classified yet')
+        write_model(self.save_model_path, self.filter.params, self.last_result,
+                    self.filter.type_names, comment=f'classifier_node run {self.run_id}')
+        return self.save_model_path
+
+    def on_save_model(self, request, response):
+        try:
+            response.message, response.success = f'wrote {self.save_model()}', True
+        except (OSError, ValueError) as exc:
+            response.message, response.success = str(exc), False
+        return response
+
     def publish_diagnostics(self) -> None:
         now = time.monotonic()
         period = max(now - self._period_start, 1e-9)
@@ -267,6 +293,11 @@ def main(args=None):
         node = ClassifierNode()
         spin(node)                     # returns on SIGINT/SIGTERM with the publishers still up
         node.publish_final_fixed_lag()
+        if node.save_model_path and node.last_result is not None:
+            try:
+                node.get_logger().info(f'road model written to {node.save_model()}')
+            except OSError as exc:
+                node.get_logger().error(f'save_model: {exc}')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except UserError:

@@ -165,9 +165,11 @@ class RBMCDAFilter:
         noise = NOISE_MODELS[params['noise_model']](
             model.covariances, forgetting=params['vb_forgetting'],
             iterations=params['vb_iterations'], prior_strength=params['vb_prior_strength'])
-        return cls(model, make_prior(params, model.n_types), noise, params['particles'], rng,
+        filt = cls(model, make_prior(params, model.n_types), noise, params['particles'], rng,
                    params['resampling'], params['resampling_threshold'], params['fixed_lag'],
                    keep_history, params['resampling_order'], births)
+        filt.params = params            # what it was built from (model_file.current_model)
+        return filt
 
     @property
     def m(self) -> np.ndarray:
