@@ -97,8 +97,8 @@ class NoiseWatch:
     def add(self, road_type: int, means: np.ndarray, y: np.ndarray) -> None:
         """One classified measurement y (d,): the best particle's road type (0: clutter, not
         counted) and the weighted region means (C, d) of this step."""
-        if road_type > 0:
-            comps = np.flatnonzero(self.component_type == road_type)
+        comps = np.flatnonzero(self.component_type == road_type)
+        if road_type > 0 and comps.size:          # a type born on line has no calibration
             r = y - means[comps]                                          # (K, d)
             self.recent.append(float(np.min(np.einsum('ki,kij,kj->k', r, self.inverse[comps], r))))
         self.alarm_steps += int(self.alarm)
@@ -123,8 +123,8 @@ class Intake:
         self.filter = filt
         self.last_stamp: int | None = None
         self.rejected = {reason: 0 for reason in REASONS}
-        self.clutter = ClutterWatch(filt.model.clutter_probability)
-        self.noise = NoiseWatch(filt.model.covariances, filt.model.component_type)
+        self.clutter = ClutterWatch(filt.trained_model.clutter_probability)
+        self.noise = NoiseWatch(filt.trained_model.covariances, filt.trained_model.component_type)
 
     def step(self, stamp_ns: int, values):
         """(StepResult, None, '') when classified, else (None, reason, detail) with the count raised."""

@@ -231,7 +231,7 @@ class ClassifierNode(Node):
         if watch.alarm and not silent:
             status.level = DiagnosticStatus.WARN
             status.message = (f'{100 * watch.fraction:.0f} % of the last {len(watch.recent)} measurements '
-                              f'explained as clutter (model: {100 * self.filter.model.clutter_probability:.1f} %): '
+                              f'explained as clutter (model: {100 * self.filter.trained_model.clutter_probability:.1f} %): '
                               'the road or the sensor differs from the trained model; retrain (road_classifier train)')
         noise = self.intake.noise
         if noise.alarm and not silent and not watch.alarm:

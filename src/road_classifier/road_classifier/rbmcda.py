@@ -186,6 +186,11 @@ class RBMCDAFilter:
         return self.model.type_names if self.births is None else self.births.type_names
 
     @property
+    def trained_model(self) -> RoadModel:
+        """The road model as trained (without the born-type slots)."""
+        return self.model if self.births is None else self.births.known
+
+    @property
     def n_types(self) -> int:
         """Road types of the outputs (trained, plus those born so far)."""
         return self.model.n_types if self.births is None else self.births.n_types
