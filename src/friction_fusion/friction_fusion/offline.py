@@ -230,6 +230,8 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
         'sensor_noise_ratio': round(intake.noise.ratio, 3),
         'classifier_rejected': dict(intake.rejected),
         'log_evidence': classifier.log_evidence,
+        # road types the classifier gave birth to (road_classifier/births.py; [] with births off)
+        'born_types': list(classifier.births.names) if classifier.births is not None else [],
         'seconds': {**{k: round(v, 3) for k, v in seconds.items()},
                     'read': round(loaded - started, 3), 'total': round(time.perf_counter() - started, 3)},
         'fusion_us_per_road_step': round(1e6 * seconds['fusion'] / max(len(results), 1), 1),

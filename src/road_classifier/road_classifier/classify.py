@@ -84,6 +84,7 @@ def main(argv=None):
                # numerical failures are listed only when one happened (never seen so far)
                'rejected': {k: v for k, v in intake.rejected.items() if v or k != 'filter_error'},
                'particles': filt.n, 'log_evidence': filt.log_evidence,
+               'born_types': list(filt.births.names) if filt.births is not None else [],
                # measurements classified while the clutter watch was in alarm (intake.ClutterWatch)
                'clutter_alarm_steps': intake.clutter.alarm_steps,
                # measurements classified while the noise watch was in alarm (intake.NoiseWatch)
