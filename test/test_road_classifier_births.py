@@ -46,7 +46,10 @@ def run(values, seed, particles=30, **overrides):
 @pytest.mark.parametrize('seed', [0, 1])
 def test_a_new_surface_is_born_once_and_recognised_on_the_next_visit(seed):
     values, labels = drive([(0, 60), (1, 120), (0, 100), (1, 80)], seed)
+    values[59], labels[59] = [0.9, 0.1, 0.1], -1     # clutter: a tentative birth in some particles
     filt, results = run(values, seed, **BIRTHS)
+    # ids of the outputs, whichever slot a particle holds the born type in
+    assert max(int(r.associations.max()) for r in results) <= len(filt.type_names)
     assert filt.type_names == ['dry_tarmac', 'wet_tarmac', 'snow', 'ice', 'new_1']
     second = np.flatnonzero(labels == 1)
     second = second[second >= 280]

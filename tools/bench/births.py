@@ -143,10 +143,14 @@ def main(argv=None) -> int:
     parser.add_argument('--seeds', type=int, nargs='+', default=[0, 1, 2, 3, 4])
     parser.add_argument('--only', choices=('slush', 'no_birth', 'step_cost'), nargs='+',
                         default=['slush', 'no_birth', 'step_cost'])
+    parser.add_argument('--labels', choices=('before', 'after'), nargs='+', default=['before', 'after'],
+                        help='slush: births off (before) and/or on (after)')
     args = parser.parse_args(argv)
     if 'slush' in args.only:
         with tempfile.TemporaryDirectory() as tmp:
             for label, births in (('before', {}), ('after', BIRTHS)):
+                if label not in args.labels:
+                    continue
                 rows = [slush_run(seed, births, Path(tmp)) for seed in args.seeds]
                 for row in rows:
                     print(json.dumps({'what': 'slush', 'label': label, **row}), flush=True)

@@ -169,15 +169,14 @@ class Births:
             self.count[rows, slot] += 1
         # only births not yet named are confirmed or die: their slots have type_id 0
         pending = (self.birth_step >= 0) & (self.type_id == 0)
-        if not pending.any():
-            return types
-        age = k - self.birth_step
-        self.confirmed |= pending & (self.count >= self.M) & (age <= self.window)
-        if np.any(self.confirmed & pending):
-            self._name(weights, regions)
-        dead = pending & (self.type_id == 0) & (age >= self.window)
-        if dead.any():
-            self._free(dead, regions, noise, noise_state)
+        if pending.any():
+            age = k - self.birth_step
+            self.confirmed |= pending & (self.count >= self.M) & (age <= self.window)
+            if np.any(self.confirmed & pending):
+                self._name(weights, regions)
+            dead = pending & (self.type_id == 0) & (age >= self.window)
+            if dead.any():
+                self._free(dead, regions, noise, noise_state)
         out = types.copy()
         if rows.size:
             out[rows] = self.type_id[rows, slot]
