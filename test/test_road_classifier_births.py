@@ -105,7 +105,7 @@ def test_the_fusion_follows_a_born_type_from_its_broad_prior():
         return {'stamp_ns': 50 * ms * (k + 1), 'run_id': 'r', 'step': k,
                 'ancestors': np.arange(n, dtype=np.uint32),
                 'associations': np.full(n, association, dtype=np.uint8),
-                'weights': np.full(n, 1.0 / n), 'type_names': type_names}
+                'weights': np.full(n, 1.0 / n), 'type_names': np.asarray(type_names)}   # as from a message
     estimates = pipeline.add_particles(step(0, 1, list(params.type_names)))
     estimates += pipeline.poll(force=True)
     assert pipeline.fusion.n_types == 4

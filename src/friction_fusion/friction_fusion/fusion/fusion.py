@@ -327,7 +327,8 @@ def check_particle_set(fields: Mapping, configured_names):
         ancestors = np.asarray(fields['ancestors'], dtype=np.int64).reshape(-1)
         associations = np.asarray(fields['associations'], dtype=np.int64).reshape(-1)
         weights = np.asarray(fields['weights'], dtype=float).reshape(-1)
-        type_names = tuple(str(name) for name in fields.get('type_names', ()) or ())
+        names = fields.get('type_names')        # a list, or an array from a message
+        type_names = () if names is None else tuple(str(name) for name in names)
     except (KeyError, TypeError, ValueError) as exc:
         raise ValueError(f'malformed particle set: {exc}') from None
     configured = tuple(configured_names)
