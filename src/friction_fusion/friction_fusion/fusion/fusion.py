@@ -39,8 +39,9 @@ class FrictionFusion:
         self.P: np.ndarray | None = None
         self.floor: np.ndarray | None = None   # (N, T) each Gaussian is truncated at this (0, or a bound)
         # (N, T) the type has a measured mu in the particle: configured types by their prior, a type
-        # born on line once a valid mu or a bound reached it (until then its estimate is the
-        # conservative type's, as an unknown road's)
+        # born on line once a valid mu reached it (until then its estimate is the conservative
+        # type's, as an unknown road's; a lower bound raises its floor but says nothing of where
+        # above it mu lies: the broad prior's mean would be the estimate)
         self.measured: np.ndarray | None = None
         self.road_type: np.ndarray | None = None   # last non-clutter association, 1..T, 0 = none yet
         self.clutter_since: np.ndarray | None = None   # stamp [ns] a particle's clutter run began, -1: none
@@ -116,7 +117,6 @@ class FrictionFusion:
         attributed = self._attributed_columns(excitation_start_ns, excitation_end_ns)
         if attributed is None:
             return 0
-        self._mark_measured(attributed[0])
         updated = kalman.update_lower_bound(self.floor, attributed[0], float(bound))
         self.bounds_fused += int(updated > 0)
         return updated
@@ -269,7 +269,7 @@ class FrictionFusion:
         over particles of each particle's own current type, sum_i w_i N(m_{i,k_i}, P_{i,k_i}); a
         particle without a type (none yet, or an unknown road) contributes the type with the
         lowest lower quantile (the conservative choice), and so does one on a type born on line
-        that no valid mu or bound has reached yet. When "no type" is the most probable
+        that no valid mu has reached yet. When "no type" is the most probable
         entry, road_type is 0 and the figures are the conservative type's mixture, as before.
         Every component is its Gaussian truncated at its floor (0, or the highest lower bound fused):
         moments and quantiles are of mixtures of truncated Gaussians, never below 0.
