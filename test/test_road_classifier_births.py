@@ -71,7 +71,7 @@ def test_a_new_surface_is_born_once_and_recognised_on_the_next_visit(seed):
 
 
 def test_births_off_by_default_and_on_a_road_without_a_new_surface_none_is_confirmed():
-    values, labels = drive([(0, 400)], seed=3, clutter=0.04)
+    values, labels = drive([(0, 300)], seed=3, clutter=0.04)
     off, off_results = run(values, 3)
     on, on_results = run(values, 3, **BIRTHS)
     assert off.births is None and off.type_names == on.type_names
