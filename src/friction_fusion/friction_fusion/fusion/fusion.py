@@ -38,6 +38,11 @@ class FrictionFusion:
         self.m: np.ndarray | None = None
         self.P: np.ndarray | None = None
         self.floor: np.ndarray | None = None   # (N, T) each Gaussian is truncated at this (0, or a bound)
+        # (N, T) the type has a measured mu in the particle: configured types by their prior, a type
+        # born on line once a valid mu reached it (until then its estimate is the conservative
+        # type's, as an unknown road's; a lower bound raises its floor but says nothing of where
+        # above it mu lies: the broad prior's mean would be the estimate)
+        self.measured: np.ndarray | None = None
         self.road_type: np.ndarray | None = None   # last non-clutter association, 1..T, 0 = none yet
         self.clutter_since: np.ndarray | None = None   # stamp [ns] a particle's clutter run began, -1: none
         self.unknown: np.ndarray | None = None   # (N,) bool: the road under the particle is unknown
@@ -90,6 +95,7 @@ class FrictionFusion:
         if attributed is None:
             return 0
         columns, no_type = attributed
+        self._mark_measured(columns)
         updated, gated = kalman.update(self.m, self.P, columns, float(mu), float(variance),
                                        self.params.innovation_gate)
         self.particle_gated += gated
@@ -114,6 +120,10 @@ class FrictionFusion:
         updated = kalman.update_lower_bound(self.floor, attributed[0], float(bound))
         self.bounds_fused += int(updated > 0)
         return updated
+
+    def _mark_measured(self, columns: np.ndarray) -> None:
+        rows = np.flatnonzero(columns >= 0)
+        self.measured[rows, columns[rows]] = True
 
     def _attributed_columns(self, excitation_start_ns: int, excitation_end_ns: int):
         """(columns (N,), no_type (N,) bool) of the road type each particle held over the span, -1
@@ -150,6 +160,10 @@ class FrictionFusion:
         self.m = np.tile(mean, (n_particles, 1))
         self.P = np.tile(variance, (n_particles, 1))
         self.floor = np.tile(floor, (n_particles, 1))
+        measured = np.arange(self.n_types) < len(self.params.type_names)
+        if self.measured is not None:
+            measured |= self.measured.all(axis=0)
+        self.measured = np.tile(measured, (n_particles, 1))
         self.road_type = np.zeros(n_particles, dtype=np.int64)
         self.clutter_since = np.full(n_particles, -1, dtype=np.int64)
         self.unknown = np.zeros(n_particles, dtype=bool)
@@ -158,8 +172,32 @@ class FrictionFusion:
         # the new particles have no past: spans before this step are dropped
         self.history = RoadTypeHistory(n_particles, self.horizon_ns) if self.horizon_ns > 0 else None
 
+    def match_types(self, type_names) -> None:
+        """Follow the classifier's road types (a ParticleSet's ``type_names``; empty: as
+        configured): a type born there gets a column in every particle, mu from the broad born
+        prior (``born_prior_mu``, ``born_prior_mu_variance``) and the mean process noise, so its
+        lower quantile stays low until measured; a new run without them drops them."""
+        names = list(type_names) or list(self.params.type_names)
+        if names == self.type_names:
+            return
+        keep = min(len(names), len(self.type_names))
+        born = len(names) - keep
+        self.type_names, self.n_types = names, len(names)
+        columns = [(self.prior_m, self.params.born_prior_mu),
+                   (self.prior_P, self.params.born_prior_mu_variance),
+                   (self.process_noise, float(np.mean(self.params.process_noise)))]
+        self.prior_m, self.prior_P, self.process_noise = (
+            np.concatenate([values[:keep], np.full(born, fill)]) for values, fill in columns)
+        if self.m is not None:
+            n = self.n_particles
+            self.m = np.hstack([self.m[:, :keep], np.full((n, born), self.params.born_prior_mu)])
+            self.P = np.hstack([self.P[:, :keep],
+                                np.full((n, born), self.params.born_prior_mu_variance)])
+            self.floor = np.hstack([self.floor[:, :keep], np.zeros((n, born))])
+            self.measured = np.hstack([self.measured[:, :keep], np.zeros((n, born), dtype=bool)])
+
     def apply_step(self, stamp_ns: int, run_id: str, step: int, ancestors: np.ndarray,
-                   associations: np.ndarray, weights: np.ndarray) -> dict:
+                   associations: np.ndarray, weights: np.ndarray, type_names=()) -> dict:
         """Mirror one classifier step (checked arrays, see :func:`check_particle_set`) and estimate.
 
         Resampling is carried along by indexing every per-particle array with ``ancestors`` once;
@@ -168,6 +206,7 @@ class FrictionFusion:
         A new run, a step gap or a particle-count change re-initialises the mirror
         (``synchronized`` false for this step).
         """
+        self.match_types(type_names)
         n = int(weights.size)
         first = self.m is None
         consistent = (not first and run_id == self.run_id and self.step is not None
@@ -178,6 +217,7 @@ class FrictionFusion:
             self.m = self.m[ancestors]
             self.P = self.P[ancestors]
             self.floor = self.floor[ancestors]
+            self.measured = self.measured[ancestors]
             self.road_type = self.road_type[ancestors]
             self.clutter_since = self.clutter_since[ancestors]
             self.unknown = self.unknown[ancestors]
@@ -228,7 +268,8 @@ class FrictionFusion:
         (:meth:`road_type_posterior`). mu, its variance and lower quantile are those of the mixture
         over particles of each particle's own current type, sum_i w_i N(m_{i,k_i}, P_{i,k_i}); a
         particle without a type (none yet, or an unknown road) contributes the type with the
-        lowest lower quantile (the conservative choice). When "no type" is the most probable
+        lowest lower quantile (the conservative choice), and so does one on a type born on line
+        that no valid mu has reached yet. When "no type" is the most probable
         entry, road_type is 0 and the figures are the conservative type's mixture, as before.
         Every component is its Gaussian truncated at its floor (0, or the highest lower bound fused):
         moments and quantiles are of mixtures of truncated Gaussians, never below 0.
@@ -244,6 +285,8 @@ class FrictionFusion:
         self.unknown_road_steps += int(road_type == 0 and float(self.weights[self.unknown].sum()) > none_yet)
         best = int(np.argmax(self.weights))
         columns = np.where(self.known > 0, self.known - 1, conservative)
+        # a born type no mu has reached yet is as unknown as an unknown road: the conservative type
+        columns = np.where(self.measured[np.arange(columns.size), columns], columns, conservative)
         if road_type == 0:
             mu, variance, quantile = (type_mu[conservative], type_variance[conservative],
                                       type_quantile[conservative])
@@ -273,8 +316,10 @@ class FrictionFusion:
         }
 
 
-def check_particle_set(fields: Mapping, n_types: int):
-    """ParticleSet fields -> (stamp_ns, run_id, step, ancestors, associations, weights) or ValueError."""
+def check_particle_set(fields: Mapping, configured_names):
+    """ParticleSet fields -> (stamp_ns, run_id, step, ancestors, associations, weights,
+    type_names) or ValueError. ``type_names`` (the classifier's, born types after the trained
+    ones; empty in older messages) must begin with ``configured_names``."""
     try:
         stamp_ns = int(fields['stamp_ns'])
         run_id = str(fields['run_id'])
@@ -282,8 +327,15 @@ def check_particle_set(fields: Mapping, n_types: int):
         ancestors = np.asarray(fields['ancestors'], dtype=np.int64).reshape(-1)
         associations = np.asarray(fields['associations'], dtype=np.int64).reshape(-1)
         weights = np.asarray(fields['weights'], dtype=float).reshape(-1)
+        names = fields.get('type_names')        # a list, or an array from a message
+        type_names = () if names is None else tuple(str(name) for name in names)
     except (KeyError, TypeError, ValueError) as exc:
         raise ValueError(f'malformed particle set: {exc}') from None
+    configured = tuple(configured_names)
+    if type_names and type_names[:len(configured)] != configured:
+        raise ValueError(f'particle set road types ({", ".join(type_names)}) do not begin with the '
+                         f'configured ones ({", ".join(configured)})')
+    n_types = max(len(type_names), len(configured))
     n = weights.size
     if n == 0:
         raise ValueError('empty particle set')
@@ -294,7 +346,7 @@ def check_particle_set(fields: Mapping, n_types: int):
         raise ValueError(f'particle set association outside 0..{n_types} or negative ancestor')
     if not np.all(np.isfinite(weights)) or weights.min() < 0.0 or weights.sum() <= 0.0:
         raise ValueError('particle set weights must be finite, non-negative, not all zero')
-    return stamp_ns, run_id, step, ancestors, associations, weights / weights.sum()
+    return stamp_ns, run_id, step, ancestors, associations, weights / weights.sum(), type_names
 
 
 def check_tyre(fields: Mapping):
@@ -383,7 +435,7 @@ class FusionPipeline:
     def add_particles(self, fields: Mapping) -> list[dict]:
         """One ParticleSet; ValueError (and no state change) for a malformed one."""
         try:
-            checked = check_particle_set(fields, self.fusion.n_types)
+            checked = check_particle_set(fields, self.params.type_names)
         except ValueError:
             self.reject('particles_malformed')
             raise
