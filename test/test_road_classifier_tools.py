@@ -65,7 +65,7 @@ def test_train_writes_the_fusion_section_for_the_same_types(trained, tmp_path):
             '--type-names', 'ice,gravel,dry_tarmac', check=True)
     fusion = yaml.safe_load((tmp_path / 'named.yaml').read_text())['fusion_node']['ros__parameters']
     assert fusion['prior_mu'] == [0.1, 0.65, 1.0]            # ice and dry from config/fusion.yaml
-    assert fusion['prior_mu_variance'] == [0.1, 0.16, 0.1]
+    assert fusion['prior_mu_variance'] == [0.0016, 0.16, 0.16]   # (0.4 mu)^2 for ice and dry
     run_exe('road_classifier', 'train', tmp / 'calib', '-o', tmp_path / 'only.yaml',
             '--type-names', 'a,b,c', '--no-fusion-section', check=True)
     assert list(yaml.safe_load((tmp_path / 'only.yaml').read_text())) == ['classifier_node']

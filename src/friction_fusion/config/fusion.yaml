@@ -3,9 +3,15 @@ fusion_node:
   ros__parameters:
     # Road types, type 1 first, in the classifier's order.
     type_names: [dry_tarmac, wet_tarmac, snow, ice]
-    # Broad priors of mu_max per type, so there is an answer before any excitation.
+    # Priors of mu_max per type, so there is an answer before any excitation. Friction spreads
+    # multiplicatively (paper: ice 0.05-0.5, tarmac 0.4-1.5), so each prior's std is a share of its
+    # mu, 0.4 * prior_mu: its 5 % quantile mu (1 - 1.645 * 0.4) = 0.34 mu lies below the low end of
+    # the paper's range for the road (ice 0.05 needs >= 0.30, tarmac 0.4 from dry 1.0 >= 0.36), and
+    # mu >= 0 truncates only beyond 2.5 std, so the reported mean is the prior mu within 0.7 %.
+    # (An absolute 0.1 variance, std 0.32, was +-32 % on dry but +-320 % on ice: truncated at 0 its
+    # mean was 0.29 for ice's 0.1.) A first valid mu (relative std <= ~0.09) outweighs it ~20:1.
     prior_mu: [1.0, 0.7, 0.3, 0.1]
-    prior_mu_variance: [0.1, 0.1, 0.1, 0.1]        # std ~0.32
+    prior_mu_variance: [0.16, 0.0784, 0.0144, 0.0016]   # (0.4 * prior_mu)^2
     # Random walk of each type's mu (eq. 15): variance growth per second [1/s]. A road type's
     # friction changes slowly (temperature, water film): ~0.05 (1 sigma) in 10 min -> 0.0025/600.
     process_noise: [4.0e-6, 4.0e-6, 4.0e-6, 4.0e-6]

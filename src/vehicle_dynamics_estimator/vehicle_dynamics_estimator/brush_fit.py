@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
+from .combined_slip import longitudinal_share
+
 FIT_REJECTIONS = ('failed', 'no_force_span', 'mu_at_bound', 'variance', 'stiffness_undetermined', 'saturated_plateau',
                   'misfit', 'profile_low', 'profile_high')
 
@@ -65,29 +67,48 @@ class BrushCost:
     """Residuals of one window, each divided by its effective standard deviation
     sqrt(sigma_F^2 + (dF/dkappa sigma_kappa)^2), plus the slip offset's prior; and their exact
     Jacobian, weights included (they depend on theta through the slope): least_squares then stops
-    at the minimum of this cost, not at the fixed point of a reweighting that holds them constant."""
+    at the minimum of this cost, not at the fixed point of a reweighting that holds them constant.
 
-    def __init__(self, slip, force, slip_var, force_var, offset_prior, offset_prior_std):
+    Combined slip: a sample whose front tyres carry the lateral share f_y (``lateral``; 0 or None:
+    straight) keeps the share s(mu) = sqrt(1 - (f_y / mu)^2) of the curve, F = s brush(kappa)
+    (:mod:`.combined_slip`); with f_y = 0 every figure is exactly the pure-slip one."""
+
+    def __init__(self, slip, force, slip_var, force_var, offset_prior, offset_prior_std, lateral=None):
         self.slip, self.force = slip, force
         self.slip_var, self.force_var = slip_var, force_var
         self.offset_prior, self.offset_prior_std = offset_prior, offset_prior_std
+        self.lateral = None if lateral is None or not np.any(lateral) else np.asarray(lateral, dtype=float)
+
+    def _share(self, mu):
+        if self.lateral is None:
+            return 1.0, 0.0
+        return longitudinal_share(self.lateral, mu)
 
     def weights(self, theta):
-        return 1.0 / np.sqrt(self.force_var + brush_slope(self.slip, *theta) ** 2 * self.slip_var)
+        share, _ = self._share(theta[0])
+        return 1.0 / np.sqrt(self.force_var + (share * brush_slope(self.slip, *theta)) ** 2 * self.slip_var)
 
     def residuals(self, theta):
         mu, c, delta = theta
-        r = (brush_force(self.slip, mu, c, delta) - self.force) * self.weights(theta)
+        share, _ = self._share(mu)
+        r = (share * brush_force(self.slip, mu, c, delta) - self.force) * self.weights(theta)
         return np.append(r, (delta - self.offset_prior) / self.offset_prior_std)
 
     def jacobian(self, theta):
         mu, c, delta = theta
         slip = self.slip
+        share, d_share = self._share(mu)
+        column = share[:, None] if self.lateral is not None else share
         w = self.weights(theta)
+        force = brush_force(slip, mu, c, delta)
         slope = brush_slope(slip, mu, c, delta)
-        d_w = -(w ** 3 * slope * self.slip_var)[:, None] * brush_slope_jacobian(slip, mu, c, delta)
-        J = (brush_jacobian(slip, mu, c, delta) * w[:, None]
-             + (brush_force(slip, mu, c, delta) - self.force)[:, None] * d_w)
+        d_slope = column * brush_slope_jacobian(slip, mu, c, delta)
+        d_model = column * brush_jacobian(slip, mu, c, delta)
+        if self.lateral is not None:          # the share depends on mu: d(s g)/dmu = s dg/dmu + g ds/dmu
+            d_slope[:, 0] += d_share * slope
+            d_model[:, 0] += d_share * force
+        d_w = -(w ** 3 * share * slope * self.slip_var)[:, None] * d_slope
+        J = d_model * w[:, None] + (share * force - self.force)[:, None] * d_w
         prior = np.array([[0.0, 0.0, 1.0 / self.offset_prior_std]])
         return np.vstack((J, prior))
 
@@ -110,7 +131,7 @@ class BrushFit:
 def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_prior_std: float,
               mu_upper: float, mu_relative_std_max: float, stiffness_guess: float = 20.0,
               stiffness_relative_std_max: float = 0.3, saturated_fraction_max: float = 0.1,
-              force_span: float = 0.5, residual_scale_max: float = 1.5) -> BrushFit:
+              force_span: float = 0.5, residual_scale_max: float = 1.5, lateral=None) -> BrushFit:
     """Fit (mu, C, delta) to one window; decide identifiability from mu's variance.
 
     Both coordinates are noisy: the slip carries the wheel-speed noise (``slip_noise`` per sample,
@@ -126,6 +147,10 @@ def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_
     that leaves C undetermined or puts many samples on the plateau: one cluster of samples at
     constant torque is matched exactly by 'mu = that force' (x >= 1), whose local curvature
     looks sharp but whose shape was never observed.
+
+    ``lateral`` (per sample, optional): the front axle's lateral share f_y of a sample in a curve;
+    the model is then the friction circle's F = sqrt(1 - (f_y / mu)^2) brush(kappa), and mu is at
+    least the peak resultant utilisation sqrt(F^2 + f_y^2) (:mod:`.combined_slip`).
     """
     slip = np.asarray(slip, dtype=float)
     force = np.asarray(force, dtype=float)
@@ -137,10 +162,15 @@ def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_
                      and np.all(np.isfinite(force_var)) and np.all(force_var > 0)):
         # an ill-posed window is a counted invalid fit, never an exception or a NaN downstream
         return BrushFit(nan, nan, nan, float('inf'), float('inf'), n, False, 'failed')
+    if lateral is not None:
+        lateral = np.abs(np.asarray(lateral, dtype=float))
+        if lateral.shape != slip.shape or not np.all(np.isfinite(lateral)):
+            return BrushFit(nan, nan, nan, float('inf'), float('inf'), n, False, 'failed')
     peak = float(np.max(np.abs(force)))
-    mu_lower = max(peak, 0.02)
+    resultant = peak if lateral is None else float(np.max(np.hypot(force, lateral)))
+    mu_lower = max(resultant, 0.02)
 
-    cost = BrushCost(slip, force, slip_var, force_var, offset_prior, offset_prior_std)
+    cost = BrushCost(slip, force, slip_var, force_var, offset_prior, offset_prior_std, lateral)
     residuals, jacobian = cost.residuals, cost.jacobian
 
     lower = np.array([0.05, 1.0, offset_prior - 5 * offset_prior_std])

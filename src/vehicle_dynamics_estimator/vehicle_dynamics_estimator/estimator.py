@@ -29,6 +29,7 @@ import numpy as np
 
 from . import condition as cond
 from .brush_fit import FIT_REJECTIONS, BrushFit, fit_brush
+from .combined_slip import curve_geometry_slip, lateral_gate, lateral_utilisation
 from .condition import ConditionClassifier
 from .effective_mass import effective_mass_filter
 from .identification import (RadiusRatioFilter, SpeedAccelerationFilter, dynamic_radius, front_axle_load,
@@ -72,7 +73,8 @@ class VehicleDynamicsEstimator:
                          'fits': 0, 'fits_valid': 0,
                          **{f'fits_rejected_{r}': 0 for r in FIT_REJECTIONS},
                          'lateral_outputs': 0, 'lateral_mu_valid': 0, 'low_friction_samples': 0,
-                         'lower_bounds': 0, 'lower_bounds_superseded': 0}
+                         'lower_bounds': 0, 'lower_bounds_superseded': 0,
+                         'fit_samples_curve': 0, 'fit_samples_lateral_gated': 0}
         self.effective_mass = effective_mass_filter(self.vehicle, p, self.counters)   # M = m / g_T on line
         self.last_t: float | None = None
         self.rear_braked = False
@@ -201,8 +203,9 @@ class VehicleDynamicsEstimator:
         lower_bound = self._lower_bound(t, condition)
         low_friction = self._low_friction()
 
+        lateral_share = self._fit_lateral_share(t, condition, torque, lateral_acc, yaw_rate, ground_speed, slip_noise)
         mu_valid = self._collect_and_fit(stamp_ns, t, condition, slip, force, ground_speed, slip_noise,
-                                         force_noise)
+                                         force_noise, lateral_share)
         self._learn_mass(t, condition, torque, r_front, acc_sensor, ground_speed)   # after: F_norm used M so far
         excitation_start_ns, excitation_end_ns = self.excitation_ns if mu_valid else (0, 0)
         if mu_valid:
@@ -276,9 +279,26 @@ class VehicleDynamicsEstimator:
         return math.sqrt(2.0 * wheel_noise ** 2 / front_sum ** 2
                          + self.speed_filter.P[0][0] / max(speed_filtered, 0.1) ** 2)
 
+    def _fit_lateral_share(self, t: float, condition: int, torque: float, lateral_acc: float,
+                           yaw_rate: float, speed: float, slip_noise: float) -> float:
+        """The lateral utilisation f_y of a sample the fit may use (combined_slip.py), NaN
+        for one it may not: traction and free rolling, and traction in a curve unless the lateral
+        branch sees the front axle saturate, the wheels spin or the torque is in a transient, or the
+        curve's slip geometry exceeds the slip noise."""
+        p = self.p
+        if condition in (cond.TRACTION, cond.FREE_ROLLING):
+            share = lateral_utilisation(lateral_acc, self.vehicle.gravity)
+            return share if share == share else 0.0
+        if condition != cond.CORNERING or torque <= p['free_rolling_torque'] or self.lateral.saturating \
+                or t <= self.classifier.spin_until or t <= self.classifier.transient_until \
+                or not curve_geometry_slip(yaw_rate, speed, self.vehicle.wheelbase) <= slip_noise:
+            return NAN
+        return lateral_utilisation(lateral_acc, self.vehicle.gravity)
+
     def _collect_and_fit(self, stamp_ns: int, t: float, condition: int, slip: float, force: float, speed: float,
-                         slip_noise: float, force_noise: float) -> bool:
-        """Collect traction and free-rolling samples; fit the window once per excitation episode.
+                         slip_noise: float, force_noise: float, lateral_share: float) -> bool:
+        """Collect traction and free-rolling samples, and traction in moderate curves with their
+        lateral share (``lateral_share``, NaN: not usable); fit the window once per excitation episode.
 
         Free-rolling and calm-cruise samples anchor the low-slip line, the excitation shows the
         curve bending. The episode is over when, for ``episode_gap`` seconds, no sample came within
@@ -290,10 +310,10 @@ class VehicleDynamicsEstimator:
         window = self.window
         if self.pending and self._ratio_known():
             return self._fit()
-        if condition in (cond.TRACTION, cond.FREE_ROLLING) and slip == slip and speed >= p['fit_min_speed'] \
+        if lateral_share == lateral_share and slip == slip and speed >= p['fit_min_speed'] \
                 and not (self.pending and len(window) >= p['fit_window_samples']):
             window.append(((slip + 1.0) / self.ratio.rho, force, slip_noise, force_noise, stamp_ns,
-                           self.effective_mass.mass))
+                           self.effective_mass.mass, lateral_share))
             if abs(force) > self.window_peak:
                 self.window_peak = abs(force)
             if abs(force) >= p['episode_end_ratio'] * self.window_peak:
@@ -328,17 +348,29 @@ class VehicleDynamicsEstimator:
     def _fit(self) -> bool:
         p = self.p
         offset_std = math.hypot(p['slip_offset_prior_std'], math.sqrt(self.ratio.P) / self.ratio.rho)
-        speed_ratio, force, slip_noise, force_noise, stamps, mass = (np.array(c) for c in zip(*self.window))
+        speed_ratio, force, slip_noise, force_noise, stamps, mass, lateral = (np.array(c) for c in zip(*self.window))
         slip = self.ratio.rho * speed_ratio - 1.0
-        excited = stamps[np.abs(force) >= p['excitation_force_ratio'] * self.window_peak]
         mass_scale = mass / self.effective_mass.mass      # every F_norm with today's effective mass
         force, force_noise = force * mass_scale, force_noise * mass_scale
+        # combined slip: only samples whose lateral share the friction circle explains (combined_slip.py)
+        kept = lateral_gate(force, lateral, p['combined_slip_lateral_share_max'])
+        self.counters['fit_samples_curve'] += int(np.count_nonzero(kept & (lateral > 0.0)))
+        self.counters['fit_samples_lateral_gated'] += int(np.count_nonzero(~kept))
+        if not kept.all():
+            slip, force, slip_noise, force_noise, stamps, lateral = (
+                a[kept] for a in (slip, force, slip_noise, force_noise, stamps, lateral))
+        if force.size == 0:
+            self._clear_window()
+            return False
+        peak = float(np.max(np.abs(force)))
+        excited = stamps[np.abs(force) >= p['excitation_force_ratio'] * peak]
         fit = fit_brush(slip, force, slip_noise, force_noise, 0.0, offset_std,
                         p['mu_max_bound'], p['mu_relative_std_max'],
                         stiffness_guess=min(max(self.stiffness.stiffness, 2.0), 150.0),
                         stiffness_relative_std_max=p['stiffness_relative_std_max'],
                         saturated_fraction_max=p['saturated_fraction_max'],
-                        force_span=p['fit_force_span'], residual_scale_max=p['fit_residual_scale_max'])
+                        force_span=p['fit_force_span'], residual_scale_max=p['fit_residual_scale_max'],
+                        lateral=lateral)
         self._clear_window()
         self.fitted_this_step = True
         self.last_fit = fit

@@ -43,6 +43,11 @@ class LateralEstimator:
     def stiffness_variance(self) -> float:
         return self.P / self.w ** 4
 
+    @property
+    def saturating(self) -> bool:
+        """The yaw rate falls short of nominal: the front axle is saturating (a stretch is on)."""
+        return self._saturated_since is not None
+
     def nominal_yaw_rate(self, speed: float, steer: float) -> float:
         g = self.vehicle.gravity
         K = (1.0 - 1.0 / self.ratio) * self.w / g

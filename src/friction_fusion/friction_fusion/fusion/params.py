@@ -18,7 +18,8 @@ NODE_ONLY_KEYS = ('queue_depth', 'use_sim_time')
 class FusionParameters:
     type_names: tuple = DEFAULT_TYPE_NAMES
     prior_mu: tuple = (1.0, 0.7, 0.3, 0.1)               # prior mean of mu per type
-    prior_mu_variance: tuple = (0.1, 0.1, 0.1, 0.1)      # prior variance per type (std ~0.32)
+    # prior variance per type: (0.4 prior_mu)^2, a std relative to mu (config/fusion.yaml says why)
+    prior_mu_variance: tuple = (0.16, 0.0784, 0.0144, 0.0016)
     # random-walk variance rate [1/s] (eq. 15): a type's mu drifts by ~0.05 (1 sigma) in 10 min
     process_noise: tuple = (4e-6, 4e-6, 4e-6, 4e-6)
     road_sensor_delay: float = 0.0                        # [s] road sample reaches the tyres this much later

@@ -1,0 +1,126 @@
+"""Combined slip in the brush fit (issue 10, item 3) and priors whose width scales with mu.
+
+Traction in a curve: the friction circle leaves sqrt(1 - (f_y/mu)^2) of the longitudinal curve;
+the fit uses that model (exact Jacobian), gates only samples whose lateral share it cannot
+explain, and on a short simulated drive that corners through its launches gives a valid mu from
+cornering samples. All seeded; a few seconds in all.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from vehicle_dynamics_estimator.brush_fit import BrushCost, brush_force, fit_brush
+from vehicle_dynamics_estimator.combined_slip import (curve_geometry_slip, lateral_gate, lateral_utilisation,
+                                                      longitudinal_share)
+
+
+def curve_window(seed, mu=1.1, stiffness=24.0, n=300):
+    """A window of traction samples, each carrying a lateral share up to 0.3 (a_y up to ~3 m/s^2)."""
+    rng = np.random.default_rng(seed)
+    slip_true = np.linspace(0.0, 0.08, n)          # up to ~90 % of the longitudinal peak
+    lateral = rng.uniform(0.0, 0.3, n)
+    share, _ = longitudinal_share(lateral, mu)
+    force = share * brush_force(slip_true, mu, stiffness) + rng.normal(0.0, 0.005, n)
+    slip = slip_true + rng.normal(0.0, 5e-4, n)
+    return slip, force, lateral
+
+
+def test_friction_circle_share_and_gate_by_hand():
+    share, d_share = longitudinal_share(np.array([0.0, 0.6, 0.995]), 1.0)
+    np.testing.assert_allclose(share, [1.0, 0.8, math.sqrt(1 - 0.99 ** 2)])
+    # d/dmu sqrt(1 - f^2/mu^2) = (f^2/mu^3) / s; held (0) where f/mu is clipped
+    np.testing.assert_allclose(d_share, [0.0, 0.36 / 0.8, 0.0])
+    assert lateral_utilisation(-2.943, 9.81) == pytest.approx(0.3)
+    assert math.isnan(lateral_utilisation(float('nan'), 9.81))
+    # 2.6 m wheelbase, 0.2 rad/s at 10 m/s: (0.052)^2 / 2
+    assert curve_geometry_slip(0.2, 10.0, 2.6) == pytest.approx(0.5 * 0.052 ** 2)
+    # peak resultant hypot(0.8, 0.6) = 1.0: lateral shares up to 0.4 kept
+    kept = lateral_gate([0.8, 0.1, 0.0], [0.6, 0.39, 0.41], 0.4)
+    assert kept.tolist() == [False, True, False]
+
+
+def test_combined_slip_jacobian_is_exact():
+    slip, force, lateral = curve_window(0)
+    cost = BrushCost(slip, force, np.full(slip.size, 5e-4 ** 2), np.full(slip.size, 0.005 ** 2), 0.0, 0.001,
+                     lateral)
+    theta = np.array([1.0, 20.0, 0.0005])
+    numeric = np.column_stack([(cost.residuals(theta + h) - cost.residuals(theta - h)) / (2 * h[j])
+                               for j, h in enumerate(np.diag([1e-7, 1e-5, 1e-9]))])
+    np.testing.assert_allclose(cost.jacobian(theta), numeric, rtol=1e-4, atol=1e-5)
+    # no lateral share: exactly the pure-slip cost
+    pure = BrushCost(slip, force, np.full(slip.size, 5e-4 ** 2), np.full(slip.size, 0.005 ** 2), 0.0, 0.001)
+    zero = BrushCost(slip, force, np.full(slip.size, 5e-4 ** 2), np.full(slip.size, 0.005 ** 2), 0.0, 0.001,
+                     np.zeros(slip.size))
+    assert np.array_equal(pure.residuals(theta), zero.residuals(theta))
+    assert np.array_equal(pure.jacobian(theta), zero.jacobian(theta))
+
+
+@pytest.mark.parametrize('seed', [0, 1, 2])
+def test_fit_with_the_lateral_share_recovers_mu_the_pure_slip_fit_misses(seed):
+    slip, force, lateral = curve_window(seed)
+    args = (slip, force, np.full(slip.size, 5e-4), np.full(slip.size, 0.005), 0.0, 0.001, 2.0, 0.07)
+    combined = fit_brush(*args, lateral=lateral)
+    assert combined.identifiable and abs(combined.mu - 1.1) <= 0.015
+    # mu is at least the resultant utilisation, not only the longitudinal one
+    assert combined.mu >= float(np.max(np.hypot(force, lateral)))
+    pure = fit_brush(*args)
+    # the same data read as pure slip: the scatter the shares cause is far beyond the noise
+    assert not pure.identifiable and pure.reason == 'misfit' and pure.residual_scale > 2.0
+
+
+def test_traction_in_curves_gives_a_valid_mu(tmp_path):
+    """A 30 s seeded drive on dry tarmac (brush tyre, friction circle) whose launch runs through a
+    curve (a_y up to 2.6 m/s^2): a valid mu identified by samples most of which are cornering,
+    within 0.03 of the truth; before, cornering samples fed only the lower bounds."""
+    from friction_fusion.sim import load_scenario, simulate_drive
+    from friction_fusion.sim.drive import chassis_fields
+    from vehicle_dynamics_estimator import condition as cond
+    from vehicle_dynamics_estimator.estimator import VehicleDynamicsEstimator
+    scenario = {'description': 'dry tarmac, curves through the launches',
+                'segments': [{'surface': 'dry_tarmac', 'duration': 30.0}],
+                'car': {'combined_slip': True},
+                'surfaces': {'dry_tarmac': {'mu': 1.15}},
+                'driver': {'strong_episodes_per_segment': 2, 'curve_rate': 0.5, 'curve_duration': [6.0, 10.0],
+                           'curve_lateral_acceleration': [1.0, 3.0]}}
+    path = tmp_path / 'curves.yaml'
+    path.write_text(yaml.safe_dump(scenario))
+    drive = simulate_drive(load_scenario(path), seed=2)
+    est = VehicleDynamicsEstimator.from_params(None)
+    outputs = []
+    for k in range(len(drive.chassis_stamp_ns)):
+        outputs.append(est.process({**chassis_fields(drive, k), 'stamp_ns': int(drive.chassis_stamp_ns[k])})[0])
+    conditions = np.array([o['driving_condition'] for o in outputs])
+    cornering_fits = []
+    for o in outputs:
+        if o['mu_valid']:
+            a, b = np.searchsorted(drive.chassis_stamp_ns, [o['excitation_start_ns'], o['excitation_end_ns']])
+            assert abs(o['mu'] - drive.true_mu[b]) <= 0.03
+            if np.mean(conditions[a:b + 1] == cond.CORNERING) > 0.5:
+                cornering_fits.append(o['mu'])
+    assert len(cornering_fits) >= 1
+    assert est.counters['fit_samples_curve'] > 500
+
+
+def test_default_priors_scale_with_mu_and_keep_their_mean():
+    """config/fusion.yaml: each prior's std is 0.4 of its mu, so mu >= 0 truncates far in the tail
+    (the reported mean stays the prior mu within 1 %) and the 5 % lower quantile is 0.34 mu, below
+    the low end of the paper's range (ice 0.05, tarmac 0.4)."""
+    from conftest import ROOT
+    from friction_fusion.fusion.mixture import truncated_mixture_quantile, truncated_moments
+    from friction_fusion.fusion.params import FusionParameters
+    from friction_io.params import load_node_parameters
+    params = FusionParameters.from_dict(load_node_parameters(
+        ROOT / 'src' / 'friction_fusion' / 'config' / 'fusion.yaml', 'fusion_node'))
+    assert params == FusionParameters()
+    mu0 = np.array(params.prior_mu)
+    np.testing.assert_allclose(np.sqrt(params.prior_mu_variance), 0.4 * mu0, rtol=1e-12)
+    mean, _ = truncated_moments(mu0, np.array(params.prior_mu_variance), np.zeros(4))
+    assert np.all(np.abs(mean / mu0 - 1.0) <= 0.01)
+    q = truncated_mixture_quantile(0.05, np.ones(1), mu0[None, :], np.array(params.prior_mu_variance)[None, :],
+                                   np.zeros((1, 4)))
+    assert q[3] < 0.05 and q[0] < 0.4 and q[1] < 0.4
+    assert np.all(q > 0.0)
