@@ -52,7 +52,7 @@ estimator_node:
     stiffness_relative_std_max: 0.3   # [-] a fit whose slip stiffness is this uncertain (std / C) does not identify mu
     saturated_fraction_max: 0.1   # [-] a fit placing more of its samples on the saturated plateau (x >= 1) is refused
     fit_residual_scale_max: 1.5   # [-] residual variance (x AR(1) inflation) over the noise model above which the brush model does not describe the window
-    combined_slip_lateral_share_max: 0.4   # [-] fit samples (straight or in a curve) need front lateral share f_y <= this x the window's peak resultant utilisation (<= mu): the friction circle explains them
+    combined_slip_lateral_share_max: 0.4   # [-] fit samples (straight or in a curve) need lateral utilisation f_y = |a_y|/g <= this x the window's peak resultant utilisation (<= mu): the friction circle explains them
     noise_monitor_window: 60.0   # [s] window of the online measurement of the CAN noise (second differences of steady samples, robust scale; noise.py): the wheel-speed, torque and acceleration noise parameters are floors it can only raise. 0: off
     mu_relative_std_max: 0.07   # [-] mu is valid only when its fit standard deviation is under this fraction of mu
     mu_model_error_relative: 0.05   # [-] relative std of tyre-model and vehicle-parameter error added to every valid mu's variance, (this * mu)^2 (measured: README, model error)

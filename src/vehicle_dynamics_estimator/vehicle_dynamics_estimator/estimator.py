@@ -82,7 +82,7 @@ class VehicleDynamicsEstimator:
         self.front_acc = 0.0
         self.force_f = NAN
         self.slip_f = NAN
-        self.window: deque = deque()          # (speed ratio, F_norm, noises, stamp) of the current episode
+        self.window: deque = deque()          # (speed ratio, F_norm, noises, stamp, M, f_y, in a curve) of the episode
         self.window_peak = 0.0
         self.pending = False                  # an episode waiting for the radius ratio
         self.last_excited_t = -math.inf
@@ -313,7 +313,7 @@ class VehicleDynamicsEstimator:
         if lateral_share == lateral_share and slip == slip and speed >= p['fit_min_speed'] \
                 and not (self.pending and len(window) >= p['fit_window_samples']):
             window.append(((slip + 1.0) / self.ratio.rho, force, slip_noise, force_noise, stamp_ns,
-                           self.effective_mass.mass, lateral_share))
+                           self.effective_mass.mass, lateral_share, condition == cond.CORNERING))
             if abs(force) > self.window_peak:
                 self.window_peak = abs(force)
             if abs(force) >= p['episode_end_ratio'] * self.window_peak:
@@ -348,22 +348,23 @@ class VehicleDynamicsEstimator:
     def _fit(self) -> bool:
         p = self.p
         offset_std = math.hypot(p['slip_offset_prior_std'], math.sqrt(self.ratio.P) / self.ratio.rho)
-        speed_ratio, force, slip_noise, force_noise, stamps, mass, lateral = (np.array(c) for c in zip(*self.window))
+        speed_ratio, force, slip_noise, force_noise, stamps, mass, lateral, curve = (
+            np.array(c) for c in zip(*self.window))
         slip = self.ratio.rho * speed_ratio - 1.0
-        mass_scale = mass / self.effective_mass.mass      # every F_norm with today's effective mass
-        force, force_noise = force * mass_scale, force_noise * mass_scale
         # combined slip: only samples whose lateral share the friction circle explains (combined_slip.py)
         kept = lateral_gate(force, lateral, p['combined_slip_lateral_share_max'])
-        self.counters['fit_samples_curve'] += int(np.count_nonzero(kept & (lateral > 0.0)))
+        self.counters['fit_samples_curve'] += int(np.count_nonzero(kept & curve))
         self.counters['fit_samples_lateral_gated'] += int(np.count_nonzero(~kept))
         if not kept.all():
-            slip, force, slip_noise, force_noise, stamps, lateral = (
-                a[kept] for a in (slip, force, slip_noise, force_noise, stamps, lateral))
-        if force.size == 0:
+            slip, force, slip_noise, force_noise, stamps, mass, lateral = (
+                a[kept] for a in (slip, force, slip_noise, force_noise, stamps, mass, lateral))
+        if force.size == 0:           # every sample beyond what the friction circle explains
             self._clear_window()
             return False
         peak = float(np.max(np.abs(force)))
         excited = stamps[np.abs(force) >= p['excitation_force_ratio'] * peak]
+        mass_scale = mass / self.effective_mass.mass      # every F_norm with today's effective mass
+        force, force_noise = force * mass_scale, force_noise * mass_scale
         fit = fit_brush(slip, force, slip_noise, force_noise, 0.0, offset_std,
                         p['mu_max_bound'], p['mu_relative_std_max'],
                         stiffness_guess=min(max(self.stiffness.stiffness, 2.0), 150.0),

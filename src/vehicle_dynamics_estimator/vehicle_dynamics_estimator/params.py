@@ -98,8 +98,8 @@ PARAMETERS: dict[str, Parameter] = {
                                         'residual variance (x AR(1) inflation) over the noise model above which the '
                                         'brush model does not describe the window'),
     'combined_slip_lateral_share_max': Parameter(
-        0.4, '-', 0.0, 0.99, 'a fit uses a sample (traction in a curve, or straight) only while its front lateral '
-        'share f_y is at most this fraction of the window\'s peak resultant utilisation (<= mu): the friction '
+        0.4, '-', 0.0, 0.99, 'a fit uses a sample (traction in a curve, or straight) only while its lateral utilisation '
+        'f_y = |a_y|/g is at most this fraction of the window\'s peak resultant utilisation (<= mu): the friction '
         'circle then explains its force to ~2 % for a tyre whose lateral and longitudinal limits differ by 10 %'),
     'noise_monitor_window': Parameter(60.0, 's', 0.0, 3600.0,
                                       'window of the online measurement of the CAN noise (second differences of '
