@@ -61,10 +61,10 @@ def test_current_road_mu_rmse_over_the_second_half(paper_run):
     error = np.array([e['mu'] - t['mu_max'] for e, t in zip(estimates[half:], truth[half:])])
     rmse = float(np.sqrt(np.mean(error ** 2)))
     assert rmse == pytest.approx(summary['truth']['rmse_mu_second_half'], abs=1e-12)
-    # Snow and ice report the mean of their prior truncated at mu >= 0 (ice: 0.1 +- 0.32 -> about
-    # 0.29) until measured; before the truncation the prior mean happened to be the simulated truth
-    # (RMSE 0.001). Measured 0.117 on this drive (README, Known limits).
-    assert rmse <= 0.15
+    # Snow and ice: priors whose std is 0.4 of their mu keep the truncated mean within 0.7 % of the
+    # prior mu until measured (the former absolute std 0.32 truncated at 0 reported 0.29 for ice's
+    # 0.1: RMSE 0.117). Measured 0.017 on this drive, seed 0 (issue 10).
+    assert rmse <= 0.04
 
 
 def test_each_excited_type_ends_within_0_05_of_truth(paper_run):
