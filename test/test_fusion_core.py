@@ -668,3 +668,20 @@ def test_a_lower_bound_message_is_fused_for_the_type_under_the_car():
     prior_q = truncated_mixture_quantile(0.05, np.array([1.0]), np.array([[1.0]]), np.array([[0.1]]),
                                          np.zeros((1, 1)))[0]
     assert estimate["type_mu_lower_quantile"][0] > prior_q + 0.15      # 2/3 of the weight now >= 1.1
+
+
+def test_truncated_quantile_of_a_floor_far_above_its_mean_is_just_above_the_floor():
+    """A lower bound above a valid mu that contradicts it (MF drive, seed 2: a lateral mu 0.16 on
+    dry, bound 1.02) leaves a floor ~19 sigma above the mean: the quantile is just above the floor
+    (scipy's truncnorm), not the 1.87 a CDF difference near 1 gave."""
+    from scipy.stats import truncnorm
+    cases = [(0.159, 0.046, 1.019), (1.0, 0.4, 0.82), (0.1, 0.04, 0.0), (0.5, 0.01, 0.6)]
+    for m, s, f in cases:
+        q = truncated_mixture_quantile(0.05, np.ones(1), np.array([[m]]), np.array([[s * s]]), np.array([[f]]))[0]
+        assert q == pytest.approx(truncnorm.ppf(0.05, (f - m) / s, np.inf, loc=m, scale=s), rel=1e-9, abs=1e-12)
+    # two components, one of them far-truncated: against the numerically inverted mixture CDF
+    w, m, P, f = np.array([0.5, 0.5]), np.array([[0.159], [1.2]]), np.array([[0.046 ** 2], [0.05 ** 2]]), np.array([[1.019], [0.0]])
+    q = truncated_mixture_quantile(0.05, w, m, P, f)[0]
+    cdf = (0.5 * truncnorm.cdf(q, (1.019 - 0.159) / 0.046, np.inf, loc=0.159, scale=0.046)
+           + 0.5 * truncnorm.cdf(q, -1.2 / 0.05, np.inf, loc=1.2, scale=0.05))
+    assert cdf == pytest.approx(0.05, abs=1e-9) and 1.019 < q < 1.02

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.special import log_ndtr, ndtr, ndtri
+from scipy.special import log_ndtr, ndtr, ndtri, ndtri_exp
 
 _SQRT2 = math.sqrt(2.0)
 _SQRT2PI = math.sqrt(2.0 * math.pi)
@@ -120,27 +120,32 @@ def _distinct_components(weights, means, variances, floors):
 
 def _truncated_quantile_of_one(level: float, w, m, P, f, tolerance: float, max_iterations: int) -> float:
     """The level quantile of one mixture of Gaussians truncated at their floors (scalar code:
-    after merging copies a road type has a handful of components, too few for array calls)."""
+    after merging copies a road type has a handful of components, too few for array calls).
+
+    Everything in the upper-tail form and in logs, 1 - CDF_i(x) = Phi(-z) / Phi(-alpha_i): a floor
+    many sigma above its mean (a lower bound above a valid mu that contradicts it) leaves a tiny
+    mass Phi(-alpha) that a difference of CDFs near 1 would lose (it put the quantile ~37 sigma
+    above the mean, far above the floor, instead of just above the floor)."""
     s = [math.sqrt(v) for v in P]
-    below = [0.5 * math.erfc(-(fi - mi) / (si * _SQRT2)) for mi, si, fi in zip(m, s, f)]
-    mass = [max(0.5 * math.erfc((fi - mi) / (si * _SQRT2)), 1e-300) for mi, si, fi in zip(m, s, f)]
-    if len(w) == 1:   # closed form: 1 - Phi(z) = (1 - level)(1 - Phi(alpha)), in the upper tail
-        return max(float(m[0] - s[0] * ndtri((1.0 - level) * mass[0])), f[0])
+    log_mass = [float(log_ndtr(-(fi - mi) / si)) for mi, si, fi in zip(m, s, f)]   # log Phi(-alpha)
+    if len(w) == 1:   # closed form: Phi(-z) = (1 - level) Phi(-alpha), in logs
+        z = -float(ndtri_exp(math.log1p(-level) + log_mass[0]))
+        return max(float(m[0] + s[0] * z), f[0])
     low = min(f)
     high = max(max(mi, fi) + 10.0 * si for mi, si, fi in zip(m, s, f))
     mean_t, var_t = truncated_moments(np.asarray(m), np.asarray(P), np.asarray(f))
     mean = float(np.dot(w, mean_t))
     variance = float(np.dot(w, var_t + (mean_t - mean) ** 2))
     x = min(max(mean + float(ndtri(level)) * math.sqrt(variance), low), high)
-    components = list(zip(w, m, s, f, below, mass))
+    components = list(zip(w, m, s, f, log_mass))
     older_step = previous_step = high - low
     for _ in range(max_iterations):
         cdf = density = 0.0
-        for wi, mi, si, fi, bi, qi in components:
+        for wi, mi, si, fi, li in components:
             if x >= fi:
                 z = (x - mi) / si
-                cdf += wi * min((0.5 * math.erfc(-z / _SQRT2) - bi) / qi, 1.0)
-                density += wi * math.exp(-0.5 * z * z) / (_SQRT2PI * si * qi)
+                cdf += wi * (1.0 - min(math.exp(float(log_ndtr(-z)) - li), 1.0))
+                density += wi * math.exp(-0.5 * z * z - li) / (_SQRT2PI * si)
         excess = cdf - level
         if excess < 0.0:
             low = x
