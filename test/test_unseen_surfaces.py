@@ -51,7 +51,7 @@ def test_one_trained_file_configures_classifier_and_fusion_for_five_types(five_s
 
 
 def test_the_unseen_surface_is_classified_and_its_friction_learnt(five_surfaces):
-    _, _, ev, _ = five_surfaces
+    _, _, ev, summary = five_surfaces
     non_clutter = ev['classification_smoothed']['steps']
     assert ev['classification_smoothed']['misclassified'] <= 0.01 * non_clutter
     assert ev['classification_filtered']['misclassified'] <= 0.02 * non_clutter
@@ -59,8 +59,11 @@ def test_the_unseen_surface_is_classified_and_its_friction_learnt(five_surfaces)
     assert set(final) == set(TRUTH)
     assert final['gravel']['truth'] == pytest.approx(TRUTH['gravel'])
     assert abs(final['gravel']['error']) <= 0.03 and final['gravel']['std'] < 0.05
+    per_type = summary['truth']['per_type']
     for name, row in final.items():
-        if row['std'] < 0.1:                                       # a type whose μ was measured
+        # a type whose μ was measured (its std no longer tells: a prior of std 0.4 mu truncated at
+        # a lower bound narrows too, e.g. snow's 0.3 +- 0.12 bounded at 0.25 reports 0.34 +- 0.08)
+        if per_type[name]['valid_mu_on_type'] > 0:
             assert abs(row['error']) <= 0.05, name
     assert ev['friction']['coverage'] == 1.0
     assert ev['friction']['quantile_above_truth_fraction'] <= 0.05
