@@ -137,14 +137,21 @@ def _truncated_quantile_of_one(level: float, w, m, P, f, tolerance: float, max_i
     mean = float(np.dot(w, mean_t))
     variance = float(np.dot(w, var_t + (mean_t - mean) ** 2))
     x = min(max(mean + float(ndtri(level)) * math.sqrt(variance), low), high)
-    components = list(zip(w, m, s, f, log_mass))
+    # the plain tail ratio (math.erfc, fast) while it is representable, the log form beyond
+    components = [(wi, mi, si, fi, li, math.exp(li) if li > -600.0 else 0.0)
+                  for wi, mi, si, fi, li in zip(w, m, s, f, log_mass)]
     older_step = previous_step = high - low
     for _ in range(max_iterations):
         cdf = density = 0.0
-        for wi, mi, si, fi, li in components:
+        for wi, mi, si, fi, li, qi in components:
             if x >= fi:
                 z = (x - mi) / si
-                cdf += wi * (1.0 - min(math.exp(float(log_ndtr(-z)) - li), 1.0))
+                tail = 0.5 * math.erfc(z / _SQRT2)
+                if qi > 0.0 and tail > 1e-290:
+                    ratio = tail / qi
+                else:
+                    ratio = math.exp(float(log_ndtr(-z)) - li)
+                cdf += wi * (1.0 - min(ratio, 1.0))
                 density += wi * math.exp(-0.5 * z * z - li) / (_SQRT2PI * si)
         excess = cdf - level
         if excess < 0.0:
