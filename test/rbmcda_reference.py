@@ -35,6 +35,9 @@ class ReferenceRBMCDA:
                     'beta': [p['vb_prior_strength'] * np.diag(r).copy() for r in R],
                     'nu': [p['vb_prior_strength'] for _ in self.ctype],
                     'V': [p['vb_prior_strength'] * r.copy() for r in R],
+                    # sensor-wide scale (+scale models): Gamma(a, b) on the precision 1/s
+                    'a': p['vb_scale_prior_strength'] * self.d / 2,
+                    'b': p['vb_scale_prior_strength'] * self.d / 2,
                     'last_step': [-1] * self.T, 'last_type': 0}
         self.particles = [copy.deepcopy(particle) for _ in range(n_particles)]
         self.logw = [-math.log(n_particles)] * n_particles
@@ -52,6 +55,9 @@ class ReferenceRBMCDA:
 
     def noise_estimate(self, part, c):
         kind = self.p['noise_model']
+        if kind.endswith('+scale'):
+            shape = part['R'][c] if kind == 'fixed+scale' else part['V'][c] / part['nu'][c]
+            return part['b'] / part['a'] * shape
         if kind == 'fixed':
             return part['R'][c]
         if kind == 'vb-diag':
@@ -89,7 +95,28 @@ class ReferenceRBMCDA:
         if kind == 'fixed':
             part['m'][c], part['P'][c] = self.kalman(m, P, part['R'][c], y)
             return
-        if kind == 'vb-diag':
+        if kind.endswith('+scale'):
+            a = rho * part['a'] + self.d / 2
+            b_pred = rho * part['b']
+            b = b_pred
+            nu = rho * part['nu'][c] + 1.0
+            V_pred = rho * part['V'][c]
+            V = V_pred
+            for _ in range(its):
+                shape = part['R'][c] if kind == 'fixed+scale' else V / nu
+                mn, Pn = self.kalman(m, P, b / a * shape, y)
+                E = np.outer(y - mn, y - mn) + Pn
+                if kind == 'fixed+scale':
+                    inverse = np.linalg.inv(part['R'][c])
+                else:
+                    V = V_pred + a / b * E
+                    V = 0.5 * (V + V.T)
+                    inverse = nu * np.linalg.inv(V)
+                b = b_pred + 0.5 * np.trace(inverse @ E)
+            part['a'], part['b'] = a, b
+            if kind == 'vb-full+scale':
+                part['nu'][c], part['V'][c] = nu, V
+        elif kind == 'vb-diag':
             alpha = rho * part['alpha'][c] + 0.5
             beta_pred = rho * part['beta'][c]
             beta = beta_pred

@@ -202,6 +202,8 @@ CASES = [
     dict(noise_model='fixed', prior='markov', resampling='stratified'),
     dict(noise_model='vb-diag', prior='uniform'),
     dict(noise_model='vb-full', prior='gamma'),
+    dict(noise_model='fixed+scale', prior='gamma'),
+    dict(noise_model='vb-full+scale', prior='markov', vb_scale_prior_strength=3.0),
 ]
 
 

@@ -48,7 +48,7 @@ def main(argv=None):
     parser.add_argument('--steps', type=int, default=2000)
     parser.add_argument('--types', type=int, default=4)
     parser.add_argument('--dim', type=int, default=3)
-    parser.add_argument('--noise', choices=('fixed', 'vb-diag', 'vb-full'), default='fixed')
+    parser.add_argument('--noise', choices=('fixed', 'vb-diag', 'vb-full', 'fixed+scale', 'vb-full+scale'), default='fixed')
     parser.add_argument('--prior', choices=('uniform', 'gamma', 'markov'), default='gamma')
     parser.add_argument('--seed', type=int, default=0)
     args = parser.parse_args(argv)

@@ -34,13 +34,17 @@ SETTINGS = {
     'clutter_probability': Spec(0.02, 'prior probability p_c of a clutter measurement', 0.0, 0.999),
     # vb-full by default: a sensor is never as clean as on its calibration drive, and vb-full
     # follows wider regions at no loss when they match (road_classifier/README.md, issue 17)
-    'noise_model': Spec('vb-full', 'measurement-region covariance: fixed | vb-diag | vb-full',
-                        choices=('fixed', 'vb-diag', 'vb-full')),
+    'noise_model': Spec('vb-full', 'measurement-region covariance: fixed | vb-diag | vb-full | '
+                        'fixed+scale | vb-full+scale (+scale: a sensor-wide noise factor)',
+                        choices=('fixed', 'vb-diag', 'vb-full', 'fixed+scale', 'vb-full+scale')),
     'vb_forgetting': Spec(0.999, 'VB forgetting factor rho per update', 0.5, 1.0),
     'vb_iterations': Spec(3, 'VB fixed-point iterations per update', 1, 100),
     'vb_prior_strength': Spec(10.0, 'initial alpha (vb-diag) or nu (vb-full): weight of the '
                               'trained covariance, in samples for vb-full (2 alpha for vb-diag)',
                               0.5, 1e9),
+    'vb_scale_prior_strength': Spec(10.0, '+scale noise models: weight of the trained sensor '
+                                    'noise (scale 1), in measurements of any road type',
+                                    0.5, 1e9),
     'prior': Spec('gamma', 'association prior: uniform | gamma | markov',
                   choices=('uniform', 'gamma', 'markov')),
     'gamma_shape': Spec(1.0, 'shape a of the Gamma time-to-next-association prior (eq. 13)',

@@ -37,6 +37,7 @@ from .params import validate_params
 from .priors import make_prior
 from .regions import make_regions
 from .resampling import RESAMPLERS, effective_sample_size
+from .sensor_scale import SCALED_NOISE_MODELS
 from .summaries import ancestral_line, association_marginal, fixed_lag_marginal
 
 ORDERS = ('previous', 'adapted')
@@ -149,9 +150,11 @@ class RBMCDAFilter:
         if rng is None:
             rng = np.random.default_rng(None if params['seed'] < 0 else params['seed'])
         model = RoadModel.from_params(params)
-        noise = NOISE_MODELS[params['noise_model']](
+        scaled = params['noise_model'] in SCALED_NOISE_MODELS     # sensor-wide scale (issue 17)
+        noise = (SCALED_NOISE_MODELS if scaled else NOISE_MODELS)[params['noise_model']](
             model.covariances, forgetting=params['vb_forgetting'],
-            iterations=params['vb_iterations'], prior_strength=params['vb_prior_strength'])
+            iterations=params['vb_iterations'], prior_strength=params['vb_prior_strength'],
+            **({'scale_prior_strength': params['vb_scale_prior_strength']} if scaled else {}))
         return cls(model, make_prior(params, model.n_types), noise, params['particles'], rng,
                    params['resampling'], params['resampling_threshold'], params['fixed_lag'],
                    keep_history, params['resampling_order'])
@@ -302,8 +305,11 @@ class RBMCDAFilter:
         changes = p['update'][2]
         if changes:
             rows, comps = p['chosen']
-            for key, values in changes.items():
-                self.noise_state[key][rows, comps] = values
+            if hasattr(self.noise, 'write_changes'):   # per-particle keys (sensor_scale.py)
+                self.noise.write_changes(self.noise_state, rows, comps, changes)
+            else:
+                for key, values in changes.items():
+                    self.noise_state[key][rows, comps] = values
         self.prior_state = self.prior.update(self.prior_state, types, k)
         self.logw = p['logw']
         self._weights = weights = p['weights']

@@ -1,0 +1,190 @@
+"""A sensor-wide noise scale per particle: R_c = s Σ_c for every component c (issue 17).
+
+A road sensor that is noisier than on its calibration drive (spray, dirt on the window, ageing)
+widens every region at once. The per-region VB models of :mod:`.noise` learn that from each
+region's own measurements only, so a road type met for the first time after the sensor has
+changed arrives with its narrow trained region while the region seen before has widened, and
+the wide one takes the new type's measurements. Here one factor s per particle multiplies the
+shape Σ_c of every component and is learnt from every measurement that particle associates,
+whatever the type: the first segment's lesson carries over to the next.
+
+Model (a mean-field variational Bayes extension of Särkkä & Nummenmaa 2009, as noise.py's):
+y ~ N(m_c, Σ_c / λ), precision λ = 1/s ~ Gamma(a, b) (shape, rate) per particle, starting at
+a = b = ``scale_prior_strength`` · d / 2 (E[λ] = 1: the trained noise, with the weight of
+that many measurements, each adding d/2 to a; parameter ``vb_scale_prior_strength``). The
+shape Σ_c is either
+
+- ``fixed``: the trained R_c (``noise_model: fixed+scale``): one number per particle learnt;
+- ``vb-full``: inverse-Wishart IW(ν, V) per (particle, component) as in
+  :class:`.noise.FullVBNoise` (``noise_model: vb-full+scale``), the residuals divided by s.
+
+At an update of the chosen component of each particle: a = ρa + d/2, b⁻ = ρb (the forgetting ρ
+of the VB models, per update of the particle, so the scale follows a sensor that changes), the
+shape's prediction (ν = ρν + 1, V⁻ = ρV), then ``iterations`` times: Kalman update with
+R = (b/a) Σ̂_c; E = (y − m⁺)(y − m⁺)ᵀ + P⁺; V = V⁻ + (a/b) E; b = b⁻ + ½ tr(E[Σ_c⁻¹] E)
+(E[Σ_c⁻¹] = ν V⁻¹, resp. R_c⁻¹). The point estimate in the predictive likelihood is
+(b/a) Σ̂_c with Σ̂_c = V/ν, resp. R_c.
+
+``learn_scale=False`` keeps s = 1 exactly: then ``vb-full+scale`` is ``vb-full`` bit for bit and
+``fixed+scale`` is ``fixed`` (to rounding: full instead of eigenbasis regions).
+
+The state is the shape's (per particle and component) plus ``scale_shape`` a and ``scale_rate``
+b (N,) per particle, so :meth:`ScaledNoise.write_changes` writes the changes itself.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .noise import kalman_update, symmetrise
+
+
+class _TrainedShape:
+    """Σ_c = the trained R_c (fixed+scale)."""
+
+    keys = ()
+
+    def __init__(self, R: np.ndarray, forgetting: float):
+        self.R = symmetrise(np.asarray(R, dtype=float))               # (C, d, d)
+        self.R_entries = np.ascontiguousarray(self.R.transpose(1, 2, 0)[:, :, None])
+        self.R_inverse_entries = np.ascontiguousarray(np.linalg.inv(self.R).transpose(1, 2, 0))
+
+    def initial_state(self, n: int) -> dict:
+        return {}
+
+    def covariance(self, state: dict) -> np.ndarray:
+        return self.R                                                     # (C, d, d)
+
+    def entries(self, state: dict) -> np.ndarray:
+        return self.R_entries                                             # (d, d, 1, C)
+
+    def predict(self, state, rows, comps) -> dict:
+        return {'comps': comps}
+
+    def matrix(self, ctx) -> np.ndarray:
+        return self.R_entries[:, :, 0, ctx['comps']]                     # (d, d, n)
+
+    def absorb(self, ctx, outer, P, precision) -> None:
+        pass
+
+    def expected_inverse(self, ctx) -> np.ndarray:
+        return self.R_inverse_entries[:, :, ctx['comps']]
+
+    def changes(self, ctx) -> dict:
+        return {}
+
+
+class _WishartShape:
+    """Σ_c ~ IW(ν, V) per (particle, component), as noise.FullVBNoise (vb-full+scale)."""
+
+    keys = ('nu', 'V')
+
+    def __init__(self, R: np.ndarray, forgetting: float, prior_strength: float):
+        self.R0 = symmetrise(np.asarray(R, dtype=float))
+        self.rho = float(forgetting)
+        self.nu0 = float(prior_strength)
+
+    def initial_state(self, n: int) -> dict:
+        nu = np.full((n, self.R0.shape[0]), self.nu0)
+        return {'nu': nu, 'V': nu[..., None, None] * self.R0}
+
+    def covariance(self, state: dict) -> np.ndarray:
+        return state['V'] / state['nu'][..., None, None]                  # (N, C, d, d)
+
+    def entries(self, state: dict) -> np.ndarray:
+        return state['V'].transpose(2, 3, 0, 1) / state['nu']             # (d, d, N, C)
+
+    def predict(self, state, rows, comps) -> dict:
+        nu = self.rho * state['nu'][rows, comps] + 1.0
+        V_pred = self.rho * state['V'][rows, comps].transpose(1, 2, 0)    # (d, d, n)
+        return {'nu': nu, 'V_pred': V_pred, 'V': V_pred}
+
+    def matrix(self, ctx) -> np.ndarray:
+        return ctx['V'] / ctx['nu']
+
+    def absorb(self, ctx, outer, P, precision) -> None:
+        # s fixed at 1: the operations of noise.FullVBNoise in its order (equal bit for bit)
+        V = ctx['V_pred'] + outer + P if precision is None \
+            else ctx['V_pred'] + precision * (outer + P)
+        ctx['V'] = 0.5 * (V + V.transpose(1, 0, 2))
+
+    def expected_inverse(self, ctx) -> np.ndarray:
+        inverse = np.linalg.inv(ctx['V'].transpose(2, 0, 1)).transpose(1, 2, 0)
+        return inverse * ctx['nu']
+
+    def changes(self, ctx) -> dict:
+        return {'nu': ctx['nu'], 'V': ctx['V'].transpose(2, 0, 1)}
+
+
+class ScaledNoise:
+    """R_c = s Σ_c, s a sensor-wide scale per particle (see the module)."""
+
+    def __init__(self, R: np.ndarray, forgetting: float = 0.999, iterations: int = 3,
+                 prior_strength: float = 10.0, scale_prior_strength: float = 10.0,
+                 shape: str = 'vb-full', learn_scale: bool = True):
+        if shape == 'fixed':
+            self.shape = _TrainedShape(R, forgetting)
+        elif shape == 'vb-full':
+            self.shape = _WishartShape(R, forgetting, prior_strength)
+        else:
+            raise ValueError(f'scale shape {shape!r}: fixed or vb-full')
+        self.name = f'{shape}+scale'
+        self.d = np.asarray(R).shape[-1]
+        self.rho = float(forgetting)
+        self.iterations = int(iterations)
+        self.a0 = float(scale_prior_strength) * self.d / 2.0
+        self.learn_scale = bool(learn_scale)
+
+    def initial_state(self, n: int) -> dict:
+        state = self.shape.initial_state(n)
+        state['scale_shape'] = np.full(n, self.a0)
+        state['scale_rate'] = np.full(n, self.a0)
+        return state
+
+    @staticmethod
+    def scale(state: dict) -> np.ndarray:
+        """(N,) point estimate of s per particle, E[λ]⁻¹ = b/a."""
+        return state['scale_rate'] / state['scale_shape']
+
+    def covariance(self, state: dict) -> np.ndarray:
+        return self.shape.covariance(state) * self.scale(state)[:, None, None, None]
+
+    def entries(self, state: dict) -> np.ndarray:
+        return self.shape.entries(state) * self.scale(state)[:, None]     # (d, d, N, C)
+
+    def update(self, state, rows, comps, m, P, y):
+        ctx = self.shape.predict(state, rows, comps)
+        if self.learn_scale:
+            a = self.rho * state['scale_shape'][rows] + 0.5 * self.d
+            b_pred = self.rho * state['scale_rate'][rows]
+            b = b_pred
+        for _ in range(self.iterations):
+            R = self.shape.matrix(ctx) * (b / a) if self.learn_scale else self.shape.matrix(ctx)
+            m_new, P_new = kalman_update(m, P, R, y)
+            residual = y[:, None] - m_new
+            outer = residual[:, None] * residual[None, :]
+            self.shape.absorb(ctx, outer, P_new, a / b if self.learn_scale else None)
+            if self.learn_scale:
+                E = outer + P_new
+                b = b_pred + 0.5 * np.einsum('ijn,jin->n', self.shape.expected_inverse(ctx), E)
+        changes = self.shape.changes(ctx)
+        if self.learn_scale:
+            changes['scale_shape'], changes['scale_rate'] = a, b
+        return m_new, P_new, changes
+
+    def write_changes(self, state: dict, rows, comps, changes: dict) -> None:
+        """Commit: the shape's keys per (particle, component), the scale's per particle (each
+        particle updates at most one component per step)."""
+        for key, values in changes.items():
+            if key in ('scale_shape', 'scale_rate'):
+                state[key][rows] = values
+            else:
+                state[key][rows, comps] = values
+
+
+def _scaled(shape: str):
+    def make(R, **settings):
+        return ScaledNoise(R, shape=shape, **settings)
+    return make
+
+
+SCALED_NOISE_MODELS = {'fixed+scale': _scaled('fixed'), 'vb-full+scale': _scaled('vb-full')}
