@@ -102,17 +102,17 @@ class ReferenceRBMCDA:
             nu = rho * part['nu'][c] + 1.0
             V_pred = rho * part['V'][c]
             V = V_pred
+            # E[Σ⁻¹] of the shape before the measurement
+            inverse = np.linalg.inv(part['R'][c]) if kind == 'fixed+scale' \
+                else part['nu'][c] * np.linalg.inv(part['V'][c])
             for _ in range(its):
                 shape = part['R'][c] if kind == 'fixed+scale' else V / nu
                 mn, Pn = self.kalman(m, P, b / a * shape, y)
                 E = np.outer(y - mn, y - mn) + Pn
-                if kind == 'fixed+scale':
-                    inverse = np.linalg.inv(part['R'][c])
-                else:
+                b = b_pred + 0.5 * np.trace(inverse @ E)
+                if kind == 'vb-full+scale':
                     V = V_pred + a / b * E
                     V = 0.5 * (V + V.T)
-                    inverse = nu * np.linalg.inv(V)
-                b = b_pred + 0.5 * np.trace(inverse @ E)
             part['a'], part['b'] = a, b
             if kind == 'vb-full+scale':
                 part['nu'][c], part['V'][c] = nu, V

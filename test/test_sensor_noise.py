@@ -87,9 +87,10 @@ def _classify(drive, **overrides):
 
 
 def test_default_noise_model_follows_a_noisier_sensor(noisy_drive):
-    """Measured (seed 0): default vb-full 87 filtered / 19 smoothed of 4914, fixed 408 / 330;
-    the watch reads 1.47 (it under-reads: the measurements that fit a region best go to it)."""
-    assert load_params(default_params_path())['noise_model'] == 'vb-full'
+    """Measured (seed 0): default fixed+scale 4 filtered (marginal argmax) / 18 smoothed of
+    4914 (vb-full 17 / 19), fixed 408 / 330 (best particle's draw, before issue 11); the watch
+    reads about 1.5 (it under-reads: the measurements that fit a region best go to it)."""
+    assert load_params(default_params_path())['noise_model'] == 'fixed+scale'
     filtered, smoothed, noise, road = _classify(noisy_drive)
     fixed_filtered, fixed_smoothed, _, _ = _classify(noisy_drive, noise_model='fixed')
     assert smoothed <= 0.005 * road

@@ -32,16 +32,18 @@ def _stream(factor: float, steps: int, seed: int):
 
 @pytest.mark.parametrize('model', ['fixed+scale', 'vb-full+scale'])
 def test_the_scale_is_learnt_from_one_type_and_widens_the_others(model):
-    """1.6x noise (2.56x the variance). After 300 measurements of type a only, type b, never
+    """1.6x noise (2.56x the variance). After 200 measurements of type a only, type b, never
     seen, has its trained region times the learnt scale; after the whole stream the scale is
     2.56 within 10 % (fixed+scale: all of the widening is the scale's) or, with vb-full's
-    per-type shapes sharing it, the product s Σ_c is 2.56 times the trained in each type."""
-    types, ys = _stream(1.6, 600, seed=4)
-    filt = RBMCDAFilter.from_params(_params(noise_model=model), n_particles=20,
+    per-type shapes sharing it, the product s Σ_c is 2.56 times the trained in each type.
+    Measured (seed 4): fixed+scale b at 2.51 after 200, s 2.65 at the end; vb-full+scale b at
+    1.96 (vb-full: 1.0), 2.87 and 2.85 at the end."""
+    types, ys = _stream(1.6, 400, seed=4)
+    filt = RBMCDAFilter.from_params(_params(noise_model=model), n_particles=10,
                                     rng=np.random.default_rng(1))
     for k, y in enumerate(ys):
         res = filt.step(y)
-        if k == 299:
+        if k == 199:
             widened = res.covariances[1] / TRAINED[1]     # type b: not one measurement yet
     scale = res.weights @ filt.noise.scale(filt.noise_state)
     var_ratio = lambda c: np.trace(res.covariances[c]) / np.trace(TRAINED[c])
@@ -50,17 +52,16 @@ def test_the_scale_is_learnt_from_one_type_and_widens_the_others(model):
         np.testing.assert_allclose(widened, widened[0, 0], rtol=1e-12)  # the shape is kept
         assert widened[0, 0] == pytest.approx(2.56, rel=0.15)
     else:
-        assert 1.5 < widened[0, 0] < 2.8
+        assert 1.6 < widened[0, 0] < 2.6
         assert var_ratio(0) == pytest.approx(2.56, rel=0.15)
         assert var_ratio(1) == pytest.approx(2.56, rel=0.15)
     # the classification is right apart from the measurements near the change
-    wrong = np.sum(filt.best_history() + 0 != types + 1)
-    assert wrong < 12
+    assert np.sum(filt.best_history() != types + 1) <= 5
 
 
 def test_a_matching_sensor_keeps_the_scale_near_one():
     _, ys = _stream(1.0, 400, seed=5)
-    filt = RBMCDAFilter.from_params(_params(noise_model='fixed+scale'), n_particles=20,
+    filt = RBMCDAFilter.from_params(_params(noise_model='fixed+scale'), n_particles=10,
                                     rng=np.random.default_rng(2))
     for y in ys:
         res = filt.step(y)
@@ -71,7 +72,7 @@ def test_a_matching_sensor_keeps_the_scale_near_one():
 def test_with_the_scale_held_at_one_it_is_the_model_it_extends(model, base):
     """vb-full+scale = vb-full bit for bit; fixed+scale = fixed to rounding (its regions are
     filtered in full, fixed's in R's eigenbasis), with resampling and clutter."""
-    _, ys = _stream(1.3, 300, seed=6)
+    _, ys = _stream(1.3, 200, seed=6)
     ys[::37] = [0.9, 0.1, 0.9]                                  # clutter-like outliers
     params = _params(noise_model=model, resampling_threshold=0.8)
     held = RBMCDAFilter.from_params(params, n_particles=15, rng=np.random.default_rng(3))

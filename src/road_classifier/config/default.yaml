@@ -7,10 +7,11 @@ classifier_node:
     process_noise: 4.03658313681939e-08
     initial_mean_variance: 3.294162365585662e-06
     clutter_probability: 0.019975031210986267
-    noise_model: vb-full
+    noise_model: fixed+scale
     vb_forgetting: 0.999
     vb_iterations: 3
     vb_prior_strength: 10.0
+    vb_scale_prior_strength: 10.0
     prior: gamma
     gamma_shape: 1.0
     gamma_scale: 2.0

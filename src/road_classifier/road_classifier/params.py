@@ -32,9 +32,10 @@ SETTINGS = {
     'initial_mean_variance': Spec(1e-4, 'initial variance of each region mean, P0 = p0 I '
                                   '[measurement units^2]', 0.0, 1e6),
     'clutter_probability': Spec(0.02, 'prior probability p_c of a clutter measurement', 0.0, 0.999),
-    # vb-full by default: a sensor is never as clean as on its calibration drive, and vb-full
-    # follows wider regions at no loss when they match (road_classifier/README.md, issue 17)
-    'noise_model': Spec('vb-full', 'measurement-region covariance: fixed | vb-diag | vb-full | '
+    # fixed+scale by default: a sensor is never as clean as on its calibration drive; one
+    # sensor-wide factor learnt from every type follows it at no loss when it matches
+    # (road_classifier/README.md, issue 17)
+    'noise_model': Spec('fixed+scale', 'measurement-region covariance: fixed | vb-diag | vb-full | '
                         'fixed+scale | vb-full+scale (+scale: a sensor-wide noise factor)',
                         choices=('fixed', 'vb-diag', 'vb-full', 'fixed+scale', 'vb-full+scale')),
     'vb_forgetting': Spec(0.999, 'VB forgetting factor rho per update', 0.5, 1.0),

@@ -21,9 +21,9 @@ shape Σ_c is either
 At an update of the chosen component of each particle: a = ρa + d/2, b⁻ = ρb (the forgetting ρ
 of the VB models, per update of the particle, so the scale follows a sensor that changes), the
 shape's prediction (ν = ρν + 1, V⁻ = ρV), then ``iterations`` times: Kalman update with
-R = (b/a) Σ̂_c; E = (y − m⁺)(y − m⁺)ᵀ + P⁺; V = V⁻ + (a/b) E; b = b⁻ + ½ tr(E[Σ_c⁻¹] E)
-(E[Σ_c⁻¹] = ν V⁻¹, resp. R_c⁻¹). The point estimate in the predictive likelihood is
-(b/a) Σ̂_c with Σ̂_c = V/ν, resp. R_c.
+R = (b/a) Σ̂_c; E = (y − m⁺)(y − m⁺)ᵀ + P⁺; b = b⁻ + ½ tr(E[Σ_c⁻¹] E); V = V⁻ + (a/b) E
+(E[Σ_c⁻¹] = ν V⁻¹ of the shape before the measurement, resp. R_c⁻¹). The point estimate in
+the predictive likelihood is (b/a) Σ̂_c with Σ̂_c = V/ν, resp. R_c.
 
 ``learn_scale=False`` keeps s = 1 exactly: then ``vb-full+scale`` is ``vb-full`` bit for bit and
 ``fixed+scale`` is ``fixed`` (to rounding: full instead of eigenbasis regions).
@@ -66,8 +66,11 @@ class _TrainedShape:
     def absorb(self, ctx, outer, P, precision) -> None:
         pass
 
-    def expected_inverse(self, ctx) -> np.ndarray:
-        return self.R_inverse_entries[:, :, ctx['comps']]
+    def entries_scaled(self, state: dict, scale: np.ndarray) -> np.ndarray:
+        return self.R_entries * scale[:, None]                            # (d, d, N, C)
+
+    def predicted_inverse(self, state, rows, comps) -> np.ndarray:
+        return self.R_inverse_entries[:, :, comps]
 
     def changes(self, ctx) -> dict:
         return {}
@@ -107,9 +110,13 @@ class _WishartShape:
             else ctx['V_pred'] + precision * (outer + P)
         ctx['V'] = 0.5 * (V + V.transpose(1, 0, 2))
 
-    def expected_inverse(self, ctx) -> np.ndarray:
-        inverse = np.linalg.inv(ctx['V'].transpose(2, 0, 1)).transpose(1, 2, 0)
-        return inverse * ctx['nu']
+    def entries_scaled(self, state: dict, scale: np.ndarray) -> np.ndarray:
+        return state['V'].transpose(2, 3, 0, 1) * (scale[:, None] / state['nu'])
+
+    def predicted_inverse(self, state, rows, comps) -> np.ndarray:
+        """(d, d, n) E[Σ⁻¹] = ν V⁻¹ before the measurement (the forgetting cancels)."""
+        inverse = np.linalg.inv(state['V'][rows, comps])
+        return (inverse * state['nu'][rows, comps][:, None, None]).transpose(1, 2, 0)
 
     def changes(self, ctx) -> dict:
         return {'nu': ctx['nu'], 'V': ctx['V'].transpose(2, 0, 1)}
@@ -149,7 +156,9 @@ class ScaledNoise:
         return self.shape.covariance(state) * self.scale(state)[:, None, None, None]
 
     def entries(self, state: dict) -> np.ndarray:
-        return self.shape.entries(state) * self.scale(state)[:, None]     # (d, d, N, C)
+        if not self.learn_scale:                      # s = 1: the shape's own numbers
+            return self.shape.entries(state)
+        return self.shape.entries_scaled(state, self.scale(state))        # (d, d, N, C)
 
     def update(self, state, rows, comps, m, P, y):
         ctx = self.shape.predict(state, rows, comps)
@@ -157,15 +166,18 @@ class ScaledNoise:
             a = self.rho * state['scale_shape'][rows] + 0.5 * self.d
             b_pred = self.rho * state['scale_rate'][rows]
             b = b_pred
+            # E[Σ⁻¹] of the shape before this measurement: one inverse per step, not per
+            # iteration (the shape's own change by one measurement is left out of the scale's)
+            inverse = self.shape.predicted_inverse(state, rows, comps)
         for _ in range(self.iterations):
             R = self.shape.matrix(ctx) * (b / a) if self.learn_scale else self.shape.matrix(ctx)
             m_new, P_new = kalman_update(m, P, R, y)
             residual = y[:, None] - m_new
             outer = residual[:, None] * residual[None, :]
-            self.shape.absorb(ctx, outer, P_new, a / b if self.learn_scale else None)
             if self.learn_scale:
-                E = outer + P_new
-                b = b_pred + 0.5 * np.einsum('ijn,jin->n', self.shape.expected_inverse(ctx), E)
+                # b⁻ + ½ tr(E[Σ⁻¹] E), E = outer + P⁺ (both symmetric)
+                b = b_pred + 0.5 * np.sum(inverse * (outer + P_new), axis=(0, 1))
+            self.shape.absorb(ctx, outer, P_new, a / b if self.learn_scale else None)
         changes = self.shape.changes(ctx)
         if self.learn_scale:
             changes['scale_shape'], changes['scale_rate'] = a, b

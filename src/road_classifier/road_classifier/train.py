@@ -13,9 +13,9 @@ model follows from the data on stated principles:
 - clutter_probability p_c: the labelled clutter fraction of the bag's measurements, (c + 1) /
   (n + 2) (Laplace's rule, so a bag without clutter does not make clutter impossible), at least
   0.005 (a single outlier must always have somewhere to go);
-- noise_model (``--noise-model``): vb-full by default, since the sensor on the road is rarely as
-  clean as on its calibration drive: it starts from the trained region covariances and follows
-  them when they widen (measured in road_classifier/README.md).
+- noise_model (``--noise-model``): fixed+scale by default, since the sensor on the road is rarely
+  as clean as on its calibration drive: the trained region covariances times one sensor-wide
+  factor learnt from every measurement (measured in road_classifier/README.md).
 
 The file also gets a ``fusion_node`` section for the same road types, so one trained file
 configures the whole graph (``offline --params``, or ``--params-file`` for all three nodes):
