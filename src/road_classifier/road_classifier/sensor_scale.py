@@ -41,9 +41,7 @@ from .noise import kalman_update, symmetrise
 class _TrainedShape:
     """Σ_c = the trained R_c (fixed+scale)."""
 
-    keys = ()
-
-    def __init__(self, R: np.ndarray, forgetting: float):
+    def __init__(self, R: np.ndarray):
         self.R = symmetrise(np.asarray(R, dtype=float))               # (C, d, d)
         self.R_entries = np.ascontiguousarray(self.R.transpose(1, 2, 0)[:, :, None])
         self.R_inverse_entries = np.ascontiguousarray(np.linalg.inv(self.R).transpose(1, 2, 0))
@@ -78,8 +76,6 @@ class _TrainedShape:
 
 class _WishartShape:
     """Σ_c ~ IW(ν, V) per (particle, component), as noise.FullVBNoise (vb-full+scale)."""
-
-    keys = ('nu', 'V')
 
     def __init__(self, R: np.ndarray, forgetting: float, prior_strength: float):
         self.R0 = symmetrise(np.asarray(R, dtype=float))
@@ -129,7 +125,7 @@ class ScaledNoise:
                  prior_strength: float = 10.0, scale_prior_strength: float = 10.0,
                  shape: str = 'vb-full', learn_scale: bool = True):
         if shape == 'fixed':
-            self.shape = _TrainedShape(R, forgetting)
+            self.shape = _TrainedShape(R)
         elif shape == 'vb-full':
             self.shape = _WishartShape(R, forgetting, prior_strength)
         else:
