@@ -74,7 +74,7 @@ def test_with_the_scale_held_at_one_it_is_the_model_it_extends(model, base):
     filtered in full, fixed's in R's eigenbasis), with resampling and clutter."""
     _, ys = _stream(1.3, 200, seed=6)
     ys[::37] = [0.9, 0.1, 0.9]                                  # clutter-like outliers
-    params = _params(noise_model=model, resampling_threshold=0.8)
+    params = _params(noise_model=model, resampling_threshold=0.98)
     held = RBMCDAFilter.from_params(params, n_particles=15, rng=np.random.default_rng(3))
     held.noise.learn_scale = False
     plain = RBMCDAFilter.from_params({**params, 'noise_model': base}, n_particles=15,
