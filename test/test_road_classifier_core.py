@@ -127,7 +127,7 @@ def test_association_posteriors_match_exact_enumeration():
                            clutter_probability=0.1, measurement_volume=20.0,
                            process_noise=0.01, initial_mean_variance=0.2,
                            prior='gamma', gamma_time_unit='steps', gamma_shape=1.5,
-                           gamma_scale=2.0, gamma_floor=0.05)
+                           gamma_scale=2.0, gamma_floor=0.05, noise_model='fixed')
     ys = np.array([[0.1, -0.2], [0.9, 0.6], [0.5, 0.2], [3.0, -2.5], [1.1, 0.4], [0.2, 0.1]])
     exact = exact_posteriors(params, ys)
     filt = RBMCDAFilter.from_params(params, n_particles=4000, rng=np.random.default_rng(3))
