@@ -75,10 +75,11 @@ def test_the_bundled_model_on_this_road_raises_the_clutter_alarm(five_surfaces):
     untrained = run_exe('friction_fusion', 'offline', tmp / 'drive', '-o', tmp / 'untrained',
                         check=True, timeout=600)
     summary = json.loads(untrained.stdout)
-    # with the default vb-full the regions widen to take the other surfaces' measurements, so
-    # fewer are clutter (measured 85 steps; 494 with fixed) and the noise watch says the rest
-    # (measured 1526 of 4200 steps, ratio 1.52 at the end)
-    assert summary['clutter_alarm_steps'] >= 50
+    # with the default fixed+scale the sensor-wide scale widens every region to take the other
+    # surfaces' measurements, so the clutter watch stays quiet (measured 0 steps; 85 with
+    # vb-full, 494 with fixed) and the noise watch says it (vb-full: 1526 of 4200 steps, ratio
+    # 1.52 at the end)
+    assert summary['clutter_alarm_steps'] == 0
     assert summary['noise_alarm_steps'] >= 1000 and summary['sensor_noise_ratio'] > 1.35
 
 
