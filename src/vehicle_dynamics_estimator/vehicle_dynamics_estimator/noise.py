@@ -28,36 +28,42 @@ SECOND_DIFFERENCE_STD = math.sqrt(6.0)
 
 
 class _Channel:
-    """Normalised second differences of one signal in a ring buffer, and their robust scale."""
+    """Normalised second differences of one signal in a ring buffer, and their robust scale.
+
+    Plain floats per sample (the 3-sample second difference of each element): numpy only in
+    :meth:`refresh`, once per second, where it takes the median of the whole window.
+    """
 
     def __init__(self, size: int, width: int = 1):
         self.values = np.zeros((size, width))
         self.count = 0
-        self.history: list = []       # the last two (value, noise std) samples
+        self.older = None             # the last two (values, noise std) samples, oldest first
+        self.newer = None
         self.scale = 1.0
 
-    def add(self, value, std, steady: bool) -> None:
-        """One evenly spaced sample ``value`` (shape (width,)) with its configured noise ``std``."""
+    def add(self, value: tuple, std: float, steady: bool) -> None:
+        """One evenly spaced sample ``value`` (a tuple of ``width`` floats) with its configured
+        noise ``std``."""
         if not steady:
-            self.history.clear()
+            self.older = self.newer = None
             return
-        self.history.append((value, std))
-        if len(self.history) < 3:
+        first, self.older, self.newer = self.older, self.newer, (value, std)
+        if first is None:
             return
-        (a, sa), (b, sb), (c, sc) = self.history[-3:]
-        self.history.pop(0)
-        # the configured std of the second difference, per element
-        model = np.sqrt(sa * sa + 4.0 * sb * sb + sc * sc)
-        if not np.all(model > 0):      # a noise model of zero: nothing to compare with
+        (a, sa), (b, sb) = first, self.older
+        # the configured std of the second difference (the same for every element)
+        model = math.sqrt(sa * sa + 4.0 * sb * sb + std * std)
+        if not model > 0:              # a noise model of zero: nothing to compare with
             return
-        ratio = (a - 2.0 * b + c) / model
-        if not np.all(np.isfinite(ratio)):
-            return
+        ratio = [(x - 2.0 * y + z) / model for x, y, z in zip(a, b, value)]
+        for r in ratio:
+            if not math.isfinite(r):
+                return
         self.values[self.count % len(self.values)] = ratio
         self.count += 1
 
     def reset(self) -> None:
-        self.history.clear()
+        self.older = self.newer = None
 
     def refresh(self, minimum: int) -> None:
         if self.count >= minimum:
@@ -106,9 +112,9 @@ class NoiseMonitor:
         even = (dt > 0 and self.last_dt == self.last_dt and abs(dt - self.last_dt) <= 0.2 * self.last_dt)
         self.last_dt = dt if dt > 0 else math.nan
         ok = steady and even
-        self.wheels.add(np.asarray(wheels, dtype=float), wheel_std, ok)
-        self.torque.add(np.array([torque]), torque_std, ok)
-        self.acceleration.add(np.array([acceleration]), acceleration_std, ok and math.isfinite(acceleration))
+        self.wheels.add(wheels, wheel_std, ok)
+        self.torque.add((torque,), torque_std, ok)
+        self.acceleration.add((acceleration,), acceleration_std, ok and math.isfinite(acceleration))
         self.samples += 1
         if self.samples % self.every == 0:
             for channel in (self.wheels, self.torque, self.acceleration):
