@@ -15,7 +15,7 @@ import numpy as np
 from . import kalman
 from .alignment import StampAligner
 from .history import RoadTypeHistory
-from .mixture import mixture_moments, truncated_mixture_moments, truncated_mixture_quantile, truncated_moments
+from .mixture import mixture_moments, truncated_mixture_quantile, truncated_moments
 from .params import FusionParameters
 
 NS_PER_S = 1_000_000_000
@@ -234,8 +234,12 @@ class FrictionFusion:
         moments and quantiles are of mixtures of truncated Gaussians, never below 0.
         """
         level = self.params.quantile_level
-        type_mu, type_variance = truncated_mixture_moments(self.weights, self.m, self.P, self.floor)
-        type_quantile = truncated_mixture_quantile(level, self.weights, self.m, self.P, self.floor)
+        # every component's truncated moments once, for the type mixtures, their quantiles'
+        # starting points, the own-type mixture and the best particle
+        moments = truncated_moments(self.m, self.P, self.floor)
+        type_mu, type_variance = mixture_moments(self.weights, *moments)
+        type_quantile = truncated_mixture_quantile(level, self.weights, self.m, self.P, self.floor,
+                                                   moments=moments)
         conservative = int(np.argmin(type_quantile))
         posterior = self.road_type_posterior()
         road_type = int(np.argmax(posterior))
@@ -251,9 +255,10 @@ class FrictionFusion:
             rows = np.arange(columns.size)
             own = (self.m[rows, columns][:, None], self.P[rows, columns][:, None],
                    self.floor[rows, columns][:, None])
-            mean, var = truncated_mixture_moments(self.weights, *own)
+            own_moments = (moments[0][rows, columns][:, None], moments[1][rows, columns][:, None])
+            mean, var = mixture_moments(self.weights, *own_moments)
             mu, variance = mean[0], var[0]
-            quantile = truncated_mixture_quantile(level, self.weights, *own)[0]
+            quantile = truncated_mixture_quantile(level, self.weights, *own, moments=own_moments)[0]
         return {
             'stamp_ns': int(stamp_ns),
             'road_type': road_type,
@@ -263,8 +268,7 @@ class FrictionFusion:
             'type_mu_variance': type_variance,
             'mu_lower_quantile': float(quantile),
             'quantile_level': float(level),
-            'mu_best_particle': float(truncated_moments(self.m[best, columns[best]], self.P[best, columns[best]],
-                                                        self.floor[best, columns[best]])[0]),
+            'mu_best_particle': float(moments[0][best, columns[best]]),
             'type_mu_lower_quantile': type_quantile,
             'type_names': list(self.type_names),
             'mu_measurements_fused': int(self.fused),

@@ -106,41 +106,52 @@ def truncated_mixture_moments(weights, means, variances, floors):
 
 
 def _distinct_components(weights, means, variances, floors):
-    """One mixture's distinct components (m, P, floor) with their summed weights.
+    """Each of K mixtures' distinct components (m, P, floor), their summed weights and the row of
+    one copy of each, all K mixtures sorted in one pass (arrays (N, K) in).
 
     Resampling copies particles, and a particle's mu filter changes only when it fuses a
-    measurement, so most of the N components of a road type are exact copies."""
-    order = np.lexsort((floors, variances, means))
-    m, P, f, w = means[order], variances[order], floors[order], weights[order]
-    new = np.ones(len(m), dtype=bool)
-    new[1:] = (m[1:] != m[:-1]) | (P[1:] != P[:-1]) | (f[1:] != f[:-1])
-    starts = np.flatnonzero(new)
-    return np.add.reduceat(w, starts), m[starts], P[starts], f[starts]
+    measurement, so most of the N components of a road type are exact copies. Returns flat
+    arrays (summed weights, m, P, floor, row) over all distinct components, mixture by mixture,
+    and ``bounds`` (K + 1,): mixture k's are ``bounds[k]:bounds[k + 1]``."""
+    n, k = means.shape
+    order = np.lexsort((floors.T, variances.T, means.T))         # (K, N): each mixture's rows sorted
+    mixture = np.arange(k)[:, None]
+    m, P, f = means[order, mixture], variances[order, mixture], floors[order, mixture]
+    new = np.ones((k, n), dtype=bool)
+    new[:, 1:] = (m[:, 1:] != m[:, :-1]) | (P[:, 1:] != P[:, :-1]) | (f[:, 1:] != f[:, :-1])
+    starts = np.flatnonzero(new)                                 # every mixture's row 0 starts one
+    summed = np.add.reduceat(weights[order].ravel(), starts)
+    bounds = np.searchsorted(starts, np.arange(k + 1) * n)
+    return summed, m.ravel()[starts], P.ravel()[starts], f.ravel()[starts], order.ravel()[starts], bounds
 
 
-def _truncated_quantile_of_one(level: float, w, m, P, f, tolerance: float, max_iterations: int) -> float:
+def _truncated_quantile_of_one(level: float, w, m, P, f, mean_t, var_t, tolerance: float,
+                               max_iterations: int) -> float:
     """The level quantile of one mixture of Gaussians truncated at their floors (scalar code:
-    after merging copies a road type has a handful of components, too few for array calls)."""
+    after merging copies a road type has a handful of components, too few for array calls);
+    ``mean_t``, ``var_t``: the components' truncated moments (arrays), for the starting point."""
+    erfc, exp = math.erfc, math.exp
     s = [math.sqrt(v) for v in P]
-    below = [0.5 * math.erfc(-(fi - mi) / (si * _SQRT2)) for mi, si, fi in zip(m, s, f)]
-    mass = [max(0.5 * math.erfc((fi - mi) / (si * _SQRT2)), 1e-300) for mi, si, fi in zip(m, s, f)]
+    below = [0.5 * erfc(-(fi - mi) / (si * _SQRT2)) for mi, si, fi in zip(m, s, f)]
+    mass = [max(0.5 * erfc((fi - mi) / (si * _SQRT2)), 1e-300) for mi, si, fi in zip(m, s, f)]
     if len(w) == 1:   # closed form: 1 - Phi(z) = (1 - level)(1 - Phi(alpha)), in the upper tail
         return max(float(m[0] - s[0] * ndtri((1.0 - level) * mass[0])), f[0])
     low = min(f)
     high = max(max(mi, fi) + 10.0 * si for mi, si, fi in zip(m, s, f))
-    mean_t, var_t = truncated_moments(np.asarray(m), np.asarray(P), np.asarray(f))
     mean = float(np.dot(w, mean_t))
     variance = float(np.dot(w, var_t + (mean_t - mean) ** 2))
     x = min(max(mean + float(ndtri(level)) * math.sqrt(variance), low), high)
-    components = list(zip(w, m, s, f, below, mass))
+    # the density's denominator per component, as the loop would compute it (same rounding)
+    components = [(wi, mi, si, fi, bi, qi, _SQRT2PI * si * qi)
+                  for wi, mi, si, fi, bi, qi in zip(w, m, s, f, below, mass)]
     older_step = previous_step = high - low
     for _ in range(max_iterations):
         cdf = density = 0.0
-        for wi, mi, si, fi, bi, qi in components:
+        for wi, mi, si, fi, bi, qi, di in components:
             if x >= fi:
                 z = (x - mi) / si
-                cdf += wi * min((0.5 * math.erfc(-z / _SQRT2) - bi) / qi, 1.0)
-                density += wi * math.exp(-0.5 * z * z) / (_SQRT2PI * si * qi)
+                cdf += wi * min((0.5 * erfc(-z / _SQRT2) - bi) / qi, 1.0)
+                density += wi * exp(-0.5 * z * z) / di
         excess = cdf - level
         if excess < 0.0:
             low = x
@@ -159,7 +170,8 @@ def _truncated_quantile_of_one(level: float, w, m, P, f, tolerance: float, max_i
 
 
 def truncated_mixture_quantile(level: float, weights, means, variances, floors,
-                               tolerance: float = 1e-10, max_iterations: int = 100) -> np.ndarray:
+                               tolerance: float = 1e-10, max_iterations: int = 100,
+                               moments=None) -> np.ndarray:
     """The ``level`` quantile of each of K mixtures of truncated Gaussians.
 
     Component i's CDF is (Phi(z) - Phi(alpha_i)) / (1 - Phi(alpha_i)) above its floor, 0 below;
@@ -167,17 +179,25 @@ def truncated_mixture_quantile(level: float, weights, means, variances, floors,
     is never below the lowest floor, hence never negative with floors >= 0. Per road type: the
     distinct components (copies merged), the closed form for one, otherwise a bracket shrunk as by
     bisection with safeguarded Newton steps (slope = the mixture density) from the moment-matched
-    Gaussian's quantile (a handful of CDF evaluations).
+    Gaussian's quantile (a handful of CDF evaluations). ``moments``: the components' truncated
+    moments (:func:`truncated_moments` of the same arrays) when the caller has them already.
     """
     if not 0.0 < level < 1.0:
         raise ValueError(f'quantile level must be in (0, 1), got {level}')
     active = weights > 0.0
     if not active.any():
         raise ValueError('mixture has no positive weight')
-    weights, means, variances, floors = weights[active], means[active], variances[active], floors[active]
+    if not active.all():
+        weights, means, variances, floors = weights[active], means[active], variances[active], floors[active]
+        if moments is not None:
+            moments = (moments[0][active], moments[1][active])
+    if moments is None:
+        moments = truncated_moments(means, variances, floors)
+    summed, m, P, f, rows, bounds = _distinct_components(weights, means, variances, floors)
     out = np.empty(means.shape[1])
     for k in range(means.shape[1]):
-        w, m, P, f = _distinct_components(weights, means[:, k], variances[:, k], floors[:, k])
-        out[k] = _truncated_quantile_of_one(level, w.tolist(), m.tolist(), P.tolist(), f.tolist(),
+        a, b = bounds[k], bounds[k + 1]
+        out[k] = _truncated_quantile_of_one(level, summed[a:b].tolist(), m[a:b].tolist(), P[a:b].tolist(),
+                                            f[a:b].tolist(), moments[0][rows[a:b], k], moments[1][rows[a:b], k],
                                             tolerance, max_iterations)
     return out
