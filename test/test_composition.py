@@ -119,3 +119,34 @@ def test_wait_set_loop_delivers_every_message_once_in_order_and_fires_timers(con
         client_node.destroy_node()
     finally:
         node.destroy_node()
+
+
+def test_wait_set_loop_answers_parameter_requests_within_its_check_period(context):
+    """The parameter services are served with the waitables, once per check_period, not in
+    every wake-up (they were half of a wake-up's cost): a request still gets its answer."""
+    import rclpy
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.executors import SingleThreadedExecutor
+
+    from friction_io.waitset import WaitSetExecutor
+    node = rclpy.create_node('waitset_params', context=context)
+    client_node = rclpy.create_node('waitset_param_client', context=context)
+    try:
+        node.declare_parameter('queue_depth', 17)
+        executor = WaitSetExecutor(context=context, check_period=0.2)
+        executor.add_node(node)
+        client = client_node.create_client(GetParameters, '/waitset_params/get_parameters')
+        client_executor = SingleThreadedExecutor(context=context)
+        client_executor.add_node(client_node)
+        deadline = time.monotonic() + 10
+        while not client.service_is_ready() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+            client_executor.spin_once(timeout_sec=0.05)
+        futures = [client.call_async(GetParameters.Request(names=['queue_depth'])) for _ in range(3)]
+        while not all(f.done() for f in futures) and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+            client_executor.spin_once(timeout_sec=0.05)
+        assert [f.result().values[0].integer_value for f in futures] == [17, 17, 17]   # all queued ones
+    finally:
+        client_node.destroy_node()
+        node.destroy_node()

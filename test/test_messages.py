@@ -184,3 +184,55 @@ def test_bag_info_counts(tmp_path):
     info = json.loads(proc.stdout)
     assert info['topics']['/road/surface']['count'] == 5
     assert info['duration_s'] == pytest.approx(0.2)
+
+
+def _field_values(cls):
+    """A value of the right kind for every field of an rclpy message class (no NaN: messages
+    compare with ==)."""
+    out = {}
+    for i, (name, slot_type) in enumerate(cls.get_fields_and_field_types().items()):
+        if name == 'header':
+            continue
+        sequence = slot_type.startswith('sequence<') or '[' in slot_type
+        base = slot_type.split('<')[-1].split('[')[0].rstrip('>')
+        size = slot_type.split('[')[1].rstrip(']') if '[' in slot_type else ''
+        n = int(size) if size else 3
+        if base in ('double', 'float'):
+            value = np.arange(n) + 0.25 + i if sequence else 1.5 + i
+        elif base == 'boolean':
+            value = [True, False, True][:n] if sequence else True
+        elif base == 'string':
+            value = ['a', 'bb', 'c'][:n] if sequence else f'text{i}'
+        else:
+            value = np.arange(n) + i if sequence else i
+        out[name] = value
+    return out
+
+
+def test_rclpy_messages_filled_slot_by_slot_equal_the_constructors():
+    """to_rclpy fills a generated message's slots itself (its constructor costs 2-3x more); the
+    message equals the one the constructor builds from the same fields, survives serialisation,
+    owns its arrays, and reads back the same through message_to_fields."""
+    import friction_msgs.msg as m
+    from rclpy.serialization import deserialize_message, serialize_message
+    from friction_io.bag import MSG_NAMES
+    from friction_io.convert import _constructor_builder, _fills_slots, _rclpy_plan, message_to_fields, to_rclpy
+    for name in MSG_NAMES:
+        cls = getattr(m, name)
+        assert _fills_slots(cls), name
+        fields = _field_values(cls)
+        fast = to_rclpy(cls, fields, 1_234_567_890_123, 'base_link')
+        built = _constructor_builder(cls, _rclpy_plan(cls))(fields, 1_234_567_890_123, 'base_link')
+        assert fast == built, name
+        assert deserialize_message(serialize_message(fast), cls) == built, name
+        assert fast.header.stamp.sec == 1234 and fast.header.stamp.nanosec == 567_890_123
+        for key, value in fields.items():
+            if isinstance(value, np.ndarray):
+                value += 1                     # the message holds its own copy
+        assert fast == built, name
+        a, b = message_to_fields(fast), message_to_fields(built)
+        assert list(a) == list(b) and list(a)[:2] == ['stamp_ns', 'frame_id'], name
+        for key in a:
+            np.testing.assert_array_equal(a[key], b[key], err_msg=f'{name}.{key}')
+    with pytest.raises(KeyError, match='FrictionEstimate: field .mu. missing'):
+        to_rclpy(m.FrictionEstimate, {k: v for k, v in _field_values(m.FrictionEstimate).items() if k != 'mu'})

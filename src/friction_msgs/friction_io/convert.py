@@ -102,32 +102,17 @@ def _normalise_ftype(ftype):
 
 def to_rclpy(msg_cls, fields: Mapping[str, Any], stamp_ns: int | None = None, frame_id: str = ''):
     """Build an rclpy message of class ``msg_cls`` from ``fields`` (same dict as :func:`to_rosbags`)."""
-    kwargs = {}
-    stamped = False
-    for name, convert in _rclpy_plan(msg_cls):
-        if convert is None:          # the header
-            if 'header' not in fields:
-                stamped = True       # from stamp_ns and frame_id, into the message's own header
-                continue
-            convert = _same
-        try:
-            value = fields[name]
-        except KeyError:
-            raise KeyError(f'{msg_cls.__name__}: field {name!r} missing from core output') from None
-        kwargs[name] = convert(value)
-    msg = msg_cls(**kwargs)
-    if stamped:
-        header = msg.header
-        header.stamp.sec, header.stamp.nanosec = split_ns(stamp_ns or 0)
-        header.frame_id = frame_id
-    return msg
+    build = _RCLPY_BUILDERS.get(msg_cls)
+    if build is None:
+        build = _RCLPY_BUILDERS[msg_cls] = _rclpy_builder(msg_cls)
+    return build(fields, stamp_ns, frame_id)
 
 
 _RCLPY_INT = {
     'octet': np.uint8, 'uint8': np.uint8, 'int8': np.int8, 'uint16': np.uint16, 'int16': np.int16,
     'uint32': np.uint32, 'int32': np.int32, 'uint64': np.uint64, 'int64': np.int64,
 }
-_RCLPY_PLANS: dict = {}
+_RCLPY_BUILDERS: dict = {}
 
 
 def _same(value):
@@ -136,15 +121,13 @@ def _same(value):
 
 def _rclpy_plan(msg_cls):
     """[(field name, converter of a core value to what the field holds)] of an rclpy message
-    class, made once per class; the header's converter is None.
+    class; the header's converter is None.
 
     A numeric sequence is built as an ``array.array`` from the numpy array's bytes: the message
     keeps it as it is (copying an array.array is a memcpy), where handing it a numpy array costs
-    a Python-level loop over its elements (100 µs for a 100-particle weight vector).
+    a Python-level loop over its elements (100 µs for a 100-particle weight vector). A fixed-size
+    array is a fresh numpy array, as the message's own setter makes it.
     """
-    plan = _RCLPY_PLANS.get(msg_cls)
-    if plan is not None:
-        return plan
     import array
     default = msg_cls()
     plan = []
@@ -176,8 +159,96 @@ def _rclpy_plan(msg_cls):
         else:
             convert = int
         plan.append((name, convert))
-    _RCLPY_PLANS[msg_cls] = plan
     return plan
+
+
+def _fills_slots(msg_cls) -> bool:
+    """True when an instance of the generated class may be filled slot by slot: its slots are
+    exactly ``_<field>`` plus ``_check_fields``, and field checks are off (ROS_PYTHON_CHECK_FIELDS
+    unset), so its setters would store the values as given."""
+    fields = msg_cls.get_fields_and_field_types()
+    slots = set(getattr(msg_cls, '__slots__', ()))
+    return slots == {f'_{name}' for name in fields} | {'_check_fields'} and msg_cls()._check_fields is False
+
+
+def _rclpy_builder(msg_cls):
+    """A function (fields, stamp_ns, frame_id) -> message for one rclpy message class.
+
+    The generated constructor runs every field's setter, makes a default of every field first
+    (a Header and a Time for the header, copies of every sequence) and imports Header on every
+    call; with checks off the setters only store. So where :func:`_fills_slots` holds, the
+    message is made without its constructor and each slot gets the converted value the setter
+    would have stored (test_messages checks both ways give equal messages and equal bytes).
+    """
+    plan = _rclpy_plan(msg_cls)
+    if not (_fills_slots(msg_cls) and all(convert is not None or _header_fills_slots(msg_cls) for _, convert in plan)):
+        return _constructor_builder(msg_cls, plan)
+    slots = [(name, f'_{name}', convert) for name, convert in plan]
+    new = msg_cls.__new__
+    header_cls = type(msg_cls().header) if any(c is None for _, c in plan) else None
+    make_header = _header_maker(header_cls) if header_cls is not None else None
+
+    def build(fields, stamp_ns, frame_id):
+        msg = new(msg_cls)
+        msg._check_fields = False
+        for name, slot, convert in slots:
+            if convert is None:                  # the header: from stamp_ns and frame_id unless given
+                value = fields['header'] if 'header' in fields else make_header(stamp_ns or 0, frame_id)
+            else:
+                try:
+                    value = convert(fields[name])
+                except KeyError:
+                    raise KeyError(f'{msg_cls.__name__}: field {name!r} missing from core output') from None
+            setattr(msg, slot, value)
+        return msg
+    return build
+
+
+def _header_fills_slots(msg_cls) -> bool:
+    header = msg_cls().header
+    return _fills_slots(type(header)) and _fills_slots(type(header.stamp))
+
+
+def _header_maker(header_cls):
+    """(stamp_ns, frame_id) -> std_msgs/Header, slot by slot (see :func:`_rclpy_builder`)."""
+    time_cls = type(header_cls().stamp)
+    new_header, new_time = header_cls.__new__, time_cls.__new__
+
+    def make(stamp_ns, frame_id):
+        stamp = new_time(time_cls)
+        stamp._check_fields = False
+        stamp._sec, stamp._nanosec = split_ns(stamp_ns)
+        header = new_header(header_cls)
+        header._check_fields = False
+        header._stamp = stamp
+        header._frame_id = str(frame_id)
+        return header
+    return make
+
+
+def _constructor_builder(msg_cls, plan):
+    """The message's own constructor (field checks on, or a class laid out otherwise)."""
+    def build(fields, stamp_ns, frame_id):
+        kwargs = {}
+        stamped = False
+        for name, convert in plan:
+            if convert is None:          # the header
+                if 'header' not in fields:
+                    stamped = True       # from stamp_ns and frame_id, into the message's own header
+                    continue
+                convert = _same
+            try:
+                value = fields[name]
+            except KeyError:
+                raise KeyError(f'{msg_cls.__name__}: field {name!r} missing from core output') from None
+            kwargs[name] = convert(value)
+        msg = msg_cls(**kwargs)
+        if stamped:
+            header = msg.header
+            header.stamp.sec, header.stamp.nanosec = split_ns(stamp_ns or 0)
+            header.frame_id = frame_id
+        return msg
+    return build
 
 
 def _strings(value):
@@ -199,45 +270,82 @@ def _array_converter(array_cls, typecode, dtype):
 
 def _numpy_converter(dtype):
     def convert(value):
-        return np.asarray(value).astype(dtype, copy=False)
+        return np.array(value, dtype=dtype)
     return convert
 
 
-_FIELD_KINDS: dict = {}
+_FIELD_READERS: dict = {}
 _HEADER, _SEQUENCE, _SCALAR = 0, 1, 2
 
 
 def message_to_fields(msg) -> dict:
     """A rosbags or rclpy message -> dict of its top-level fields (arrays as numpy), header as stamp_ns."""
-    kinds = _FIELD_KINDS.get(type(msg))
-    if kinds is None:
-        kinds = _FIELD_KINDS[type(msg)] = _field_kinds(msg)
-    out = {}
-    for name, kind in kinds:
-        value = getattr(msg, name)
-        if kind == _SCALAR:
-            out[name] = value
-        elif kind == _HEADER:
-            out['stamp_ns'] = stamp_to_ns(value.stamp)
-            out['frame_id'] = value.frame_id
+    read = _FIELD_READERS.get(type(msg))
+    if read is None:
+        read = _FIELD_READERS[type(msg)] = _field_reader(msg)
+    return read(msg)
+
+
+def _field_reader(msg):
+    """The function message -> fields of one message class: every attribute read in one
+    ``attrgetter`` call, then the header turned into ``stamp_ns`` and ``frame_id`` (first, as
+    the header is) and the sequences into numpy arrays (lists for strings)."""
+    import operator
+    kinds = _field_kinds(msg)
+    getter = operator.attrgetter(*(attribute for _, attribute, _ in kinds))
+    get = getter if len(kinds) > 1 else (lambda m: (getter(m),))
+    names = [name for name, _, _ in kinds]
+    sequences = [(i, name) for i, (name, _, kind) in enumerate(kinds) if kind == _SEQUENCE]
+    headers = [i for i, (_, _, kind) in enumerate(kinds) if kind == _HEADER]
+    header_first = headers == [0]
+    if not header_first and headers:           # a header elsewhere: build the dict in field order
+        def read(m):
+            out = {}
+            for (name, _, kind), value in zip(kinds, get(m)):
+                if kind == _HEADER:
+                    out['stamp_ns'] = stamp_to_ns(value.stamp)
+                    out['frame_id'] = value.frame_id
+                else:
+                    out[name] = value
+            return _sequences(out, sequences, get(m))
+        return read
+    rest = names[1:] if header_first else names
+
+    def read(m):
+        values = get(m)
+        if header_first:
+            header = values[0]
+            out = {'stamp_ns': stamp_to_ns(header.stamp), 'frame_id': header.frame_id}
+            out.update(zip(rest, values[1:]))
         else:
-            out[name] = list(value) if (len(value) and isinstance(value[0], str)) else np.asarray(value)
+            out = dict(zip(rest, values))
+        return _sequences(out, sequences, values)
+    return read
+
+
+def _sequences(out: dict, sequences, values) -> dict:
+    for i, name in sequences:
+        value = values[i]
+        out[name] = list(value) if (len(value) and isinstance(value[0], str)) else np.asarray(value)
     return out
 
 
 def _field_kinds(msg) -> list:
-    """[(field name, header/sequence/scalar)] of a message's class: rclpy from its slot types,
-    rosbags (dataclasses) from its field types."""
+    """[(field name, attribute read, header/sequence/scalar)] of a message's class: rclpy from its
+    slot types (read from its slots, not through its properties, where :func:`_fills_slots`
+    says the slots hold the fields), rosbags (dataclasses) from its field types."""
     if hasattr(msg, 'get_fields_and_field_types'):
         def sequence(name, slot_type):
             return slot_type.startswith('sequence<') or '[' in slot_type
         items = msg.get_fields_and_field_types().items()
+        prefix = '_' if _fills_slots(type(msg)) else ''
     else:
         def sequence(name, _field):
             value = getattr(msg, name)
             return isinstance(value, (list, tuple, np.ndarray)) or type(value).__name__ == 'array'
         items = msg.__dataclass_fields__.items()
-    return [(name, _HEADER if name == 'header' else _SEQUENCE if sequence(name, detail) else _SCALAR)
+        prefix = ''
+    return [(name, prefix + name, _HEADER if name == 'header' else _SEQUENCE if sequence(name, detail) else _SCALAR)
             for name, detail in items]
 
 

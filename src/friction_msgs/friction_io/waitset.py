@@ -8,16 +8,18 @@ nodes of this system need none of that: one thread, plain callbacks, no futures.
 - builds the rcl wait set once and rebuilds it only when a node's entities change (looked at
   once per ``check_period``, 1 s: an entity created later, say a /clock subscription when
   ``use_sim_time`` is switched on, is served within a second);
-- waits on it; then fires ready timers, answers ready services (parameters) and takes from each
-  ready subscription every message already queued (at most ``max_batch``), in order, calling its
-  callback directly with each;
-- serves the waitables (the QoS event handlers rclpy gives each publisher and subscription, 26
-  in the composed graph, whose only job is to log an incompatible peer) once per
-  ``check_period`` too, in a wait set of their own: in every wake-up they cost more than the
-  rest of the wait together.
+- waits on it; then fires ready timers and takes from each ready subscription every message
+  already queued (at most ``max_batch``), in order, calling its callback directly with each;
+- serves the services and the waitables once per ``check_period`` too, in a wait set of their
+  own: the services are the parameter services rclpy gives every node (7 per node, 21 in the
+  composed graph: a ``ros2 param`` request is answered within ``check_period``), the waitables
+  the QoS event handlers it gives each publisher and subscription (26 in the composed graph,
+  whose only job is to log an incompatible peer). In every wake-up the waitables cost more than
+  the rest of the wait together, and the services more than half of it (measured 130 against
+  50 µs per wake-up with and without them in the wait set).
 
-Every message is taken and delivered once, in the order its subscription queued it; timers,
-services and the other subscriptions get their turn at least every ``max_batch`` messages.
+Every message is taken and delivered once, in the order its subscription queued it; timers and
+the other subscriptions get their turn at least every ``max_batch`` messages.
 Clients (whose responses complete futures) are not served: :meth:`add_node` refuses a node with
 one. Shutdown of the context (SIGINT, SIGTERM, ``rclpy.shutdown``) ends :meth:`spin` with
 ``ExternalShutdownException``, as rclpy's executors do.
@@ -76,20 +78,18 @@ class WaitSetExecutor:
         if now >= self._next_check:
             self._next_check = now + self.check_period
             self._refresh()
-            self._serve_waitables()
+            self._serve_slow()
         # wake up for the next check at the latest
         timeout_ns = int(max(self._next_check - time.monotonic(), 0.0) * 1e9)
         if timeout_sec is not None:
             timeout_ns = min(timeout_ns, int(timeout_sec * 1e9))
-        wait_set, (subscriptions, timers, services) = self._wait_set, self._plan
+        wait_set, (subscriptions, timers, _) = self._wait_set, self._plan
         wait_set.clear_entities()
         try:
             for sub, _ in subscriptions:
                 wait_set.add_subscription(sub.handle)
             for timer in timers:
                 wait_set.add_timer(timer.handle)
-            for srv in services:
-                wait_set.add_service(srv.handle)
             wait_set.add_guard_condition(self._wake.handle)
             wait_set.add_guard_condition(self._sigint.handle)
         except InvalidHandle:   # an entity destroyed since the plan was made
@@ -99,26 +99,19 @@ class WaitSetExecutor:
         if not self.context.ok():
             return
         try:
-            self._run_ready(wait_set, subscriptions, timers, services)
+            self._run_ready(wait_set, subscriptions, timers)
         except Exception:
             if self.context.ok():
                 raise
             # shut down (SIGINT, SIGTERM) in the middle of a callback: its publishers are gone
 
-    def _run_ready(self, wait_set, subscriptions, timers, services) -> None:
+    def _run_ready(self, wait_set, subscriptions, timers) -> None:
         ready = wait_set.get_ready_entities('timer')
         if ready:
             for timer in timers:
                 if timer.handle.pointer in ready and timer.handle.is_timer_ready():
                     timer.handle.call_timer()
                     timer.callback()
-        ready = wait_set.get_ready_entities('service')
-        if ready:
-            for srv in services:
-                if srv.handle.pointer in ready:
-                    request, header = srv.handle.service_take_request(srv.srv_type.Request)
-                    if header is not None:
-                        srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
         ready = wait_set.get_ready_entities('subscription')
         if ready:
             batch, ok = self.max_batch, self.context.ok
@@ -158,29 +151,40 @@ class WaitSetExecutor:
             services += list(node.services)
             waitables += list(node.waitables)
         handle = self.context.handle
-        wait_set = _rclpy.WaitSet(len(subscriptions), 2, len(timers), 0, len(services), 0, handle)
+        wait_set = _rclpy.WaitSet(len(subscriptions), 2, len(timers), 0, 0, 0, handle)
         count = NumberOfEntities()
         for waitable in waitables:
             count += waitable.get_num_entities()
         waitable_set = _rclpy.WaitSet(count.num_subscriptions, count.num_guard_conditions,
-                                      count.num_timers, count.num_clients, count.num_services,
-                                      count.num_events, handle)
+                                      count.num_timers, count.num_clients,
+                                      count.num_services + len(services), count.num_events, handle)
         return (subscriptions, timers, services), wait_set, waitables, waitable_set
 
-    def _serve_waitables(self) -> None:
-        """Run the waitables that are ready now (no waiting)."""
+    def _serve_slow(self) -> None:
+        """Answer the service requests and run the waitables that are ready now (no waiting)."""
         from rclpy.exceptions import InvalidHandle
-        if not self._waitables:
+        services = self._plan[2]
+        if not (self._waitables or services):
             return
         wait_set = self._waitable_set
         wait_set.clear_entities()
         try:
+            for srv in services:
+                wait_set.add_service(srv.handle)
             for waitable in self._waitables:
                 waitable.add_to_wait_set(wait_set)
         except InvalidHandle:
             self._key = None
             return
         wait_set.wait(0)
+        ready = wait_set.get_ready_entities('service')
+        for srv in services:
+            if srv.handle.pointer in ready:
+                while True:           # every request queued since the last look
+                    request, header = srv.handle.service_take_request(srv.srv_type.Request)
+                    if header is None:
+                        break
+                    srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
         for waitable in self._waitables:
             if waitable.is_ready(wait_set):
                 _run_coroutine(waitable.execute(waitable.take_data()))
