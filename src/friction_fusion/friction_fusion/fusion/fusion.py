@@ -238,8 +238,19 @@ class FrictionFusion:
         # starting points, the own-type mixture and the best particle
         moments = truncated_moments(self.m, self.P, self.floor)
         type_mu, type_variance = mixture_moments(self.weights, *moments)
-        type_quantile = truncated_mixture_quantile(level, self.weights, self.m, self.P, self.floor,
-                                                   moments=moments)
+        rows = np.arange(self.known.size)
+        typed = bool((self.known > 0).all())
+        if typed:
+            # no particle falls back to the conservative type, so the own-type mixture's column
+            # is known now: its quantile is solved with the types', in one pass
+            columns = self.known - 1
+            stacked = [np.concatenate((a, a[rows, columns][:, None]), axis=1)
+                       for a in (self.m, self.P, self.floor, *moments)]
+            quantiles = truncated_mixture_quantile(level, self.weights, *stacked[:3], moments=stacked[3:])
+            type_quantile, own_quantile = quantiles[:-1], quantiles[-1]
+        else:
+            type_quantile = truncated_mixture_quantile(level, self.weights, self.m, self.P, self.floor,
+                                                       moments=moments)
         conservative = int(np.argmin(type_quantile))
         posterior = self.road_type_posterior()
         road_type = int(np.argmax(posterior))
@@ -247,18 +258,21 @@ class FrictionFusion:
         none_yet = float(self.weights[(self.known == 0) & ~self.unknown].sum())
         self.unknown_road_steps += int(road_type == 0 and float(self.weights[self.unknown].sum()) > none_yet)
         best = int(np.argmax(self.weights))
-        columns = np.where(self.known > 0, self.known - 1, conservative)
+        if not typed:
+            columns = np.where(self.known > 0, self.known - 1, conservative)
         if road_type == 0:
             mu, variance, quantile = (type_mu[conservative], type_variance[conservative],
                                       type_quantile[conservative])
         else:
-            rows = np.arange(columns.size)
-            own = (self.m[rows, columns][:, None], self.P[rows, columns][:, None],
-                   self.floor[rows, columns][:, None])
             own_moments = (moments[0][rows, columns][:, None], moments[1][rows, columns][:, None])
             mean, var = mixture_moments(self.weights, *own_moments)
             mu, variance = mean[0], var[0]
-            quantile = truncated_mixture_quantile(level, self.weights, *own, moments=own_moments)[0]
+            if typed:
+                quantile = own_quantile
+            else:
+                own = (self.m[rows, columns][:, None], self.P[rows, columns][:, None],
+                       self.floor[rows, columns][:, None])
+                quantile = truncated_mixture_quantile(level, self.weights, *own, moments=own_moments)[0]
         return {
             'stamp_ns': int(stamp_ns),
             'road_type': road_type,
