@@ -15,7 +15,7 @@ import math
 from collections import deque
 
 import numpy as np
-from scipy.stats import chi2
+from scipy.special import gammaincinv
 from .rbmcda import FilterError
 
 REASONS = ('stamp_backwards', 'invalid_values', 'filter_error')
@@ -90,7 +90,9 @@ class NoiseWatch:
         self.inverse = np.linalg.inv(covariances)                       # (C, d, d)
         self.component_type = np.asarray(component_type)
         self.recent: deque = deque(maxlen=window)
-        self.chi2_median = float(chi2.median(covariances.shape[-1]))
+        # the median of chi2_d as scipy.stats.chi2.median computes it (2 P^-1(d/2, 1/2)), without
+        # importing scipy.stats (about a second of start-up in every node and tool)
+        self.chi2_median = float(2.0 * gammaincinv(covariances.shape[-1] / 2.0, 0.5))
         self.high, self.low = float(high), float(low)
         self.alarm_steps = 0
 

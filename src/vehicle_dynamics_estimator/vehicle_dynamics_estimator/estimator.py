@@ -43,6 +43,7 @@ from .slip_stiffness import SlipStiffnessFilter
 SOURCE_LONGITUDINAL = 0
 SOURCE_LATERAL = 1
 NAN = math.nan
+_CONDITION_COUNTERS = {c: f'condition_{name}' for c, name in cond.CONDITION_NAMES.items()}
 
 
 class VehicleDynamicsEstimator:
@@ -169,7 +170,7 @@ class VehicleDynamicsEstimator:
         condition = self.classifier.classify(t, dt, ground_speed, torque, bool(sample['brake_active']), steer,
                                              yaw_rate, lateral_acc if math.isfinite(lateral_acc) else 0.0,
                                              slip, self.front_acc, acc)
-        self.counters[f'condition_{cond.CONDITION_NAMES[condition]}'] += 1
+        self.counters[_CONDITION_COUNTERS[condition]] += 1
         self._monitor_noise(dt, condition, braking, wheels, torque, acc_sensor)
 
         # rolling-radius ratio: free rolling, steady speed

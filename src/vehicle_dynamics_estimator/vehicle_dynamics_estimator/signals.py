@@ -30,7 +30,7 @@ class SignalValidator:
         """Return (rejection reason or None, wheel speeds as a 4-tuple of floats)."""
         try:
             stamp = int(sample['stamp_ns'])
-            wheels = tuple(float(w) for w in sample['wheel_speed'])
+            wheels = tuple(map(float, sample['wheel_speed']))
             torque = float(sample['driveshaft_torque'])
             steer = float(sample['steering_angle'])
             yaw = float(sample['yaw_rate'])
@@ -43,16 +43,19 @@ class SignalValidator:
         if self.last_stamp_ns is not None and stamp <= self.last_stamp_ns:
             return 'stamp_not_increasing', wheels
         self.last_stamp_ns = stamp
-        if not all(math.isfinite(w) for w in wheels):
+        isfinite = math.isfinite
+        w0, w1, w2, w3 = wheels        # per sample at 100 Hz: unrolled, no generator per wheel
+        if not (isfinite(w0) and isfinite(w1) and isfinite(w2) and isfinite(w3)):
             return 'nan_wheel_speed', wheels
-        if not math.isfinite(torque):
+        if not isfinite(torque):
             return 'nan_torque', wheels
-        if not (math.isfinite(steer) and math.isfinite(yaw)):
+        if not (isfinite(steer) and isfinite(yaw)):
             return 'nan_steering_or_yaw', wheels
         if self.last_wheels is not None:
             dt = (stamp - self.last_accepted_ns) * 1e-9
             limit = self.max_wheel_acceleration * dt
-            if any(abs(w - w0) > limit for w, w0 in zip(wheels, self.last_wheels)):
+            v0, v1, v2, v3 = self.last_wheels
+            if abs(w0 - v0) > limit or abs(w1 - v1) > limit or abs(w2 - v2) > limit or abs(w3 - v3) > limit:
                 self.consecutive_spikes += 1
                 if self.consecutive_spikes < self.spike_reset_samples:
                     return 'wheel_speed_spike', wheels
