@@ -15,7 +15,7 @@ import numpy as np
 from . import kalman
 from .alignment import StampAligner
 from .history import RoadTypeHistory
-from .mixture import mixture_moments, truncated_mixture_moments, truncated_mixture_quantile, truncated_moments
+from .mixture import mixture_moments, truncated_mixture_quantile, truncated_moments
 from .params import FusionParameters
 
 NS_PER_S = 1_000_000_000
@@ -275,8 +275,25 @@ class FrictionFusion:
         moments and quantiles are of mixtures of truncated Gaussians, never below 0.
         """
         level = self.params.quantile_level
-        type_mu, type_variance = truncated_mixture_moments(self.weights, self.m, self.P, self.floor)
-        type_quantile = truncated_mixture_quantile(level, self.weights, self.m, self.P, self.floor)
+        # every component's truncated moments once, for the type mixtures, their quantiles'
+        # starting points, the own-type mixture and the best particle
+        moments = truncated_moments(self.m, self.P, self.floor)
+        type_mu, type_variance = mixture_moments(self.weights, *moments)
+        rows = np.arange(self.known.size)
+        # every particle has a type and a measured one (a born type no mu has reached is not):
+        # no particle falls back to the conservative type
+        typed = bool((self.known > 0).all()) and bool(self.measured[rows, self.known - 1].all())
+        if typed:
+            # no particle falls back to the conservative type, so the own-type mixture's column
+            # is known now: its quantile is solved with the types', in one pass
+            columns = self.known - 1
+            stacked = [np.concatenate((a, a[rows, columns][:, None]), axis=1)
+                       for a in (self.m, self.P, self.floor, *moments)]
+            quantiles = truncated_mixture_quantile(level, self.weights, *stacked[:3], moments=stacked[3:])
+            type_quantile, own_quantile = quantiles[:-1], quantiles[-1]
+        else:
+            type_quantile = truncated_mixture_quantile(level, self.weights, self.m, self.P, self.floor,
+                                                       moments=moments)
         conservative = int(np.argmin(type_quantile))
         posterior = self.road_type_posterior()
         road_type = int(np.argmax(posterior))
@@ -284,19 +301,23 @@ class FrictionFusion:
         none_yet = float(self.weights[(self.known == 0) & ~self.unknown].sum())
         self.unknown_road_steps += int(road_type == 0 and float(self.weights[self.unknown].sum()) > none_yet)
         best = int(np.argmax(self.weights))
-        columns = np.where(self.known > 0, self.known - 1, conservative)
-        # a born type no mu has reached yet is as unknown as an unknown road: the conservative type
-        columns = np.where(self.measured[np.arange(columns.size), columns], columns, conservative)
+        if not typed:
+            columns = np.where(self.known > 0, self.known - 1, conservative)
+            # a born type no mu has reached yet is as unknown as an unknown road: the conservative type
+            columns = np.where(self.measured[rows, columns], columns, conservative)
         if road_type == 0:
             mu, variance, quantile = (type_mu[conservative], type_variance[conservative],
                                       type_quantile[conservative])
         else:
-            rows = np.arange(columns.size)
-            own = (self.m[rows, columns][:, None], self.P[rows, columns][:, None],
-                   self.floor[rows, columns][:, None])
-            mean, var = truncated_mixture_moments(self.weights, *own)
+            own_moments = (moments[0][rows, columns][:, None], moments[1][rows, columns][:, None])
+            mean, var = mixture_moments(self.weights, *own_moments)
             mu, variance = mean[0], var[0]
-            quantile = truncated_mixture_quantile(level, self.weights, *own)[0]
+            if typed:
+                quantile = own_quantile
+            else:
+                own = (self.m[rows, columns][:, None], self.P[rows, columns][:, None],
+                       self.floor[rows, columns][:, None])
+                quantile = truncated_mixture_quantile(level, self.weights, *own, moments=own_moments)[0]
         return {
             'stamp_ns': int(stamp_ns),
             'road_type': road_type,
@@ -306,8 +327,7 @@ class FrictionFusion:
             'type_mu_variance': type_variance,
             'mu_lower_quantile': float(quantile),
             'quantile_level': float(level),
-            'mu_best_particle': float(truncated_moments(self.m[best, columns[best]], self.P[best, columns[best]],
-                                                        self.floor[best, columns[best]])[0]),
+            'mu_best_particle': float(moments[0][best, columns[best]]),
             'type_mu_lower_quantile': type_quantile,
             'type_names': list(self.type_names),
             'mu_measurements_fused': int(self.fused),
