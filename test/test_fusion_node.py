@@ -143,10 +143,10 @@ def test_a_silent_tyre_stream_releases_the_step_after_the_wait(graph):
     assert time.monotonic() - start > PATIENT
     estimate = received['estimates'][0]
     assert estimate.header.stamp.sec == 0 and estimate.header.stamp.nanosec == 0
-    # the priors (variance 0.1 each), truncated at 0: friction is not negative
+    # the priors (std 0.4 of each mu), truncated at 0: friction is not negative
     from friction_fusion.fusion.mixture import truncated_moments
     prior = np.array([1.0, 0.7, 0.3, 0.1])
-    np.testing.assert_allclose(estimate.type_mu, truncated_moments(prior, np.full(4, 0.1), np.zeros(4))[0])
+    np.testing.assert_allclose(estimate.type_mu, truncated_moments(prior, (0.4 * prior) ** 2, np.zeros(4))[0])
     assert np.all(np.asarray(estimate.type_mu_lower_quantile) >= 0.0)
     assert node.pipeline.counters()['forced_steps'] == 1
 

@@ -9,7 +9,8 @@ FIGURES = ['fig4_force_slip.png', 'fig5_regions.png', 'fig6_classification.png',
 
 def test_plot_writes_the_five_figures(tmp_path):
     bag = ROOT / 'bags' / 'calibration'
-    run_exe('friction_fusion', 'offline', bag, '-o', tmp_path / 'out', check=True, timeout=300)
+    # the figures, not the filter, are under test: few particles do
+    run_exe('friction_fusion', 'offline', bag, '-o', tmp_path / 'out', '--particles', '10', check=True, timeout=300)
     proc = run_exe('friction_fusion', 'plot', bag, tmp_path / 'out', '-o', tmp_path / 'plots',
                    '--type', 'wet_tarmac', check=True, timeout=300)
     assert proc.stdout.split() == [str(tmp_path / 'plots' / name) for name in FIGURES]

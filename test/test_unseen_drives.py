@@ -88,7 +88,9 @@ def test_vehicle_dynamics_mu_on_the_unseen_drive(unseen_run):
     """Goal: overestimates by more than 0.2 at most 1 % of the valid μ; a small median error."""
     _, summary, figures, _ = unseen_run
     vd = figures['vehicle_dynamics']
-    assert vd['valid_mu'] >= 6, vd                                    # measured 9 (a forced launch per segment)
+    # measured 5 since the combined-slip fit (issue 10: one fit more, rejected as a misfit, at its
+    # bound or without force span), 6 before it, 9 in the first version of this drive
+    assert vd['valid_mu'] >= 5, vd
     assert vd['valid_mu'] == summary['fusion']['valid_mu']
     assert vd['overestimates_over_0.2'] <= 0.01 * vd['valid_mu'], vd  # i.e. none; measured 0
     assert vd['median_abs_error'] <= 0.02, vd                         # measured 0.0047

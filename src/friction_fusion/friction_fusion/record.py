@@ -47,7 +47,8 @@ def main(argv=None) -> int:
 
 def record(writer: FlushingBagWriter, topics, args, ros_args) -> int:
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from friction_io.waitset import WaitSetExecutor
+    from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
     # Our own SIGINT/SIGTERM handling: rclpy's would invalidate the context mid-spin, and the
     # bag must be drained and closed cleanly whatever stops the recorder.
@@ -59,7 +60,10 @@ def record(writer: FlushingBagWriter, topics, args, ros_args) -> int:
     types = _resolve_types(node, topics, args.discover)
     last_rx = [None]
     qos = reliable_qos(depth=5000)
-    executor = SingleThreadedExecutor()
+    # the wait-set loop takes every message queued on a subscription in one wake-up (rclpy's
+    # executors one per wake-up): a recorder must keep up with the fastest publisher, or a
+    # keep-last publisher history overwrites what it has not taken yet
+    executor = WaitSetExecutor(context=node.context)
     executor.add_node(node)
     status = 0
     with writer:

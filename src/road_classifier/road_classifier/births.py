@@ -240,6 +240,8 @@ class Births:
         if noise_state:
             initial = noise.initial_state(1)
             for key, values in noise_state.items():
+                if values.ndim < 2:     # per particle, not per component (sensor_scale.py):
+                    continue            # a born type is seen by the same sensor, with its scale
                 values[rows, comps] = initial[key][0, comps]
 
     def outputs(self, means: np.ndarray, R: np.ndarray, weights: np.ndarray, regions):
