@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .noise import kalman_update, symmetrise
+from .noise import FullVBNoise, kalman_update, symmetrise
 
 
 class _TrainedShape:
@@ -74,20 +74,12 @@ class _TrainedShape:
         return {}
 
 
-class _WishartShape:
-    """Σ_c ~ IW(ν, V) per (particle, component), as noise.FullVBNoise (vb-full+scale)."""
+class _WishartShape(FullVBNoise):
+    """Σ_c ~ IW(ν, V) per (particle, component): noise.FullVBNoise's state, prior and covariance,
+    with the steps the scale's update needs (vb-full+scale)."""
 
     def __init__(self, R: np.ndarray, forgetting: float, prior_strength: float):
-        self.R0 = symmetrise(np.asarray(R, dtype=float))
-        self.rho = float(forgetting)
-        self.nu0 = float(prior_strength)
-
-    def initial_state(self, n: int) -> dict:
-        nu = np.full((n, self.R0.shape[0]), self.nu0)
-        return {'nu': nu, 'V': nu[..., None, None] * self.R0}
-
-    def covariance(self, state: dict) -> np.ndarray:
-        return state['V'] / state['nu'][..., None, None]                  # (N, C, d, d)
+        super().__init__(R, forgetting=forgetting, prior_strength=prior_strength)
 
     def entries(self, state: dict) -> np.ndarray:
         return state['V'].transpose(2, 3, 0, 1) / state['nu']             # (d, d, N, C)
