@@ -242,7 +242,8 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
         from road_classifier.model_file import write_model
         try:
             write_model(save_model, classifier.params, last, classifier.type_names,
-                        estimates[-1] if estimates else None, comment=f'offline {in_bag}')
+                        estimates[-1] if estimates else None, comment=f'offline {in_bag}',
+                        fusion_process_noise=pipeline.fusion.process_noise)
         except OSError as exc:
             raise UserError(f'--save-model: {exc}') from None
         summary['saved_model'] = str(save_model)

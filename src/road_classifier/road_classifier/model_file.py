@@ -7,7 +7,7 @@ hold (weighted over them, as ``/road/classification`` reports them). :func:`writ
 writes it as a ``classifier_node`` section (every key, as ``road_classifier train`` does) and,
 given the fusion's estimate, a ``fusion_node`` section whose prior mu of each type is the
 fusion's current mixture mean and variance. Both the nodes and the offline tools accept the
-file; a born type can be renamed by editing ``type_names`` in both sections.
+file; ``road_classifier train --model`` retrains it and renames its types (retrain.py).
 """
 from __future__ import annotations
 
@@ -34,15 +34,19 @@ def current_model(params: dict, result, type_names) -> dict:
 
 
 def write_model(path, params: dict, result, type_names, fusion_estimate: dict | None = None,
-                comment: str = '') -> dict:
+                comment: str = '', fusion_process_noise=None) -> dict:
     """Write :func:`current_model` (and the fusion's mu of each type) to ``path``; returns the
-    document written."""
+    document written. ``fusion_process_noise``: the fusion's process noise of each type (born
+    ones included), written with the estimate so the section configures the fusion whole."""
     document = to_ros_parameters(current_model(params, result, type_names))
     if fusion_estimate is not None:
         document['fusion_node'] = {'ros__parameters': {
             'type_names': list(type_names),
             'prior_mu': [float(v) for v in fusion_estimate['type_mu']],
             'prior_mu_variance': [float(v) for v in fusion_estimate['type_mu_variance']]}}
+        if fusion_process_noise is not None:
+            document['fusion_node']['ros__parameters']['process_noise'] = [
+                float(v) for v in fusion_process_noise]
     text = yaml.safe_dump(document, sort_keys=False, width=100)
     header = '# road model saved on line (road_classifier model_file)' + (f': {comment}' if comment else '')
     Path(path).write_text(header + '\n' + text)

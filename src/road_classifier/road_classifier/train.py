@@ -23,6 +23,13 @@ configures the whole graph (``offline --params``, or ``--params-file`` for all t
 config/fusion.yaml where that file knows the name; a surface it does not know gets the broad
 prior mu 0.65, variance 0.16 (std 0.4: anything from ice to dry tarmac; the 5 % lower quantile
 is then 0 until the type's friction is measured). ``--no-fusion-section`` leaves it out.
+
+``--model SAVED.yaml`` starts from a kept model (one the classifier saved with its born types,
+or any trained file): label k of the bag is type k of its ``type_names``; the types the bag
+labels are fitted as above, the others keep the saved regions exactly; the volume box holds
+every region, the kept ones included; the saved settings and the fusion section's prior mu
+(the fusion's learnt mu) are kept (retrain.py). ``--rename new_1=slush`` renames types in both
+sections. With ``--model`` the bag may be left out: the saved model is written again, renamed.
 """
 from __future__ import annotations
 
@@ -78,30 +85,46 @@ def fit_mixture(values: np.ndarray, k: int, rng: np.random.Generator, iterations
 
 
 def fit_road_model(values: np.ndarray, labels: np.ndarray, type_names: list, components: int = 1,
-                   seed: int = 0) -> dict:
-    """Road-model parameters (the MODEL_KEYS plus the derived settings) from labelled samples."""
+                   seed: int = 0, kept: dict | None = None) -> dict:
+    """Road-model parameters (the MODEL_KEYS plus the derived settings) from labelled samples.
+
+    ``kept`` ({type id: (weights (k,), means (k,d), covariances (k,d,d))}, retrain.py): types
+    whose regions are taken as they are instead of fitted (a saved model's types the bag does
+    not label). Their mixture's mean and standard deviation widen the volume box like a fitted
+    type's; having no samples here, they inform neither initial_mean_variance nor process_noise.
+    """
+    kept = kept or {}
     rng = np.random.default_rng(seed)
     d = values.shape[1]
-    ctype, cweight, means, covs, stds, counts = [], [], [], [], [], []
+    ctype, cweight, means, covs = [], [], [], []
+    box_means, box_stds, stds, counts = [], [], [], []
     for j in range(1, len(type_names) + 1):
-        rows = values[labels == j]
-        if len(rows) == 0:
-            raise ValueError(f'no labelled measurements of road type {j} ({type_names[j - 1]})')
-        try:
-            w, m, c = fit_mixture(rows, components, rng)
-        except (ValueError, np.linalg.LinAlgError) as exc:
-            raise ValueError(f'road type {type_names[j - 1]}: {exc}') from None
+        if j in kept:
+            w, m, c = (np.asarray(a, dtype=float) for a in kept[j])
+            centre = w @ m                                   # the mixture's moments
+            spread = np.einsum('k,kij->ij', w, c + np.einsum('ki,kj->kij', m - centre, m - centre))
+            box_means.append(centre)
+            box_stds.append(np.sqrt(np.diag(spread)))
+        else:
+            rows = values[labels == j]
+            if len(rows) == 0:
+                raise ValueError(f'no labelled measurements of road type {j} ({type_names[j - 1]})')
+            try:
+                w, m, c = fit_mixture(rows, components, rng)
+            except (ValueError, np.linalg.LinAlgError) as exc:
+                raise ValueError(f'road type {type_names[j - 1]}: {exc}') from None
+            std = np.sqrt(np.diag(np.cov(rows.T).reshape(d, d)))
+            box_means.append(rows.mean(0))
+            box_stds.append(std)
+            stds.append(std)
+            counts.append(len(rows))
         ctype += [j] * len(w)
-        cweight += w.tolist()
-        means.append(m)
-        covs.append(c)
-        std = np.sqrt(np.diag(np.cov(rows.T).reshape(d, d)))
-        stds.append(std)
-        counts.append(len(rows))
+        cweight += np.asarray(w, dtype=float).tolist()
+        means.append(np.asarray(m, dtype=float).reshape(-1, d))
+        covs.append(np.asarray(c, dtype=float).reshape(-1, d, d))
     means, covs = np.concatenate(means), np.concatenate(covs)
-    stds = np.array(stds)
-    type_means = np.array([values[labels == j].mean(0) for j in range(1, len(type_names) + 1)])
-    low, high = (type_means - 4 * stds).min(0), (type_means + 4 * stds).max(0)
+    stds, box_means, box_stds = np.array(stds), np.array(box_means), np.array(box_stds)
+    low, high = (box_means - 4 * box_stds).min(0), (box_means + 4 * box_stds).max(0)
     size = high - low
     volume = float(np.prod(1.2 * size))
     sigma = float(np.median(stds))
@@ -165,52 +188,90 @@ def fusion_section(type_names: list) -> dict | None:
 def main(argv=None):
     parser = argparse.ArgumentParser(prog='road_classifier train', description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('calib_bag', help='labelled bag with /road/surface and /ground_truth/road')
+    parser.add_argument('calib_bag', nargs='?',
+                        help='labelled bag with /road/surface and /ground_truth/road (optional '
+                             'with --model: then the saved model is only renamed and written again)')
     parser.add_argument('-o', '--output', required=True, help='parameter file to write (YAML)')
+    parser.add_argument('--model', metavar='SAVED.yaml',
+                        help='start from this classifier parameter file (saved on line or trained): '
+                             'types the bag does not label keep its regions (see retrain.py)')
+    parser.add_argument('--rename', metavar='OLD=NEW,...',
+                        help='rename road types in both sections, e.g. new_1=slush')
     parser.add_argument('--components', type=int, default=1, help='Gaussian components per type')
-    parser.add_argument('--type-names', default=','.join(DEFAULT_NAMES),
-                        help='comma-separated names of types 1..T (default %(default)s)')
+    parser.add_argument('--type-names', default=None,
+                        help=f'comma-separated names of types 1..T (default {",".join(DEFAULT_NAMES)}; '
+                             'with --model the saved names, and new names may follow them)')
     parser.add_argument('--seed', type=int, default=0, help='seed of the EM start')
-    parser.add_argument('--noise-model', choices=SETTINGS['noise_model'].choices,
-                        default=SETTINGS['noise_model'].default,
-                        help='region covariance model written to the file (default %(default)s: '
-                             'follows a sensor noisier than on this calibration drive)')
+    parser.add_argument('--noise-model', choices=SETTINGS['noise_model'].choices, default=None,
+                        help=f'region covariance model written to the file (default '
+                             f'{SETTINGS["noise_model"].default}: follows a sensor noisier than on '
+                             f'this calibration drive; with --model the saved one)')
     parser.add_argument('--no-fusion-section', action='store_true',
                         help='write only the classifier_node section')
     args = parser.parse_args(argv)
+    # retrain builds on this module's fitting, hence imported here
+    from .retrain import (load_saved, output_type_names, parse_renames, renamed,
+                          retrained_fusion_section, retrained_model)
     if args.components < 1:
         raise UserError('--components must be at least 1')
+    if args.calib_bag is None and args.model is None:
+        raise UserError('a calibration bag is needed (or --model SAVED.yaml to rename or '
+                        're-export a saved model)')
     output = Path(args.output)
     if not output.parent.exists():
         raise UserError(f'output directory {output.parent} does not exist')
-    names = [n.strip() for n in args.type_names.split(',') if n.strip()]
-    values, labels, n_clutter = read_labelled(args.calib_bag)
-    if labels.max() > len(names):
-        raise UserError(f'the bag has road type {labels.max()} but only {len(names)} names')
+    requested = None if args.type_names is None else \
+        [n.strip() for n in args.type_names.split(',') if n.strip()]
     try:
-        model = fit_road_model(values, labels, names, args.components, args.seed)
-        model['clutter_probability'] = clutter_probability(n_clutter, len(labels) + n_clutter)
-        model['noise_model'] = args.noise_model
+        saved = load_saved(args.model) if args.model else None
+        names = (requested or DEFAULT_NAMES) if saved is None else output_type_names(saved, requested)
+        final = renamed(names, parse_renames(args.rename))
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    data = read_labelled(args.calib_bag) if args.calib_bag else None
+    if data is not None and data[1].max() > len(names):
+        raise UserError(f'the bag has road type {data[1].max()} but only {len(names)} names' +
+                        (f' ({args.model} has {len(saved.type_names)} types: name new ones with '
+                         f'--type-names)' if saved else ''))
+    try:
+        if saved is None:
+            values, labels, n_clutter = data
+            model = fit_road_model(values, labels, names, args.components, args.seed)
+            model['clutter_probability'] = clutter_probability(n_clutter, len(labels) + n_clutter)
+        else:
+            model = retrained_model(saved, names, data, args.components, args.seed)
+        model['type_names'] = final
+        model['noise_model'] = args.noise_model or model.get('noise_model',
+                                                             SETTINGS['noise_model'].default)
         params = validate_params(model)
     except ValueError as exc:
         raise UserError(str(exc)) from None
     document = to_ros_parameters(params)
-    fusion = None if args.no_fusion_section else fusion_section(names)
+    fusion = None if args.no_fusion_section else (
+        fusion_section(final) if saved is None else retrained_fusion_section(saved, names, final))
     if fusion is not None:
         document.update(fusion)
-    header = (f'# road_classifier parameters trained by `road_classifier train` from '
-              f'{Path(args.calib_bag).name}\n# ({len(labels)} labelled measurements, {n_clutter} '
-              f'labelled clutter, {args.components} component(s) per type). Every filter setting '
-              f'is listed.\n' + ('# fusion_node: the same road types, priors by name (see '
-                                 '`road_classifier train --help`).\n' if fusion else ''))
+    n_labelled, n_clutter = (0, 0) if data is None else (len(data[1]), data[2])
+    source = 'no bag' if data is None else Path(args.calib_bag).name
+    header = (f'# road_classifier parameters trained by `road_classifier train` from {source}'
+              + (f', starting from {Path(args.model).name}' if saved else '') +
+              f'\n# ({n_labelled} labelled measurements, {n_clutter} labelled clutter, '
+              f'{args.components} component(s) per fitted type). Every filter setting is listed.\n'
+              + ('# fusion_node: the same road types, priors by name (see `road_classifier train '
+                 '--help`).\n' if fusion else ''))
     output.write_text(header + yaml.safe_dump(document, sort_keys=False, default_flow_style=None,
                                               width=100))
-    print_json_line({'output': str(output), 'measurements': int(len(labels)),
-                     'types': len(names), 'gaussian_components': int(len(params['component_type'])),
-                     'measurement_volume': params['measurement_volume'],
-                     'clutter_probability': params['clutter_probability'],
-                     'noise_model': params['noise_model'],
-                     'fusion_section': fusion is not None})
+    summary = {'output': str(output), 'measurements': int(n_labelled),
+               'types': len(final), 'gaussian_components': int(len(params['component_type'])),
+               'measurement_volume': params['measurement_volume'],
+               'clutter_probability': params['clutter_probability'],
+               'noise_model': params['noise_model'], 'fusion_section': fusion is not None}
+    if saved is not None:
+        fitted = set() if data is None else set(np.unique(data[1]).tolist())
+        summary.update(model=str(args.model), type_names=final,
+                       fitted_types=[n for j, n in enumerate(final, 1) if j in fitted],
+                       kept_types=[n for j, n in enumerate(final, 1) if j not in fitted])
+    print_json_line(summary)
 
 
 def entry_point():
