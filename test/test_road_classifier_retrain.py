@@ -77,10 +77,12 @@ def kept(tmp_path_factory):
     return tmp
 
 
-def test_a_born_type_the_bag_does_not_label_keeps_its_region_and_the_others_are_refitted(kept, tmp_path, capsys):
+def test_a_born_type_the_bag_does_not_label_keeps_its_region_and_the_others_are_refitted(
+        kept, tmp_path, capsys):
     code, plain = train(capsys, kept / 'calib', '-o', tmp_path / 'plain.yaml')
     assert code == 0
-    code, summary = train(capsys, kept / 'calib', '-o', tmp_path / 'again.yaml', '--model', kept / 'saved.yaml')
+    code, summary = train(capsys, kept / 'calib', '-o', tmp_path / 'again.yaml',
+                          '--model', kept / 'saved.yaml')
     assert code == 0, summary
     assert summary['fitted_types'] == ['dry_tarmac', 'wet_tarmac', 'snow', 'ice']
     assert summary['kept_types'] == ['new_1']

@@ -7,12 +7,14 @@ The start is any classifier parameter file: one saved on line with its born type
   type keeps the id it was given on line, T + 1, ...); a label beyond them is a new type, named
   by ``--type-names`` (which then lists the saved names first, unchanged, and the new ones after).
   The output lists the saved types in their order, then the new ones.
-- **Regions.** A type the bag labels is fitted from the bag's data as ``train`` fits it; a saved
-  type the bag does not label keeps the saved components (weights, means, covariances) exactly.
+- **Regions.** A type the bag labels is fitted from the bag's data as ``train`` fits it
+  (``--components`` K); a saved type the bag does not label keeps the saved components
+  (weights, means, covariances) exactly.
 - **Derived settings** (``train.fit_road_model`` with ``kept``): the measurement volume is the box
   of every type's region, the kept ones included; initial_mean_variance and process_noise come
   from the types the bag measures; the clutter probability from the bag's labelled clutter.
-  The saved file's other settings (particles, noise model, births, prior, ...) are kept.
+  The saved file's other settings (particles, noise model unless ``--noise-model``, births,
+  prior, ...) are kept.
 - **Fusion.** A type the saved file's ``fusion_node`` section names keeps its prior mu and
   variance there (for a file saved by ``offline --save-model``: the fusion's learnt mu) and its
   process noise if given; any other type gets train's prior by name (``train.fusion_section``).
