@@ -15,8 +15,9 @@ calibration's, seeds 0-4) three classifiers that are *given* the simulator's tru
   in sensor_noise.py for any classifier that does not know the segment plan;
 - ``oracle_filter``: the RBMCDA filter itself (100 particles, the bundled prior and clutter),
   ``noise_model: fixed`` with the true scaled covariances and the true initial means: what the
-  filter gets wrong when its noise is exactly right (its marginal argmax, and the final best
-  particle's history).
+  filter gets wrong when its noise is exactly right: ``oracle_filtered`` (its marginal argmax),
+  ``oracle_smoothed`` (its fixed-lag marginal, the last ``fixed_lag`` steps from the final
+  posterior) and ``oracle_retrospective`` (the final best particle's history).
 
 Misclassified non-clutter steps, total over the seeds, one JSON line per factor.
 
@@ -109,9 +110,14 @@ def oracle_filter(params, scenario, drive, seed):
         params, n_particles=100, rng=np.random.default_rng(seed), noise_model='fixed',
         region_means=np.concatenate([r.means[0] for r in true]).tolist(),
         region_covariances=np.concatenate([(s * s * r.covariances[0]).ravel() for r in true]).tolist())
-    marginal = np.array([filt.step(y).road_type for y in drive.road_values])
+    results = [filt.step(y) for y in drive.road_values]
+    smoothed = np.zeros(len(results), dtype=int)
+    for step, marginal, _ in [r.smoothed for r in results if r.smoothed is not None] + filt.fixed_lag():
+        smoothed[step] = int(np.argmax(marginal))
     type_ids = np.array([0] + [ids[name] for name in names])
-    return type_ids[marginal], type_ids[filt.best_history()]
+    return {'oracle_filtered': type_ids[[r.road_type for r in results]],
+            'oracle_smoothed': type_ids[smoothed],
+            'oracle_retrospective': type_ids[filt.best_history()]}
 
 
 def main(argv=None):
@@ -137,8 +143,7 @@ def main(argv=None):
             decisions = {'bayes_point': ids[np.argmax(log_dens, axis=1)],
                          'bayes_filtered': ids[filtered], 'bayes_smoothed': ids[smoothed]}
             if not args.no_oracle:
-                decisions['oracle_filtered'], decisions['oracle_smoothed'] = \
-                    oracle_filter(params, scenario, drive, seed)
+                decisions.update(oracle_filter(params, scenario, drive, seed))
             row = {name: int(np.sum(d[road] != truth[road])) for name, d in decisions.items()}
             row['road_steps'] = int(road.sum())
             print(json.dumps({'noise_factor': factor, 'seed': seed, **row}), flush=True)

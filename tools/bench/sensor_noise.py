@@ -4,9 +4,12 @@ The bundled parameters (road_classifier/config/default.yaml, trained on bags/cal
 noise 1.0x) classify paper-like drives whose road-sensor noise is 1.0x (bundled `paper`), 1.3x
 and 1.6x (test/scenarios/paper_sensor_*.yaml) the calibration's, seeds 0-4, 100 particles, one
 noise model at a time. Prints one JSON line per drive and model, then one summary line per
-model and factor (total misclassified non-clutter steps, filtered = best particle at each step,
-marginal = argmax of each step's association probabilities, smoothed = final best particle's
-history) and the issue's goals checked. Models: `default` is the bundled file's noise_model.
+model and factor (total misclassified non-clutter steps: filtered = `road_type` of
+/road/classification, the argmax of each step's marginal association probabilities;
+best_particle = the highest-weight particle's draw (`best_particle_type`); smoothed = the
+fixed-lag marginal of /road/classification_smoothed, the last `fixed_lag` steps from the final
+posterior as the offline tools publish them; retrospective = the final best particle's history,
+/road/classification_retrospective) and the issue's goals checked. Models: `default` is the bundled file's noise_model.
 
 usage: tools/bench/sensor_noise.py [--models default,fixed,vb-diag,vb-full] [--seeds 0,1,2,3,4]
                                    [--factors 1.0,1.3,1.6] [--particles 100] [--set KEY=VALUE ...]
@@ -27,6 +30,7 @@ from road_classifier.intake import Intake
 from road_classifier.params import default_params_path, load_params
 from road_classifier.rbmcda import RBMCDAFilter
 
+OUTPUTS = ('filtered', 'best_particle', 'smoothed', 'retrospective')
 SCENARIOS = Path(__file__).resolve().parents[2] / 'test' / 'scenarios'
 
 
@@ -36,22 +40,23 @@ def scenario_for(factor: float):
 
 
 def classify(params: dict, drive, seed: int, particles: int, **overrides) -> dict:
-    """Misclassified non-clutter steps: filtered (best particle at each step), marginal (argmax
-    of the step's association probabilities), smoothed (final best particle's history); the
-    noise watch's last ratio and alarm steps."""
+    """Misclassified non-clutter steps of each output (module docstring); the noise watch's last
+    ratio and alarm steps."""
     filt = RBMCDAFilter.from_params(params, n_particles=particles,
                                     rng=np.random.default_rng(seed), **overrides)
     intake = Intake(filt)
     started = time.perf_counter()
     results = [intake.step(s, y)[0] for s, y in zip(drive.road_stamp_ns, drive.road_values)]
-    filtered = np.array([r.road_type for r in results])
-    marginal = np.array([int(np.argmax(r.probabilities)) for r in results])
-    smoothed = filt.best_history()
+    smoothed = np.full(len(results), -1)       # (step, marginal probabilities, best's association)
+    for step, marginal, _ in [r.smoothed for r in results if r.smoothed is not None] + filt.fixed_lag():
+        smoothed[step] = int(np.argmax(marginal))
+    outputs = {'filtered': np.array([r.road_type for r in results]),
+               'best_particle': np.array([r.best_particle_type for r in results]),
+               'smoothed': smoothed, 'retrospective': filt.best_history()}
     road, truth = ~drive.truth_clutter, drive.truth_road_type
-    return {'misclassified_filtered': int(np.sum(filtered[road] != truth[road])),
-            'misclassified_marginal': int(np.sum(marginal[road] != truth[road])),
-            'misclassified_smoothed': int(np.sum(smoothed[road] != truth[road])),
-            'road_steps': int(road.sum()), 'sensor_noise_ratio': round(intake.noise.ratio, 3),
+    row = {f'misclassified_{name}': int(np.sum(types[road] != truth[road]))
+           for name, types in outputs.items()}
+    return {**row, 'road_steps': int(road.sum()), 'sensor_noise_ratio': round(intake.noise.ratio, 3),
             'noise_alarm_steps': intake.noise.alarm_steps,
             'seconds': round(time.perf_counter() - started, 2)}
 
@@ -83,25 +88,25 @@ def main(argv=None):
                 row = classify(params, drive, seed, args.particles, **chosen)
                 print(json.dumps({'model': model, 'noise_factor': factor, 'seed': seed, **row}),
                       flush=True)
-                total = totals.setdefault((model, factor), [0, 0, 0, 0])
-                total[0] += row['misclassified_filtered']
-                total[1] += row['misclassified_smoothed']
-                total[2] += row['road_steps']
-                total[3] += row['misclassified_marginal']
+                total = totals.setdefault((model, factor), dict.fromkeys(OUTPUTS + ('road_steps',), 0))
+                for key in total:
+                    total[key] += row[key if key == 'road_steps' else f'misclassified_{key}']
     for model in models:
         name = params['noise_model'] + ' (default)' if model == 'default' else model
         for factor in factors:
-            f, s, n, marg = totals[(model, factor)]
+            total = totals[(model, factor)]
             print(json.dumps({'summary': name, 'noise_factor': factor, 'seeds': seeds,
-                              'overrides': overrides, 'misclassified_filtered': f,
-                              'misclassified_marginal': marg,
-                              'misclassified_smoothed': s, 'road_steps': n,
-                              'smoothed_percent': round(100 * s / n, 3)}))
+                              'overrides': overrides,
+                              **{f'misclassified_{k}': total[k] for k in OUTPUTS},
+                              'road_steps': total['road_steps'],
+                              'smoothed_percent': round(100 * total['smoothed'] / total['road_steps'], 3)}))
         if 1.0 in factors and 1.6 in factors:
-            f10, f16, s16 = totals[(model, 1.0)][0], totals[(model, 1.6)][0], totals[(model, 1.6)]
-            print(json.dumps({'goals': name, 'filtered_1.6_over_1.0': round(f16 / max(f10, 1), 2),
-                              'ratio_at_most_2': f16 <= 2 * f10,
-                              'smoothed_1.6_at_most_0.5_percent': s16[1] <= 0.005 * s16[2]}))
+            at_1, at_16 = totals[(model, 1.0)], totals[(model, 1.6)]
+            print(json.dumps({'goals': name,
+                              'filtered_1.6_over_1.0': round(at_16['filtered'] / max(at_1['filtered'], 1), 2),
+                              'ratio_at_most_2': at_16['filtered'] <= 2 * at_1['filtered'],
+                              'smoothed_1.6_at_most_0.5_percent':
+                                  at_16['smoothed'] <= 0.005 * at_16['road_steps']}))
 
 
 if __name__ == '__main__':
