@@ -70,6 +70,22 @@ def test_noise_watch_measures_the_standard_deviation_factor(scale):
     assert watch.alarm_steps == (402 if scale != 1.0 else 0)   # full from the 399th call on
 
 
+def test_noise_watch_median_is_numpys_at_every_step():
+    """The window is kept sorted for its median: at every step (window filling, full, sliding,
+    with repeated values) the ratio is the one numpy.median of the window gives."""
+    rng = np.random.default_rng(3)
+    R = np.array([[[2.0, 0.5], [0.5, 1.0]]]) * 1e-3
+    means = np.array([[0.5, 0.5]])
+    watch = NoiseWatch(R, np.array([1]), window=7)
+    points = rng.multivariate_normal(means[0], R[0], size=60)
+    points[10:20] = points[5]                          # ties inside the window
+    for k, y in enumerate(points):
+        watch.add(1, means, y)
+        expected = np.sqrt(np.median(list(watch.recent)) / watch.chi2_median)
+        assert watch.ratio == expected, k
+        assert sorted(watch.recent) == watch._sorted
+
+
 @pytest.fixture(scope='module')
 def noisy_drive():
     return simulate_drive(load_scenario(SCENARIOS / 'paper_sensor_1.6.yaml'), seed=0)

@@ -38,7 +38,7 @@ import math
 
 import numpy as np
 
-from scipy.stats import chi2
+from scipy.special import gammaincinv
 
 from .model import RoadModel
 
@@ -73,7 +73,9 @@ class Births:
         self.n, self.d = n, model.dimension
         self.M, self.window, self.share = int(confirm_count), int(window_steps), float(share)
         self.log_birth = math.log(probability) - math.log(model.volume)
-        self.gate = float(chi2.ppf(GATE_PROBABILITY, self.d))
+        # chi2_d quantile as scipy.stats.chi2.ppf gives it (2 P^-1(d/2, p)), without importing
+        # scipy.stats (about a second of start-up in every node and tool)
+        self.gate = float(2.0 * gammaincinv(self.d / 2.0, GATE_PROBABILITY))
         covariances = np.concatenate([model.covariances, np.broadcast_to(
             model.covariances.mean(axis=0), (self.B, self.d, self.d))])
         log_peak = -0.5 * (np.linalg.slogdet(covariances)[1] + self.d * math.log(2 * math.pi))

@@ -11,6 +11,7 @@ calibration drive as residuals wider than the trained regions (:class:`NoiseWatc
 """
 from __future__ import annotations
 
+import bisect
 import math
 from collections import deque
 
@@ -90,6 +91,8 @@ class NoiseWatch:
         self.inverse = np.linalg.inv(covariances)                       # (C, d, d)
         self.component_type = np.asarray(component_type)
         self.recent: deque = deque(maxlen=window)
+        self._sorted: list = []            # the same values, in order
+        self._ratio: float | None = 1.0
         # the median of chi2_d as scipy.stats.chi2.median computes it (2 P^-1(d/2, 1/2)), without
         # importing scipy.stats (about a second of start-up in every node and tool)
         self.chi2_median = float(2.0 * gammaincinv(covariances.shape[-1] / 2.0, 0.5))
@@ -102,13 +105,27 @@ class NoiseWatch:
         comps = np.flatnonzero(self.component_type == road_type)
         if road_type > 0 and comps.size:          # a type born on line has no calibration
             r = y - means[comps]                                          # (K, d)
-            self.recent.append(float(np.min(np.einsum('ki,kij,kj->k', r, self.inverse[comps], r))))
+            distance = float(np.min(np.einsum('ki,kij,kj->k', r, self.inverse[comps], r)))
+            if len(self.recent) == self.recent.maxlen:     # the oldest leaves the window
+                del self._sorted[bisect.bisect_left(self._sorted, self.recent[0])]
+            self.recent.append(distance)
+            bisect.insort(self._sorted, distance)
+            self._ratio = None
         self.alarm_steps += int(self.alarm)
 
     @property
     def ratio(self) -> float:
         """Measured over trained standard deviation (1.0 before any road measurement)."""
-        return math.sqrt(float(np.median(self.recent)) / self.chi2_median) if self.recent else 1.0
+        if self._ratio is None:
+            self._ratio = math.sqrt(self._median() / self.chi2_median) if self.recent else 1.0
+        return self._ratio
+
+    def _median(self) -> float:
+        """The window's median as numpy.median gives it, from the window kept sorted (the
+        median of every step is then no sort of the window)."""
+        values, n = self._sorted, len(self._sorted)
+        middle = n // 2
+        return values[middle] if n % 2 else (values[middle - 1] + values[middle]) / 2.0
 
     @property
     def alarm(self) -> bool:
