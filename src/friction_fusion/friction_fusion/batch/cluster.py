@@ -2,7 +2,9 @@
 
 The embedded cluster is N worker processes of one thread each (one drive per worker at a time:
 memory is bounded by the largest drive, not by the number of drives); scheduler, nannies and
-workers listen on 127.0.0.1 only, without dashboards. On a cluster, start workers with ``--nthreads 1`` for the same bound.
+workers listen on 127.0.0.1 only, without dashboards, and without Dask's statistical profiler
+(:data:`NO_PROFILER`). On a cluster, start workers with ``--nthreads 1`` for the same bound, and
+with the profiler off (batch warns about workers that have either).
 Tasks are submitted all at once (each is a few hundred bytes) and gathered as they finish,
 each future released as soon as its row is read.
 """
@@ -21,6 +23,41 @@ from friction_io.cli import UserError
 # elsewhere up to distributed.scheduler.allowed-failures (3) times, then gives KilledWorker.
 RETRIES = 2
 
+# Dask's statistical profiler samples the worker thread's stack every 10 ms and keeps one call
+# tree per second in the worker (``profile_history``, ``profile_keys_history``: the last
+# ``distributed.admin.low-level-log-length`` = 1000 seconds). Those trees are the whole growth of
+# a worker's memory from drive to drive (about 130 kB per second of work on the 2-core VM, README
+# "Fleet re-processing on Dask"), and only the dashboard shows them, which batch does not start.
+NO_PROFILER = {'distributed': {'worker': {'profile': {'enabled': False}}}}
+PROFILER_OFF_HINT = 'DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False dask worker ...'
+
+
+def worker_config() -> dict:
+    """The Dask configuration of the embedded cluster's workers: this process's, profiler off.
+    (A Nanny's ``config`` replaces top-level sections of the inherited one: it is given whole.)"""
+    import dask.config
+    return dask.config.merge(dask.config.config, NO_PROFILER)
+
+
+def profiling_workers(client) -> list[str]:
+    """Addresses of the cluster's workers that run Dask's statistical profiler."""
+    def profiling(dask_worker) -> bool:
+        return 'profile' in dask_worker.periodic_callbacks
+    return sorted(address for address, on in client.run(profiling).items() if on)
+
+
+def warn_about_workers(client, threads: dict) -> None:
+    """A warning line on stderr for each setting of an existing cluster's workers
+    (``threads``: address -> threads) that lets a worker's memory grow."""
+    if max(threads.values()) > 1:
+        print('batch: warning: workers with more than one thread run several drives at once '
+              '(start them with `dask worker --nthreads 1` to bound memory)', file=sys.stderr)
+    profiling = profiling_workers(client)
+    if profiling:
+        print(f'batch: warning: {len(profiling)} of {len(threads)} workers run Dask\'s profiler, whose '
+              f'history grows the worker by ~0.1 MB per second of work up to 1000 s (start them with '
+              f'`{PROFILER_OFF_HINT}`)', file=sys.stderr)
+
 
 @contextlib.contextmanager
 def dask_client(workers: int | None, scheduler: str | None) -> Iterator:
@@ -35,9 +72,7 @@ def dask_client(workers: int | None, scheduler: str | None) -> Iterator:
             threads = client.nthreads()
             if not threads:
                 raise UserError(f'the Dask scheduler at {scheduler} has no workers')
-            if max(threads.values()) > 1:
-                print('batch: warning: workers with more than one thread run several drives at once '
-                      '(start them with `dask worker --nthreads 1` to bound memory)', file=sys.stderr)
+            warn_about_workers(client, threads)
             yield client
         return
     n = workers or os.cpu_count() or 1
@@ -46,6 +81,7 @@ def dask_client(workers: int | None, scheduler: str | None) -> Iterator:
     # not on 8787, which another cluster on this machine may hold
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host='127.0.0.1',
                            scheduler_port=0, dashboard_address=None, silence_logs=logging.CRITICAL,
+                           config=worker_config(),
                            scheduler_kwargs={'dashboard': False, 'dashboard_address': '127.0.0.1:0'})
     try:
         with Client(cluster, set_as_default=False) as client:
