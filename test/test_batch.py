@@ -194,3 +194,24 @@ def test_bad_sweeps_are_refused_before_anything_runs(fleet, tmp_path, capsys, sw
     code, lines = batch_in_process(capsys, drives[0], '-o', tmp_path / 'out', '--sweep', sweep)
     assert code == 2 and len(lines) == 1 and message in lines[0], lines
     assert not (tmp_path / 'out').exists()
+
+
+def test_no_profile_history_on_the_embedded_workers_and_a_warning_for_a_cluster_that_keeps_one(capsys):
+    """Dask's statistical profiler kept a call tree per second of work in each worker (the growth
+    of a worker's memory from drive to drive): batch's own workers run without it, and the workers
+    of an existing cluster that run it (Dask's default) are warned about."""
+    import logging
+
+    from distributed import LocalCluster
+
+    from friction_fusion.batch.cluster import dask_client
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol='tcp://', host='127.0.0.1',
+                      scheduler_port=0, dashboard_address=None, silence_logs=logging.CRITICAL) as other:
+        with dask_client(None, other.scheduler_address) as client:
+            client.submit(time.sleep, 1.0, pure=False).result()
+            assert client.profile()['count'] >= 10           # 10 ms samples of the running task
+    assert "1 of 1 workers run Dask's profiler" in capsys.readouterr().err
+    with dask_client(1, None) as client:
+        client.submit(time.sleep, 1.0, pure=False).result()
+        assert client.profile()['count'] == 0
+    assert 'profiler' not in capsys.readouterr().err

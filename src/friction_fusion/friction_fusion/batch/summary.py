@@ -2,7 +2,8 @@
 
 Columns: ``drive``, ``name``, ``point`` (the sweep label, ``KEY=V,...``), ``sweep.KEY`` (the swept
 values), ``seed``, ``particles``, ``params`` (the parameter file the task ran with), ``status``
-(``ok`` or ``failed``), ``error`` (one line), ``wall_s`` (the task on its worker), ``worker``
+(``ok`` or ``failed``), ``error`` (one line), ``wall_s`` (the task on its worker), ``finished_unix``
+(when it finished, Unix time in s: the order a worker ran its rows in), ``worker``
 (host:pid), ``worker_rss_mb`` / ``worker_peak_rss_mb`` (that worker process after the task),
 ``output``, then ``count.*`` (inputs read and rejected), ``clutter_alarm_steps``, ``fusion.*``
 (the fusion's counters) and, for drives with ground truth, ``eval.*``: the figures of
@@ -17,7 +18,7 @@ import os
 from pathlib import Path
 
 LEADING = ('drive', 'name', 'point')
-FIXED = ('seed', 'particles', 'params', 'status', 'error', 'wall_s', 'worker', 'worker_rss_mb',
+FIXED = ('seed', 'particles', 'params', 'status', 'error', 'wall_s', 'finished_unix', 'worker', 'worker_rss_mb',
          'worker_peak_rss_mb', 'output')
 
 

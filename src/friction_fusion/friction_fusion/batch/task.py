@@ -113,6 +113,7 @@ def run_task(task: Task) -> dict:
         shutil.rmtree(output, ignore_errors=True)
         raise
     row['wall_s'] = round(time.perf_counter() - started, 3)
+    row['finished_unix'] = round(time.time(), 3)      # orders a worker's rows (the summary is in plan order)
     gc.collect()
     rss, peak = memory_mb()
     row.update({'worker': f'{socket.gethostname()}:{os.getpid()}',
