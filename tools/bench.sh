@@ -13,7 +13,7 @@
 #                               (tools/bench/effective_mass.py; --before: configured mass exact)
 #   tools/bench.sh batch        batch --workers 2 against offline one drive after another (20 drives),
 #                               then batch --workers 1 over them: its memory after drives 1, 5, 10, 20
-#                               and the slope over the last 10 (tools/bench/batch.py; ~25 min)
+#                               and the slope over the last 10 (tools/bench/batch.py; ~20 min)
 #   tools/bench.sh composed     the graph in one process against three, at 1x, 4x and --max-rate
 #                               (bags/calibration, trained parameters, 100 particles; CPU, latency)
 #   tools/bench.sh executors    the same at 4x on each executor rclpy offers and our wait-set loop

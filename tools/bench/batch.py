@@ -6,8 +6,9 @@
 2. Memory (``memory``): ``batch --workers 1`` over the same D drives, so that one worker process
    runs all of them; its resident set size after each drive (summary.csv's ``worker_rss_mb``,
    after a gc.collect(), in the order the worker ran them): after drive 1, 5, 10, 20 and the
-   least-squares slope over the last 10 drives, MB per drive; goal: flat (a slope of a few
-   hundredths of a MB per drive is allocator noise; the profiler's growth was ~13 MB per drive).
+   least-squares slope over the last 10 drives (never including the first), MB per drive; goal:
+   flat (a slope of a few hundredths of a MB per drive is allocator noise; Dask's profiler made
+   ~13 MB per drive on the loaded VM, README "Fleet re-processing on Dask").
    The same per worker of the W-worker run is printed too (each worker ran about D / W drives).
 
 Drives are simulated (scenario ``calibration``, 80 s, seeds 1..D) into the work directory once.
@@ -70,7 +71,8 @@ def slope(values: list[float]) -> float:
 
 
 def memory_figures(rows: list[dict]) -> list[dict]:
-    """Per worker: RSS after its drives 1, 5, 10, 20 (those it ran) and the slope over its last 10."""
+    """Per worker: RSS after its drives 1, 5, 10, 20 (those it ran) and the slope over its last 10
+    (without the first: a worker of the W-worker run may have run only about 10)."""
     by_worker: dict[str, list[dict]] = {}
     for row in rows:
         by_worker.setdefault(row['worker'], []).append(row)
@@ -78,7 +80,7 @@ def memory_figures(rows: list[dict]) -> list[dict]:
     for worker, worker_rows in by_worker.items():
         worker_rows.sort(key=lambda r: r['finished_unix'])
         rss = [r['worker_rss_mb'] for r in worker_rows]
-        last = rss[-SLOPE_OVER:]
+        last = rss[max(1, len(rss) - SLOPE_OVER):]      # never the first drive's warm-up
         figures.append({
             'worker': worker, 'drives': len(rss),
             **{f'rss_mb_after_{k}': rss[k - 1] for k in MARKS if k <= len(rss)},
