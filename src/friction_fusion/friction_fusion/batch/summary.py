@@ -18,8 +18,8 @@ import os
 from pathlib import Path
 
 LEADING = ('drive', 'name', 'point')
-FIXED = ('seed', 'particles', 'params', 'status', 'error', 'wall_s', 'finished_unix', 'worker', 'worker_rss_mb',
-         'worker_peak_rss_mb', 'output')
+FIXED = ('seed', 'particles', 'params', 'status', 'error', 'wall_s', 'finished_unix', 'worker',
+         'worker_rss_mb', 'worker_peak_rss_mb', 'output')
 
 
 def columns(rows: list[dict]) -> list[str]:
