@@ -116,7 +116,7 @@ def test_tune_cli_writes_a_parameter_file_the_tools_accept(tmp_path):
     summary = json.loads(out.stdout)
     assert set(summary['tuned']) == {'clutter_probability', 'gamma_floor'}
     assert summary['measurements'] == 200 and summary['evaluations'] > 10
-    assert summary['cpu_seconds'] > 0
+    assert summary['cpu_s'] > 0 and summary['wall_s'] > 0
     assert summary['log_evidence_tuned']['mean'] > summary['log_evidence_start']['mean']
     params = load_params(tmp_path / 'tuned.yaml')
     for key, value in summary['tuned'].items():

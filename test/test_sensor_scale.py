@@ -70,8 +70,8 @@ def test_a_matching_sensor_keeps_the_scale_near_one():
 
 @pytest.mark.parametrize('model, base', [('vb-full+scale', 'vb-full'), ('fixed+scale', 'fixed')])
 def test_with_the_scale_held_at_one_it_is_the_model_it_extends(model, base):
-    """vb-full+scale = vb-full bit for bit; fixed+scale = fixed to rounding (its regions are
-    filtered in full, fixed's in R's eigenbasis), with resampling and clutter."""
+    """vb-full+scale = vb-full and fixed+scale = fixed bit for bit (fixed+scale's regions are
+    filtered in R's eigenbasis as fixed's), with resampling and clutter."""
     _, ys = _stream(1.3, 200, seed=6)
     ys[::37] = [0.9, 0.1, 0.9]                                  # clutter-like outliers
     params = _params(noise_model=model, resampling_threshold=0.98)
@@ -85,22 +85,14 @@ def test_with_the_scale_held_at_one_it_is_the_model_it_extends(model, base):
         resampled += a.resampled
         np.testing.assert_array_equal(a.associations, b.associations)
         np.testing.assert_array_equal(a.ancestors, b.ancestors)
-        if base == 'vb-full':
-            np.testing.assert_array_equal(a.weights, b.weights)
-            np.testing.assert_array_equal(a.probabilities, b.probabilities)
-            assert a.log_evidence == b.log_evidence
-        else:
-            np.testing.assert_allclose(a.weights, b.weights, rtol=1e-9)
-            np.testing.assert_allclose(a.probabilities, b.probabilities, rtol=1e-9, atol=1e-15)
-            assert a.log_evidence == pytest.approx(b.log_evidence, rel=1e-12)
+        np.testing.assert_array_equal(a.weights, b.weights)
+        np.testing.assert_array_equal(a.probabilities, b.probabilities)
+        assert a.log_evidence == b.log_evidence
     assert resampled > 0
+    np.testing.assert_array_equal(held.m, plain.m)
+    np.testing.assert_array_equal(held.P, plain.P)
     if base == 'vb-full':
-        np.testing.assert_array_equal(held.m, plain.m)
-        np.testing.assert_array_equal(held.P, plain.P)
         np.testing.assert_array_equal(held.noise_state['V'], plain.noise_state['V'])
-    else:
-        np.testing.assert_allclose(held.m, plain.m, rtol=1e-10)
-        np.testing.assert_allclose(held.P, plain.P, rtol=1e-8)
     np.testing.assert_array_equal(held.noise.scale(held.noise_state), 1.0)
 
 
@@ -109,3 +101,33 @@ def test_scaled_models_are_parameter_choices():
         assert validate_params(_params(noise_model=model))['noise_model'] == model
     with pytest.raises(ValueError, match='noise_model'):
         validate_params(_params(noise_model='scale'))
+
+
+def test_eigenbasis_update_equals_the_full_form():
+    """fixed+scale filters its regions in R_c's eigenbasis (regions.ScaledEigenRegions): its
+    update (ScaledNoise.update_eigen) rotated back is the full-form update (ScaledNoise.update,
+    Cholesky per iteration) to rounding, for particles with different scales and components."""
+    from road_classifier.sensor_scale import SCALED_NOISE_MODELS
+    noise = SCALED_NOISE_MODELS['fixed+scale'](TRAINED, forgetting=0.99, iterations=3,
+                                               prior_strength=10.0, scale_prior_strength=4.0)
+    rng = np.random.default_rng(9)
+    n = 6
+    state = noise.initial_state(n)
+    state['scale_rate'] *= rng.uniform(0.5, 3.0, n)                  # scales 0.5 .. 3
+    rows, comps = np.arange(n), np.array([0, 1, 1, 0, 1, 0])
+    r, U = np.linalg.eigh(noise.shape.R)                             # (C, d), (C, d, d)
+    p_rot = rng.uniform(1e-6, 2e-3, (3, n))                          # diagonal in the eigenbasis
+    m = MEANS[comps].T + rng.normal(0, 0.01, (3, n))
+    y = np.array([0.5, 0.5, 0.4])
+    Uc = U[comps]                                                    # (n, d, d)
+    P = np.einsum('nij,jn,nkj->ikn', Uc, p_rot, Uc)                 # (d, d, n) full
+    m_full, P_full, full = noise.update(state, rows, comps, m, P, y)
+    m_rot = np.einsum('nji,jn->in', Uc, m)
+    y_rot = np.einsum('nji,j->in', Uc, y)
+    m_eig, p_eig, eig = noise.update_eigen(state, rows, m_rot, p_rot, r[comps].T, y_rot - m_rot)
+    np.testing.assert_allclose(np.einsum('nij,jn->in', Uc, m_eig), m_full, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(np.einsum('nij,jn,nkj->ikn', Uc, p_eig, Uc), P_full, rtol=0,
+                               atol=1e-17)
+    np.testing.assert_allclose(eig['scale_rate'], full['scale_rate'], rtol=1e-12)
+    np.testing.assert_array_equal(eig['scale_shape'], full['scale_shape'])
+    assert np.ptp(full['scale_rate'] / full['scale_shape']) > 0.5   # the scales differ

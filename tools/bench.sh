@@ -7,6 +7,8 @@
 #   tools/bench.sh sensor       classifier on drives whose sensor noise is 1.0/1.3/1.6x its
 #                               calibration's, seeds 0-4, the default noise model and fixed
 #   tools/bench.sh goals        classifier goals of issue 11: misclassifications over drives and seeds
+#   tools/bench.sh tune         road_classifier tune on bags/paper (defaults: 30 particles, 3 seeds,
+#                               2 workers); its JSON line ends with wall_s and cpu_s
 #   tools/bench.sh record       recorder CPU at 4x the calibration drive's rate (mcap, sqlite3),
 #                               and the writing cost alone against rosbags' writer
 #   tools/bench.sh mass [ARGS]  car mass / torque gain off the configuration, offline + evaluate
@@ -32,7 +34,7 @@ if [[ $what == mass ]]; then   # not part of 'all': about a minute per drive
 fi
 
 if [[ $what == classifier || $what == all ]]; then
-  for noise in fixed vb-diag vb-full; do
+  for noise in fixed fixed+scale vb-diag vb-full; do
     for n in 10 100 1000 10000; do
       steps=2000; [[ $n == 10000 ]] && steps=300
       ./run road_classifier bench --particles "$n" --steps "$steps" --noise "$noise"
@@ -44,6 +46,9 @@ if [[ $what == births || $what == all ]]; then
 fi
 if [[ $what == goals || $what == all ]]; then
   (set +u; source tools/env.sh; python tools/bench/classifier_goals.py --label "$(git rev-parse --short HEAD)")
+fi
+if [[ $what == tune || $what == all ]]; then
+  ./run road_classifier tune bags/paper -o "$work/paper_tuned.yaml"
 fi
 if [[ $what == offline || $what == all ]]; then
   rm -rf "$work/offline"

@@ -215,11 +215,20 @@ class RBMCDAFilter:
     def step(self, y) -> StepResult:
         """Process one measurement y (d,) (eq. 4-14). ValueError for a malformed measurement,
         FilterError for a numerical failure; either way the filter is left exactly as it was."""
+        return self._step(y, summaries=True)
+
+    def advance(self, y) -> float:
+        """:meth:`step` without the step's summaries (marginals, weighted regions): the same
+        state, draws and evidence afterwards, for a caller that needs only ``log_evidence``
+        (``tune``). Returns log p(y_k | y_1:k-1); the same errors as :meth:`step`."""
+        return self._step(y, summaries=False)
+
+    def _step(self, y, summaries: bool):
         y = self.check_measurement(y)
         # the VB update may fail after the draws: only then is the generator's state saved
         saved = self.rng.bit_generator.state if self.regions.may_fail_after_draw else None
         try:
-            proposal = self._propose(y)
+            proposal = self._propose(y, summaries)
         except FilterError:
             if saved is not None:
                 self.rng.bit_generator.state = saved
@@ -228,7 +237,7 @@ class RBMCDAFilter:
             if saved is not None:
                 self.rng.bit_generator.state = saved
             raise FilterError(f'{type(exc).__name__}: {exc}') from exc
-        return self._commit(proposal)
+        return self._commit(proposal, summaries)
 
     def _predictive(self, y):
         """Steps 1-2 on the committed particles: (choice probabilities (C+1, N), log Z (N,))."""
@@ -255,8 +264,9 @@ class RBMCDAFilter:
         log_norm += top                                                       # (N,)
         return choice_prob, log_norm
 
-    def _propose(self, y) -> dict:
-        """Everything of a step into new arrays; the filter's state is only read."""
+    def _propose(self, y, summaries: bool = True) -> dict:
+        """Everything of a step into new arrays; the filter's state is only read (the
+        association marginal only with ``summaries``)."""
         n, k, C = self.n, self.k, self._C
         choice_prob, log_norm = self._predictive(y)
         # log p(y_k | y_1:k-1) = log Σ w_i Z_i: the previous normalised weights, before any
@@ -313,7 +323,9 @@ class RBMCDAFilter:
         target = self.regions.columns(self._identity[chosen], component)   # after the step
         source = target if not resampled else self.regions.columns(ancestors[chosen], component)
         update = self.regions.propose(source, y, self.noise_state)
-        if self.births is None:
+        if not summaries:
+            marginal = None
+        elif self.births is None:
             marginal = association_marginal(marginal_weights,
                                             np.ascontiguousarray(marginal_choices.T),
                                             self._indicator)
@@ -325,8 +337,9 @@ class RBMCDAFilter:
                 'chosen': (self._identity[chosen], component),
                 'step_log_likelihood': step_log_likelihood, 'marginal': marginal}
 
-    def _commit(self, p: dict) -> StepResult:
-        """The proposal becomes the filter's state (nothing here can fail)."""
+    def _commit(self, p: dict, summaries: bool = True):
+        """The proposal becomes the filter's state (nothing here can fail); the StepResult, or
+        without ``summaries`` the step's log predictive likelihood."""
         n, k, C = self.n, self.k, self._C
         ancestors, types = p['ancestors'], p['types']
         target = p['target']
@@ -357,11 +370,17 @@ class RBMCDAFilter:
             self._ancestry.append((ancestors, types.astype(np.uint8)))
         self.k = k + 1
         self.log_evidence += p['step_log_likelihood']
+        if not summaries and self.births is None:    # births.outputs keeps the born regions
+            return p['step_log_likelihood']
         best = int(weights.argmax())         # the first of equal weights, as the fusion takes it
         smoothed = None
         if k >= self.lag:
             smoothed = self._lagged_marginal(k - self.lag)
         marginal = p['marginal']
+        if not summaries:
+            self.births.outputs(self.regions.weighted_means(weights),
+                                self.noise.covariance(self.noise_state), weights, self.regions)
+            return p['step_log_likelihood']
         R = self.noise.covariance(self.noise_state)
         means = self.regions.weighted_means(weights)
         if self.births is None:

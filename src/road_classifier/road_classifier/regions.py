@@ -1,7 +1,7 @@
 """The per-particle Kalman filters of the region means (paper eq. 8, 10-11), one per (particle,
 component), all in one array with particles on the leading axis of its columns.
 
-Two representations, one interface (``log_likelihood``, ``propose``, ``commit``,
+Three representations, one interface (``log_likelihood``, ``propose``, ``commit``,
 ``weighted_means``, ``m``, ``P``), chosen by the noise model:
 
 - :class:`EigenRegions`, fixed R_c (``noise_model: fixed``). With P0 = p0 I and Q = q I every
@@ -10,6 +10,9 @@ Two representations, one interface (``log_likelihood``, ``propose``, ``commit``,
   (R_c = U_c diag(r_c) U_cᵀ) P_c = U_c diag(p) U_cᵀ for every particle: d numbers instead of
   d x d, S = P + R diagonal, no Cholesky, the gain p / (p + r) elementwise. Exact; the means
   are kept rotated, m̃ = U_cᵀ m, the measurement rotated once per component.
+- :class:`ScaledEigenRegions`, R_ic = s_i R_c (``noise_model: fixed+scale``, a scale per
+  particle): s_i R_c has R_c's eigenvectors, so the same basis holds, S = p + q + s_i r; the
+  scale's VB update runs in it too (sensor_scale.ScaledNoise.update_eigen).
 - :class:`FullRegions`, any R (the VB noise models, R per particle and changing): m and P in
   full, S factored by a Cholesky over all columns (linalg.cholesky_columns), the update by the
   noise model.
@@ -66,8 +69,15 @@ class EigenRegions:
         """(C, N) log N(y; m_c, P_c + q I + R_c) of every (component, particle) (into scratch)."""
         d, n, C = self.d, self.n, self.C
         buffer = self._buffers[0]
+        np.add(_view(buffer[d:2 * d], (d, C, n)), self._r_plus_q,
+               out=_view(buffer[2 * d:3 * d], (d, C, n)))
+        return self._log_likelihood_from_scratch(y)
+
+    def _log_likelihood_from_scratch(self, y: np.ndarray) -> np.ndarray:
+        """log N(y; m_c, S) with S = p + q + r already in the scratch rows (diagonal)."""
+        d, n, C = self.d, self.n, self.C
+        buffer = self._buffers[0]
         s, residual = buffer[2 * d:3 * d], buffer[3 * d:]
-        np.add(_view(buffer[d:2 * d], (d, C, n)), self._r_plus_q, out=_view(s, (d, C, n)))
         y_rot = (self._Ut @ y).T                                          # (d, C)
         np.subtract(y_rot[:, :, None], _view(buffer[:d], (d, C, n)), out=_view(residual, (d, C, n)))
         quad, total, log_lik = self._work             # preallocated: no page faults per step
@@ -233,8 +243,49 @@ class FullRegions:
         return self._P_entries().transpose(2, 3, 0, 1)
 
 
+class ScaledEigenRegions(EigenRegions):
+    """R_ic = s_i R_c, a fixed trained R_c times a scale per particle (``fixed+scale``,
+    sensor_scale.py): R_c's eigenvectors are s_i R_c's, so P stays diagonal in R_c's eigenbasis
+    as with a fixed R (:class:`EigenRegions`), S = p + q + s_i r. The update (the scale's VB
+    iterations) is the noise model's, in the same basis (``ScaledNoise.update_eigen``)."""
+
+    def __init__(self, model, noise, n: int):
+        super().__init__(model, noise.shape.R, n)
+        self.noise = noise
+        d, C = self.d, self.C
+        r, _ = np.linalg.eigh(noise.shape.R)                             # (C, d)
+        self._r = np.ascontiguousarray(r.T[:, :, None])                      # (d, C, 1)
+        self._r_columns = np.ascontiguousarray(np.repeat(r.T, n, axis=1))    # (d, C*N)
+        self._scaled_r = np.empty((d, C, n))
+
+    def log_likelihood(self, y: np.ndarray, noise_state) -> np.ndarray:
+        if not self.noise.learn_scale:                     # s = 1: the fixed R's numbers
+            return super().log_likelihood(y, noise_state)
+        d, n, C = self.d, self.n, self.C
+        s = _view(self._buffers[0][2 * d:3 * d], (d, C, n))
+        np.multiply(self._r, self.noise.scale(noise_state), out=self._scaled_r)   # s_i r
+        np.add(_view(self._buffers[0][d:2 * d], (d, C, n)), self._scaled_r, out=s)
+        if self.q > 0:
+            np.add(s, self.q, out=s)
+        # the rest as a fixed R, with S = p + q + s_i r in the scratch
+        return self._log_likelihood_from_scratch(y)
+
+    def propose(self, source: np.ndarray, y, noise_state):
+        if not self.noise.learn_scale:                     # s = 1: the fixed R's update
+            return super().propose(source, y, noise_state)
+        d = self.d
+        m, p, _, residual = _view(self._buffers[0].take(source, axis=1), (4, d, len(source)))
+        p += self.q                                                       # predicted
+        comps, rows = np.divmod(source, self.n)               # component-major columns
+        return self.noise.update_eigen(noise_state, rows, m, p, self._r_columns[:, source],
+                                       residual)
+
+
 def make_regions(model, noise, n: int):
-    """The representation for ``noise``: eigenbasis for a fixed R, full otherwise."""
+    """The representation for ``noise``: eigenbasis for a fixed R or a fixed R times a scale
+    per particle, full otherwise."""
     if getattr(noise, 'fixed_covariance', False):
         return EigenRegions(model, noise.R, n)
+    if getattr(noise, 'fixed_shape', False):
+        return ScaledEigenRegions(model, noise, n)
     return FullRegions(model, noise, n)

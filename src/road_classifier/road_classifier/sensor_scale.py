@@ -26,7 +26,12 @@ R = (b/a) Σ̂_c; E = (y − m⁺)(y − m⁺)ᵀ + P⁺; b = b⁻ + ½ tr(E[Σ_
 the predictive likelihood is (b/a) Σ̂_c with Σ̂_c = V/ν, resp. R_c.
 
 ``learn_scale=False`` keeps s = 1 exactly: then ``vb-full+scale`` is ``vb-full`` bit for bit and
-``fixed+scale`` is ``fixed`` (to rounding: full instead of eigenbasis regions).
+``fixed+scale`` is ``fixed`` in its draws, weights, evidence and regions, bit for bit.
+
+With the fixed shape, s R_c has R_c's eigenvectors, so the regions are filtered in R_c's
+eigenbasis as with ``fixed`` (regions.ScaledEigenRegions; ``fixed_shape``) and the update is
+:meth:`ScaledNoise.update_eigen`, the same iterations elementwise (no Cholesky): equal to the
+full form (:meth:`ScaledNoise.update`) to rounding, at a third of its step cost.
 
 The state is the shape's (per particle and component) plus ``scale_shape`` a and ``scale_rate``
 b (N,) per particle, so :meth:`ScaledNoise.write_changes` writes the changes itself.
@@ -123,6 +128,9 @@ class ScaledNoise:
         else:
             raise ValueError(f'scale shape {shape!r}: fixed or vb-full')
         self.name = f'{shape}+scale'
+        # a fixed trained shape: the regions are filtered in R_c's eigenbasis
+        # (regions.ScaledEigenRegions), the update by update_eigen
+        self.fixed_shape = shape == 'fixed'
         self.d = np.asarray(R).shape[-1]
         self.rho = float(forgetting)
         self.iterations = int(iterations)
@@ -170,6 +178,32 @@ class ScaledNoise:
         if self.learn_scale:
             changes['scale_shape'], changes['scale_rate'] = a, b
         return m_new, P_new, changes
+
+    def update_eigen(self, state, rows, m, p, r, residual):
+        """:meth:`update` with the fixed shape and the scale learnt, in the eigenbasis of each
+        chosen R_c (regions.ScaledEigenRegions): rotated means m, predicted variances p, R_c's
+        eigenvalues r and the rotated residual e = y - m, all (d, n). P and R are diagonal
+        there, so the Kalman update with R = s r (s = b/a) is elementwise: with c = p / r and
+        w = s r / (p + s r) = 1 / (1 + c / s), m⁺ = m + (1 - w) e, p⁺ = w p, y - m⁺ = w e, and
+        tr(R_c⁻¹ E) for E = (y - m⁺)(y - m⁺)ᵀ + P⁺ is Σ_j w_j (w_j e_j² / r_j + c_j). The
+        iterations of :meth:`update` (only b changes between them); returns (m⁺, p⁺, changes)
+        in that basis."""
+        a = self.rho * state['scale_shape'][rows] + 0.5 * self.d
+        b_pred = self.rho * state['scale_rate'][rows]
+        b = b_pred
+        c = p / r
+        square = residual * residual
+        square /= r
+        for _ in range(self.iterations):
+            w = c * (a / b)
+            w += 1.0
+            np.reciprocal(w, out=w)
+            term = w * square
+            term += c
+            term *= w
+            b = b_pred + 0.5 * np.add.reduce(term, axis=0)
+        # the last Kalman update is the one with the scale before the last b
+        return m + (1.0 - w) * residual, w * p, {'scale_shape': a, 'scale_rate': b}
 
     def write_changes(self, state: dict, rows, comps, changes: dict) -> None:
         """Commit: the shape's keys per (particle, component), the scale's per particle (each

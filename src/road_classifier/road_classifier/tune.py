@@ -129,7 +129,7 @@ def log_evidence(params: dict, drives: list, particles: int, seed: int) -> float
                                         keep_history=False)
         try:
             for y in values:
-                filt.step(y)
+                filt.advance(y)
         except FilterError:
             return -math.inf
         total += filt.log_evidence
@@ -158,25 +158,35 @@ class Evaluator:
     def __init__(self, params: dict, drives: list, particles: int, workers: int, bar=None):
         _init_shared(params, drives, particles)
         self.pool = None
+        self.workers = workers
         if workers > 1:
             context = multiprocessing.get_context('fork')
             self.pool = context.Pool(workers, initializer=_init_shared,
                                      initargs=(params, drives, particles))
         self.bar = bar
-        self.count = 0
+        self.count = 0           # filter runs
+        self.repeats = 0         # tasks answered from earlier runs (same values and seed)
+        self._known: dict = {}
 
     def __call__(self, tasks: list) -> list[float]:
-        results = [None] * len(tasks)
+        keys = [(seed, tuple(sorted(values.items()))) for values, seed in tasks]
+        results = [self._known.get(key) for key in keys]
+        first = {}                                # one run per distinct new task
+        for i, value in enumerate(results):
+            if value is None:
+                first.setdefault(keys[i], i)
+        todo = list(first.values())
+        self.repeats += len(tasks) - len(todo)
         if self.pool is None:
-            iterator = enumerate(map(_evaluate, tasks))
+            iterator = ((i, _evaluate(tasks[i])) for i in todo)
         else:
-            iterator = self.pool.imap_unordered(_indexed, list(enumerate(tasks)))
+            iterator = self.pool.imap_unordered(_indexed, [(i, tasks[i]) for i in todo])
         for index, value in iterator:
-            results[index] = value
+            self._known[keys[index]] = value
             self.count += 1
             if self.bar is not None:
                 self.bar.update(1)
-        return results
+        return [self._known[key] for key in keys]
 
     def close(self) -> None:
         if self.pool is not None:
@@ -347,9 +357,10 @@ def main(argv=None):
                                                 for b in (d.low, d.high))],
         'log_evidence_start': _stats(found['start_evidence']),
         'log_evidence_tuned': _stats(final),
-        'evaluations': evaluator.count,
-        'seconds': round(time.perf_counter() - started, 1),
-        'cpu_seconds': round(cpu_seconds() - cpu_started, 1)})
+        'evaluations': evaluator.count, 'repeats_skipped': evaluator.repeats,
+        # wall and CPU (user + system, workers included) seconds from reading the bags on
+        'wall_s': round(time.perf_counter() - started, 1),
+        'cpu_s': round(cpu_seconds() - cpu_started, 1), 'workers': evaluator.workers})
 
 
 def _stats(values) -> dict:
