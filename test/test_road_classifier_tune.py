@@ -76,6 +76,41 @@ def test_tuned_parameters_classify_a_new_drive_no_worse_than_the_trained(tuned):
     assert errors['tuned'] <= errors['trained'], errors
 
 
+@pytest.mark.parametrize('births', [False, True])
+def test_advance_is_step_without_its_summaries(births):
+    """tune runs the filter with advance(y): the same draws, weights, regions and evidence as
+    step(y) (bundled parameters, fixed+scale; with births on as well)."""
+    drive = simulate_drive(load_scenario(SCENARIO), seed=2)
+    params = load_params(default_params_path())
+    extra = {'birth_probability': 0.01} if births else {}
+    stepped, advanced = (RBMCDAFilter.from_params(params, n_particles=10, keep_history=False,
+                                                  rng=np.random.default_rng(4), **extra)
+                         for _ in range(2))
+    resampled = 0
+    for y in drive.road_values[:300]:
+        result = stepped.step(y)
+        assert advanced.advance(y) == result.step_log_likelihood
+        resampled += result.resampled
+    assert advanced.log_evidence == stepped.log_evidence
+    np.testing.assert_array_equal(advanced.weights, stepped.weights)
+    np.testing.assert_array_equal(advanced.m, stepped.m)
+    np.testing.assert_array_equal(advanced.ring, stepped.ring)
+    assert resampled > 0
+    assert advanced.fixed_lag()[-1][1].tolist() == stepped.fixed_lag()[-1][1].tolist()
+
+
+def test_evaluator_runs_each_distinct_task_once():
+    drive = simulate_drive(load_scenario(SCENARIO), seed=3).road_values[:100]
+    params = load_params(default_params_path())
+    evaluator = tune.Evaluator(params, [drive], particles=5, workers=1)
+    a, b = {'clutter_probability': 0.05}, {'clutter_probability': 0.01}
+    first = evaluator([(a, 0), (a, 1), (a, 0)])
+    again = evaluator([(b, 0), (a, 1)])
+    assert evaluator.count == 3 and evaluator.repeats == 2
+    assert first[0] == first[2] != first[1] and again[1] == first[1]
+    assert again[0] == tune.log_evidence({**params, **b}, [drive], 5, 0)
+
+
 def test_search_moves_every_seed_uphill_and_parabola_vertex():
     # the parabola through (-1, 0), (0, 1), (1, 0) peaks at 0; through (-1, 0), (0, 1), (1, 0.5)
     # at 1/6; a convex triple has no maximum

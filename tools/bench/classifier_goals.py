@@ -105,6 +105,20 @@ def run(params: dict, values, particles: int, seed: int, overrides: dict) -> dic
             'log_evidence': float(getattr(filt, 'log_evidence', math.nan))}
 
 
+def paired_line(name: str, seeds, first: int, second: int, counts_by_n: dict) -> dict:
+    """Per-seed differences of the error counts, ``second`` minus ``first`` particles (a
+    positive mean: more particles err more), mean, standard error, and how many seeds each way."""
+    line = {'drive': name, 'paired': f'{second} minus {first} particles', 'seeds': seeds}
+    for key in ('filtered', 'smoothed'):
+        diff = np.array(counts_by_n[second][key]) - np.array(counts_by_n[first][key])
+        line[key] = {'per_seed': diff.tolist(), 'mean': round(float(diff.mean()), 3),
+                     'std_error': round(float(diff.std(ddof=1) / np.sqrt(len(diff))), 3)
+                     if len(diff) > 1 else None,
+                     'more_errors': int(np.sum(diff > 0)), 'fewer_errors': int(np.sum(diff < 0)),
+                     'equal': int(np.sum(diff == 0))}
+    return line
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seeds', type=int, nargs='+', default=[0, 1, 2, 3, 4])
@@ -117,6 +131,11 @@ def main(argv=None):
                              'the converged posterior, which a consistent estimator shrinks with N')
     parser.add_argument('--order', choices=('previous', 'adapted'),
                         help='resampling_order (default: the parameter file\'s)')
+    parser.add_argument('--paired', action='store_true',
+                        help='also print, per drive, the per-seed differences of the first two '
+                             '--particles counts (second minus first), their mean and standard '
+                             'error: each seed drives both counts, so the seed-to-seed spread of '
+                             'the drive cancels')
     args = parser.parse_args(argv)
     overrides = {'resampling_order': args.order} if args.order else {}
     from road_classifier.params import default_params_path, load_params
@@ -128,6 +147,7 @@ def main(argv=None):
         values, types, clutter = data[name]
         road = ~clutter
         reference = run(models[name], values, args.reference, 0, overrides) if args.reference else None
+        counts_by_n = {}
         for particles in args.particles:
             figures = {key: [] for key in ('filtered', 'smoothed', 'retrospective', 'best_particle')}
             finite, evidence = True, []
@@ -156,6 +176,10 @@ def main(argv=None):
             line['finite_log_evidence'] = finite
             line['log_evidence'] = [round(e, 1) for e in evidence]
             print(json.dumps(line), flush=True)
+            counts_by_n[particles] = figures
+        if args.paired and len(args.particles) >= 2:
+            print(json.dumps(paired_line(name, args.seeds, args.particles[0], args.particles[1],
+                                         counts_by_n)), flush=True)
     return 0
 
 
