@@ -19,7 +19,7 @@ estimator_node:
     acceleration_noise: 0.05   # [m/s^2] standard deviation of the acceleration signal
     radius_ratio_initial: 1.0   # [-] initial front/rear dynamic rolling-radius ratio
     radius_ratio_initial_std: 0.01   # [-] initial standard deviation of the ratio
-    radius_ratio_std_max: 0.0005   # [-] no mu is fitted before the ratio is known to this standard deviation
+    radius_ratio_std_max: 0.0005   # [-] the ratio is known at this standard deviation: the low-friction detection trusts the slip from then on
     radius_ratio_drift: 1.0e-05   # [1/sqrt(s)] random-walk drift of the ratio
     standstill_speed: 2.0   # [m/s] below this ground speed nothing is estimated
     free_rolling_torque: 20.0   # [N m] |driveshaft torque| under which the car rolls freely

@@ -85,7 +85,6 @@ class VehicleDynamicsEstimator:
         self.slip_f = NAN
         self.window: deque = deque()          # (speed ratio, F_norm, noises, stamp, M, f_y, in a curve) of the episode
         self.window_peak = 0.0
-        self.pending = False                  # an episode waiting for the radius ratio
         self.last_excited_t = -math.inf
         self.peaks: deque = deque()          # (t, filtered F): monotonic deque for the sliding max
         self.mu = NAN
@@ -309,27 +308,22 @@ class VehicleDynamicsEstimator:
         """
         p = self.p
         window = self.window
-        if self.pending and self._ratio_known():
-            return self._fit()
-        if lateral_share == lateral_share and slip == slip and speed >= p['fit_min_speed'] \
-                and not (self.pending and len(window) >= p['fit_window_samples']):
+        if lateral_share == lateral_share and slip == slip and speed >= p['fit_min_speed']:
             window.append(((slip + 1.0) / self.ratio.rho, force, slip_noise, force_noise, stamp_ns,
                            self.effective_mass.mass, lateral_share, condition == cond.CORNERING))
             if abs(force) > self.window_peak:
                 self.window_peak = abs(force)
             if abs(force) >= p['episode_end_ratio'] * self.window_peak:
                 self.last_excited_t = t
-        if not window or self.pending:
+        if not window:
             return False
         episode_over = t - self.last_excited_t > p['episode_gap']
         full = len(window) >= p['fit_window_samples']
         if not (episode_over or full):
             return False
         if self._excited() and len(window) >= p['fit_min_samples']:
-            if self._ratio_known():
-                return self._fit()
-            self.pending = True       # kept (slip stored ratio-free) until the ratio is identified
-        elif episode_over:
+            return self._fit()
+        if episode_over:
             self._clear_window()
         else:                         # full without an excitation: forget the older half unused
             for _ in range(len(window) // 2):
@@ -338,7 +332,7 @@ class VehicleDynamicsEstimator:
         return False
 
     def _ratio_known(self) -> bool:
-        """A slip offset from an unidentified radius ratio would bend the fitted curve."""
+        """The ratio is identified: the slip itself, not only its shape, can be trusted."""
         return self.ratio.P <= self.p['radius_ratio_std_max'] ** 2
 
     def _excited(self) -> bool:
@@ -348,6 +342,10 @@ class VehicleDynamicsEstimator:
 
     def _fit(self) -> bool:
         p = self.p
+        # an error e of the radius ratio makes every slip (1 + e) kappa + e: a scale, which the free
+        # slip stiffness absorbs, and an offset, which delta absorbs under a prior that holds the
+        # ratio's variance. So the fit need not wait for the ratio (a waiting window blocked every
+        # later episode and was fitted after the fusion's attribution horizon); it is only wider.
         offset_std = math.hypot(p['slip_offset_prior_std'], math.sqrt(self.ratio.P) / self.ratio.rho)
         speed_ratio, force, slip_noise, force_noise, stamps, mass, lateral, curve = (
             np.array(c) for c in zip(*self.window))
@@ -392,7 +390,6 @@ class VehicleDynamicsEstimator:
 
     def _clear_window(self) -> None:
         self.window.clear()
-        self.pending = False
         self.window_peak = 0.0
 
     def _episode_bound(self, t: float, dt: float, stamp_ns: int, condition: int, torque: float, force: float,

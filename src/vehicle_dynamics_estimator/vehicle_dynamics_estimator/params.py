@@ -49,7 +49,7 @@ PARAMETERS: dict[str, Parameter] = {
     'radius_ratio_initial': Parameter(1.0, '-', 0.8, 1.2, 'initial front/rear dynamic rolling-radius ratio'),
     'radius_ratio_initial_std': Parameter(0.01, '-', 1e-6, 0.2, 'initial standard deviation of the ratio'),
     'radius_ratio_std_max': Parameter(0.0005, '-', 1e-6, 0.1,
-                                      'no mu is fitted before the ratio is known to this standard deviation'),
+                                      'the ratio is known at this standard deviation: the low-friction detection trusts the slip from then on'),
     'radius_ratio_drift': Parameter(1e-5, '1/sqrt(s)', 0.0, 0.01, 'random-walk drift of the ratio'),
     # driving-condition classification
     'standstill_speed': Parameter(2.0, 'm/s', 0.1, 30.0, 'below this ground speed nothing is estimated'),
