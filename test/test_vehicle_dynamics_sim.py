@@ -47,11 +47,12 @@ def test_valid_mu_median_error_and_overestimates(paper_run):
     errors = np.array([outputs[k]['mu'] for k in valid]) - drive.true_mu[valid]
     assert np.median(np.abs(errors)) <= 0.08
     assert np.sum(errors > 0.2) <= 0.01 * len(valid)
-    # the fit's own std under mu_relative_std_max of mu, plus the model-error floor
+    # the fit's own std under mu_relative_std_max of mu, plus the model-error floors
     limit = est.p['mu_relative_std_max'] ** 2 + est.p['mu_model_error_relative'] ** 2
-    assert all(outputs[k]['mu_variance'] <= limit * outputs[k]['mu'] ** 2 for k in valid)
+    absolute = est.p['mu_model_error_absolute'] ** 2
+    assert all(outputs[k]['mu_variance'] <= limit * outputs[k]['mu'] ** 2 + absolute for k in valid)
     assert all(outputs[k]['mu_variance'] >= (est.p['mu_model_error_relative'] * outputs[k]['mu']) ** 2
-               for k in valid)
+               + absolute for k in valid)
 
 
 def test_valid_mu_in_most_acceleration_episodes_reaching_half_utilisation(paper_run):

@@ -56,6 +56,7 @@ estimator_node:
     noise_monitor_window: 60.0   # [s] window of the online measurement of the CAN noise (second differences of steady samples, robust scale; noise.py): the wheel-speed, torque and acceleration noise parameters are floors it can only raise. 0: off
     mu_relative_std_max: 0.07   # [-] mu is valid only when its fit standard deviation is under this fraction of mu
     mu_model_error_relative: 0.05   # [-] relative std of tyre-model and vehicle-parameter error added to every valid mu's variance, (this * mu)^2 (measured: README, model error)
+    mu_model_error_absolute: 0.025   # [-] std of tyre-model error that does not scale with mu (a low-friction tyre the brush model misreads), added to every valid mu's variance as its square (measured: README, model error)
     force_scale_error_relative: 0.05   # [-] relative error of F_norm from torque map, mass and radius: an episode's lower bound is its peak utilisation less this fraction
     bound_force_min: 0.03   # [-] utilisation from which a usable sample starts an excitation episode
     bound_noise_sigmas: 2.0   # [-] noise margin of an episode's lower bound, in std of the filtered utilisation

@@ -378,11 +378,12 @@ class VehicleDynamicsEstimator:
         if fit.identifiable:
             self.counters['fits_valid'] += 1
             # the fit's variance covers the noise; a tyre that is not a brush tyre moves mu by a
-            # share of itself (mu_model_error_relative), and so does the effective mass's own
+            # share of itself (mu_model_error_relative) and, on low friction, by an amount that
+            # does not shrink with mu (mu_model_error_absolute); so does the effective mass's own
             # uncertainty (its relative variance, the prior's until it has converged)
             self.mu = fit.mu
-            self.mu_variance = self.effective_mass.mu_variance(
-                fit.mu, fit.mu_variance + (p['mu_model_error_relative'] * fit.mu) ** 2)
+            model_variance = (p['mu_model_error_relative'] * fit.mu) ** 2 + p['mu_model_error_absolute'] ** 2
+            self.mu_variance = self.effective_mass.mu_variance(fit.mu, fit.mu_variance + model_variance)
             self.excitation_ns = (int(excited[0]), int(excited[-1]))
             return True
         self.counters[f'fits_rejected_{fit.reason}'] += 1

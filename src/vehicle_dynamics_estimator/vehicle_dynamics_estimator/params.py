@@ -110,6 +110,10 @@ PARAMETERS: dict[str, Parameter] = {
     'mu_model_error_relative': Parameter(0.05, '-', 0.0, 1.0,
                                          'relative std of tyre-model and vehicle-parameter error added to every valid '
                                          'mu\'s variance, (this * mu)^2 (measured: README, model error)'),
+    'mu_model_error_absolute': Parameter(0.025, '-', 0.0, 1.0,
+                                         'std of tyre-model error that does not scale with mu (a low-friction tyre '
+                                         'whose curve the brush model misreads), added to every valid mu\'s variance '
+                                         'as its square (measured: tools/model_error.py, README, model error)'),
     'force_scale_error_relative': Parameter(0.05, '-', 0.0, 0.5,
                                             'relative error of F_norm from torque map, mass and radius: an episode\'s '
                                             'lower bound is its peak utilisation less this fraction'),
