@@ -40,7 +40,7 @@ from road_classifier.params import default_params_path, load_params
 from road_classifier.rbmcda import RBMCDAFilter
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from sensor_noise import scenario_for  # noqa: E402
+from sensor_noise import scenario_for, smoothed_types  # noqa: E402
 
 STAY = 1.0 - 1.0 / 1250.0
 
@@ -111,9 +111,7 @@ def oracle_filter(params, scenario, drive, seed):
         region_means=np.concatenate([r.means[0] for r in true]).tolist(),
         region_covariances=np.concatenate([(s * s * r.covariances[0]).ravel() for r in true]).tolist())
     results = [filt.step(y) for y in drive.road_values]
-    smoothed = np.zeros(len(results), dtype=int)
-    for step, marginal, _ in [r.smoothed for r in results if r.smoothed is not None] + filt.fixed_lag():
-        smoothed[step] = int(np.argmax(marginal))
+    smoothed = smoothed_types(results, filt)
     type_ids = np.array([0] + [ids[name] for name in names])
     return {'oracle_filtered': type_ids[[r.road_type for r in results]],
             'oracle_smoothed': type_ids[smoothed],

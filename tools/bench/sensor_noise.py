@@ -39,6 +39,16 @@ def scenario_for(factor: float):
         load_scenario(SCENARIOS / f'paper_sensor_{factor:.1f}.yaml')
 
 
+def smoothed_types(results, filt) -> np.ndarray:
+    """(k,) argmax of the fixed-lag marginal of every step: those the steps gave (``results``,
+    StepResults) and the last ``fixed_lag`` from the final posterior, as the offline tools
+    publish /road/classification_smoothed."""
+    smoothed = np.full(len(results), -1)       # (step, marginal probabilities, best's association)
+    for step, marginal, _ in [r.smoothed for r in results if r.smoothed is not None] + filt.fixed_lag():
+        smoothed[step] = int(np.argmax(marginal))
+    return smoothed
+
+
 def classify(params: dict, drive, seed: int, particles: int, **overrides) -> dict:
     """Misclassified non-clutter steps of each output (module docstring); the noise watch's last
     ratio and alarm steps."""
@@ -47,12 +57,9 @@ def classify(params: dict, drive, seed: int, particles: int, **overrides) -> dic
     intake = Intake(filt)
     started = time.perf_counter()
     results = [intake.step(s, y)[0] for s, y in zip(drive.road_stamp_ns, drive.road_values)]
-    smoothed = np.full(len(results), -1)       # (step, marginal probabilities, best's association)
-    for step, marginal, _ in [r.smoothed for r in results if r.smoothed is not None] + filt.fixed_lag():
-        smoothed[step] = int(np.argmax(marginal))
     outputs = {'filtered': np.array([r.road_type for r in results]),
                'best_particle': np.array([r.best_particle_type for r in results]),
-               'smoothed': smoothed, 'retrospective': filt.best_history()}
+               'smoothed': smoothed_types(results, filt), 'retrospective': filt.best_history()}
     road, truth = ~drive.truth_clutter, drive.truth_road_type
     row = {f'misclassified_{name}': int(np.sum(types[road] != truth[road]))
            for name, types in outputs.items()}

@@ -370,18 +370,16 @@ class RBMCDAFilter:
             self._ancestry.append((ancestors, types.astype(np.uint8)))
         self.k = k + 1
         self.log_evidence += p['step_log_likelihood']
-        if not summaries and self.births is None:    # births.outputs keeps the born regions
+        R = self.noise.covariance(self.noise_state) if summaries or self.births is not None else None
+        if not summaries:
+            if self.births is not None:              # births.outputs keeps the born regions
+                self.births.outputs(self.regions.weighted_means(weights), R, weights, self.regions)
             return p['step_log_likelihood']
         best = int(weights.argmax())         # the first of equal weights, as the fusion takes it
         smoothed = None
         if k >= self.lag:
             smoothed = self._lagged_marginal(k - self.lag)
         marginal = p['marginal']
-        if not summaries:
-            self.births.outputs(self.regions.weighted_means(weights),
-                                self.noise.covariance(self.noise_state), weights, self.regions)
-            return p['step_log_likelihood']
-        R = self.noise.covariance(self.noise_state)
         means = self.regions.weighted_means(weights)
         if self.births is None:
             covariances = R if R.ndim == 3 else (weights @ R.reshape(n, -1)).reshape(R.shape[1:])

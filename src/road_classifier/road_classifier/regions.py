@@ -48,7 +48,8 @@ class EigenRegions:
         r, U = np.linalg.eigh(R)                              # (C, d), (C, d, d)
         self.U = U
         self._Ut = np.ascontiguousarray(np.swapaxes(U, 1, 2))
-        self._r_plus_q = np.ascontiguousarray((r.T + self.q)[:, :, None])        # (d, C, 1)
+        self._r = np.ascontiguousarray(r.T[:, :, None])                        # (d, C, 1)
+        self._r_plus_q = self._r + self.q                                       # (d, C, 1)
         # two buffers (4d, C*N): the state, rotated means m̃ (d rows) and variances p along
         # the eigenvectors (d rows), then the scratch of a step, s = p + q + r (d rows) and
         # the residual ỹ - m̃ (d rows): one take gathers what an update needs. A resampling
@@ -250,13 +251,9 @@ class ScaledEigenRegions(EigenRegions):
     iterations) is the noise model's, in the same basis (``ScaledNoise.update_eigen``)."""
 
     def __init__(self, model, noise, n: int):
-        super().__init__(model, noise.shape.R, n)
+        super().__init__(model, noise.shape.R, n)       # R_c's eigenbasis and eigenvalues _r
         self.noise = noise
-        d, C = self.d, self.C
-        r, _ = np.linalg.eigh(noise.shape.R)                             # (C, d)
-        self._r = np.ascontiguousarray(r.T[:, :, None])                      # (d, C, 1)
-        self._r_columns = np.ascontiguousarray(np.repeat(r.T, n, axis=1))    # (d, C*N)
-        self._scaled_r = np.empty((d, C, n))
+        self._scaled_r = np.empty((self.d, self.C, n))
 
     def log_likelihood(self, y: np.ndarray, noise_state) -> np.ndarray:
         if not self.noise.learn_scale:                     # s = 1: the fixed R's numbers
@@ -277,8 +274,7 @@ class ScaledEigenRegions(EigenRegions):
         m, p, _, residual = _view(self._buffers[0].take(source, axis=1), (4, d, len(source)))
         p += self.q                                                       # predicted
         comps, rows = np.divmod(source, self.n)               # component-major columns
-        return self.noise.update_eigen(noise_state, rows, m, p, self._r_columns[:, source],
-                                       residual)
+        return self.noise.update_eigen(noise_state, rows, m, p, self._r[:, comps, 0], residual)
 
 
 def make_regions(model, noise, n: int):

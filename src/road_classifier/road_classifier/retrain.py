@@ -56,13 +56,12 @@ class SavedModel:
 def load_saved(path) -> SavedModel:
     """The classifier parameters and fusion rows of a parameter file; ValueError if it is not a
     classifier parameter file with a road model, or its fusion section is inconsistent."""
-    from friction_io.params import read_parameter_document
+    from friction_io.params import node_parameters, read_parameter_document
 
     from .params import load_params
     params = load_params(path)
-    document = read_parameter_document(path)
-    section = next((document[key] for key in ('fusion_node', '/fusion_node') if key in document), None)
-    values = (section or {}).get('ros__parameters') if isinstance(section, dict) else None
+    # what a fusion node would read from the file (its own section over /**)
+    values = node_parameters(read_parameter_document(path), 'fusion_node')
     fusion = {}
     if values:
         names = values.get('type_names')

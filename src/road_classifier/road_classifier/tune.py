@@ -170,11 +170,10 @@ class Evaluator:
 
     def __call__(self, tasks: list) -> list[float]:
         keys = [(seed, tuple(sorted(values.items()))) for values, seed in tasks]
-        results = [self._known.get(key) for key in keys]
         first = {}                                # one run per distinct new task
-        for i, value in enumerate(results):
-            if value is None:
-                first.setdefault(keys[i], i)
+        for i, key in enumerate(keys):
+            if key not in self._known:
+                first.setdefault(key, i)
         todo = list(first.values())
         self.repeats += len(tasks) - len(todo)
         if self.pool is None:
