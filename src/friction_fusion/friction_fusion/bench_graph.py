@@ -13,7 +13,8 @@ JSON line with
   from the first published message to the last answer; ``graph_cpu_per_drive_s`` is that per
   second of the drive (the fraction of a core the graph needs at the recorded rate, with
   ``--rate 1``), ``graph_cpu_per_message_ms`` per input message; ``publisher_cpu_s`` this
-  process's own;
+  process's own; ``graph_cpu_by_thread_s`` the same per process and thread name (``MainThread``
+  runs the Python callbacks, the others are the middleware's);
 - ``rss_mb``: resident memory of each process sampled every ``--rss-every`` seconds (first, last,
   max), to show it stays flat over a long drive.
 
@@ -69,6 +70,27 @@ def cpu_s(pid: int) -> float:
     except OSError:
         return float('nan')
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')   # utime, stime
+
+
+def thread_cpu_s(pid: int) -> dict[str, float]:
+    """User + system CPU seconds so far of each thread of a process, summed by thread name
+    (``MainThread`` for the one that runs the Python callbacks; the middleware's threads by their
+    own names, e.g. Fast DDS's receive and event threads)."""
+    totals: dict[str, float] = {}
+    tick = os.sysconf('SC_CLK_TCK')
+    try:
+        tasks = list(Path(f'/proc/{pid}/task').iterdir())
+    except OSError:
+        return totals
+    for task in tasks:
+        try:
+            head, tail = (task / 'stat').read_text().rsplit(')', 1)
+        except OSError:
+            continue            # the thread ended between the listing and the read
+        name = 'MainThread' if task.name == str(pid) else head.split('(', 1)[1]
+        fields = tail.split()
+        totals[name] = totals.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / tick
+    return totals
 
 
 def start_graph(params: str | None, particles: int, seed: int, log_dir: Path, env: dict):
@@ -176,6 +198,7 @@ def run(messages, args, procs) -> dict:
         executor.add_node(node)
         spin_once = executor.spin_once
         cpu_start = {name: cpu_s(proc.pid) for name, proc in procs.items()}
+        threads_start = {name: thread_cpu_s(proc.pid) for name, proc in procs.items()}
         own_start = _own_cpu_s()
         t0_bag, t0 = messages[0][2], time.monotonic()
         next_rss = t0
@@ -206,6 +229,8 @@ def run(messages, args, procs) -> dict:
         while len(latency) < len(sent_at) and time.monotonic() < limit:
             spin_once(timeout_sec=0.01)
         cpu = {name: cpu_s(proc.pid) - cpu_start[name] for name, proc in procs.items()}
+        threads = {name: _thread_delta(thread_cpu_s(proc.pid), threads_start[name])
+                   for name, proc in procs.items()}
         own = _own_cpu_s() - own_start
         for name, proc in procs.items():
             rss[name].append(rss_mb(proc.pid))
@@ -219,6 +244,7 @@ def run(messages, args, procs) -> dict:
         'bag': str(args.bag), 'particles': args.particles, 'mode': 'max-rate' if args.max_rate else f'rate {args.rate}',
         'graph': 'composed' if args.composed else 'three processes', 'executor': args.executor or 'default',
         'graph_cpu_s': round(graph_cpu, 2), 'graph_cpu_by_process_s': {k: round(v, 2) for k, v in cpu.items()},
+        'graph_cpu_by_thread_s': threads,
         'graph_cpu_per_drive_s': round(graph_cpu / drive_s, 4) if drive_s > 0 else None,
         'graph_cpu_per_message_ms': round(1e3 * graph_cpu / len(messages), 3),
         'publisher_cpu_s': round(own, 2), 'drive_s': round(drive_s, 3),
@@ -229,6 +255,14 @@ def run(messages, args, procs) -> dict:
         'rss_mb': {name: {'first': round(v[0], 1), 'last': round(v[-1], 1), 'max': round(max(v), 1),
                           'samples': len(v)} for name, v in rss.items() if v},
     }
+
+
+def _thread_delta(now: dict, start: dict) -> dict:
+    """Per thread name, CPU seconds between two :func:`thread_cpu_s` readings (largest first; a
+    thread that ended in between counts only what it spent before the first reading)."""
+    delta = {name: now[name] - start.get(name, 0.0) for name in now}
+    return {name: round(value, 2) for name, value in sorted(delta.items(), key=lambda kv: -kv[1])
+            if value > 0}
 
 
 def _own_cpu_s() -> float:

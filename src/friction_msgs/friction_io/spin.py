@@ -22,11 +22,15 @@ import gc
 import os
 import signal
 import threading
+import time
 
 from .cli import UserError
 
 EXECUTORS = ('waitset', 'single', 'multi', 'events')
 EXECUTOR_VARIABLE = 'FRICTION_EXECUTOR'
+# a path: the spin loop runs under cProfile and writes its statistics there when it returns
+# (a developer's tool: where a live node's CPU goes; pstats reads the file)
+PROFILE_VARIABLE = 'FRICTION_PROFILE'
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 # How long a wait may block before the stop request is looked at: a signal's Python handler
 # runs only when the main thread is back from the rcl wait.
@@ -73,6 +77,12 @@ def spin(*nodes) -> None:
     gc.collect()
     gc.freeze()
     context = nodes[0].context
+    profile_path = os.environ.get(PROFILE_VARIABLE)
+    profiler = None
+    if profile_path:
+        import cProfile
+        profiler = cProfile.Profile(time.thread_time)   # CPU of this thread, not wall time
+        profiler.enable()
     try:
         # spin_once, not spin: the events executor's spin() delivers nothing with these wheels
         # (no message, no timer, deaf to SIGTERM), and every loop must look at the stop request
@@ -81,6 +91,9 @@ def spin(*nodes) -> None:
         if not context.ok():
             raise ExternalShutdownException()
     finally:
+        if profiler is not None:
+            profiler.disable()
+            profiler.dump_stats(profile_path)
         for node in nodes:
             executor.remove_node(node)
 
