@@ -6,7 +6,8 @@ import time
 
 import pytest
 
-from friction_io.handover import Handover, HandedOverPublisher, create_publisher, create_subscription
+from friction_io.handover import (FieldsPublisher, Handover, HandedOverPublisher, create_publisher,
+                                  create_subscription)
 
 
 class FakePublisher:
@@ -39,43 +40,94 @@ class FakeNode:
         publisher.topic_name = topic
         return publisher
 
-    def create_subscription(self, _type, topic, callback, _qos):
-        self.subscriptions.append((topic, callback))
+    def create_subscription(self, _type, topic, callback, _qos, raw=False):
+        self.subscriptions.append((topic, callback, raw))
         return topic
 
 
-def test_handed_over_messages_reach_each_consumer_once_in_order():
+def _tyre_fields(i):
+    from friction_msgs.msg import TyreFrictionMeasurement
+    fields = {name: 0.0 for name in TyreFrictionMeasurement.get_fields_and_field_types() if name != 'header'}
+    fields.update(mu=0.1 * i, mu_valid=bool(i % 2), source=0, driving_condition=3,
+                  excitation_start_ns=i, excitation_end_ns=i + 1)
+    return fields
+
+
+def test_handed_over_fields_reach_each_consumer_once_in_order_as_the_message_carries_them():
+    from friction_io.convert import message_to_fields, to_rclpy
+    from friction_msgs.msg import TyreFrictionMeasurement
     handover = Handover(['/friction/tyre'])
     node = FakeNode()
     got, other = [], []
-    assert create_subscription(node, None, '/friction/tyre', got.append, None, handover) is None
+    assert create_subscription(node, TyreFrictionMeasurement, '/friction/tyre', got.append, None, handover) is None
     assert node.subscriptions == []                     # no DDS subscription: fed only in process
-    create_subscription(node, None, '/road/surface', other.append, None, handover)
-    assert [topic for topic, _ in node.subscriptions] == ['/road/surface']
-    publisher = create_publisher(node, None, '/friction/tyre', None, handover)
+    create_subscription(node, TyreFrictionMeasurement, '/road/surface', other.append, None, handover)
+    assert [(topic, raw) for topic, _, raw in node.subscriptions] == [('/road/surface', True)]
+    publisher = create_publisher(node, TyreFrictionMeasurement, '/friction/tyre', None, handover)
     assert isinstance(publisher, HandedOverPublisher)
-    assert not isinstance(create_publisher(node, None, '/friction/estimate', None, handover), HandedOverPublisher)
-    messages = [object() for _ in range(5)]
-    for msg in messages:
-        publisher.publish(msg)
-    assert got == messages and all(a is b for a, b in zip(got, messages))     # the objects themselves
+    plain = create_publisher(node, TyreFrictionMeasurement, '/friction/estimate', None, handover)
+    assert isinstance(plain, FieldsPublisher) and not isinstance(plain, HandedOverPublisher)
+    for i in range(5):
+        publisher.publish_fields(_tyre_fields(i), 1000 + i, 'base')
+    assert len(got) == 5
+    for i, fields in enumerate(got):     # what a consumer in another process would read
+        expected = message_to_fields(to_rclpy(TyreFrictionMeasurement, _tyre_fields(i), 1000 + i, 'base'))
+        assert fields.keys() == expected.keys()
+        assert all(type(fields[k]) is type(expected[k]) and fields[k] == expected[k] for k in expected)
+    assert got[3]['stamp_ns'] == 1003 and got[3]['mu_valid'] is True and got[2]['mu'] == 0.2
     assert publisher.publisher.published == []       # nobody outside listens: nothing serialised
+    plain.publish_fields(_tyre_fields(0), 5)
+    assert plain.publisher.published == []
     assert handover.counts() == {'/friction/tyre': 1}
 
 
 def test_observers_outside_get_every_message_and_a_failing_consumer_harms_no_one():
+    from friction_msgs.msg import TyreFrictionMeasurement
     dds = FakePublisher(subscribers=1)
     node = FakeNode()
     got = []
 
-    def broken(_msg):
+    def broken(_fields):
         raise ValueError('bad')
-    publisher = HandedOverPublisher(dds, [(broken, node), (got.append, node)])
+    publisher = HandedOverPublisher(dds, TyreFrictionMeasurement, [(broken, node), (got.append, node)])
     for i in range(3):
-        publisher.publish(i)
-    assert dds.published == [0, 1, 2] and got == [0, 1, 2]
+        publisher.publish_fields(_tyre_fields(i), i)
+    assert [m.header.stamp.nanosec for m in dds.published] == [0, 1, 2]
+    assert all(isinstance(m, TyreFrictionMeasurement) for m in dds.published)
+    assert [f['stamp_ns'] for f in got] == [0, 1, 2]
     assert publisher.topic_name == '/friction/tyre' and publisher.get_subscription_count() == 1
     assert publisher.consumer_errors == 3 and len(node.errors) == 3 and 'bad' in node.errors[0]
+
+
+def test_a_dds_subscription_decodes_to_fields_and_counts_what_does_not_decode():
+    from rclpy.serialization import serialize_message
+
+    from friction_io.convert import message_to_fields
+    from friction_io.handover import malformed_count
+    from friction_msgs.msg import ChassisSignals
+    node = FakeNode()
+    got = []
+    create_subscription(node, ChassisSignals, '/vehicle/chassis', got.append, None)
+    (_, callback, raw), = node.subscriptions
+    assert raw
+    msg = ChassisSignals(wheel_speed=[1.0, 2.0, 3.0, 4.0], driveshaft_torque=55.5, brake_active=True)
+    msg.header.stamp.sec, msg.header.frame_id = 3, 'base_link'
+    data = serialize_message(msg)
+    callback(data)
+    callback(data[:20])                       # cut short
+    callback(b'\x07\x07\x00\x00' + data[4:])   # no CDR encapsulation
+    assert len(got) == 1 and callback.malformed == 2 and len(node.errors) == 2
+
+    class Sub:                                # what malformed_count reads of an rclpy node
+        pass
+    sub = Sub()
+    sub.callback = callback
+    node.subscriptions = [sub]
+    assert malformed_count(node) == 2
+    expected = message_to_fields(msg)
+    assert got[0]['stamp_ns'] == 3_000_000_000 and got[0]['frame_id'] == 'base_link'
+    assert list(got[0]['wheel_speed']) == [1.0, 2.0, 3.0, 4.0] and got[0]['brake_active'] is True
+    assert got[0].keys() == expected.keys()
 
 
 @pytest.fixture

@@ -253,3 +253,100 @@ def test_rclpy_messages_filled_slot_by_slot_equal_the_constructors():
             np.testing.assert_array_equal(a[key], b[key], err_msg=f'{name}.{key}')
     with pytest.raises(KeyError, match='FrictionEstimate: field .mu. missing'):
         to_rclpy(m.FrictionEstimate, {k: v for k, v in _field_values(m.FrictionEstimate).items() if k != 'mu'})
+
+
+def _same_fields(a: dict, b: dict) -> None:
+    assert list(a) == list(b)
+    for key in a:
+        x, y = a[key], b[key]
+        if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+            assert isinstance(x, np.ndarray) and isinstance(y, np.ndarray), key
+            assert x.dtype == y.dtype and x.shape == y.shape, key
+            assert np.array_equal(x, y, equal_nan=True), key
+        else:
+            assert type(x) is type(y), key
+            assert x == y or (x != x and y != y), key
+
+
+def _random_messages(seed: int):
+    """One message of each of the project's types with random content (NaN, extremes, empty
+    and unicode strings, empty sequences included)."""
+    import friction_msgs.msg as m
+    rng = np.random.default_rng(seed)
+    values = [float('nan'), float('inf'), -0.0, 1e308, 5e-324]
+
+    def number():
+        return float(rng.choice(values)) if rng.random() < 0.2 else float(rng.normal())
+
+    out = []
+    for cls in (m.ChassisSignals, m.RoadSurfaceMeasurement, m.TyreFrictionMeasurement, m.ParticleSet,
+                m.RoadClassification, m.FrictionEstimate, m.RoadTruth):
+        msg = cls()
+        msg.header.stamp.sec = int(rng.integers(-2 ** 31, 2 ** 31))
+        msg.header.stamp.nanosec = int(rng.integers(0, 10 ** 9))
+        msg.header.frame_id = str(rng.choice(['', 'base_link', 'räder/vorne', 'x' * 300]))
+        for name, kind in cls.get_fields_and_field_types().items():
+            n = int(rng.integers(0, 6))
+            if kind == 'double':
+                setattr(msg, name, number())
+            elif kind in ('double[4]',):
+                setattr(msg, name, [number() for _ in range(4)])
+            elif kind == 'sequence<double>':
+                setattr(msg, name, [number() for _ in range(n)])
+            elif kind == 'boolean':
+                setattr(msg, name, bool(rng.random() < 0.5))
+            elif kind in ('uint8', 'uint32', 'uint64', 'int64'):
+                low, high = {'uint8': (0, 256), 'uint32': (0, 2 ** 32), 'uint64': (0, 2 ** 63),
+                             'int64': (-2 ** 63, 2 ** 63)}[kind]
+                setattr(msg, name, int(rng.integers(low, high)))
+            elif kind in ('sequence<uint8>', 'sequence<uint32>'):
+                setattr(msg, name, [int(v) for v in rng.integers(0, 255, n)])
+            elif kind == 'string':
+                setattr(msg, name, str(rng.choice(['', 'run-1', 'μ'])))
+            elif kind == 'sequence<string>':
+                setattr(msg, name, [str(rng.choice(['', 'dry', 'schnee'])) for _ in range(n)])
+        out.append((cls, msg))
+    return out
+
+
+@pytest.mark.parametrize('seed', [0, 1, 2])
+def test_cdr_decoder_equals_rclpy_deserialization(seed):
+    """friction_io.cdr reads the serialized bytes into exactly the fields message_to_fields reads
+    from rclpy's deserialized message: names, order, values (NaN too), dtypes."""
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from friction_io.cdr import decoder
+    from friction_io.convert import message_to_fields
+    for cls, msg in _random_messages(seed):
+        data = serialize_message(msg)
+        _same_fields(decoder(cls)(data), message_to_fields(deserialize_message(data, cls)))
+
+
+def test_cdr_decoder_refuses_malformed_bytes():
+    from rclpy.serialization import serialize_message
+
+    from friction_io.cdr import MalformedMessage, decoder
+    from friction_msgs.msg import ChassisSignals, RoadSurfaceMeasurement
+    msg = RoadSurfaceMeasurement(values=[1.0, 2.0, 3.0])
+    msg.header.frame_id = 'sensor'
+    data = serialize_message(msg)
+    decode = decoder(RoadSurfaceMeasurement)
+    for bad in (b'', data[:3], data[:-1], data[:20], b'\x00\x05' + data[2:],
+                data[:12] + b'\xff\xff\xff\x7f' + data[16:]):      # a string length past the end
+        with pytest.raises(MalformedMessage):
+            decode(bad)
+    with pytest.raises(MalformedMessage):
+        decoder(ChassisSignals)(data)            # bytes of another type: too short
+
+
+@pytest.mark.parametrize('seed', [0, 1])
+def test_carried_fields_equal_the_message_read_back(seed):
+    """What friction_io.handover gives an in-process consumer equals what it would read from the
+    message the producer publishes (friction_io.convert.carried_fields)."""
+    from friction_io.convert import carried_fields, message_to_fields, to_rclpy
+    for cls, msg in _random_messages(seed):
+        fields = message_to_fields(msg)
+        stamp, frame = fields.pop('stamp_ns'), fields.pop('frame_id')
+        fields = {k: (v.tolist() if isinstance(v, np.ndarray) and seed else v) for k, v in fields.items()}
+        _same_fields(carried_fields(cls, fields, stamp, frame),
+                     message_to_fields(to_rclpy(cls, fields, stamp, frame)))

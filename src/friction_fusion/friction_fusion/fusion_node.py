@@ -14,8 +14,7 @@ from collections import deque
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from friction_io.cli import run_cli
-from friction_io.convert import message_to_fields, to_rclpy
-from friction_io.handover import create_subscription
+from friction_io.handover import create_publisher, create_subscription, malformed_count
 from friction_io.links import link_counts
 from friction_io.spin import init as init_ros
 from friction_io.spin import spin, steady_timer
@@ -87,7 +86,7 @@ class FusionNode(Node):
                             reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
         outputs = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                              reliability=ReliabilityPolicy.RELIABLE)
-        self.estimate_pub = self.create_publisher(FrictionEstimate, '/friction/estimate', outputs)
+        self.estimate_pub = create_publisher(self, FrictionEstimate, '/friction/estimate', outputs)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         create_subscription(self, TyreFrictionMeasurement, '/friction/tyre', self.on_tyre, inputs, handover)
         create_subscription(self, ParticleSet, '/road/particles', self.on_particles, inputs, handover)
@@ -126,17 +125,17 @@ class FusionNode(Node):
         self.step_times.append(time.perf_counter() - start)
         for estimate in estimates:
             self.step_waits.popleft()
-            self.estimate_pub.publish(to_rclpy(FrictionEstimate, estimate, estimate['stamp_ns']))
+            self.estimate_pub.publish_fields(estimate, estimate['stamp_ns'])
             self.published += 1
 
-    def on_tyre(self, msg):
+    # the input callbacks get field dicts (friction_io.handover.create_subscription)
+    def on_tyre(self, fields):
         self.inputs['tyre'].received()
-        self._run(self.pipeline.add_tyre, message_to_fields(msg))
+        self._run(self.pipeline.add_tyre, fields)
 
-    def on_particles(self, msg):
+    def on_particles(self, fields):
         self.inputs['particles'].received()
         before = self.pipeline.step_count
-        fields = message_to_fields(msg)
         # queue the wait before the call: the step may be applied (and popped) right away
         self.step_waits.append(time.monotonic())
         resyncs = self.pipeline.fusion.resyncs
@@ -153,8 +152,8 @@ class FusionNode(Node):
         configured = list(self.params.type_names)
         return self.classifier_types[:len(configured)] == configured
 
-    def on_classification(self, msg):
-        names = list(msg.type_names)[1:]
+    def on_classification(self, fields):
+        names = list(fields['type_names'])[1:]
         if names != self.classifier_types:
             self.classifier_types = names
             if not self._classifier_types_match():
@@ -197,6 +196,7 @@ class FusionNode(Node):
             values['step_time_max_ms'] = f'{1e3 * max(self.step_times):.3f}'
         self.step_times = []
         self.last_report = now
+        values['malformed_messages'] = malformed_count(self)
         values.update(link_counts(self))
         silent = [name for name, state in self.inputs.items() if state.silent(now)]
         status = DiagnosticStatus(name='friction_fusion: fusion_node', hardware_id='friction_fusion')

@@ -204,6 +204,54 @@ def _rclpy_builder(msg_cls):
     return build
 
 
+def carried_fields(msg_cls, fields: Mapping[str, Any], stamp_ns: int | None = None, frame_id: str = '') -> dict:
+    """``message_to_fields(to_rclpy(msg_cls, fields, stamp_ns, frame_id))`` without the message:
+    the dict a consumer would read from the message, each value converted as the message's slot
+    would hold it (what friction_io.handover gives a consumer in the same process)."""
+    carry = _CARRIERS.get(msg_cls)
+    if carry is None:
+        carry = _CARRIERS[msg_cls] = _carrier(msg_cls)
+    return carry(fields, stamp_ns, frame_id)
+
+
+_CARRIERS: dict = {}
+
+
+def _carrier(msg_cls):
+    plan = _rclpy_plan(msg_cls)
+    if not (_fills_slots(msg_cls) and all(convert is not None or _header_fills_slots(msg_cls) for _, convert in plan)) \
+            or any(convert is None for _, convert in plan[1:]):
+        def through_message(fields, stamp_ns, frame_id):
+            return message_to_fields(to_rclpy(msg_cls, fields, stamp_ns, frame_id))
+        return through_message
+    default = msg_cls()
+    header_first = bool(plan) and plan[0][1] is None
+    body = plan[1:] if header_first else plan
+    sequences = {name for name, _ in body if isinstance(getattr(default, name), (list, np.ndarray))
+                 or type(getattr(default, name)).__name__ == 'array'}
+    steps = [(name, convert, name in sequences) for name, convert in body]
+
+    def carry(fields, stamp_ns, frame_id):
+        if header_first:
+            if 'header' in fields:
+                header = fields['header']
+                out = {'stamp_ns': stamp_to_ns(header.stamp), 'frame_id': header.frame_id}
+            else:
+                out = {'stamp_ns': int(stamp_ns or 0), 'frame_id': str(frame_id)}
+        else:
+            out = {}
+        for name, convert, sequence in steps:
+            try:
+                value = convert(fields[name])
+            except KeyError:
+                raise KeyError(f'{msg_cls.__name__}: field {name!r} missing from core output') from None
+            if sequence:    # as message_to_fields reads a sequence slot
+                value = list(value) if (len(value) and isinstance(value[0], str)) else np.asarray(value)
+            out[name] = value
+        return out
+    return carry
+
+
 def _header_fills_slots(msg_cls) -> bool:
     header = msg_cls().header
     return _fills_slots(type(header)) and _fills_slots(type(header.stamp))

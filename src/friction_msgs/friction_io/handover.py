@@ -8,16 +8,30 @@ process (a recorder, a braking controller, ``ros2 topic echo``) still get it ove
 one is matched; with nobody matched the message is not serialised at all, which loses nothing a
 volatile topic would have kept.
 
-Nodes ask for their publishers and subscriptions through :func:`create_publisher` and
-:func:`create_subscription` with the process's :class:`Handover`; without one (``None``, a node
-in a process of its own) they are the plain rclpy ones. A subscription to a handed-over topic
-is no DDS subscription: its node is only fed in process, never twice.
+Nodes speak field dicts (the cores' own currency, friction_io.convert) at both ends:
+
+- :func:`create_publisher` gives a publisher whose ``publish_fields(fields, stamp_ns, frame_id)``
+  builds the rclpy message only when a DDS reader is matched (nobody listening: nothing
+  serialised, as a volatile topic would have dropped it anyway), and on a handed-over topic
+  feeds every in-process consumer the fields as the message would carry them
+  (:func:`friction_io.convert.carried_fields`: the dict a consumer in another process would
+  read, without the message object);
+- :func:`create_subscription` calls its callback with a field dict: in process on a
+  handed-over topic (no DDS subscription: its node is fed only in process, never twice), else
+  from a raw DDS subscription decoded by friction_io.cdr (no rclpy message object either). A
+  message that does not decode is counted (``malformed`` of the callback wrapper,
+  :func:`malformed_count`) and logged, never passed on.
+
+Without a :class:`Handover` (``None``, a node in a process of its own) only the in-process part
+is missing.
 
 Nothing here imports rclpy at module level.
 """
 from __future__ import annotations
 
 from typing import Callable, Iterable
+
+from .convert import carried_fields, to_rclpy
 
 
 class Handover:
@@ -39,51 +53,95 @@ class Handover:
         return {topic: len(consumers) for topic, consumers in self._consumers.items()}
 
 
-class HandedOverPublisher:
-    """A publisher on a handed-over topic: DDS for observers outside the process (when any is
-    matched), then every in-process consumer with the same message object.
+class FieldsPublisher:
+    """An rclpy publisher that is given field dicts (``publish_fields``) and builds the message
+    only when a DDS reader is matched."""
 
-    DDS first: what observers get is serialised before a consumer could touch the message. A
-    consumer that raises is logged (throttled) by its node and counted in ``consumer_errors``;
-    it neither kills the producer nor keeps the message from the other consumers, as a
-    separate process would not.
-    """
-
-    def __init__(self, publisher, consumers: list):
+    def __init__(self, publisher, msg_type):
         self.publisher = publisher
-        self.consumers = consumers
-        self.consumer_errors = 0
+        self.msg_type = msg_type
 
     def __getattr__(self, name):
         """Everything else an rclpy Publisher offers (topic_name, wait_for_all_acked, ...)."""
         return getattr(self.publisher, name)
 
-    def publish(self, msg) -> None:
+    def publish_fields(self, fields, stamp_ns=None, frame_id: str = '') -> None:
         if self.publisher.get_subscription_count():
-            self.publisher.publish(msg)
+            self.publisher.publish(to_rclpy(self.msg_type, fields, stamp_ns, frame_id))
+
+
+class HandedOverPublisher(FieldsPublisher):
+    """A publisher on a handed-over topic: DDS for observers outside the process (when any is
+    matched), then every in-process consumer with the same field dict, as the message carries it.
+
+    DDS first: what observers get is serialised before a consumer could touch the fields. A
+    consumer that raises is logged (throttled) by its node and counted in ``consumer_errors``;
+    it neither kills the producer nor keeps the message from the other consumers, as a
+    separate process would not.
+    """
+
+    def __init__(self, publisher, msg_type, consumers: list):
+        super().__init__(publisher, msg_type)
+        self.consumers = consumers
+        self.consumer_errors = 0
+
+    def publish_fields(self, fields, stamp_ns=None, frame_id: str = '') -> None:
+        super().publish_fields(fields, stamp_ns, frame_id)
+        if self.consumers:
+            self._feed(carried_fields(self.msg_type, fields, stamp_ns, frame_id))
+
+    def _feed(self, carried: dict) -> None:
         for callback, node in self.consumers:
             try:
-                callback(msg)
+                callback(carried)
             except Exception as exc:  # noqa: BLE001 - a node never dies on a message
                 self.consumer_errors += 1
                 node.get_logger().error(f'{self.topic_name}: in-process consumer failed, message '
                                         f'dropped there: {exc!r}', throttle_duration_sec=5.0)
 
 
+class _DecodingCallback:
+    """The callback of a raw DDS subscription: bytes -> fields (friction_io.cdr) -> the node's
+    callback; a message that does not decode is counted and logged, not passed on."""
+
+    def __init__(self, node, msg_type, topic: str, callback: Callable):
+        from .cdr import decoder
+        self.node, self.topic, self.callback = node, topic, callback
+        self.decode = decoder(msg_type)
+        self.malformed = 0
+
+    def __call__(self, data) -> None:
+        try:
+            fields = self.decode(data)
+        except ValueError as exc:          # MalformedMessage, or a fallback's own error
+            self.malformed += 1
+            self.node.get_logger().error(f'{self.topic}: malformed message dropped ({exc}); '
+                                         f'{self.malformed} so far', throttle_duration_sec=5.0)
+            return
+        self.callback(fields)
+
+
 def create_publisher(node, msg_type, topic: str, qos, handover: Handover | None = None):
-    """``node.create_publisher``, handing the messages over in process too when ``handover``
-    names the topic."""
+    """A :class:`FieldsPublisher` of ``node`` on ``topic``, handing the fields over in process too
+    (:class:`HandedOverPublisher`) when ``handover`` names the topic."""
     publisher = node.create_publisher(msg_type, topic, qos)
     if handover is None or topic not in handover.topics:
-        return publisher
-    return HandedOverPublisher(publisher, handover.consumers(topic))
+        return FieldsPublisher(publisher, msg_type)
+    return HandedOverPublisher(publisher, msg_type, handover.consumers(topic))
 
 
 def create_subscription(node, msg_type, topic: str, callback: Callable, qos,
                         handover: Handover | None = None):
-    """``node.create_subscription``; or, when ``handover`` names the topic, ``callback``
-    registered as its in-process consumer and no DDS subscription (returns None)."""
+    """``callback(fields)`` for every message on ``topic``: a raw DDS subscription of ``node``
+    decoded to fields (returned), or, when ``handover`` names the topic, ``callback`` registered
+    as its in-process consumer and no DDS subscription (returns None)."""
     if handover is None or topic not in handover.topics:
-        return node.create_subscription(msg_type, topic, callback, qos)
+        return node.create_subscription(msg_type, topic, _DecodingCallback(node, msg_type, topic, callback),
+                                        qos, raw=True)
     handover.add_consumer(topic, callback, node)
     return None
+
+
+def malformed_count(node) -> int:
+    """Messages the node's field subscriptions (:func:`create_subscription`) could not decode."""
+    return sum(getattr(sub.callback, 'malformed', 0) for sub in node.subscriptions)

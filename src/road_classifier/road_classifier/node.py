@@ -20,8 +20,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from friction_io.cli import UserError, run_cli
-from friction_io.convert import stamp_to_ns, to_rclpy
-from friction_io.handover import create_publisher
+from friction_io.handover import create_publisher, create_subscription, malformed_count
 from friction_io.links import link_counts
 from friction_io.spin import init as init_ros
 from friction_io.spin import spin, steady_timer
@@ -129,7 +128,7 @@ class ClassifierNode(Node):
                                            qos, handover)
         self.pub_particles = create_publisher(self, ParticleSet, '/road/particles', qos, handover)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(RoadSurfaceMeasurement, '/road/surface', self.on_surface, qos)
+        create_subscription(self, RoadSurfaceMeasurement, '/road/surface', self.on_surface, qos)
         steady_timer(self, 1.0, self.publish_diagnostics)
         self.inputs = self.outputs = 0
         self.intake = Intake(self.filter)
@@ -157,26 +156,25 @@ class ClassifierNode(Node):
             self.get_logger().warning(f'rejected measurement ({reason}): {detail}; '
                                       f'rejected so far: {self.intake.rejected}')
 
-    def on_surface(self, msg: RoadSurfaceMeasurement) -> None:
+    def on_surface(self, fields: dict) -> None:
+        """One RoadSurfaceMeasurement, as its field dict (friction_io.handover.create_subscription)."""
         self.inputs += 1
         self.last_input_time = time.monotonic()
-        stamp = stamp_to_ns(msg.header.stamp)
+        stamp = fields['stamp_ns']
         started = time.perf_counter()
-        result, reason, detail = self.intake.step(stamp, msg.values)
+        result, reason, detail = self.intake.step(stamp, fields['values'])
         if result is None:
             self._warn_rejected(reason, detail)
             return
         self.step_times.append(time.perf_counter() - started)
-        frame = msg.header.frame_id
+        frame = fields['frame_id']
         slot = result.step % (self.lag + 1)
         self.lag_stamps[slot] = stamp
         self.lag_frames[slot] = frame
         names = self.filter.type_names
         # the particle set first: it is on the fusion's critical path to the friction estimate
-        self.pub_particles.publish(to_rclpy(ParticleSet, particle_set_fields(result, self.run_id, names),
-                                            stamp, frame))
-        self.pub_class.publish(to_rclpy(RoadClassification, classification_fields(result, names),
-                                        stamp, frame))
+        self.pub_particles.publish_fields(particle_set_fields(result, self.run_id, names), stamp, frame)
+        self.pub_class.publish_fields(classification_fields(result, names), stamp, frame)
         self.outputs += 1
         if result.smoothed is not None:
             self._publish_smoothed(result, result.smoothed)
@@ -184,9 +182,8 @@ class ClassifierNode(Node):
 
     def _publish_smoothed(self, result, lagged) -> None:
         old = lagged[0] % (self.lag + 1)
-        self.pub_smooth.publish(to_rclpy(
-            RoadClassification, smoothed_fields(result, self.filter.type_names, lagged),
-            int(self.lag_stamps[old]), self.lag_frames[old]))
+        self.pub_smooth.publish_fields(smoothed_fields(result, self.filter.type_names, lagged),
+                                       int(self.lag_stamps[old]), self.lag_frames[old])
 
     def publish_final_fixed_lag(self) -> int:
         """The fixed-lag marginals not yet published (the last `fixed_lag` measurements), from
@@ -248,6 +245,7 @@ class ClassifierNode(Node):
                   'step_time_max_ms': 1e3 * float(steps.max()),
                   'particles': self.filter.n, 'run_id': self.run_id, 'fixed_lag': self.lag}
         values.update({f'rejected_{k}': v for k, v in self.intake.rejected.items()})
+        values['malformed_messages'] = malformed_count(self)
         values.update({'clutter_fraction_recent': watch.fraction, 'clutter_alarm_threshold': watch.threshold,
                        'clutter_alarm_steps': watch.alarm_steps})
         values.update({'sensor_noise_ratio': noise.ratio, 'sensor_noise_ratio_high': noise.high,

@@ -18,8 +18,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from friction_io.cli import run_cli
-from friction_io.convert import message_to_fields, to_rclpy
-from friction_io.handover import create_publisher
+from friction_io.handover import create_publisher, create_subscription, malformed_count
 from friction_io.links import link_counts
 from friction_io.spin import init as init_ros
 from friction_io.spin import spin, steady_timer
@@ -57,7 +56,7 @@ class EstimatorNode(Node):
         qos_out = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE)
         self.publisher = create_publisher(self, TyreFrictionMeasurement, '/friction/tyre', qos_out, handover)
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.subscription = self.create_subscription(ChassisSignals, '/vehicle/chassis', self.on_chassis, qos_in)
+        self.subscription = create_subscription(self, ChassisSignals, '/vehicle/chassis', self.on_chassis, qos_in)
         self.inputs = self.outputs = self.errors = 0
         self.window_inputs = self.window_outputs = 0
         self.step_time_sum = 0.0
@@ -67,13 +66,14 @@ class EstimatorNode(Node):
         self.last_diagnostics = time.monotonic()
         self.timer = steady_timer(self, 1.0, self.publish_diagnostics)
 
-    def on_chassis(self, msg: ChassisSignals) -> None:
+    def on_chassis(self, fields: dict) -> None:
+        """One ChassisSignals message, as its field dict (friction_io.handover.create_subscription)."""
         self.inputs += 1
         self.window_inputs += 1
         self.last_input = time.monotonic()
         start = time.perf_counter()
         try:
-            results = self.estimator.process(message_to_fields(msg))
+            results = self.estimator.process(fields)
         except Exception as exc:  # noqa: BLE001 - a malformed message must never kill the node
             self.errors += 1
             self.get_logger().error(f'chassis sample not processed: {exc}', throttle_duration_sec=5.0)
@@ -83,7 +83,7 @@ class EstimatorNode(Node):
         self.step_time_max = max(self.step_time_max, elapsed)
         self.step_count += 1
         for out in results:
-            self.publisher.publish(to_rclpy(TyreFrictionMeasurement, out, out['stamp_ns'], msg.header.frame_id))
+            self.publisher.publish_fields(out, out['stamp_ns'], fields['frame_id'])
             self.outputs += 1
             self.window_outputs += 1
 
@@ -103,7 +103,7 @@ class EstimatorNode(Node):
         fields = {
             'inputs': self.inputs, 'input_rate_hz': self.window_inputs / span,
             'outputs': self.outputs, 'output_rate_hz': self.window_outputs / span,
-            'processing_errors': self.errors,
+            'processing_errors': self.errors, 'malformed_messages': malformed_count(self),
             'mean_step_us': 1e6 * self.step_time_sum / self.step_count if self.step_count else float('nan'),
             'max_step_us': 1e6 * self.step_time_max,
             'mu': est.mu, 'mu_variance': est.mu_variance,

@@ -1,0 +1,206 @@
+"""Field dicts straight from a serialized (CDR) message: what a node's input callback reads.
+
+An rclpy subscription deserializes every message into a Python message object (its generated
+constructor makes a Header, a Time and a default of every field first), which the node then
+reads back into a dict of fields (:func:`friction_io.convert.message_to_fields`). For the flat
+messages of this system's inputs (a header, numbers, fixed arrays and sequences of numbers,
+strings) a plan of ``struct`` reads made once per class gives that dict from the bytes directly,
+equal to ``message_to_fields(deserialize_message(data, cls))`` field for field
+(``test_messages.py``). A class this module has no plan for (a nested message other than the
+top-level header, wide strings, sequences of messages) is deserialized by rclpy as before.
+
+The wire format is XCDR1 (plain CDR), which every ROS 2 Jazzy middleware writes for these
+types: a 4-byte encapsulation header (byte 1: 1 little-endian, 0 big-endian), then each field
+aligned to its own size counted from the end of that header; a string is a uint32 length
+(with its terminating NUL) and the bytes; a sequence a uint32 count and the elements.
+A message cut short or otherwise malformed raises :class:`MalformedMessage` (a ValueError).
+"""
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+
+_BASIC = {   # ROS 2 type name -> (struct code, numpy dtype)
+    'boolean': ('?', np.bool_), 'octet': ('B', np.uint8), 'char': ('B', np.uint8),
+    'uint8': ('B', np.uint8), 'int8': ('b', np.int8), 'uint16': ('H', np.uint16),
+    'int16': ('h', np.int16), 'uint32': ('I', np.uint32), 'int32': ('i', np.int32),
+    'uint64': ('Q', np.uint64), 'int64': ('q', np.int64), 'float': ('f', np.float32),
+    'double': ('d', np.float64),
+}
+_ORIGIN = 4          # alignment counts from the end of the encapsulation header
+_NS_PER_S = 1_000_000_000
+
+
+class MalformedMessage(ValueError):
+    """The bytes are no serialized message of the expected type."""
+
+
+class Unsupported(Exception):
+    """The class has a field this module does not decode (rclpy deserializes it instead)."""
+
+
+def _align(pos: int, size: int) -> int:
+    return pos + (-(pos - _ORIGIN) % size)
+
+
+def _basic_step(code: str, endian: str):
+    reader = struct.Struct(endian + code)
+    size = reader.size
+    unpack = reader.unpack_from
+
+    def step(buf, pos):
+        pos = _align(pos, size)
+        return unpack(buf, pos)[0], pos + size
+    return step
+
+
+def _string_step(endian: str):
+    length = struct.Struct(endian + 'I').unpack_from
+
+    def step(buf, pos):
+        pos = _align(pos, 4)
+        n = length(buf, pos)[0]
+        start = pos + 4
+        end = start + n
+        if n == 0 or end > len(buf) or buf[end - 1] != 0:
+            raise MalformedMessage('string without its terminating NUL')
+        return bytes(buf[start:end - 1]).decode('utf-8'), end
+    return step
+
+
+def _array_step(code: str, dtype, count: int | None, endian: str):
+    """A fixed array (``count``) or a sequence (None: a uint32 count first) of numbers, as the
+    numpy array message_to_fields gives (a copy: the buffer is not kept)."""
+    item = struct.calcsize(code)
+    dt = np.dtype(dtype).newbyteorder('<' if endian == '<' else '>')
+    length = struct.Struct(endian + 'I').unpack_from
+
+    def step(buf, pos):
+        n = count
+        if n is None:
+            pos = _align(pos, 4)
+            n = length(buf, pos)[0]
+            pos += 4
+        if n:
+            pos = _align(pos, item)
+        end = pos + n * item
+        if end > len(buf):
+            raise MalformedMessage('array runs past the end of the message')
+        values = np.frombuffer(buf, dtype=dt, count=n, offset=pos).astype(dtype)
+        return values, end
+    return step
+
+
+def _string_sequence_step(endian: str):
+    string = _string_step(endian)
+    length = struct.Struct(endian + 'I').unpack_from
+
+    def step(buf, pos):
+        pos = _align(pos, 4)
+        n = length(buf, pos)[0]
+        pos += 4
+        if n > len(buf):
+            raise MalformedMessage('sequence longer than the message')
+        values = []
+        for _ in range(n):
+            value, pos = string(buf, pos)
+            values.append(value)
+        # as message_to_fields: a list of strings, or an empty (float) array when there are none
+        return (values if values else np.asarray(values)), pos
+    return step
+
+
+def _field_step(type_name: str, endian: str):
+    """The reader of one field of a ROS 2 type string ('double', 'double[4]', 'sequence<uint8>',
+    'string', 'sequence<string, 5>', ...)."""
+    if type_name.startswith('sequence<') and type_name.endswith('>'):
+        inner = type_name[len('sequence<'):-1].split(',')[0].strip()
+        if inner == 'string' or inner.startswith('string<'):
+            return _string_sequence_step(endian)
+        if inner in _BASIC:
+            code, dtype = _BASIC[inner]
+            return _array_step(code, dtype, None, endian)
+        raise Unsupported(type_name)
+    if type_name.endswith(']') and '[' in type_name:
+        inner, count = type_name[:-1].split('[')
+        if inner in _BASIC and count.isdigit():
+            code, dtype = _BASIC[inner]
+            return _array_step(code, dtype, int(count), endian)
+        raise Unsupported(type_name)
+    if type_name == 'string' or type_name.startswith('string<'):
+        return _string_step(endian)
+    if type_name in _BASIC:
+        return _basic_step(_BASIC[type_name][0], endian)
+    raise Unsupported(type_name)
+
+
+def _header_step(endian: str):
+    """std_msgs/Header -> (stamp_ns, frame_id)."""
+    time = struct.Struct(endian + 'iI').unpack_from
+    string = _string_step(endian)
+
+    def step(buf, pos):
+        sec, nanosec = time(buf, pos)      # at the origin: aligned
+        frame_id, pos = string(buf, pos + 8)
+        return (sec * _NS_PER_S + nanosec, frame_id), pos
+    return step
+
+
+def _compile(msg_cls, endian: str):
+    """The decoder bytes -> fields of ``msg_cls`` (raises Unsupported)."""
+    fields = msg_cls.get_fields_and_field_types()
+    steps = []
+    for index, (name, type_name) in enumerate(fields.items()):
+        if name == 'header' and type_name == 'std_msgs/Header':
+            if index != 0:
+                raise Unsupported('header not first')
+            steps.append((None, _header_step(endian)))
+        else:
+            steps.append((name, _field_step(type_name, endian)))
+
+    def decode(buf) -> dict:
+        out = {}
+        pos = _ORIGIN
+        try:
+            for name, step in steps:
+                value, pos = step(buf, pos)
+                if name is None:
+                    out['stamp_ns'], out['frame_id'] = value
+                else:
+                    out[name] = value
+        except (struct.error, UnicodeDecodeError) as exc:
+            raise MalformedMessage(f'{msg_cls.__name__}: {exc}') from None
+        return out
+    return decode
+
+
+_DECODERS: dict = {}
+
+
+def decoder(msg_cls):
+    """``decode(data: bytes) -> fields`` for ``msg_cls``: the plan of this module, or rclpy's
+    deserialization followed by message_to_fields where there is none."""
+    found = _DECODERS.get(msg_cls)
+    if found is None:
+        found = _DECODERS[msg_cls] = _make_decoder(msg_cls)
+    return found
+
+
+def _make_decoder(msg_cls):
+    try:
+        plans = {1: _compile(msg_cls, '<'), 0: _compile(msg_cls, '>')}
+    except Unsupported:
+        from rclpy.serialization import deserialize_message
+
+        from .convert import message_to_fields
+
+        def fallback(data):
+            return message_to_fields(deserialize_message(data, msg_cls))
+        return fallback
+
+    def decode(data):
+        if len(data) < _ORIGIN or data[0] != 0 or data[1] not in plans:
+            raise MalformedMessage(f'{msg_cls.__name__}: not a plain CDR encapsulation')
+        return plans[data[1]](data)
+    return decode
