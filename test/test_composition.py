@@ -202,3 +202,58 @@ def test_wait_set_loop_answers_parameter_requests_within_its_check_period(contex
     finally:
         client_node.destroy_node()
         node.destroy_node()
+
+
+def test_a_deferred_input_waits_for_the_loops_next_wake_up_unless_needed(context):
+    """friction_io.waitset deferred inputs: a deferred subscription's messages do not wake the
+    loop; they are taken, in order and all of them, first in the next wake-up the loop makes for
+    anything else (a message on another topic, a timeout), and at once while needed() is true."""
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import UInt32
+
+    from friction_io.waitset import WaitSetExecutor
+    node = rclpy.create_node('waitset_defer', context=context)
+    try:
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        order = []
+        node.create_subscription(UInt32, '/defer_slow', lambda m: order.append(('slow', m.data)), qos)
+        node.create_subscription(UInt32, '/defer_fast', lambda m: order.append(('fast', m.data)), qos)
+        slow = node.create_publisher(UInt32, '/defer_slow', qos)
+        fast = node.create_publisher(UInt32, '/defer_fast', qos)
+        needed = [False]
+        executor = WaitSetExecutor(context=context, check_period=60.0)
+        executor.add_node(node)
+        executor.defer('/defer_slow', 30.0, needed=lambda: needed[0])
+        with pytest.raises(ValueError, match='positive'):
+            executor.defer('/defer_fast', 0.0)
+        deadline = time.monotonic() + 10
+        while not (slow.get_subscription_count() and fast.get_subscription_count()) and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        executor.spin_once(timeout_sec=0.05)
+
+        def spin_once(timeout):
+            start = time.monotonic()
+            executor.spin_once(timeout_sec=timeout)
+            return time.monotonic() - start
+        for i in range(5):
+            slow.publish(UInt32(data=i))
+        assert spin_once(0.6) >= 0.5           # they did not wake the loop: it slept to its timeout
+        assert order == [('slow', i) for i in range(5)]      # ... and took them all when it woke
+        slow.publish(UInt32(data=5))
+        slow.publish(UInt32(data=6))
+        fast.publish(UInt32(data=100))
+        for _ in range(20):
+            if len(order) >= 8:
+                break
+            assert spin_once(5.0) < 4.0        # woken by the fast message
+        assert order[5:] == [('slow', 5), ('slow', 6), ('fast', 100)]
+        needed[0] = True                     # a consumer waits for the slow stream: it wakes the loop
+        slow.publish(UInt32(data=7))
+        for _ in range(20):
+            if len(order) >= 9:
+                break
+            assert spin_once(5.0) < 4.0
+        assert order[-1] == ('slow', 7)
+    finally:
+        node.destroy_node()

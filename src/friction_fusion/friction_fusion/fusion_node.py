@@ -100,7 +100,9 @@ class FusionNode(Node):
         self.step_waits = deque()      # wall arrival time of each pending road step
         self.step_times = []           # seconds spent in the core per callback, since the last report
         self.last_report = time.monotonic()
-        steady_timer(self, min(0.05, params.tyre_wait_timeout / 2), self.on_wait_timer)
+        # armed only while a road step waits for the tyre stream (no idle wake-ups otherwise)
+        self.wait_timer = steady_timer(self, min(0.05, params.tyre_wait_timeout / 2), self.on_wait_timer)
+        self.wait_timer.cancel()
         steady_timer(self, 1.0, self.publish_diagnostics)
         self.get_logger().info(f'fusing {params.n_types} road types {list(params.type_names)}, '
                                f'quantile {params.quantile_level}, delay {params.road_sensor_delay} s')
@@ -142,10 +144,17 @@ class FusionNode(Node):
         self._run(self.pipeline.add_particles, fields)
         if self.pipeline.step_count == before:   # refused
             self.step_waits.pop()
+        if self.step_waits and self.wait_timer.is_canceled():
+            self.wait_timer.reset()
         if self.pipeline.fusion.resyncs != resyncs:
             self.get_logger().warning(f'particle sets of run {self.pipeline.fusion.run_id!r} step '
                                       f'{self.pipeline.fusion.step} do not continue the mirrored run: '
                                       're-synchronised')
+
+    def waiting_for_tyres(self) -> bool:
+        """A road step is held until the tyre stream reaches its stamp (the composed graph then
+        takes the chassis stream at once, not deferred: friction_io.waitset)."""
+        return bool(self.step_waits)
 
     def _classifier_types_match(self) -> bool:
         """The classifier's road types begin with the fused ones (types born on line follow)."""
@@ -165,6 +174,7 @@ class FusionNode(Node):
         that stream is silent (no message for tyre_wait_timeout), or when the step has waited ten
         times that long anyway (a tyre stream stuck behind: bounded latency)."""
         if not self.step_waits:
+            self.wait_timer.cancel()
             return
         now, timeout = time.monotonic(), self.params.tyre_wait_timeout
         waited = now - self.step_waits[0]

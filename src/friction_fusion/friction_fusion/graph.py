@@ -9,6 +9,12 @@ process and one executor (friction_io.spin). The links between them are handed o
 round trip. Every topic is still published over DDS for observers outside (a recorder,
 ``ros2 topic echo``) whenever one is listening; inputs and /friction/estimate are DDS topics as
 before.
+
+The chassis stream (100 Hz) does not wake the loop per message: its tyre measurements matter
+to the fusion only at the next road step, so it is taken in the loop's other wake-ups (a road
+measurement, a timer) and at least every ``estimator_node.chassis_batch_period`` (0.05 s), and
+at once while the fusion holds a road step for it (friction_io.waitset, deferred inputs). The
+estimates are the same; /friction/tyre reaches outside observers up to that period later.
 """
 from __future__ import annotations
 
@@ -44,6 +50,19 @@ def make_nodes(handover):
     return nodes
 
 
+def defer_chassis(executor, nodes) -> None:
+    """The wait-set loop takes /vehicle/chassis deferred (module doc); other executors as they are."""
+    from friction_io.waitset import WaitSetExecutor
+
+    from .fusion_node import FusionNode
+    from vehicle_dynamics_estimator.node import EstimatorNode
+    estimator = next(node for node in nodes if isinstance(node, EstimatorNode))
+    fusion = next(node for node in nodes if isinstance(node, FusionNode))
+    period = estimator.get_parameter('chassis_batch_period').value
+    if isinstance(executor, WaitSetExecutor) and period > 0:
+        executor.defer('/vehicle/chassis', period, needed=fusion.waiting_for_tyres)
+
+
 def main(args=None) -> int:
     import rclpy
     from friction_io.handover import Handover
@@ -55,7 +74,8 @@ def main(args=None) -> int:
     nodes = []
     try:
         nodes = make_nodes(Handover(HANDED_OVER))
-        spin(*nodes)                   # returns on SIGINT/SIGTERM with the publishers still up
+        spin(*nodes, configure=lambda executor: defer_chassis(executor, nodes))
+        # (returns on SIGINT/SIGTERM with the publishers still up)
         for node in nodes:
             if isinstance(node, ClassifierNode):
                 node.publish_final_fixed_lag()

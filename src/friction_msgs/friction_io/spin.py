@@ -61,10 +61,11 @@ def stop_requested() -> bool:
     return _stop.is_set()
 
 
-def spin(*nodes) -> None:
+def spin(*nodes, configure=None) -> None:
     """Spin ``nodes`` (one process, one executor) until a stop signal (returns) or a shutdown
     of the context (ExternalShutdownException); KeyboardInterrupt propagates too. The caller
-    owns the nodes' and rclpy's clean-up."""
+    owns the nodes' and rclpy's clean-up. ``configure(executor)``, when given, is called with the
+    executor before it spins (e.g. the composed graph's deferred inputs, friction_io.waitset)."""
     from rclpy.executors import ExternalShutdownException
     name = os.environ.get(EXECUTOR_VARIABLE) or 'waitset'
     if name == 'multi' and len(nodes) > 1:
@@ -74,6 +75,8 @@ def spin(*nodes) -> None:
     executor = make_executor(name, nodes[0].context)
     for node in nodes:
         executor.add_node(node)
+    if configure is not None:
+        configure(executor)
     gc.collect()
     gc.freeze()
     context = nodes[0].context

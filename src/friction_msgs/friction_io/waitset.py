@@ -20,6 +20,15 @@ nodes of this system need none of that: one thread, plain callbacks, no futures.
 
 Every message is taken and delivered once, in the order its subscription queued it; timers and
 the other subscriptions get their turn at least every ``max_batch`` messages.
+
+**Deferred inputs** (:meth:`WaitSetExecutor.defer`): a subscription whose messages nobody needs
+at once (the composed graph's chassis stream: its tyre measurements matter to the fusion only at
+the next road step) need not wake the loop for each message. It is left out of the wait set and
+drained, every message queued, first thing in each wake-up the loop makes for anything else, and
+at the latest ``period`` seconds after its last drain; while its ``needed()`` says a consumer
+waits for it (the fusion holding a road step until the tyre stream reaches its stamp), it is in
+the wait set as any other. At 120 input messages per second, one wake-up per message was most of
+the composed graph's CPU: each one ran its callbacks from cold caches.
 Clients (whose responses complete futures) are not served: :meth:`add_node` refuses a node with
 one. Shutdown of the context (SIGINT, SIGTERM, ``rclpy.shutdown``) ends :meth:`spin` with
 ``ExternalShutdownException``, as rclpy's executors do.
@@ -44,6 +53,17 @@ class WaitSetExecutor:
         self.context.on_shutdown(self._wake.trigger)
         self._key = None
         self._plan = self._wait_set = self._waitables = self._waitable_set = None
+        self._deferred_topics: dict = {}          # topic -> (period s, needed() or None)
+        self._deferred: list = []                  # [(subscription, with_info, period, needed)]
+        self._next_drain = 0.0
+
+    def defer(self, topic: str, period: float, needed=None) -> None:
+        """Take ``topic``'s messages in the loop's other wake-ups and at least every ``period``
+        seconds, not one wake-up each; in the wait set while ``needed()`` is true (module doc)."""
+        if not period > 0:
+            raise ValueError(f'defer {topic}: period must be positive, got {period}')
+        self._deferred_topics[topic] = (float(period), needed)
+        self._key, self._next_check = None, 0.0
 
     def add_node(self, node) -> None:
         if node.context is not self.context:
@@ -79,8 +99,9 @@ class WaitSetExecutor:
             self._next_check = now + self.check_period
             self._refresh()
             self._serve_slow()
-        # wake up for the next check at the latest
-        timeout_ns = int(max(self._next_check - time.monotonic(), 0.0) * 1e9)
+        # wake up for the next check and the next drain of a deferred input at the latest
+        wake_at = min(self._next_check, self._next_drain) if self._deferred else self._next_check
+        timeout_ns = int(max(wake_at - time.monotonic(), 0.0) * 1e9)
         if timeout_sec is not None:
             timeout_ns = min(timeout_ns, int(timeout_sec * 1e9))
         wait_set, (subscriptions, timers, _) = self._wait_set, self._plan
@@ -88,6 +109,9 @@ class WaitSetExecutor:
         try:
             for sub, _ in subscriptions:
                 wait_set.add_subscription(sub.handle)
+            for sub, _, _, needed in self._deferred:
+                if needed is not None and needed():
+                    wait_set.add_subscription(sub.handle)
             for timer in timers:
                 wait_set.add_timer(timer.handle)
             wait_set.add_guard_condition(self._wake.handle)
@@ -99,6 +123,8 @@ class WaitSetExecutor:
         if not self.context.ok():
             return
         try:
+            if self._deferred:
+                self._drain_deferred()
             self._run_ready(wait_set, subscriptions, timers)
         except Exception:
             if self.context.ok():
@@ -130,6 +156,24 @@ class WaitSetExecutor:
                     else:
                         callback(taken[0])
 
+    def _drain_deferred(self) -> None:
+        """Every queued message of each deferred input (at most ``max_batch`` each), in order."""
+        period = min(entry[2] for entry in self._deferred)
+        self._next_drain = time.monotonic() + period
+        ok = self.context.ok
+        for sub, with_info, _, _ in self._deferred:
+            if not ok():
+                return
+            take, callback, msg_type, raw = sub.handle.take_message, sub.callback, sub.msg_type, sub.raw
+            for _ in range(self.max_batch):
+                taken = take(msg_type, raw)
+                if taken is None:
+                    break
+                if with_info:
+                    callback(*taken)
+                else:
+                    callback(taken[0])
+
     def _refresh(self) -> None:
         """Remake the wait sets when a node's entities have changed."""
         entities = tuple(tuple(getattr(node, kind)) for node in self.nodes
@@ -138,20 +182,27 @@ class WaitSetExecutor:
         if key != self._key:
             self._plan, self._wait_set, self._waitables, self._waitable_set = self._make_wait_sets()
             self._key = key
+            self._next_drain = 0.0
 
     def _make_wait_sets(self):
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
         from rclpy.subscription import Subscription
         from rclpy.waitable import NumberOfEntities
         subscriptions, timers, services, waitables = [], [], [], []
+        deferred = []
         for node in self.nodes:
-            subscriptions += [(sub, sub._callback_type is Subscription.CallbackType.WithMessageInfo)
-                              for sub in node.subscriptions]
+            for sub in node.subscriptions:
+                with_info = sub._callback_type is Subscription.CallbackType.WithMessageInfo
+                if sub.topic_name in self._deferred_topics:
+                    deferred.append((sub, with_info, *self._deferred_topics[sub.topic_name]))
+                else:
+                    subscriptions.append((sub, with_info))
             timers += list(node.timers)
             services += list(node.services)
             waitables += list(node.waitables)
+        self._deferred = deferred
         handle = self.context.handle
-        wait_set = _rclpy.WaitSet(len(subscriptions), 2, len(timers), 0, 0, 0, handle)
+        wait_set = _rclpy.WaitSet(len(subscriptions) + len(deferred), 2, len(timers), 0, 0, 0, handle)
         count = NumberOfEntities()
         for waitable in waitables:
             count += waitable.get_num_entities()

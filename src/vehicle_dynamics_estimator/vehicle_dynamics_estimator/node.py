@@ -38,6 +38,12 @@ class EstimatorNode(Node):
         self.declare_parameter('input_queue_depth', 1000, ParameterDescriptor(
             description='depth of the reliable chassis subscription and /friction/tyre publisher queues (a --max-rate replay and a slow recorder lose nothing)',
             read_only=True, integer_range=[IntegerRange(from_value=1, to_value=100000, step=1)]))
+        self.declare_parameter('chassis_batch_period', 0.05, ParameterDescriptor(
+            description='friction_fusion graph only: chassis messages are taken in the loop\'s other wake-ups '
+                        '(a road measurement, a timer) and at least this often [s], not one wake-up each, except '
+                        'while the fusion waits for them; 0: one wake-up per message. A separate estimator '
+                        'process takes each message as it comes',
+            read_only=True, floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0, step=0.0)]))
         values = {}
         for name, spec in PARAMETERS.items():
             descriptor = ParameterDescriptor(description=f'{spec.description} [{spec.unit}]', read_only=True)
