@@ -19,48 +19,80 @@ FIT_REJECTIONS = ('failed', 'no_force_span', 'mu_at_bound', 'variance', 'stiffne
                   'misfit', 'profile_low', 'profile_high')
 
 
+class BrushCurve:
+    """The brush curve over a window's slips at one (mu, C, delta), with the pieces its force, slope
+    and their derivatives share (s = kappa - delta, |s|, x = C |s| / (3 mu) held at 1 on the plateau).
+    mu and C may be arrays that broadcast against the slips (e.g. (k, 1, 1) and (1, m, 1)): then
+    it is k x m curves at once, each element computed as for one."""
+
+    def __init__(self, slip, mu, stiffness, offset=0.0):
+        s = np.asarray(slip, dtype=float) - offset
+        self.mu, self.stiffness = mu, stiffness
+        self.sign = np.sign(s)
+        self.abs_slip = np.abs(s)
+        x = stiffness * self.abs_slip / (3.0 * mu)
+        self.inside = x < 1.0                     # off the plateau
+        self.x = np.minimum(x, 1.0)
+        self.one_minus = 1.0 - self.x
+        self.one_minus_sq = self.one_minus ** 2
+
+    def force(self):
+        """Normalised force F / F_z."""
+        return self.sign * self.mu * (1.0 - self.one_minus ** 3)
+
+    def slope(self):
+        """d F / d kappa (zero on the plateau)."""
+        return np.where(self.inside, self.stiffness * self.one_minus_sq, 0.0)
+
+    def jacobian(self):
+        """d F / d (mu, C, delta), columns in that order."""
+        inside, om, om2, x, c = self.inside, self.one_minus, self.one_minus_sq, self.x, self.stiffness
+        d_mu = np.where(inside, 1.0 - om ** 3 - 3.0 * om2 * x, 1.0)
+        d_c = np.where(inside, om2 * self.abs_slip, 0.0)
+        d_delta = np.where(inside, -om2 * c, 0.0)
+        return np.column_stack((self.sign * d_mu, self.sign * d_c, d_delta))
+
+    def slope_jacobian(self):
+        """d (dF/dkappa) / d (mu, C, delta), columns in that order (zero on the plateau)."""
+        inside, om, x, c, mu = self.inside, self.one_minus, self.x, self.stiffness, self.mu
+        # slope = C (1 - x)^2, x = C |s| / (3 mu)
+        d_mu = np.where(inside, 2.0 * c * om * x / mu, 0.0)
+        d_c = np.where(inside, self.one_minus_sq - 2.0 * om * x, 0.0)
+        d_delta = np.where(inside, 2.0 * c * om * c * self.sign / (3.0 * mu), 0.0)
+        return np.column_stack((d_mu, d_c, d_delta))
+
+
 def brush_force(slip, mu, stiffness, offset=0.0):
     """Normalised force of the brush model with parabolic pressure distribution."""
-    s = np.asarray(slip, dtype=float) - offset
-    x = np.minimum(stiffness * np.abs(s) / (3.0 * mu), 1.0)
-    return np.sign(s) * mu * (1.0 - (1.0 - x) ** 3)
+    return BrushCurve(slip, mu, stiffness, offset).force()
 
 
 def brush_slope(slip, mu, stiffness, offset):
     """d F / d kappa of the brush model (zero on the plateau)."""
-    a = np.abs(np.asarray(slip, dtype=float) - offset)
-    x = stiffness * a / (3.0 * mu)
-    return np.where(x < 1.0, stiffness * (1.0 - np.minimum(x, 1.0)) ** 2, 0.0)
+    return BrushCurve(slip, mu, stiffness, offset).slope()
 
 
 def brush_slope_jacobian(slip, mu, stiffness, offset):
     """d (dF/dkappa) / d (mu, C, delta), columns in that order (zero on the plateau)."""
-    s = np.asarray(slip, dtype=float) - offset
-    sign = np.sign(s)
-    a = np.abs(s)
-    x = stiffness * a / (3.0 * mu)
-    inside = x < 1.0
-    one_minus = 1.0 - np.minimum(x, 1.0)
-    # slope = C (1 - x)^2, x = C a / (3 mu)
-    d_mu = np.where(inside, 2.0 * stiffness * one_minus * x / mu, 0.0)
-    d_c = np.where(inside, one_minus ** 2 - 2.0 * one_minus * x, 0.0)
-    d_delta = np.where(inside, 2.0 * stiffness * one_minus * stiffness * sign / (3.0 * mu), 0.0)
-    return np.column_stack((d_mu, d_c, d_delta))
+    return BrushCurve(slip, mu, stiffness, offset).slope_jacobian()
 
 
 def brush_jacobian(slip, mu, stiffness, offset):
     """d F / d (mu, C, delta), columns in that order."""
-    s = np.asarray(slip, dtype=float) - offset
-    sign = np.sign(s)
-    a = np.abs(s)
-    x = stiffness * a / (3.0 * mu)
-    inside = x < 1.0
-    xi = np.where(inside, x, 1.0)
-    one_minus = 1.0 - xi
-    d_mu = np.where(inside, 1.0 - one_minus ** 3 - 3.0 * one_minus ** 2 * xi, 1.0)
-    d_c = np.where(inside, one_minus ** 2 * a, 0.0)
-    d_delta = np.where(inside, -one_minus ** 2 * stiffness, 0.0)
-    return np.column_stack((sign * d_mu, sign * d_c, d_delta))
+    return BrushCurve(slip, mu, stiffness, offset).jacobian()
+
+
+class _Point:
+    """What the residuals and the Jacobian share at one theta: the curve, the share of the
+    friction circle and the weights."""
+
+    def __init__(self, cost, mu, c, delta):
+        self.curve = BrushCurve(cost.slip, mu, c, delta)
+        self.share, self.d_share = cost._share(mu)
+        self.force = self.curve.force()
+        self.slope = self.curve.slope()
+        self.weights = 1.0 / np.sqrt(cost.force_var + (self.share * self.slope) ** 2 * cost.slip_var)
+        self.misfit = self.share * self.force - cost.force       # model minus data, unweighted
 
 
 class BrushCost:
@@ -71,46 +103,69 @@ class BrushCost:
 
     Combined slip: a sample whose front tyres carry the lateral share f_y (``lateral``; 0 or None:
     straight) keeps the share s(mu) = sqrt(1 - (f_y / mu)^2) of the curve, F = s brush(kappa)
-    (:mod:`.combined_slip`); with f_y = 0 every figure is exactly the pure-slip one."""
+    (:mod:`.combined_slip`); with f_y = 0 every figure is exactly the pure-slip one.
+
+    The residuals and the Jacobian at one theta share one evaluation (least_squares asks for both
+    at each accepted step); :meth:`grid_costs` evaluates many (mu, C) at once."""
 
     def __init__(self, slip, force, slip_var, force_var, offset_prior, offset_prior_std, lateral=None):
         self.slip, self.force = slip, force
         self.slip_var, self.force_var = slip_var, force_var
         self.offset_prior, self.offset_prior_std = offset_prior, offset_prior_std
         self.lateral = None if lateral is None or not np.any(lateral) else np.asarray(lateral, dtype=float)
+        self._last = (None, None)                 # (theta, _Point) of the latest evaluation
 
     def _share(self, mu):
         if self.lateral is None:
             return 1.0, 0.0
         return longitudinal_share(self.lateral, mu)
 
+    def _point(self, theta) -> _Point:
+        key = tuple(float(v) for v in theta)
+        if self._last[0] != key:
+            self._last = (key, _Point(self, *key))
+        return self._last[1]
+
+    def _prior_residual(self, delta):
+        return (delta - self.offset_prior) / self.offset_prior_std
+
     def weights(self, theta):
-        share, _ = self._share(theta[0])
-        return 1.0 / np.sqrt(self.force_var + (share * brush_slope(self.slip, *theta)) ** 2 * self.slip_var)
+        return self._point(theta).weights
 
     def residuals(self, theta):
-        mu, c, delta = theta
-        share, _ = self._share(mu)
-        r = (share * brush_force(self.slip, mu, c, delta) - self.force) * self.weights(theta)
-        return np.append(r, (delta - self.offset_prior) / self.offset_prior_std)
+        point = self._point(theta)
+        return np.append(point.misfit * point.weights, self._prior_residual(theta[2]))
 
     def jacobian(self, theta):
-        mu, c, delta = theta
-        slip = self.slip
-        share, d_share = self._share(mu)
+        point = self._point(theta)
+        share, w, force, slope = point.share, point.weights, point.force, point.slope
         column = share[:, None] if self.lateral is not None else share
-        w = self.weights(theta)
-        force = brush_force(slip, mu, c, delta)
-        slope = brush_slope(slip, mu, c, delta)
-        d_slope = column * brush_slope_jacobian(slip, mu, c, delta)
-        d_model = column * brush_jacobian(slip, mu, c, delta)
+        d_slope = column * point.curve.slope_jacobian()
+        d_model = column * point.curve.jacobian()
         if self.lateral is not None:          # the share depends on mu: d(s g)/dmu = s dg/dmu + g ds/dmu
-            d_slope[:, 0] += d_share * slope
-            d_model[:, 0] += d_share * force
+            d_slope[:, 0] += point.d_share * slope
+            d_model[:, 0] += point.d_share * force
         d_w = -(w ** 3 * share * slope * self.slip_var)[:, None] * d_slope
-        J = d_model * w[:, None] + (share * force - self.force)[:, None] * d_w
+        J = d_model * w[:, None] + point.misfit[:, None] * d_w
         prior = np.array([[0.0, 0.0, 1.0 / self.offset_prior_std]])
         return np.vstack((J, prior))
+
+    def grid_costs(self, mu, c, delta):
+        """sum(residuals^2) at every (mu[i], c[j], delta), shape (len(mu), len(c)), in one pass.
+
+        The figures of residuals() to rounding (a few 1e-16 relative): the same model, written for
+        arrays (no branch: on the plateau 1 - x is 0, so is the slope) and without the square root
+        of the weights. Equal points (a grid value twice, a window all on the plateau) stay equal."""
+        mu = np.asarray(mu, dtype=float)[:, None, None]
+        c = np.asarray(c, dtype=float)[None, :, None]
+        s = self.slip - delta
+        one_minus = 1.0 - np.minimum((c / (3.0 * mu)) * np.abs(s), 1.0)       # 1 - x, (mu, C, sample)
+        one_minus_sq = one_minus * one_minus
+        share, _ = self._share(mu)
+        misfit = (share * (np.sign(s) * mu)) * (1.0 - one_minus_sq * one_minus) - self.force
+        slope = (share * c) * one_minus_sq
+        variance = self.force_var + slope * slope * self.slip_var
+        return np.sum(misfit * misfit / variance, axis=-1) + self._prior_residual(delta) ** 2
 
 
 @dataclass
@@ -179,12 +234,7 @@ def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_
     # point of a coarse grid (mu from just above the peak force to the bound, C log-spaced)
     mu_grid = np.unique(np.clip(mu_lower * np.array([1.02, 1.1, 1.25, 1.5, 2.0, 3.0, 5.0]), 0.05, mu_upper))
     c_grid = np.append(np.geomspace(2.0, 100.0, 12), stiffness_guess)
-    best_cost, x0 = np.inf, None
-    for mu0 in mu_grid:
-        for c0 in c_grid:
-            cost = float(np.sum(residuals((mu0, c0, offset_prior)) ** 2))
-            if cost < best_cost:
-                best_cost, x0 = cost, (mu0, c0, offset_prior)
+    x0 = grid_start(cost, mu_grid, c_grid, offset_prior)
     if x0 is None:
         return BrushFit(nan, nan, nan, float('inf'), float('inf'), n, False, 'failed')
     x0 = np.clip(x0, lower + 1e-9, upper - 1e-9)
@@ -229,7 +279,7 @@ def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_
         reason = 'misfit'            # residuals too wide or correlated: e.g. two surfaces in one window
     rise_low = rise_high = float('nan')
     if not reason:
-        rise_low, rise_high = profile_rises(residuals, best.cost, lower, upper, mu, delta, mu_lower,
+        rise_low, rise_high = profile_rises(cost, best.cost, lower, upper, mu, delta, mu_lower,
                                             2.0 * mu_relative_std_max * mu, scale, c_grid)
         if rise_low < 4.0:
             reason = 'profile_low'
@@ -238,7 +288,18 @@ def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_
     return BrushFit(mu, c, delta, mu_var, c_var, n, reason == '', reason, scale, rise_low, rise_high)
 
 
-def profile_rises(residuals, best_cost, lower, upper, mu, delta, mu_lower, step, scale, c_grid):
+def grid_start(cost: BrushCost, mu_grid, c_grid, delta):
+    """(mu, C, delta) of the lowest cost on the grid mu_grid x c_grid (the first of equal ones, mu
+    before C, as a loop over mu then C would pick); None when no cost is finite."""
+    costs = cost.grid_costs(mu_grid, c_grid, delta)
+    finite = costs < np.inf                  # the loop's `cost < best_cost` from best_cost = inf
+    if not np.any(finite):
+        return None
+    i, j = np.unravel_index(np.argmin(np.where(finite, costs, np.inf)), costs.shape)
+    return mu_grid[i], c_grid[j], delta
+
+
+def profile_rises(cost: BrushCost, best_cost, lower, upper, mu, delta, mu_lower, step, scale, c_grid):
     """Cost rise (in sigma^2) when mu is held at mu - step and at mu + step and C, delta refitted.
 
     The variance is a local (linearised) figure at the optimum; this checks it over a finite
@@ -256,9 +317,18 @@ def profile_rises(residuals, best_cost, lower, upper, mu, delta, mu_lower, step,
             continue
 
         def held(theta2, mu_test=mu_test):
-            return residuals((mu_test, theta2[0], theta2[1]))
-        c0 = min(c_grid, key=lambda c: float(np.sum(held((c, delta)) ** 2)))
-        res = least_squares(held, np.clip([c0, delta], lower[1:] + 1e-9, upper[1:] - 1e-9),
+            return cost.residuals((mu_test, theta2[0], theta2[1]))
+
+        def held_jacobian(theta2, mu_test=mu_test):
+            return cost.jacobian((mu_test, theta2[0], theta2[1]))[:, 1:]
+        c0 = _profile_start(cost, mu_test, c_grid, delta)
+        res = least_squares(held, np.clip([c0, delta], lower[1:] + 1e-9, upper[1:] - 1e-9), jac=held_jacobian,
                             bounds=(lower[1:], upper[1:]), method='trf', x_scale=[5.0, 0.002], max_nfev=100)
         rises.append((2.0 * res.cost - 2.0 * best_cost) / scale)
     return rises[0], rises[1]
+
+
+def _profile_start(cost: BrushCost, mu_test, c_grid, delta):
+    """The grid's C of the lowest cost with mu held at mu_test (the first of equal ones)."""
+    costs = cost.grid_costs([mu_test], c_grid, delta)[0]
+    return c_grid[int(np.argmin(costs))]
