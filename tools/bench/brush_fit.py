@@ -2,7 +2,8 @@
 
 usage:
   tools/bench/brush_fit.py record WINDOWS [--drives calibration,paper,shifted,...]
-  tools/bench/brush_fit.py time WINDOWS [--repeat 5] [--out RESULTS.json] [--reference RESULTS.json]
+  tools/bench/brush_fit.py time WINDOWS [--repeat 5] [--baseline COMMIT] [--out RESULTS.json]
+                                        [--reference RESULTS.json]
 
 ``record`` runs the estimator (VehicleDynamicsEstimator, default parameters, as the node) over the
 chassis samples of the bundled bags (bags/calibration, bags/paper) and of simulated scenario drives
@@ -11,9 +12,11 @@ window the estimator passes to fit_brush (its arguments) into WINDOWS.
 
 ``time`` fits every recorded window ``--repeat`` times and keeps the best wall time of each; prints
 one JSON line per window (source, samples, time, decision, mu) and a summary per source (median and
-max time per call). ``--out`` saves the results; ``--reference`` compares them with results saved
-before (e.g. by the code before a change): equal decisions (identifiable, reason) and the largest
-relative difference of mu, mu's variance and the profile rises.
+max time per call). ``--baseline COMMIT`` also fits every window with fit_brush as it was at COMMIT
+(its package's modules read from git), each call in turn with today's so both see the same load,
+and compares: equal decisions (identifiable, reason), the largest relative difference of mu, mu's
+variance, C and the profile rises, and the speed-up per window. ``--out`` saves the results;
+``--reference`` compares them the same way with results saved before.
 
 As a pytest plugin (``-p brush_fit`` with tools/bench on PYTHONPATH and BRUSH_FIT_RECORD=WINDOWS)
 it appends every fit_brush call of the test session to WINDOWS (source: the test's node id), so the
@@ -102,18 +105,45 @@ def _figures(fit) -> dict:
             'rise_low': fit.profile_rise_low, 'rise_high': fit.profile_rise_high}
 
 
-def time_windows(windows: list[dict], repeat: int) -> list[dict]:
+def baseline_module(commit: str):
+    """vehicle_dynamics_estimator.brush_fit as it was at ``commit`` (with the modules it imports
+    from its package), imported under another name: to time old and new side by side."""
+    import importlib
+    import subprocess
+    import tempfile
+    package = 'vehicle_dynamics_estimator'
+    folder = Path(tempfile.mkdtemp(prefix='brush_fit_baseline_')) / 'brush_fit_baseline'
+    folder.mkdir()
+    (folder / '__init__.py').write_text('')
+    listing = subprocess.run(['git', '-C', str(ROOT), 'ls-tree', '--name-only', commit, f'src/{package}/{package}/'],
+                             capture_output=True, text=True, check=True).stdout.split()
+    for path in listing:
+        if path.endswith('.py'):
+            text = subprocess.run(['git', '-C', str(ROOT), 'show', f'{commit}:{path}'], capture_output=True,
+                                  text=True, check=True).stdout
+            (folder / Path(path).name).write_text(text)
+    sys.path.insert(0, str(folder.parent))
+    return importlib.import_module('brush_fit_baseline.brush_fit')
+
+
+def time_windows(windows: list[dict], repeat: int, baseline=None) -> tuple[list[dict], list[dict] | None]:
+    """Rows of the current fit_brush (and of ``baseline``'s, timed in turn with it, so that both
+    see the same load) on every window: best time of ``repeat`` calls, decision, figures."""
     from vehicle_dynamics_estimator.brush_fit import fit_brush
-    rows = []
+    fitters = [fit_brush] + ([baseline.fit_brush] if baseline is not None else [])
+    rows = [[] for _ in fitters]
     for k, w in enumerate(windows):
-        best = float('inf')
+        best = [float('inf')] * len(fitters)
+        fits = [None] * len(fitters)
         for _ in range(repeat):
-            tick = time.perf_counter()
-            fit = fit_brush(*w['args'], **w['kwargs'])
-            best = min(best, time.perf_counter() - tick)
-        rows.append({'window': k, 'source': w['source'], 'samples': fit.samples, 'time_ms': round(best * 1e3, 3),
-                     **_figures(fit)})
-    return rows
+            for i, fitter in enumerate(fitters):
+                tick = time.perf_counter()
+                fits[i] = fitter(*w['args'], **w['kwargs'])
+                best[i] = min(best[i], time.perf_counter() - tick)
+        for i, fit in enumerate(fits):
+            rows[i].append({'window': k, 'source': w['source'], 'samples': fit.samples,
+                            'time_ms': round(best[i] * 1e3, 3), **_figures(fit)})
+    return rows[0], (rows[1] if baseline is not None else None)
 
 
 def _relative(a: float, b: float) -> float:
@@ -165,17 +195,24 @@ def main(argv=None) -> int:
     tim.add_argument('--repeat', type=int, default=5)
     tim.add_argument('--out', type=Path)
     tim.add_argument('--reference', type=Path)
+    tim.add_argument('--baseline', metavar='COMMIT',
+                     help="also time fit_brush as it was at COMMIT, in turn with today's, and compare")
     tim.add_argument('--quiet', action='store_true', help='summary lines only')
     args = parser.parse_args(argv)
     if args.command == 'record':
         record(args.windows, [d for d in args.drives.split(',') if d])
         return 0
-    rows = time_windows(load_windows(args.windows), max(args.repeat, 1))
+    baseline = baseline_module(args.baseline) if args.baseline else None
+    rows, baseline_rows = time_windows(load_windows(args.windows), max(args.repeat, 1), baseline)
     if not args.quiet:
         for r in rows:
             print(json.dumps(r))
     for s in summary(rows):
         print(json.dumps(s))
+    if baseline_rows is not None:
+        for s in summary(baseline_rows):
+            print(json.dumps({'baseline': args.baseline, **s}))
+        print(json.dumps({'compare_baseline': compare(rows, baseline_rows)}))
     if args.out:
         args.out.write_text(json.dumps(rows))
     if args.reference:

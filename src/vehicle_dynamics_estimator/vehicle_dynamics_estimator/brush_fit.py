@@ -1,8 +1,8 @@
 """Friction potential from a window of traction samples: brush model with parabolic pressure.
 
 F/F_z = mu (1 - (1 - x)^3), x = C |kappa - delta| / (3 mu), and F/F_z = mu for x >= 1
-(sign of kappa - delta). mu, C and the slip offset delta are fitted jointly with
-scipy.optimize.least_squares; mu's variance comes from the curvature (Gauss-Newton J^T J) of the
+(sign of kappa - delta). mu, C and the slip offset delta are fitted jointly by bounded least
+squares (:mod:`.trust_region`); mu's variance comes from the curvature (Gauss-Newton J^T J) of the
 fit, inflated for correlated residuals. A fit that is not identifiable says so: the caller then
 reports only the utilised friction as a lower bound.
 """
@@ -11,9 +11,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from .combined_slip import longitudinal_share
+from .trust_region import least_squares_bounded
 
 FIT_REJECTIONS = ('failed', 'no_force_span', 'mu_at_bound', 'variance', 'stiffness_undetermined', 'saturated_plateau',
                   'misfit', 'profile_low', 'profile_high')
@@ -23,43 +23,38 @@ class BrushCurve:
     """The brush curve over a window's slips at one (mu, C, delta), with the pieces its force, slope
     and their derivatives share (s = kappa - delta, |s|, x = C |s| / (3 mu) held at 1 on the plateau).
     mu and C may be arrays that broadcast against the slips (e.g. (k, 1, 1) and (1, m, 1)): then
-    it is k x m curves at once, each element computed as for one."""
+    it is k x m curves at once.
+
+    No branch for the plateau: there 1 - x is 0, which makes the slope and every derivative but
+    d F / d mu (= sign s) vanish by itself."""
 
     def __init__(self, slip, mu, stiffness, offset=0.0):
-        s = np.asarray(slip, dtype=float) - offset
+        self.slip = np.asarray(slip, dtype=float) - offset             # s
         self.mu, self.stiffness = mu, stiffness
-        self.sign = np.sign(s)
-        self.abs_slip = np.abs(s)
-        x = stiffness * self.abs_slip / (3.0 * mu)
-        self.inside = x < 1.0                     # off the plateau
-        self.x = np.minimum(x, 1.0)
+        self.sign = np.sign(self.slip)
+        self.x = np.minimum((self.sign * self.slip) * (stiffness / (3.0 * mu)), 1.0)
         self.one_minus = 1.0 - self.x
-        self.one_minus_sq = self.one_minus ** 2
+        self.one_minus_sq = self.one_minus * self.one_minus
 
     def force(self):
         """Normalised force F / F_z."""
-        return self.sign * self.mu * (1.0 - self.one_minus ** 3)
+        return (self.sign * self.mu) * (1.0 - self.one_minus_sq * self.one_minus)
 
     def slope(self):
         """d F / d kappa (zero on the plateau)."""
-        return np.where(self.inside, self.stiffness * self.one_minus_sq, 0.0)
+        return self.stiffness * self.one_minus_sq
 
-    def jacobian(self):
-        """d F / d (mu, C, delta), columns in that order."""
-        inside, om, om2, x, c = self.inside, self.one_minus, self.one_minus_sq, self.x, self.stiffness
-        d_mu = np.where(inside, 1.0 - om ** 3 - 3.0 * om2 * x, 1.0)
-        d_c = np.where(inside, om2 * self.abs_slip, 0.0)
-        d_delta = np.where(inside, -om2 * c, 0.0)
-        return np.column_stack((self.sign * d_mu, self.sign * d_c, d_delta))
+    def force_derivatives(self, force, slope):
+        """d F / d mu, d F / d C, d F / d delta, given this curve's force() and slope():
+        F = sign mu (1 - (1 - x)^3) gives (F - F' s) / mu, (1 - x)^2 s and -F'."""
+        return (force - slope * self.slip) / self.mu, self.one_minus_sq * self.slip, -slope
 
-    def slope_jacobian(self):
-        """d (dF/dkappa) / d (mu, C, delta), columns in that order (zero on the plateau)."""
-        inside, om, x, c, mu = self.inside, self.one_minus, self.x, self.stiffness, self.mu
-        # slope = C (1 - x)^2, x = C |s| / (3 mu)
-        d_mu = np.where(inside, 2.0 * c * om * x / mu, 0.0)
-        d_c = np.where(inside, self.one_minus_sq - 2.0 * om * x, 0.0)
-        d_delta = np.where(inside, 2.0 * c * om * c * self.sign / (3.0 * mu), 0.0)
-        return np.column_stack((d_mu, d_c, d_delta))
+    def slope_derivatives(self):
+        """d F' / d mu, d F' / d C, d F' / d delta of the slope F' = C (1 - x)^2 (zero on the plateau)."""
+        c, mu = self.stiffness, self.mu
+        om_x = self.one_minus * self.x
+        return ((2.0 * c / mu) * om_x, self.one_minus_sq - 2.0 * om_x,
+                (2.0 * c * c / (3.0 * mu)) * (self.one_minus * self.sign))
 
 
 def brush_force(slip, mu, stiffness, offset=0.0):
@@ -74,12 +69,13 @@ def brush_slope(slip, mu, stiffness, offset):
 
 def brush_slope_jacobian(slip, mu, stiffness, offset):
     """d (dF/dkappa) / d (mu, C, delta), columns in that order (zero on the plateau)."""
-    return BrushCurve(slip, mu, stiffness, offset).slope_jacobian()
+    return np.column_stack(BrushCurve(slip, mu, stiffness, offset).slope_derivatives())
 
 
 def brush_jacobian(slip, mu, stiffness, offset):
     """d F / d (mu, C, delta), columns in that order."""
-    return BrushCurve(slip, mu, stiffness, offset).jacobian()
+    curve = BrushCurve(slip, mu, stiffness, offset)
+    return np.column_stack(curve.force_derivatives(curve.force(), curve.slope()))
 
 
 class _Point:
@@ -91,22 +87,23 @@ class _Point:
         self.share, self.d_share = cost._share(mu)
         self.force = self.curve.force()
         self.slope = self.curve.slope()
-        self.weights = 1.0 / np.sqrt(cost.force_var + (self.share * self.slope) ** 2 * cost.slip_var)
+        self.share_slope = self.share * self.slope
+        self.weights = 1.0 / np.sqrt(cost.force_var + self.share_slope * self.share_slope * cost.slip_var)
         self.misfit = self.share * self.force - cost.force       # model minus data, unweighted
 
 
 class BrushCost:
     """Residuals of one window, each divided by its effective standard deviation
     sqrt(sigma_F^2 + (dF/dkappa sigma_kappa)^2), plus the slip offset's prior; and their exact
-    Jacobian, weights included (they depend on theta through the slope): least_squares then stops
+    Jacobian, weights included (they depend on theta through the slope): the fit then stops
     at the minimum of this cost, not at the fixed point of a reweighting that holds them constant.
 
     Combined slip: a sample whose front tyres carry the lateral share f_y (``lateral``; 0 or None:
     straight) keeps the share s(mu) = sqrt(1 - (f_y / mu)^2) of the curve, F = s brush(kappa)
     (:mod:`.combined_slip`); with f_y = 0 every figure is exactly the pure-slip one.
 
-    The residuals and the Jacobian at one theta share one evaluation (least_squares asks for both
-    at each accepted step); :meth:`grid_costs` evaluates many (mu, C) at once."""
+    The residuals and the Jacobian at one theta share one evaluation (the fit asks for both at
+    each accepted step); :meth:`grid_costs` evaluates many (mu, C) at once."""
 
     def __init__(self, slip, force, slip_var, force_var, offset_prior, offset_prior_std, lateral=None):
         self.slip, self.force = slip, force
@@ -114,11 +111,16 @@ class BrushCost:
         self.offset_prior, self.offset_prior_std = offset_prior, offset_prior_std
         self.lateral = None if lateral is None or not np.any(lateral) else np.asarray(lateral, dtype=float)
         self._last = (None, None)                 # (theta, _Point) of the latest evaluation
+        self._last_share = (None, None)           # (mu, (share, d share / d mu)) of the latest mu
 
     def _share(self, mu):
         if self.lateral is None:
             return 1.0, 0.0
-        return longitudinal_share(self.lateral, mu)
+        if isinstance(mu, np.ndarray):
+            return longitudinal_share(self.lateral, mu)
+        if self._last_share[0] != mu:                # a profile refit holds mu: one share for all
+            self._last_share = (mu, longitudinal_share(self.lateral, mu))
+        return self._last_share[1]
 
     def _point(self, theta) -> _Point:
         key = tuple(float(v) for v in theta)
@@ -134,36 +136,42 @@ class BrushCost:
 
     def residuals(self, theta):
         point = self._point(theta)
-        return np.append(point.misfit * point.weights, self._prior_residual(theta[2]))
+        r = np.empty(self.slip.size + 1)
+        np.multiply(point.misfit, point.weights, out=r[:-1])
+        r[-1] = self._prior_residual(theta[2])
+        return r
 
     def jacobian(self, theta):
+        """d residuals / d (mu, C, delta): r = (M - F) w with the model M = share g and the weight
+        w = (sigma_F^2 + S^2 sigma_k^2)^-1/2 of the slope S = share g', so
+        dr = w dM + (M - F) dw = w dM + b dS, b = -(M - F) w^3 S sigma_k^2."""
         point = self._point(theta)
-        share, w, force, slope = point.share, point.weights, point.force, point.slope
-        column = share[:, None] if self.lateral is not None else share
-        d_slope = column * point.curve.slope_jacobian()
-        d_model = column * point.curve.jacobian()
-        if self.lateral is not None:          # the share depends on mu: d(s g)/dmu = s dg/dmu + g ds/dmu
-            d_slope[:, 0] += point.d_share * slope
-            d_model[:, 0] += point.d_share * force
-        d_w = -(w ** 3 * share * slope * self.slip_var)[:, None] * d_slope
-        J = d_model * w[:, None] + point.misfit[:, None] * d_w
-        prior = np.array([[0.0, 0.0, 1.0 / self.offset_prior_std]])
-        return np.vstack((J, prior))
+        curve, w, share = point.curve, point.weights, point.share
+        b = point.misfit * (-(w * w * w) * point.share_slope * self.slip_var)
+        w_share, b_share = (w * share, b * share) if self.lateral is not None else (w, b)
+        d_model = curve.force_derivatives(point.force, point.slope)
+        d_slope = curve.slope_derivatives()
+        J = np.empty((3, self.slip.size + 1))             # one row per parameter, transposed on return
+        for row, dm, ds in zip(J, d_model, d_slope):
+            np.add(w_share * dm, b_share * ds, out=row[:-1])
+        if self.lateral is not None:     # the share depends on mu: d(s g)/dmu = s dg/dmu + g ds/dmu
+            J[0, :-1] += point.d_share * (w * point.force + b * point.slope)
+        J[:, -1] = (0.0, 0.0, 1.0 / self.offset_prior_std)   # the offset prior's residual
+        return J.T
 
     def grid_costs(self, mu, c, delta):
-        """sum(residuals^2) at every (mu[i], c[j], delta), shape (len(mu), len(c)), in one pass.
+        """sum(residuals^2) at every (mu[i], c[j], delta), shape (len(mu), len(c)), a pass per mu.
 
-        The figures of residuals() to rounding (a few 1e-16 relative): the same model, written for
-        arrays (no branch: on the plateau 1 - x is 0, so is the slope) and without the square root
-        of the weights. Equal points (a grid value twice, a window all on the plateau) stay equal."""
-        mu = np.asarray(mu, dtype=float)[:, None, None]
-        c = np.asarray(c, dtype=float)[None, :, None]
-        s = self.slip - delta
-        one_minus = 1.0 - np.minimum((c / (3.0 * mu)) * np.abs(s), 1.0)       # 1 - x, (mu, C, sample)
-        one_minus_sq = one_minus * one_minus
+        The figures of residuals() to rounding (a few 1e-16 relative), without the square root of
+        the weights. Equal points (a grid value twice, a window all on the plateau) stay equal."""
+        c = np.asarray(c, dtype=float)[:, None]
+        return np.array([self._grid_row(float(m), c, delta) for m in mu])
+
+    def _grid_row(self, mu: float, c, delta):
+        curve = BrushCurve(self.slip, mu, c, delta)                     # (C, sample)
         share, _ = self._share(mu)
-        misfit = (share * (np.sign(s) * mu)) * (1.0 - one_minus_sq * one_minus) - self.force
-        slope = (share * c) * one_minus_sq
+        misfit = share * curve.force() - self.force
+        slope = share * curve.slope()
         variance = self.force_var + slope * slope * self.slip_var
         return np.sum(misfit * misfit / variance, axis=-1) + self._prior_residual(delta) ** 2
 
@@ -239,8 +247,7 @@ def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_
         return BrushFit(nan, nan, nan, float('inf'), float('inf'), n, False, 'failed')
     x0 = np.clip(x0, lower + 1e-9, upper - 1e-9)
     try:
-        best = least_squares(residuals, x0, jac=jacobian, bounds=(lower, upper), method='trf',
-                             x_scale=[0.1, 5.0, 0.002], max_nfev=200)
+        best = least_squares_bounded(residuals, jacobian, x0, lower, upper, x_scale=[0.1, 5.0, 0.002], max_nfev=200)
     except (ValueError, np.linalg.LinAlgError):
         return BrushFit(nan, nan, nan, float('inf'), float('inf'), n, False, 'failed')
     mu, c, delta = (float(v) for v in best.x)
@@ -322,8 +329,8 @@ def profile_rises(cost: BrushCost, best_cost, lower, upper, mu, delta, mu_lower,
         def held_jacobian(theta2, mu_test=mu_test):
             return cost.jacobian((mu_test, theta2[0], theta2[1]))[:, 1:]
         c0 = _profile_start(cost, mu_test, c_grid, delta)
-        res = least_squares(held, np.clip([c0, delta], lower[1:] + 1e-9, upper[1:] - 1e-9), jac=held_jacobian,
-                            bounds=(lower[1:], upper[1:]), method='trf', x_scale=[5.0, 0.002], max_nfev=100)
+        res = least_squares_bounded(held, held_jacobian, np.clip([c0, delta], lower[1:] + 1e-9, upper[1:] - 1e-9),
+                                    lower[1:], upper[1:], x_scale=[5.0, 0.002], max_nfev=100)
         rises.append((2.0 * res.cost - 2.0 * best_cost) / scale)
     return rises[0], rises[1]
 
