@@ -10,9 +10,9 @@ chassis samples of the bundled bags (bags/calibration, bags/paper) and of simula
 (test/scenarios/NAME.yaml, drive seed 0, its NAME_estimator.yaml if there is one), and pickles every
 window the estimator passes to fit_brush (its arguments) into WINDOWS.
 
-``time`` fits every recorded window ``--repeat`` times and keeps the best wall time of each; prints
-one JSON line per window (source, samples, time, decision, mu) and a summary per source (median and
-max time per call). ``--baseline COMMIT`` also fits every window with fit_brush as it was at COMMIT
+``time`` fits every recorded window ``--repeat`` times and keeps the best wall time and the best
+CPU time of the thread (robust to another load on the machine) of each; prints one JSON line per
+window (source, samples, times, decision, mu) and a summary per source (median and max per call). ``--baseline COMMIT`` also fits every window with fit_brush as it was at COMMIT
 (its package's modules read from git), each call in turn with today's so both see the same load,
 and compares: equal decisions (identifiable, reason), the largest relative difference of mu, mu's
 variance, C and the profile rises, and the speed-up per window. ``--out`` saves the results;
@@ -134,15 +134,18 @@ def time_windows(windows: list[dict], repeat: int, baseline=None) -> tuple[list[
     rows = [[] for _ in fitters]
     for k, w in enumerate(windows):
         best = [float('inf')] * len(fitters)
+        best_cpu = [float('inf')] * len(fitters)
         fits = [None] * len(fitters)
         for _ in range(repeat):
             for i, fitter in enumerate(fitters):
-                tick = time.perf_counter()
+                tick, tick_cpu = time.perf_counter(), time.thread_time()
                 fits[i] = fitter(*w['args'], **w['kwargs'])
                 best[i] = min(best[i], time.perf_counter() - tick)
+                best_cpu[i] = min(best_cpu[i], time.thread_time() - tick_cpu)
         for i, fit in enumerate(fits):
             rows[i].append({'window': k, 'source': w['source'], 'samples': fit.samples,
-                            'time_ms': round(best[i] * 1e3, 3), **_figures(fit)})
+                            'time_ms': round(best[i] * 1e3, 3), 'cpu_ms': round(best_cpu[i] * 1e3, 3),
+                            **_figures(fit)})
     return rows[0], (rows[1] if baseline is not None else None)
 
 
@@ -162,10 +165,11 @@ def compare(rows: list[dict], reference: list[dict]) -> dict:
     worst = {key: max((_relative(r[key], q[key]) for r, q in zip(rows, reference)), default=0.0)
              for key in ('mu', 'mu_variance', 'stiffness', 'rise_low', 'rise_high')}
     speedup = [q['time_ms'] / r['time_ms'] for r, q in zip(rows, reference) if r['time_ms'] > 0]
+    total = sum(q['time_ms'] for q in reference) / max(sum(r['time_ms'] for r in rows), 1e-9)
     return {'windows': len(rows), 'decisions_differ': differing,
             **{f'max_rel_diff_{k}': v for k, v in worst.items()},
             'speedup_median': round(statistics.median(speedup), 2) if speedup else None,
-            'speedup_min': round(min(speedup), 2) if speedup else None}
+            'speedup_min': round(min(speedup), 2) if speedup else None, 'speedup_total': round(total, 2)}
 
 
 def summary(rows: list[dict]) -> list[dict]:
@@ -177,9 +181,11 @@ def summary(rows: list[dict]) -> list[dict]:
     groups['all'] = rows
     for key, group in groups.items():
         times = [r['time_ms'] for r in group]
+        cpu = [r.get('cpu_ms', float('nan')) for r in group]
         out.append({'source': key, 'fits': len(group), 'valid': sum(r['identifiable'] for r in group),
                     'median_ms': round(statistics.median(times), 3), 'max_ms': round(max(times), 3),
-                    'total_ms': round(sum(times), 1),
+                    'total_ms': round(sum(times), 1), 'cpu_median_ms': round(statistics.median(cpu), 3),
+                    'cpu_max_ms': round(max(cpu), 3),
                     'samples_median': statistics.median(r['samples'] for r in group)})
     return out
 
