@@ -103,3 +103,9 @@ def test_an_ill_posed_window_still_fails_cleanly():
     assert fit.reason == 'failed' and not fit.identifiable
     with pytest.raises(ValueError):
         least_squares_bounded(lambda x: np.array([np.nan]), lambda x: np.ones((1, 1)), [0.0], [-1.0], [1.0], [1.0])
+
+
+def test_the_held_jacobian_is_the_full_one_without_mu():
+    cost, *_ = window(2, lateral=True)
+    theta = (0.9, 20.0, 0.0004)
+    np.testing.assert_array_equal(cost.jacobian(theta, mu_held=True), cost.jacobian(theta)[:, 1:])

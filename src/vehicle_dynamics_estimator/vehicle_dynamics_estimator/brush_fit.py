@@ -141,22 +141,24 @@ class BrushCost:
         r[-1] = self._prior_residual(theta[2])
         return r
 
-    def jacobian(self, theta):
-        """d residuals / d (mu, C, delta): r = (M - F) w with the model M = share g and the weight
-        w = (sigma_F^2 + S^2 sigma_k^2)^-1/2 of the slope S = share g', so
-        dr = w dM + (M - F) dw = w dM + b dS, b = -(M - F) w^3 S sigma_k^2."""
+    def jacobian(self, theta, mu_held: bool = False):
+        """d residuals / d (mu, C, delta), or d / d (C, delta) with ``mu_held`` (a profile refit):
+        r = (M - F) w with the model M = share g and the weight w = (sigma_F^2 + S^2 sigma_k^2)^-1/2
+        of the slope S = share g', so dr = w dM + (M - F) dw = w dM + b dS, b = -(M - F) w^3 S sigma_k^2."""
         point = self._point(theta)
         curve, w, share = point.curve, point.weights, point.share
         b = point.misfit * (-(w * w * w) * point.share_slope * self.slip_var)
         w_share, b_share = (w * share, b * share) if self.lateral is not None else (w, b)
-        d_model = curve.force_derivatives(point.force, point.slope)
-        d_slope = curve.slope_derivatives()
-        J = np.empty((3, self.slip.size + 1))             # one row per parameter, transposed on return
+        first = 1 if mu_held else 0
+        d_model = curve.force_derivatives(point.force, point.slope)[first:]
+        d_slope = curve.slope_derivatives()[first:]
+        J = np.empty((3 - first, self.slip.size + 1))     # one row per parameter, transposed on return
         for row, dm, ds in zip(J, d_model, d_slope):
             np.add(w_share * dm, b_share * ds, out=row[:-1])
-        if self.lateral is not None:     # the share depends on mu: d(s g)/dmu = s dg/dmu + g ds/dmu
+        if self.lateral is not None and not mu_held:   # the share depends on mu: d(s g)/dmu = s dg/dmu + g ds/dmu
             J[0, :-1] += point.d_share * (w * point.force + b * point.slope)
-        J[:, -1] = (0.0, 0.0, 1.0 / self.offset_prior_std)   # the offset prior's residual
+        J[:-1, -1] = 0.0                                   # the offset prior's residual
+        J[-1, -1] = 1.0 / self.offset_prior_std
         return J.T
 
     def grid_costs(self, mu, c, delta):
@@ -327,7 +329,7 @@ def profile_rises(cost: BrushCost, best_cost, lower, upper, mu, delta, mu_lower,
             return cost.residuals((mu_test, theta2[0], theta2[1]))
 
         def held_jacobian(theta2, mu_test=mu_test):
-            return cost.jacobian((mu_test, theta2[0], theta2[1]))[:, 1:]
+            return cost.jacobian((mu_test, theta2[0], theta2[1]), mu_held=True)
         c0 = _profile_start(cost, mu_test, c_grid, delta)
         res = least_squares_bounded(held, held_jacobian, np.clip([c0, delta], lower[1:] + 1e-9, upper[1:] - 1e-9),
                                     lower[1:], upper[1:], x_scale=[5.0, 0.002], max_nfev=100)
