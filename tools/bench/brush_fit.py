@@ -29,6 +29,7 @@ import json
 import os
 import pickle
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -109,7 +110,6 @@ def baseline_module(commit: str):
     """vehicle_dynamics_estimator.brush_fit as it was at ``commit`` (with the modules it imports
     from its package), imported under another name: to time old and new side by side."""
     import importlib
-    import subprocess
     import tempfile
     package = 'vehicle_dynamics_estimator'
     folder = Path(tempfile.mkdtemp(prefix='brush_fit_baseline_')) / 'brush_fit_baseline'
@@ -206,10 +206,23 @@ def main(argv=None) -> int:
     tim.add_argument('--quiet', action='store_true', help='summary lines only')
     args = parser.parse_args(argv)
     if args.command == 'record':
-        record(args.windows, [d for d in args.drives.split(',') if d])
+        drives = [d for d in args.drives.split(',') if d]
+        unknown = [d for d in drives if d not in BUNDLED and not (SCENARIOS / f'{d}.yaml').is_file()]
+        if unknown:
+            raise SystemExit(f'unknown drive(s) {", ".join(unknown)}: {", ".join(BUNDLED)} or a test/scenarios/NAME.yaml')
+        record(args.windows, drives)
         return 0
-    baseline = baseline_module(args.baseline) if args.baseline else None
-    rows, baseline_rows = time_windows(load_windows(args.windows), max(args.repeat, 1), baseline)
+    try:
+        windows = load_windows(args.windows)
+    except (OSError, pickle.UnpicklingError, ValueError, AttributeError, ImportError) as exc:
+        raise SystemExit(f'{args.windows}: not a file of recorded windows ({exc})') from None
+    try:
+        baseline = baseline_module(args.baseline) if args.baseline else None
+    except subprocess.CalledProcessError as exc:
+        raise SystemExit(f'--baseline {args.baseline}: {exc.stderr.strip()}') from None
+    if args.reference and not args.reference.is_file():
+        raise SystemExit(f'{args.reference}: no such file')
+    rows, baseline_rows = time_windows(windows, max(args.repeat, 1), baseline)
     if not args.quiet:
         for r in rows:
             print(json.dumps(r))
