@@ -140,39 +140,34 @@ class WaitSetExecutor:
                     timer.callback()
         ready = wait_set.get_ready_entities('subscription')
         if ready:
-            batch, ok = self.max_batch, self.context.ok
             for sub, with_info in subscriptions:
-                if sub.handle.pointer not in ready:
-                    continue
-                take, callback, msg_type, raw = sub.handle.take_message, sub.callback, sub.msg_type, sub.raw
-                for _ in range(batch):
-                    if not ok():        # shut down mid-batch: leave the rest in the queue
-                        return
-                    taken = take(msg_type, raw)
-                    if taken is None:
-                        break
-                    if with_info:
-                        callback(*taken)
-                    else:
-                        callback(taken[0])
+                if sub.handle.pointer in ready and not self._take_queued(sub, with_info):
+                    return
 
     def _drain_deferred(self) -> None:
         """Every queued message of each deferred input (at most ``max_batch`` each), in order."""
         period = min(entry[2] for entry in self._deferred)
         self._next_drain = time.monotonic() + period
-        ok = self.context.ok
         for sub, with_info, _, _ in self._deferred:
-            if not ok():
+            if not self._take_queued(sub, with_info):
                 return
-            take, callback, msg_type, raw = sub.handle.take_message, sub.callback, sub.msg_type, sub.raw
-            for _ in range(self.max_batch):
-                taken = take(msg_type, raw)
-                if taken is None:
-                    break
-                if with_info:
-                    callback(*taken)
-                else:
-                    callback(taken[0])
+
+    def _take_queued(self, sub, with_info: bool) -> bool:
+        """Take and deliver the messages queued on ``sub`` (at most ``max_batch``), in order; False
+        when the context shut down meanwhile (the rest is left in the queue)."""
+        ok = self.context.ok
+        take, callback, msg_type, raw = sub.handle.take_message, sub.callback, sub.msg_type, sub.raw
+        for _ in range(self.max_batch):
+            if not ok():
+                return False
+            taken = take(msg_type, raw)
+            if taken is None:
+                break
+            if with_info:
+                callback(*taken)
+            else:
+                callback(taken[0])
+        return True
 
     def _refresh(self) -> None:
         """Remake the wait sets when a node's entities have changed."""
