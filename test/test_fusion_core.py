@@ -65,7 +65,8 @@ def run_in_stamp_order(pipeline, steps, tyres):
 
 def reference_particle_filters(params, steps, tyres, delay_ns=0):
     """Plain per-particle loop: lineage, zero-order hold, attribution by excitation span over each
-    particle's own list of past road types, innovation gate and a scalar Kalman filter per type."""
+    particle's own list of past road types (a span over several types: the type held longest, by
+    the mixture model of kalman.update_mixed_span), innovation gate and a scalar Kalman filter per type."""
     n = len(steps[0]['weights'])
     T = params.n_types
     m = [list(params.prior_mu) for _ in range(n)]
@@ -102,15 +103,32 @@ def reference_particle_filters(params, steps, tyres, delay_ns=0):
                 first = max(h for h, e in enumerate(effective) if e <= span_start)
                 last = max(h for h, e in enumerate(effective) if e <= span_end)
                 covering = range(first, last + 1)
+            if covering is not None:     # each covering step's time inside the span
+                ends = [min(effective[h + 1] if h + 1 < len(effective) else span_end, span_end)
+                        for h in covering]
+                durations = [max(e - max(effective[h], span_start), 0) for h, e in zip(covering, ends)]
+                durations = durations if sum(durations) > 0 else [1] * len(durations)
             for i in range(n):
-                types = {road[i]} if covering is None else {history[i][h] for h in covering}
-                if len(types) == 1 and types != {0}:
-                    j = types.pop() - 1
-                    if gate > 0 and abs(t['mu'] - m[i][j]) > gate * (P[i][j] + t['mu_variance']) ** 0.5:
-                        continue
-                    K = P[i][j] / (P[i][j] + t['mu_variance'])
-                    m[i][j] += K * (t['mu'] - m[i][j])
-                    P[i][j] = (1 - K) * P[i][j]
+                if covering is None:
+                    shares = {road[i]: 1.0}
+                else:
+                    time_on = {}
+                    for h, d in zip(covering, durations):
+                        time_on[history[i][h]] = time_on.get(history[i][h], 0) + d
+                    shares = {c: d / sum(durations) for c, d in time_on.items()}
+                if shares.get(0, 0.0) > 0:
+                    continue                 # (partly) no road type: skipped
+                # the type held longest, the first on a tie; mixture model y = mu_J + v, J ~ shares
+                j = max(sorted(shares), key=lambda c: shares[c]) - 1
+                s_j = shares[j + 1]
+                mean = sum(f * m[i][c - 1] for c, f in shares.items())
+                var_y = t['mu_variance'] + sum(f * (P[i][c - 1] + (m[i][c - 1] - mean) ** 2)
+                                               for c, f in shares.items())
+                if gate > 0 and abs(t['mu'] - mean) > gate * var_y ** 0.5:
+                    continue
+                K = s_j * P[i][j] / var_y
+                m[i][j] += K * (t['mu'] - mean)
+                P[i][j] = (1 - K * s_j) * P[i][j]
         while k == 0 and index < len(valid) and valid[index]['stamp_ns'] < start:
             index += 1  # before the first road step: no association, dropped
         predict(s['stamp_ns'])
@@ -218,14 +236,23 @@ def test_mu_goes_to_the_road_type_of_its_excitation_span():
               tyre(1400 * MS, 0.55, 0.01, True, (600 * MS, 900 * MS)),   # within wet, stamped on snow
               tyre(1500 * MS, 0.25, 0.01, True)]                         # no span: type at the stamp
     estimates = run_in_stamp_order(pipeline, three_particle_drive(), tyres)
-    m = pipeline.fusion.m
-    # straddling the change: particles 0 and 2 (same past) skip it, particle 1 (dry) takes it
+    m, P = pipeline.fusion.m, pipeline.fusion.P
     dry, P_dry = 1.0, 0.1
     for value in (0.9, 0.55, 0.25):                                        # particle 1 is dry for all three
         dry += P_dry / (P_dry + 0.01) * (value - dry)
         P_dry = P_dry * 0.01 / (P_dry + 0.01)
     assert m[1, 0] == pytest.approx(dry, abs=1e-12)
-    assert m[0, 0] == m[2, 0] == 1.0
+    # straddling the change: particles 0 and 2 (same past) were dry for 300 of its 500 ms, wet for
+    # 200: dry is updated under y = mu_J + v, J dry with 0.6, wet with 0.4 (kalman.update_mixed_span)
+    mean = 0.6 * 1.0 + 0.4 * 0.7
+    var_y = 0.01 + 0.6 * (0.1 + (1.0 - mean) ** 2) + 0.4 * (0.1 + (0.7 - mean) ** 2)
+    gain = 0.6 * 0.1 / var_y
+    for i in (0, 2):
+        assert m[i, 0] == pytest.approx(1.0 + gain * (0.9 - mean), abs=1e-12)
+        assert P[i, 0] == pytest.approx(0.1 - gain * 0.6 * 0.1, abs=1e-12)
+    # the span is expected to read 0.88, so 0.9 puts dry slightly above its prior (a full-weight
+    # update, as if the span were all dry, would have pulled it to 0.909), with a wider variance
+    assert 1.0 < m[0, 0] < 1.01 and P[0, 0] > 0.1 * 0.01 / 0.11
     # within wet: particles 0 and 2 update wet, not snow, their type at the message stamp
     wet = 0.7 + 0.1 / 0.11 * (0.55 - 0.7)
     assert m[0, 1] == pytest.approx(wet, abs=1e-12) and m[2, 1] == pytest.approx(wet, abs=1e-12)
@@ -235,8 +262,62 @@ def test_mu_goes_to_the_road_type_of_its_excitation_span():
     assert m[1, 2] == 0.3 and m[1, 1] == 0.7 and np.all(m[:, 3] == 0.1)
     counters = pipeline.counters()
     assert counters['mu_fused'] == 3 and estimates[-1]['mu_measurements_fused'] == 3
-    assert counters['mu_skipped_type_change'] == 1 and counters['particle_skips_type_change'] == 2
+    assert counters['mu_mixed_span'] == 1 and counters['particle_mixed_span'] == 2
+    assert counters['mu_skipped_type_change'] == counters['particle_skips_type_change'] == 0
     assert counters['mu_dropped_outside_horizon'] == counters['mu_gated'] == 0
+
+
+def test_mixed_span_update_has_the_moments_of_its_model_and_is_kalman_for_one_type():
+    """kalman.update_mixed_span: its E[y], Var[y] and Cov[mu_c, y] are those of y = mu_J + v,
+    J ~ shares (seeded Monte Carlo of the model, 2e6 draws), and with one type it is
+    kalman.update to the last bit."""
+    from friction_fusion.fusion import kalman
+    m0 = np.array([[1.05, 0.62, 0.3, 0.1]])
+    P0 = np.array([[0.004, 0.05, 0.0144, 0.0016]])
+    shares = np.array([[0.25, 0.7, 0.05, 0.0]])
+    y, r = 0.66, 0.003
+    m, P = m0.copy(), P0.copy()
+    columns, gated = kalman.update_mixed_span(m, P, shares, y, r)
+    assert columns.tolist() == [1] and gated == 0
+    rng = np.random.default_rng(3)
+    n = 2_000_000
+    mu = m0[0] + np.sqrt(P0[0]) * rng.standard_normal((n, 4))
+    surface = rng.choice(4, size=n, p=shares[0])
+    draws = mu[np.arange(n), surface] + np.sqrt(r) * rng.standard_normal(n)
+    mean, var = draws.mean(), draws.var()
+    cov = np.mean((mu[:, 1] - m0[0, 1]) * (draws - mean))
+    gain = cov / var
+    assert m[0, 1] == pytest.approx(m0[0, 1] + gain * (y - mean), abs=2e-3)
+    assert P[0, 1] == pytest.approx(P0[0, 1] - gain * cov, rel=1e-2)
+    assert np.array_equal(np.delete(m, 1, axis=1), np.delete(m0, 1, axis=1))   # the others unchanged
+    # one type: bit for bit the plain Kalman update (so spans on one type fuse as before)
+    rng = np.random.default_rng(4)
+    m1, P1 = rng.uniform(0.1, 1.2, (50, 4)), rng.uniform(0.001, 0.1, (50, 4))
+    c = rng.integers(0, 4, 50)
+    m2, P2 = m1.copy(), P1.copy()
+    kalman.update(m1, P1, c, 0.7, 0.004)
+    kalman.update_mixed_span(m2, P2, np.eye(4)[c], 0.7, 0.004)
+    assert np.array_equal(m1, m2) and np.array_equal(P1, P2)
+    # a far-off type under a fifth of the span: the gain drops, the variance stays wider
+    m3, P3 = m0.copy(), P0.copy()
+    kalman.update_mixed_span(m3, P3, np.array([[0.2, 0.8, 0.0, 0.0]]), y, r)
+    m4, P4 = m0.copy(), P0.copy()
+    kalman.update(m4, P4, np.array([1]), y, r)
+    assert P4[0, 1] < P3[0, 1] < P0[0, 1]
+
+
+def test_span_shares_are_the_time_on_each_type():
+    from friction_fusion.fusion.history import RoadTypeHistory
+    history = RoadTypeHistory(2, 10 * 1_000 * MS)
+    for k, types in enumerate([(1, 2), (1, 2), (2, 0), (2, 3), (2, 3)]):
+        history.append(100 * MS * k, np.array(types))
+    # [50, 350] ms: steps at 0 (50 ms of it), 100, 200 (100 ms each), 300 (50 ms)
+    shares = history.span_shares(50 * MS, 350 * MS, 3)
+    np.testing.assert_allclose(shares, [[0.0, 150 / 300, 150 / 300, 0.0],
+                                        [100 / 300, 0.0, 150 / 300, 50 / 300]], rtol=0, atol=1e-15)
+    # a zero-length span is its one step; before the history: None
+    np.testing.assert_array_equal(history.span_shares(420 * MS, 420 * MS, 3), [[0, 0, 1, 0], [0, 0, 0, 1]])
+    assert history.span_shares(-1, 50 * MS, 3) is None
 
 
 def test_spans_before_the_history_or_the_horizon_are_dropped():

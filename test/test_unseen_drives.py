@@ -21,8 +21,9 @@ The reported 5 % lower quantile `mu_lower_quantile` exceeds the true μ on at mo
 measurements: measured 0.5 % (was 17.5 % before the fusion attributed a μ by its excitation span:
 the estimator's fit window straddled the dry -> wet change at 50 s, its μ 0.723 (truth 0.55)
 completed on wet tarmac and, attributed to the road at the fit's stamp, lifted wet's lower
-quantile to 0.68 from 52.4 s to 94.0 s. Now the particles that saw the change inside the
-excitation skip that μ.)
+quantile to 0.68 from 52.4 s to 94.0 s. The particles that saw the change inside the
+excitation then skipped that μ; now they update the type they held longest (wet) under the
+mixture model of kalman.update_mixed_span, whose variance keeps wet's lower quantile low.)
 """
 from __future__ import annotations
 
@@ -120,4 +121,4 @@ def test_lower_quantile_is_conservative_on_the_unseen_drive(unseen_run):
     _, summary, figures, _ = unseen_run
     friction = figures['friction']
     assert friction['quantile_above_truth_fraction'] <= 0.05, friction   # measured 0.0048 (was 0.175)
-    assert summary['fusion']['mu_skipped_type_change'] >= 1, summary['fusion']
+    assert summary['fusion']['mu_mixed_span'] >= 1, summary['fusion']

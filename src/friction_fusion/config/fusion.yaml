@@ -21,7 +21,8 @@ fusion_node:
     max_buffered_tyre: 2000       # valid mu waiting for the next road step
     # A valid mu goes to the road type each particle held over the mu's excitation span (the data
     # that identified it), looked up in a per-particle history of this many seconds; a particle
-    # whose type changed inside the span skips it. 0: the road type at the message stamp.
+    # whose type changed inside the span updates the type it held longest, weighed by the time
+    # shares (README, "Attribution by excitation span"). 0: the road type at the message stamp.
     attribution_horizon: 20.0     # [s]
     # A particle skips a mu more than this many innovation standard deviations, sqrt(P + R), from
     # its estimate (stops single cross-surface outliers; can lock in a wrong first value, and

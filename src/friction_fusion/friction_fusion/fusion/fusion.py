@@ -57,8 +57,10 @@ class FrictionFusion:
         self.dropped = 0               # measurements no particle had a road type for
         self.particle_drops = 0        # (measurement, particle) pairs skipped for lack of a road type
         self.dropped_outside_horizon = 0   # spans before the oldest step held / older than the horizon
-        self.skipped_type_change = 0   # measurements at least one particle skipped: type changed in the span
+        self.skipped_type_change = 0   # measurements at least one particle skipped: span partly on no type
         self.particle_skips_type_change = 0
+        self.mixed_span = 0            # measurements at least one particle fused over a span of several types
+        self.particle_mixed_span = 0
         self.gated = 0                 # measurements at least one particle gated out
         self.particle_gated = 0
         self.resyncs = 0
@@ -83,21 +85,25 @@ class FrictionFusion:
 
         The road type is the one the particle held over the steps covering the excitation span
         [excitation_start_ns, excitation_end_ns], the data that identified mu; a particle whose
-        type changed inside the span skips the measurement, and a span older than the horizon is
-        dropped. Without a span (0) it is the particle's road type at ``stamp_ns``. Particles whose
-        innovation exceeds the gate skip it too. Returns the number of particles updated.
+        type changed inside the span updates the type it held longest, by the mixture model of
+        :meth:`_fuse_over_span`; a span partly on no road type is skipped and a span older than
+        the horizon dropped. Without a span (0) it is the particle's road type at ``stamp_ns``.
+        Particles whose innovation exceeds the gate skip it too. Returns the number of particles
+        updated.
         """
         if self.m is None:
             self.dropped += 1
             return 0
         self._predict_to(stamp_ns)
-        attributed = self._attributed_columns(excitation_start_ns, excitation_end_ns)
-        if attributed is None:
-            return 0
-        columns, no_type = attributed
+        if excitation_start_ns > 0 and self.history is not None:
+            return self._fuse_over_span(mu, variance, excitation_start_ns, excitation_end_ns)
+        columns, no_type = self._attributed_columns(0, 0)
         self._mark_measured(columns)
         updated, gated = kalman.update(self.m, self.P, columns, float(mu), float(variance),
                                        self.params.innovation_gate)
+        return self._count_fused(updated, gated, no_type)
+
+    def _count_fused(self, updated: int, gated: int, no_type: np.ndarray) -> int:
         self.particle_gated += gated
         self.gated += int(gated > 0)
         if updated:
@@ -105,6 +111,32 @@ class FrictionFusion:
         elif no_type.all():
             self.dropped += 1
         return updated
+
+    def _fuse_over_span(self, mu: float, variance: float, start_ns: int, end_ns: int) -> int:
+        """A valid mu with an excitation span: each particle's share of the span on each road type
+        (its history), one type -> the Kalman update of that type; several -> the update of the
+        type with the largest share under the mixture model of :func:`kalman.update_mixed_span`
+        (the fit's mu is the mu of one of the surfaces under the span, each with the probability
+        of its share); a span partly on no road type (none yet, an unknown road) is skipped."""
+        shares = self.history.span_shares(start_ns, end_ns, self.n_types)
+        if shares is None:
+            self.dropped_outside_horizon += 1
+            return 0
+        no_type = shares[:, 0] >= 1.0
+        partly_none = (shares[:, 0] > 0.0) & ~no_type
+        mixed = ~partly_none & (shares[:, 1:].max(axis=1) < 1.0)
+        self.particle_drops += int(np.count_nonzero(no_type))
+        skipped = int(np.count_nonzero(partly_none))
+        self.particle_skips_type_change += skipped
+        self.skipped_type_change += int(skipped > 0)
+        typed = np.where((shares[:, 0] > 0.0)[:, None], 0.0, shares[:, 1:])
+        columns, gated = kalman.update_mixed_span(self.m, self.P, typed, float(mu), float(variance),
+                                                  self.params.innovation_gate)
+        fused_mixed = int(np.count_nonzero(mixed & (columns >= 0)))
+        self.particle_mixed_span += fused_mixed
+        self.mixed_span += int(fused_mixed > 0)
+        self._mark_measured(columns)
+        return self._count_fused(int(np.count_nonzero(columns >= 0)), gated, no_type)
 
     def fuse_lower_bound(self, stamp_ns: int, bound: float, excitation_start_ns: int = 0,
                          excitation_end_ns: int = 0) -> int:
@@ -495,6 +527,7 @@ class FusionPipeline:
             'mu_dropped_outside_horizon': fusion.dropped_outside_horizon,
             'mu_skipped_type_change': fusion.skipped_type_change,
             'particle_skips_type_change': fusion.particle_skips_type_change,
+            'mu_mixed_span': fusion.mixed_span, 'particle_mixed_span': fusion.particle_mixed_span,
             'mu_gated': fusion.gated, 'particle_gated': fusion.particle_gated,
             'resyncs': fusion.resyncs, 'unknown_road_steps': fusion.unknown_road_steps,
             'synchronized': fusion.synchronized, 'late_tyres': aligner.late_tyres,

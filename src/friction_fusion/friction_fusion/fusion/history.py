@@ -92,3 +92,22 @@ class RoadTypeHistory:
         last = max(first, int(np.searchsorted(chronological, end_ns, side='right')) - 1)
         covered = self.types[:, self._slots(first, last + 1)]
         return covered.min(axis=1), covered.max(axis=1)
+
+    def span_shares(self, start_ns: int, end_ns: int, n_types: int) -> np.ndarray | None:
+        """(N, n_types + 1): each particle's share of the time [start_ns, end_ns] spent on each
+        road type (column 0: no type), from the steps covering it, each over the part of
+        [its effective stamp, the next one's) inside the span; rows sum to 1. A span of zero
+        length is its one step. None as :meth:`span_types`."""
+        if self.span_types(start_ns, end_ns) is None:
+            return None
+        chronological = self.stamps[self._slots(0, self.size)]
+        first = int(np.searchsorted(chronological, start_ns, side='right')) - 1
+        last = max(first, int(np.searchsorted(chronological, end_ns, side='right')) - 1)
+        begins = np.maximum(chronological[first:last + 1], start_ns)
+        ends = np.minimum(np.append(chronological[first + 1:last + 1], end_ns), end_ns)
+        durations = np.maximum(ends - begins, 0)            # integer ns: equal times are exact ties
+        if durations.sum() <= 0:
+            durations = np.ones_like(durations)
+        covered = self.types[:, self._slots(first, last + 1)]
+        time_on = np.stack([(covered == j).astype(np.int64) @ durations for j in range(n_types + 1)], axis=1)
+        return time_on / float(durations.sum())

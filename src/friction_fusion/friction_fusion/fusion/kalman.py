@@ -49,6 +49,59 @@ def update(m: np.ndarray, P: np.ndarray, columns: np.ndarray, y: float, r: float
 
 
 
+def update_mixed_span(m: np.ndarray, P: np.ndarray, shares: np.ndarray, y: float, r: float,
+                      gate: float = 0.0) -> tuple[np.ndarray, int]:
+    """Update of one mu ``y`` (variance ``r``) whose excitation span each particle spent partly on
+    different road types, in place; ``shares`` (N, T): particle i's share of the span on each type
+    (rows summing to 1; a row of zeros skips the particle).
+
+    Measurement model: a fit over data from several surfaces reads, to first order, their
+    share-weighted mu, E[y] = sum_j s_j m_j; how far from it depends on where in the span its
+    identifying samples lay, which is not known. Taking the surface under them as type j with
+    probability s_j (y = mu_J + v, J ~ s, v ~ N(0, r)) gives the variance, which also covers the
+    plain linear mix (whose variance r + sum_j s_j^2 P_j is smaller). Particle i updates the type
+    c with the largest share by the linear minimum-variance update with these moments:
+
+        E[y] = sum_j s_j m_j,  Var[y] = r + sum_j s_j (P_j + (m_j - E[y])^2),  Cov[mu_c, y] = s_c P_c,
+        K = s_c P_c / Var[y],  m_c += K (y - E[y]),  P_c = P_c (Var[y] - s_c^2 P_c) / Var[y].
+
+    With one type (s_c = 1) this is :func:`update` exactly; the more of the span lies on other
+    types, and the further their mu from type c's, the less y moves mu_c. The other types are
+    left alone (updating them too would need the cross-covariance the update creates; leaving
+    them is the conservative side). The largest share is the first on a tie. ``gate`` as in
+    :func:`update`, on y - E[y] against sqrt(Var[y]).
+    Returns (columns (N,) updated, -1 where skipped or gated; particles gated).
+    """
+    columns = np.where(shares.max(axis=1) > 0.0, np.argmax(shares, axis=1), -1)
+    rows = np.flatnonzero(columns >= 0)
+    if rows.size == 0:
+        return columns, 0
+    cols = columns[rows]
+    s = shares[rows]
+    mean = np.einsum('ij,ij->i', s, m[rows])
+    share = s[np.arange(rows.size), cols]
+    prior_P = P[rows, cols]
+    # Var[y] = r + s_c P_c + (the other types' P) + (the spread of the means); one type: r + P_c
+    others = np.einsum('ij,ij->i', s, P[rows]) - share * prior_P
+    spread = np.einsum('ij,ij->i', s, (m[rows] - mean[:, None]) ** 2)
+    rest = others + spread
+    variance = share * prior_P + r + rest
+    innovation = y - mean
+    gated = 0
+    if gate > 0.0:
+        inside = innovation * innovation <= gate * gate * variance
+        gated = int(rows.size - np.count_nonzero(inside))
+        columns[rows[~inside]] = -1
+        rows, cols, share, prior_P = rows[inside], cols[inside], share[inside], prior_P[inside]
+        variance, innovation, rest = variance[inside], innovation[inside], rest[inside]
+    gain = share * prior_P / variance
+    m[rows, cols] += gain * innovation
+    # Var[y] - s_c^2 P_c = r + s_c (1 - s_c) P_c + rest: positive by construction, r for one type
+    P[rows, cols] = prior_P * (r + share * (1.0 - share) * prior_P + rest) / variance
+    return columns, gated
+
+
+
 def update_lower_bound(floor: np.ndarray, columns: np.ndarray, bound: float) -> int:
     """Censored update with the one-sided information mu >= ``bound``, in place on the floors.
 
