@@ -1,13 +1,18 @@
 """Where the RMSE of mu (road under the car) comes from (issue 10): a decomposition of its squared
 error over a drive, by true surface visit and by cause, and two floors. Not a test.
 
-usage: tools/rmse_breakdown.py IN_BAG OUT_BAG [--params FILE]
+usage: tools/rmse_breakdown.py IN_BAG OUT_BAG [--params FILE] [--steps FILE]
        tools/rmse_breakdown.py --work DIR RUN [RUN ...]     (RUN = drive:seed, tools/bench_friction.py's layout)
+
+One JSON line per run: rmse, parts (each cause's share of the squared error), misclassified (share
+of steps whose published road type is not the true one), oracle_rmse, ident_rmse and per visit the
+same with valid_mu (valid mu excited there), first_valid_s, best_bound.
 
 IN_BAG holds /ground_truth/road, OUT_BAG is `friction_fusion offline`'s output (its /road/particles
 and /friction/tyre); --params the file the run used (its fusion_node section). The fusion is
 replayed from OUT_BAG's two input streams through :class:`FusionPipeline` (the object offline and
-the node run; the replay's estimates must equal the bag's, which is checked), and at every road
+the node run; ``reproduced``: its estimates equal the bag's. With a changed fusion installed it
+measures that fusion on the run's inputs, and ``bag_rmse`` is the run's own), and at every road
 step the published mu, the mixture over particles of each particle's own type
 sum_i w_i mu_i(k_i), is split exactly into four additive parts of its error e = mu - mu_true:
 
@@ -26,7 +31,7 @@ Floors:
   oracle   the same fusion and tyre stream fed the TRUE road type at every road step (one particle
            of weight 1): the RMSE left with a perfect classifier
   ident    identifiability: an estimator that knows the true type and, from the first valid mu
-           excited on a surface (its whole excitation span on it) on, its mu exactly; before it,
+           excited on a surface (most of its excitation span on it) on, its mu exactly; before it,
            the prior of that type truncated at the highest lower bound excited on the surface so
            far. No estimator that uses these priors and these tyre measurements honestly (a type's
            mu moves off its prior only on data from that type) can do better.
@@ -173,15 +178,15 @@ def identifiability(params, events, truth, steps):
         return int(np.clip(np.searchsorted(t_stamp, ns, side='right') - 1, 0, t_stamp.size - 1))
 
     def excited(fields):
-        """(middle of the excitation span, true surface there or 0 if the span covers a change: a
-        fit of two surfaces identifies neither, and the fusion skips it too)."""
+        """(middle of the excitation span, the true surface under most of it): the fusion updates
+        the type a particle held longest over the span (a fit across a change is informative of
+        it, kalman.update_mixed_span), so the floor counts it as identifying that surface."""
         start, end = int(fields.get('excitation_start_ns', 0)), int(fields.get('excitation_end_ns', 0))
         stamp = int(fields['stamp_ns'])
         if start <= 0 or end < start:
             start = end = stamp
         first, last = in_force(start), in_force(end)
-        types = t_type[first:last + 1]
-        return start + (end - start) // 2, int(types[0]) if np.all(types == types[0]) else 0
+        return start + (end - start) // 2, int(np.bincount(t_type[first:last + 1]).argmax())
 
     # first_valid: type -> publication stamp; valid: (middle, type); bounds: (stamp, middle, type, bound)
     first_valid, valid, bounds = {}, [], []
@@ -246,9 +251,12 @@ def breakdown(in_bag, out_bag, params_path=None, steps_out: list | None = None) 
     estimates = replay(params, events, lambda f: f, index, on_step, fusion)
     replayed = np.array([e['mu'] for e in estimates])
     published = np.array([e['mu'] for e in bag_estimates])
-    if replayed.shape != published.shape or not np.allclose(replayed, published, atol=1e-9, rtol=0):
-        raise SystemExit(f'{out_bag}: the replayed fusion does not reproduce the bag\'s estimates '
-                         f'({replayed.size} vs {published.size}); was --params the run\'s file?')
+    # the replay is the installed fusion: equal to the bag's when the run used it, else the
+    # decomposition is of the installed fusion on the run's inputs (and the bag's RMSE is printed)
+    reproduced = bool(replayed.shape == published.shape and np.allclose(replayed, published, atol=1e-9, rtol=0))
+    bag_mu = {int(f['stamp_ns']): float(f['mu']) for f in bag_estimates}
+    bag_err = np.array([bag_mu[int(truth_obj.stamp_ns[r['i']])] - r['mu_true'] for r in rows
+                        if int(truth_obj.stamp_ns[r['i']]) in bag_mu])
 
     e = np.array([r['e'] for r in rows])
     parts = {x: np.array([r[x] for r in rows]) for x in (*PARTS, 'b_bound')}
@@ -321,6 +329,8 @@ def breakdown(in_bag, out_bag, params_path=None, steps_out: list | None = None) 
     return {
         'in': str(in_bag), 'out': str(out_bag), 'steps': n,
         'rmse': round(float(np.sqrt(total / n)), 4) if n else None,
+        'reproduced': reproduced,
+        'bag_rmse': round(float(np.sqrt(np.mean(bag_err ** 2))), 4) if bag_err.size else None,
         'parts': shares(np.ones(n, bool)),
         'closure': closure,
         'misclassified': round(float(np.mean(np.array([r['published'] for r in rows]) != step_types)), 4),
@@ -331,7 +341,10 @@ def breakdown(in_bag, out_bag, params_path=None, steps_out: list | None = None) 
 
 
 def bench_layout(work: Path, run: str):
-    drive, seed = run.split(':')
+    from friction_io.cli import UserError
+    drive, _, seed = run.partition(':')
+    if not drive or not seed.isdigit():
+        raise UserError(f'{run!r}: a run is drive:seed, e.g. noisy:3')
     d = work / f'{drive}_{seed}'
     in_bag = ROOT / 'bags' / drive if (ROOT / 'bags' / drive).is_dir() else d / 'in'
     params = d / 'Pc.yaml'
@@ -343,6 +356,7 @@ def main(argv=None) -> int:
     parser.add_argument('bags', nargs='*', help='IN_BAG OUT_BAG, or drive:seed runs with --work')
     parser.add_argument('--params', help='the parameter file the run used (its fusion_node section)')
     parser.add_argument('--work', help="tools/bench_friction.py's work directory: arguments are drive:seed")
+    parser.add_argument('--steps', help='also write every road step\'s parts, one JSON line each, to this file')
     args = parser.parse_args(argv)
     if args.work:
         jobs = [(run, *bench_layout(Path(args.work), run)) for run in args.bags]
@@ -350,8 +364,14 @@ def main(argv=None) -> int:
         jobs = [('run', Path(args.bags[0]), Path(args.bags[1]), args.params)]
     else:
         parser.error('give IN_BAG OUT_BAG, or --work DIR and drive:seed runs')
+    steps_file = open(args.steps, 'w') if args.steps else None
     for name, in_bag, out_bag, params in jobs:
-        print(json.dumps({'run': name, **breakdown(in_bag, out_bag, params)}), flush=True)
+        steps = [] if steps_file else None
+        print(json.dumps({'run': name, **breakdown(in_bag, out_bag, params, steps)}), flush=True)
+        for step in steps or []:
+            steps_file.write(json.dumps({'run': name, **step}) + '\n')
+    if steps_file:
+        steps_file.close()
     return 0
 
 
