@@ -116,8 +116,9 @@ class FrictionFusion:
         """A valid mu with an excitation span: each particle's share of the span on each road type
         (its history), one type -> the Kalman update of that type; several -> the update of the
         type with the largest share under the mixture model of :func:`kalman.update_mixed_span`
-        (the fit's mu is the mu of one of the surfaces under the span, each with the probability
-        of its share); a span partly on no road type (none yet, an unknown road) is skipped."""
+        (to first order the fit reads the share-weighted mu; its variance allows for the fit's
+        identifying samples lying on any of the surfaces, each with the probability of its
+        share); a span partly on no road type (none yet, an unknown road) is skipped."""
         shares = self.history.span_shares(start_ns, end_ns, self.n_types)
         if shares is None:
             self.dropped_outside_horizon += 1
@@ -141,8 +142,10 @@ class FrictionFusion:
     def fuse_lower_bound(self, stamp_ns: int, bound: float, excitation_start_ns: int = 0,
                          excitation_end_ns: int = 0) -> int:
         """Censored update mu >= ``bound`` of each particle's road type over the excitation span
-        (attributed as :meth:`fuse_measurement` attributes a valid mu; no innovation gate: a
-        bound below the mean changes nothing). Returns the number of particles updated."""
+        (the type it held over the span; a particle whose type changed inside the span skips it,
+        since a bound reached on a mix of surfaces need not hold for the one held longest; no
+        innovation gate: a bound below the mean changes nothing). Returns the number of
+        particles updated."""
         if self.m is None:
             return 0
         self._predict_to(stamp_ns)
