@@ -150,6 +150,8 @@ def main(argv=None) -> int:
     parser.add_argument('--log-dir', default=None, help='directory for node logs (default: a temporary one)')
     parser.add_argument('--composed', action='store_true',
                         help='the graph in one process (friction_fusion graph) instead of three')
+    parser.add_argument('--latency-out', default=None, metavar='CSV',
+                        help='write each road measurement\'s stamp [ns] and latency [ms] there')
     parser.add_argument('--executor', choices=EXECUTORS, default=None,
                         help='executor of the nodes (default: friction_io.spin\'s)')
     args = parser.parse_args(argv)
@@ -171,6 +173,12 @@ def main(argv=None) -> int:
     finally:
         codes = stop_nodes(procs)
     result['exit_codes'] = codes
+    if args.latency_out:
+        latencies = result.pop('_latencies')
+        with open(args.latency_out, 'w') as out:
+            out.write('stamp_ns,latency_ms\n')
+            out.writelines(f'{stamp},{1e3 * value:.3f}\n' for stamp, value in latencies)
+    result.pop('_latencies', None)
     result['logs'] = str(log_dir)
     print_json_line(result)
     return 0
@@ -186,8 +194,9 @@ def run(messages, args, procs) -> dict:
             for topic, t, *_ in {(m[0], m[1]): m for m in messages}.values()}
     sent_at: dict[int, float] = {}
     latency: list[float] = []
+    answered: list[tuple[int, float]] = []
     node.create_subscription(FrictionEstimate, '/friction/estimate',
-                             lambda msg: _answer(msg, sent_at, latency), qos)
+                             lambda msg: _answer(msg, sent_at, latency, answered), qos)
     rss = {name: [] for name in procs}
     try:
         wait_for_graph(node, pubs, 30.0, '/friction/estimate')
@@ -252,6 +261,7 @@ def run(messages, args, procs) -> dict:
         'lost': len(sent_at) - len(latency), 'wall_s': round(wall, 3),
         'messages_per_s': round(len(messages) / wall, 1),
         'latency_ms': {'p50': _pct(lat, 50), 'p99': _pct(lat, 99), 'max': _pct(lat, 100)},
+        '_latencies': answered,
         'rss_mb': {name: {'first': round(v[0], 1), 'last': round(v[-1], 1), 'max': round(max(v), 1),
                           'samples': len(v)} for name, v in rss.items() if v},
     }
@@ -274,11 +284,12 @@ def _pct(values, q):
     return round(float(np.percentile(values, q)), 3) if values.size else None
 
 
-def _answer(msg, sent_at, latency) -> None:
+def _answer(msg, sent_at, latency, answered) -> None:
     stamp = msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
     sent = sent_at.pop(stamp, None)
     if sent is not None:
         latency.append(time.monotonic() - sent)
+        answered.append((stamp, latency[-1]))
         sent_at[stamp] = None  # keep the key so 'lost' counts only unanswered ones
 
 
