@@ -63,13 +63,18 @@ def rss_mb(pid: int) -> float:
     return float('nan')
 
 
+def _stat_cpu_s(tail: str) -> float:
+    """utime + stime [s] of a /proc stat line's part after the command name."""
+    fields = tail.split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
 def cpu_s(pid: int) -> float:
     """User + system CPU seconds of a process (all its threads) so far."""
     try:
-        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+        return _stat_cpu_s(Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1])
     except OSError:
         return float('nan')
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')   # utime, stime
 
 
 def thread_cpu_s(pid: int) -> dict[str, float]:
@@ -77,7 +82,6 @@ def thread_cpu_s(pid: int) -> dict[str, float]:
     (``MainThread`` for the one that runs the Python callbacks; the middleware's threads by their
     own names, e.g. Fast DDS's receive and event threads)."""
     totals: dict[str, float] = {}
-    tick = os.sysconf('SC_CLK_TCK')
     try:
         tasks = list(Path(f'/proc/{pid}/task').iterdir())
     except OSError:
@@ -88,8 +92,7 @@ def thread_cpu_s(pid: int) -> dict[str, float]:
         except OSError:
             continue            # the thread ended between the listing and the read
         name = 'MainThread' if task.name == str(pid) else head.split('(', 1)[1]
-        fields = tail.split()
-        totals[name] = totals.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / tick
+        totals[name] = totals.get(name, 0.0) + _stat_cpu_s(tail)
     return totals
 
 

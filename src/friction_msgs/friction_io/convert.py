@@ -181,7 +181,7 @@ def _rclpy_builder(msg_cls):
     would have stored (test_messages checks both ways give equal messages and equal bytes).
     """
     plan = _rclpy_plan(msg_cls)
-    if not (_fills_slots(msg_cls) and all(convert is not None or _header_fills_slots(msg_cls) for _, convert in plan)):
+    if not _plan_fills_slots(msg_cls, plan):
         return _constructor_builder(msg_cls, plan)
     slots = [(name, f'_{name}', convert) for name, convert in plan]
     new = msg_cls.__new__
@@ -219,8 +219,7 @@ _CARRIERS: dict = {}
 
 def _carrier(msg_cls):
     plan = _rclpy_plan(msg_cls)
-    if not (_fills_slots(msg_cls) and all(convert is not None or _header_fills_slots(msg_cls) for _, convert in plan)) \
-            or any(convert is None for _, convert in plan[1:]):
+    if not _plan_fills_slots(msg_cls, plan) or any(convert is None for _, convert in plan[1:]):
         def through_message(fields, stamp_ns, frame_id):
             return message_to_fields(to_rclpy(msg_cls, fields, stamp_ns, frame_id))
         return through_message
@@ -246,10 +245,15 @@ def _carrier(msg_cls):
             except KeyError:
                 raise KeyError(f'{msg_cls.__name__}: field {name!r} missing from core output') from None
             if sequence:    # as message_to_fields reads a sequence slot
-                value = list(value) if (len(value) and isinstance(value[0], str)) else np.asarray(value)
+                value = _sequence_value(value)
             out[name] = value
         return out
     return carry
+
+
+def _plan_fills_slots(msg_cls, plan) -> bool:
+    """The message and its header (if the plan has one) may be filled slot by slot."""
+    return _fills_slots(msg_cls) and all(convert is not None or _header_fills_slots(msg_cls) for _, convert in plan)
 
 
 def _header_fills_slots(msg_cls) -> bool:
@@ -374,8 +378,13 @@ def _field_reader(msg):
 def _sequences(out: dict, sequences, values) -> dict:
     for i, name in sequences:
         value = values[i]
-        out[name] = list(value) if (len(value) and isinstance(value[0], str)) else np.asarray(value)
+        out[name] = _sequence_value(value)
     return out
+
+
+def _sequence_value(value):
+    """A sequence slot as message_to_fields gives it: a list of strings, else a numpy array."""
+    return list(value) if (len(value) and isinstance(value[0], str)) else np.asarray(value)
 
 
 def _field_kinds(msg) -> list:

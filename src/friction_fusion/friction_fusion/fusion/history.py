@@ -74,13 +74,9 @@ class RoadTypeHistory:
         block = self.types[np.ix_(particles, order)]
         self.types[np.ix_(particles, order)] = np.where(later, 0, block)
 
-    def span_types(self, start_ns: int, end_ns: int) -> tuple[np.ndarray, np.ndarray] | None:
-        """Smallest and largest road type (N,) each particle held over the steps covering
-        [start_ns, end_ns] (a step covers the time from its effective stamp to the next one's).
-
-        None when the span begins before the oldest step held or more than the horizon before the
-        newest one (before the first step, after a re-initialisation, or too old).
-        """
+    def _span_steps(self, start_ns: int, end_ns: int):
+        """(effective stamps in time order, first, last): the steps covering [start_ns, end_ns]
+        are first..last of them; None as :meth:`span_types`."""
         if self.size == 0:
             return None
         chronological = self.stamps[self._slots(0, self.size)]
@@ -90,6 +86,19 @@ class RoadTypeHistory:
         if first < 0:
             return None
         last = max(first, int(np.searchsorted(chronological, end_ns, side='right')) - 1)
+        return chronological, first, last
+
+    def span_types(self, start_ns: int, end_ns: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """Smallest and largest road type (N,) each particle held over the steps covering
+        [start_ns, end_ns] (a step covers the time from its effective stamp to the next one's).
+
+        None when the span begins before the oldest step held or more than the horizon before the
+        newest one (before the first step, after a re-initialisation, or too old).
+        """
+        steps = self._span_steps(start_ns, end_ns)
+        if steps is None:
+            return None
+        _, first, last = steps
         covered = self.types[:, self._slots(first, last + 1)]
         return covered.min(axis=1), covered.max(axis=1)
 
@@ -98,11 +107,10 @@ class RoadTypeHistory:
         road type (column 0: no type), from the steps covering it, each over the part of
         [its effective stamp, the next one's) inside the span; rows sum to 1. A span of zero
         length is its one step. None as :meth:`span_types`."""
-        if self.span_types(start_ns, end_ns) is None:
+        steps = self._span_steps(start_ns, end_ns)
+        if steps is None:
             return None
-        chronological = self.stamps[self._slots(0, self.size)]
-        first = int(np.searchsorted(chronological, start_ns, side='right')) - 1
-        last = max(first, int(np.searchsorted(chronological, end_ns, side='right')) - 1)
+        chronological, first, last = steps
         begins = np.maximum(chronological[first:last + 1], start_ns)
         ends = np.minimum(np.append(chronological[first + 1:last + 1], end_ns), end_ns)
         durations = np.maximum(ends - begins, 0)            # integer ns: equal times are exact ties
