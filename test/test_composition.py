@@ -92,8 +92,11 @@ def test_observers_outside_get_every_message_and_a_failing_consumer_harms_no_one
     publisher = HandedOverPublisher(dds, TyreFrictionMeasurement, [(broken, node), (got.append, node)])
     for i in range(3):
         publisher.publish_fields(_tyre_fields(i), i)
-    assert [m.header.stamp.nanosec for m in dds.published] == [0, 1, 2]
-    assert all(isinstance(m, TyreFrictionMeasurement) for m in dds.published)
+    # serialized from the fields (friction_io.cdr), the bytes of the message they make
+    from rclpy.serialization import deserialize_message
+    sent = [deserialize_message(data, TyreFrictionMeasurement) for data in dds.published]
+    assert all(isinstance(data, bytes) for data in dds.published)
+    assert [m.header.stamp.nanosec for m in sent] == [0, 1, 2] and [m.mu for m in sent] == [0.0, 0.1, 0.2]
     assert [f['stamp_ns'] for f in got] == [0, 1, 2]
     assert publisher.topic_name == '/friction/tyre' and publisher.get_subscription_count() == 1
     assert publisher.consumer_errors == 3 and len(node.errors) == 3 and 'bad' in node.errors[0]

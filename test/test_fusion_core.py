@@ -766,3 +766,56 @@ def test_truncated_quantile_of_a_floor_far_above_its_mean_is_just_above_the_floo
     cdf = (0.5 * truncnorm.cdf(q, (1.019 - 0.159) / 0.046, np.inf, loc=0.159, scale=0.046)
            + 0.5 * truncnorm.cdf(q, -1.2 / 0.05, np.inf, loc=1.2, scale=0.05))
     assert cdf == pytest.approx(0.05, abs=1e-9) and 1.019 < q < 1.02
+
+
+def test_estimate_from_component_labels_equals_the_dense_mixtures():
+    """The estimate takes each distinct filter once, found from labels (fusion.components), not by
+    comparing the (N, T) arrays: on a seeded drive with heavy resampling (many copies), valid mu
+    over spans and lower bounds, every step's figures equal those of the dense mixtures over all
+    particles, and equal labels in a column always hold equal filters."""
+    rng = np.random.default_rng(21)
+    n = 40
+    steps, tyres = random_drive(rng, 120, n, resample=True, spans=True)
+    tyres = tyres[1:]                             # (stamp 0 cannot close a span)
+    for k, s in enumerate(steps[1:], 1):          # resample every step, from few ancestors
+        s['ancestors'] = np.sort(rng.integers(0, 6, n)) if k % 3 else np.sort(rng.integers(0, n, n))
+    for t in tyres:
+        if not t['mu_valid'] and rng.random() < 0.2:
+            t.update(mu_lower_bound_valid=True, mu_lower_bound=rng.uniform(0.05, 1.0))
+    params = FusionParameters(process_noise=(1e-3, 2e-3, 3e-3, 4e-3), attribution_horizon=5.0,
+                              innovation_gate=3.0)
+    pipeline = FusionPipeline(params)
+    fusion = pipeline.fusion
+    events = sorted([(s['stamp_ns'], 0, s) for s in steps] + [(t['stamp_ns'], 1, t) for t in tyres],
+                    key=lambda e: (e[0], e[1]))
+    checked = distinct_fewer = 0
+    for _, kind, fields in events:
+        estimates = pipeline.add_particles(fields) if kind == 0 else pipeline.add_tyre(fields)
+        for estimate in estimates:
+            labels, rows = fusion.labels.labels, np.arange(n)
+            for j in range(fusion.n_types):
+                for label in np.unique(labels[:, j]):
+                    same = labels[:, j] == label
+                    for a in (fusion.m, fusion.P, fusion.floor):
+                        assert np.all(a[same, j] == a[same, j][0])
+                distinct_fewer += int(np.unique(labels[:, j]).size < n)
+            w, m, P, floor = fusion.weights, fusion.m, fusion.P, fusion.floor
+            mean, variance = truncated_mixture_moments(w, m, P, floor)
+            np.testing.assert_allclose(estimate['type_mu'], mean, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(estimate['type_mu_variance'], variance, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(estimate['type_mu_lower_quantile'],
+                                       truncated_mixture_quantile(params.quantile_level, w, m, P, floor),
+                                       rtol=0, atol=1e-9)
+            if estimate['road_type'] and (fusion.known > 0).all():
+                own = (fusion.known - 1)[:, None]
+                cells = (rows[:, None], own)
+                own_mean, own_var = truncated_mixture_moments(w, m[cells], P[cells], floor[cells])
+                assert estimate['mu'] == pytest.approx(own_mean[0], abs=1e-12)
+                assert estimate['mu_variance'] == pytest.approx(own_var[0], abs=1e-12)
+                assert estimate['mu_lower_quantile'] == pytest.approx(
+                    truncated_mixture_quantile(params.quantile_level, w, m[cells], P[cells], floor[cells])[0],
+                    abs=1e-9)
+            checked += 1
+    counters = pipeline.counters()
+    assert checked == len(steps) and distinct_fewer > 0.9 * checked * fusion.n_types
+    assert counters['lower_bounds_fused'] > 5 and counters['mu_fused'] > 20

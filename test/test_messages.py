@@ -350,3 +350,40 @@ def test_carried_fields_equal_the_message_read_back(seed):
         fields = {k: (v.tolist() if isinstance(v, np.ndarray) and seed else v) for k, v in fields.items()}
         _same_fields(carried_fields(cls, fields, stamp, frame),
                      message_to_fields(to_rclpy(cls, fields, stamp, frame)))
+
+
+@pytest.mark.parametrize('seed', [0, 1, 2])
+def test_cdr_encoder_bytes_are_the_message_rclpy_builds(seed):
+    """friction_io.cdr's encoder turns a field dict into bytes that rclpy deserializes into the
+    message friction_io.convert.to_rclpy builds from the same fields, and that decode back to
+    what the subscriber of that message reads: values (NaN too), strings, empty sequences."""
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from friction_io.cdr import decoder, encoder
+    from friction_io.convert import message_to_fields, to_rclpy
+    for cls, msg in _random_messages(seed):
+        fields = message_to_fields(msg)
+        stamp, frame = fields.pop('stamp_ns'), fields.pop('frame_id')
+        fields = {k: (v.tolist() if isinstance(v, np.ndarray) and seed == 1 else v) for k, v in fields.items()}
+        data = encoder(cls)(fields, stamp, frame)
+        built = to_rclpy(cls, fields, stamp, frame)
+        _same_fields(message_to_fields(deserialize_message(data, cls)), message_to_fields(built))
+        _same_fields(decoder(cls)(data), message_to_fields(built))
+        # and rclpy's own bytes of that message read the same
+        _same_fields(decoder(cls)(serialize_message(built)), decoder(cls)(data))
+
+
+def test_cdr_encoder_refuses_bad_fields_with_the_field_named():
+    from friction_io.cdr import encoder
+    from friction_msgs.msg import ChassisSignals, FrictionEstimate
+    fields = _field_values(FrictionEstimate)
+    encode = encoder(FrictionEstimate)
+    assert encode(fields, 5, 'f')[:4] == b'\x00\x01\x00\x00'
+    with pytest.raises(KeyError, match="'mu'"):
+        encode({k: v for k, v in fields.items() if k != 'mu'}, 5, 'f')
+    with pytest.raises(ValueError):
+        encode({**fields, 'road_type': 300}, 5, 'f')              # uint8 out of range
+    chassis = _field_values(ChassisSignals)
+    fixed = next(name for name, kind in ChassisSignals.get_fields_and_field_types().items() if '[' in kind)
+    with pytest.raises(ValueError, match='fixed array'):
+        encoder(ChassisSignals)({**chassis, fixed: [1.0, 2.0]}, 5, 'f')

@@ -1,4 +1,5 @@
-"""Field dicts straight from a serialized (CDR) message: what a node's input callback reads.
+"""Field dicts straight from a serialized (CDR) message, what a node's input callback reads, and
+serialized bytes straight from a field dict, what a node publishes (the encoder at the end).
 
 An rclpy subscription deserializes every message into a Python message object (its generated
 constructor makes a Header, a Time and a default of every field first), which the node then
@@ -204,3 +205,144 @@ def _make_decoder(msg_cls):
             raise MalformedMessage(f'{msg_cls.__name__}: not a plain CDR encapsulation')
         return plans[data[1]](data)
     return decode
+
+
+# -- encoding: field dicts -> serialized bytes (what a FieldsPublisher hands to DDS) --------------
+#
+# The mirror of the plans above for the publishing side: rclpy's publish of a message object
+# converts every field into the C struct and serializes that; for the same flat messages a plan
+# of ``struct`` packs gives the bytes straight from the core's field dict (always little-endian
+# XCDR1, with the encapsulation header 00 01 00 00 and zero padding). ``test_messages.py``
+# checks that rclpy deserializes them into the message ``friction_io.convert.to_rclpy`` builds
+# from the same fields.
+
+_ENCAPSULATION = b'\x00\x01\x00\x00'
+
+
+def _pad(out: bytearray, size: int) -> None:
+    out += b'\x00' * (-(len(out) - _ORIGIN) % size)
+
+
+def _basic_put(code: str, convert):
+    packer = struct.Struct('<' + code)
+    size, pack = packer.size, packer.pack
+
+    def put(out, value):
+        _pad(out, size)
+        out += pack(convert(value))
+    return put
+
+
+_COUNT = struct.Struct('<I').pack
+
+
+def _string_bytes(value) -> bytes:
+    data = str(value).encode('utf-8')
+    return _COUNT(len(data) + 1) + data + b'\x00'
+
+
+def _string_put(out, value) -> None:
+    _pad(out, 4)
+    out += _string_bytes(value)
+
+
+def _array_put(dtype, count: int | None):
+    dt = np.dtype(dtype).newbyteorder('<')
+    item = dt.itemsize
+
+    def put(out, value):
+        values = np.asarray(value).astype(dt, copy=False).reshape(-1)
+        if count is None:
+            _pad(out, 4)
+            out += _COUNT(values.size)
+        elif values.size != count:
+            raise ValueError(f'a fixed array of {count} given {values.size} values')
+        if values.size:
+            _pad(out, item)
+            out += values.tobytes()
+    return put
+
+
+def _string_sequence_put(out, values) -> None:
+    values = list(values)
+    _pad(out, 4)
+    out += _COUNT(len(values))
+    for value in values:
+        _pad(out, 4)
+        out += _string_bytes(value)
+
+
+def _field_put(type_name: str):
+    """The writer of one field of a ROS 2 type string (as :func:`_field_step` reads it)."""
+    if type_name.startswith('sequence<') and type_name.endswith('>'):
+        inner = type_name[len('sequence<'):-1].split(',')[0].strip()
+        if inner == 'string' or inner.startswith('string<'):
+            return _string_sequence_put
+        if inner in _BASIC:
+            return _array_put(_BASIC[inner][1], None)
+        raise Unsupported(type_name)
+    if type_name.endswith(']') and '[' in type_name:
+        inner, count = type_name[:-1].split('[')
+        if inner in _BASIC and count.isdigit():
+            return _array_put(_BASIC[inner][1], int(count))
+        raise Unsupported(type_name)
+    if type_name == 'string' or type_name.startswith('string<'):
+        return _string_put
+    if type_name in _BASIC:
+        code = _BASIC[type_name][0]
+        convert = float if code in 'fd' else bool if code == '?' else int
+        return _basic_put(code, convert)
+    raise Unsupported(type_name)
+
+
+_TIME = struct.Struct('<iI').pack
+
+
+def _compile_encoder(msg_cls):
+    """``encode(fields, stamp_ns, frame_id) -> bytes`` of ``msg_cls`` (raises Unsupported)."""
+    fields = msg_cls.get_fields_and_field_types()
+    header = False
+    puts = []
+    for index, (name, type_name) in enumerate(fields.items()):
+        if name == 'header' and type_name == 'std_msgs/Header':
+            if index != 0:
+                raise Unsupported('header not first')
+            header = True
+        else:
+            puts.append((name, _field_put(type_name)))
+    name_of = msg_cls.__name__
+
+    def encode(values, stamp_ns=None, frame_id: str = '') -> bytes:
+        out = bytearray(_ENCAPSULATION)
+        try:
+            if header:
+                given = values.get('header')
+                if given is not None:
+                    out += _TIME(given.stamp.sec, given.stamp.nanosec)
+                    frame_id = given.frame_id
+                else:
+                    sec, nanosec = divmod(int(stamp_ns or 0), _NS_PER_S)
+                    out += _TIME(sec, nanosec)
+                out += _string_bytes(frame_id)
+            for name, put in puts:
+                put(out, values[name])
+        except KeyError as exc:
+            raise KeyError(f'{name_of}: field {exc.args[0]!r} missing from core output') from None
+        except struct.error as exc:
+            raise ValueError(f'{name_of}: {exc}') from None
+        return bytes(out)
+    return encode
+
+
+_ENCODERS: dict = {}
+
+
+def encoder(msg_cls):
+    """``encode(fields, stamp_ns, frame_id) -> bytes`` for ``msg_cls``, or None where this module
+    has no plan (the caller then publishes an rclpy message)."""
+    if msg_cls not in _ENCODERS:
+        try:
+            _ENCODERS[msg_cls] = _compile_encoder(msg_cls)
+        except Unsupported:
+            _ENCODERS[msg_cls] = None
+    return _ENCODERS[msg_cls]

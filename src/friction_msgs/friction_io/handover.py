@@ -11,8 +11,9 @@ volatile topic would have kept.
 Nodes speak field dicts (the cores' own currency, friction_io.convert) at both ends:
 
 - :func:`create_publisher` gives a publisher whose ``publish_fields(fields, stamp_ns, frame_id)``
-  builds the rclpy message only when a DDS reader is matched (nobody listening: nothing
-  serialised, as a volatile topic would have dropped it anyway), and on a handed-over topic
+  serialises the fields (friction_io.cdr, no rclpy message object) only when a DDS reader is
+  matched (nobody listening: nothing serialised, as a volatile topic would have dropped it
+  anyway), and on a handed-over topic
   feeds every in-process consumer the fields as the message would carry them
   (:func:`friction_io.convert.carried_fields`: the dict a consumer in another process would
   read, without the message object);
@@ -54,12 +55,15 @@ class Handover:
 
 
 class FieldsPublisher:
-    """An rclpy publisher that is given field dicts (``publish_fields``) and builds the message
-    only when a DDS reader is matched."""
+    """An rclpy publisher that is given field dicts (``publish_fields``) and serializes them
+    (friction_io.cdr's encoder, no rclpy message object; a class it has no plan for is built as
+    an rclpy message) only when a DDS reader is matched."""
 
     def __init__(self, publisher, msg_type):
+        from .cdr import encoder
         self.publisher = publisher
         self.msg_type = msg_type
+        self.encode = encoder(msg_type)
 
     def __getattr__(self, name):
         """Everything else an rclpy Publisher offers (topic_name, wait_for_all_acked, ...)."""
@@ -67,7 +71,10 @@ class FieldsPublisher:
 
     def publish_fields(self, fields, stamp_ns=None, frame_id: str = '') -> None:
         if self.publisher.get_subscription_count():
-            self.publisher.publish(to_rclpy(self.msg_type, fields, stamp_ns, frame_id))
+            if self.encode is not None:
+                self.publisher.publish(self.encode(fields, stamp_ns, frame_id))
+            else:
+                self.publisher.publish(to_rclpy(self.msg_type, fields, stamp_ns, frame_id))
 
 
 class HandedOverPublisher(FieldsPublisher):

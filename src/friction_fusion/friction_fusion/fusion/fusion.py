@@ -8,14 +8,16 @@ is the one entry point of the live node and the offline tool, so the two cannot 
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from typing import Mapping
 
 import numpy as np
 
 from . import kalman
 from .alignment import StampAligner
+from .components import ComponentLabels
 from .history import RoadTypeHistory
-from .mixture import mixture_moments, truncated_mixture_quantile, truncated_moments
+from .mixture import component_moments, component_quantiles, mixture_moments, truncated_moments
 from .params import FusionParameters
 
 NS_PER_S = 1_000_000_000
@@ -38,6 +40,8 @@ class FrictionFusion:
         self.m: np.ndarray | None = None
         self.P: np.ndarray | None = None
         self.floor: np.ndarray | None = None   # (N, T) each Gaussian is truncated at this (0, or a bound)
+        # which cells of m, P, floor are copies of each other (resampling): the estimate's components
+        self.labels: ComponentLabels | None = None
         # (N, T) the type has a measured mu in the particle: configured types by their prior, a type
         # born on line once a valid mu reached it (until then its estimate is the conservative
         # type's, as an unknown road's; a lower bound raises its floor but says nothing of where
@@ -95,13 +99,24 @@ class FrictionFusion:
             self.dropped += 1
             return 0
         self._predict_to(stamp_ns)
-        if excitation_start_ns > 0 and self.history is not None:
-            return self._fuse_over_span(mu, variance, excitation_start_ns, excitation_end_ns)
-        columns, no_type = self._attributed_columns(0, 0)
-        self._mark_measured(columns)
-        updated, gated = kalman.update(self.m, self.P, columns, float(mu), float(variance),
-                                       self.params.innovation_gate)
+        with self._relabelling_updates():
+            if excitation_start_ns > 0 and self.history is not None:
+                return self._fuse_over_span(mu, variance, excitation_start_ns, excitation_end_ns)
+            columns, no_type = self._attributed_columns(0, 0)
+            self._mark_measured(columns)
+            updated, gated = kalman.update(self.m, self.P, columns, float(mu), float(variance),
+                                           self.params.innovation_gate)
         return self._count_fused(updated, gated, no_type)
+
+    @contextmanager
+    def _relabelling_updates(self):
+        """The cells of m, P, floor the block changes get new component labels (:mod:`.components`:
+        equal labels must mean equal filters)."""
+        m, P, floor = self.m.copy(), self.P.copy(), self.floor.copy()
+        try:
+            yield
+        finally:
+            self.labels.relabel((self.m != m) | (self.P != P) | (self.floor != floor), self.m, self.P, self.floor)
 
     def _count_fused(self, updated: int, gated: int, no_type: np.ndarray) -> int:
         self.particle_gated += gated
@@ -152,7 +167,8 @@ class FrictionFusion:
         attributed = self._attributed_columns(excitation_start_ns, excitation_end_ns)
         if attributed is None:
             return 0
-        updated = kalman.update_lower_bound(self.floor, attributed[0], float(bound))
+        with self._relabelling_updates():
+            updated = kalman.update_lower_bound(self.floor, attributed[0], float(bound))
         self.bounds_fused += int(updated > 0)
         return updated
 
@@ -195,6 +211,7 @@ class FrictionFusion:
         self.m = np.tile(mean, (n_particles, 1))
         self.P = np.tile(variance, (n_particles, 1))
         self.floor = np.tile(floor, (n_particles, 1))
+        self.labels = ComponentLabels(n_particles, self.n_types)
         measured = np.arange(self.n_types) < len(self.params.type_names)
         if self.measured is not None:
             measured |= self.measured.all(axis=0)
@@ -230,6 +247,7 @@ class FrictionFusion:
                                 np.full((n, born), self.params.born_prior_mu_variance)])
             self.floor = np.hstack([self.floor[:, :keep], np.zeros((n, born))])
             self.measured = np.hstack([self.measured[:, :keep], np.zeros((n, born), dtype=bool)])
+            self.labels.add_columns(keep, born)
 
     def apply_step(self, stamp_ns: int, run_id: str, step: int, ancestors: np.ndarray,
                    associations: np.ndarray, weights: np.ndarray, type_names=()) -> dict:
@@ -256,6 +274,7 @@ class FrictionFusion:
             self.road_type = self.road_type[ancestors]
             self.clutter_since = self.clutter_since[ancestors]
             self.unknown = self.unknown[ancestors]
+            self.labels.resample(ancestors)
             if self.history is not None:
                 self.history.resample(ancestors)
             self.synchronized = True
@@ -290,6 +309,26 @@ class FrictionFusion:
             return np.zeros(self.road_type.size, dtype=bool)
         return (self.clutter_since >= 0) & (int(stamp_ns) - self.clutter_since >= self.unknown_ns)
 
+    @staticmethod
+    def _quantiles(level: float, components, values, own_weights=None, types: bool = True) -> np.ndarray:
+        """The ``level`` quantiles of the road types' mixtures (``types``) and, given
+        ``own_weights`` (every component's weight in it), of one more mixture over the same
+        components, in one call; ``values``: the components' m, P, floor and truncated moments."""
+        weights, bounds, arrays = [], [0], [[] for _ in values]
+        if types:
+            weights.append(components.weights)
+            bounds.extend(components.bounds[1:])
+            for part, value in zip(arrays, values):
+                part.append(value)
+        if own_weights is not None:
+            held = np.flatnonzero(own_weights > 0.0)
+            weights.append(own_weights[held])
+            bounds.append(bounds[-1] + held.size)
+            for part, value in zip(arrays, values):
+                part.append(value[held])
+        flat = [np.concatenate(part) for part in arrays]
+        return component_quantiles(level, np.concatenate(weights), *flat, np.asarray(bounds))
+
     def road_type_posterior(self) -> np.ndarray:
         """(T + 1,) marginal posterior of the road type under the car from the particle weights and
         each particle's current road type: entry 0 is the weight of particles with none (no
@@ -310,32 +349,30 @@ class FrictionFusion:
         moments and quantiles are of mixtures of truncated Gaussians, never below 0.
         """
         level = self.params.quantile_level
-        # every component's truncated moments once, for the type mixtures, their quantiles'
-        # starting points, the own-type mixture and the best particle
-        moments = truncated_moments(self.m, self.P, self.floor)
-        type_mu, type_variance = mixture_moments(self.weights, *moments)
         rows = np.arange(self.known.size)
+        # each distinct filter once (components.py), its truncated moments for every mixture
+        components = self.labels.components(self.weights)
+        cells = (components.rows, components.cols)
+        m, P, floor = self.m[cells], self.P[cells], self.floor[cells]
+        mean_t, variance_t = truncated_moments(m, P, floor)
+        type_mu, type_variance = component_moments(components.weights, mean_t, variance_t, components.bounds)
         # every particle has a type and a measured one (a born type no mu has reached is not):
-        # no particle falls back to the conservative type
+        # no particle falls back to the conservative type, so the own-type mixture is known now
+        # and its quantile is solved with the types', in one pass
         typed = bool((self.known > 0).all()) and bool(self.measured[rows, self.known - 1].all())
         if typed:
-            # no particle falls back to the conservative type, so the own-type mixture's column
-            # is known now: its quantile is solved with the types', in one pass
             columns = self.known - 1
-            stacked = [np.concatenate((a, a[rows, columns][:, None]), axis=1)
-                       for a in (self.m, self.P, self.floor, *moments)]
-            quantiles = truncated_mixture_quantile(level, self.weights, *stacked[:3], moments=stacked[3:])
+            own_weights = components.mixture_weights(columns, self.weights)
+            quantiles = self._quantiles(level, components, (m, P, floor, mean_t, variance_t), own_weights)
             type_quantile, own_quantile = quantiles[:-1], quantiles[-1]
         else:
-            type_quantile = truncated_mixture_quantile(level, self.weights, self.m, self.P, self.floor,
-                                                       moments=moments)
+            type_quantile = self._quantiles(level, components, (m, P, floor, mean_t, variance_t))
         conservative = int(np.argmin(type_quantile))
         posterior = self.road_type_posterior()
         road_type = int(np.argmax(posterior))
         # an unknown road (not merely none yet) holds most of the "no type" weight
         none_yet = float(self.weights[(self.known == 0) & ~self.unknown].sum())
         self.unknown_road_steps += int(road_type == 0 and float(self.weights[self.unknown].sum()) > none_yet)
-        best = int(np.argmax(self.weights))
         if not typed:
             columns = np.where(self.known > 0, self.known - 1, conservative)
             # a born type no mu has reached yet is as unknown as an unknown road: the conservative type
@@ -344,15 +381,15 @@ class FrictionFusion:
             mu, variance, quantile = (type_mu[conservative], type_variance[conservative],
                                       type_quantile[conservative])
         else:
-            own_moments = (moments[0][rows, columns][:, None], moments[1][rows, columns][:, None])
-            mean, var = mixture_moments(self.weights, *own_moments)
-            mu, variance = mean[0], var[0]
-            if typed:
-                quantile = own_quantile
-            else:
-                own = (self.m[rows, columns][:, None], self.P[rows, columns][:, None],
-                       self.floor[rows, columns][:, None])
-                quantile = truncated_mixture_quantile(level, self.weights, *own, moments=own_moments)[0]
+            if not typed:
+                own_weights = components.mixture_weights(columns, self.weights)
+                own_quantile = self._quantiles(level, components, (m, P, floor, mean_t, variance_t),
+                                               own_weights, types=False)[0]
+            whole = np.array([0, own_weights.size])
+            (mu,), (variance,) = component_moments(own_weights, mean_t, variance_t, whole)
+            quantile = own_quantile
+        best = int(np.argmax(self.weights))
+        best_mu = mean_t[components.of(np.array([best]), columns[best:best + 1])[0]]
         return {
             'stamp_ns': int(stamp_ns),
             'road_type': road_type,
@@ -362,7 +399,7 @@ class FrictionFusion:
             'type_mu_variance': type_variance,
             'mu_lower_quantile': float(quantile),
             'quantile_level': float(level),
-            'mu_best_particle': float(moments[0][best, columns[best]]),
+            'mu_best_particle': float(best_mu),
             'type_mu_lower_quantile': type_quantile,
             'type_names': list(self.type_names),
             'mu_measurements_fused': int(self.fused),

@@ -95,7 +95,7 @@ def truncated_moments(means, variances, floors):
     std = np.sqrt(variances)
     alpha = (floors - means) / std
     lam = np.exp(-0.5 * alpha * alpha - 0.5 * np.log(2.0 * np.pi) - log_ndtr(-alpha))
-    factor = np.clip(1.0 + alpha * lam - lam * lam, 1e-3, 1.0)
+    factor = np.minimum(np.maximum(1.0 + alpha * lam - lam * lam, 1e-3), 1.0)
     return means + std * lam, variances * factor
 
 
@@ -125,21 +125,18 @@ def _distinct_components(weights, means, variances, floors):
     return summed, m.ravel()[starts], P.ravel()[starts], f.ravel()[starts], order.ravel()[starts], bounds
 
 
-def _truncated_quantile_of_one(level: float, w, m, P, f, mean_t, var_t, tolerance: float,
+def _truncated_quantile_of_one(level: float, w, m, s, f, log_mass, mean_t, var_t, tolerance: float,
                                max_iterations: int) -> float:
-    """The level quantile of one mixture of Gaussians truncated at their floors (scalar code:
-    after merging copies a road type has a handful of components, too few for array calls);
-    ``mean_t``, ``var_t``: the components' truncated moments (arrays), for the starting point.
+    """The level quantile of one mixture of two or more Gaussians truncated at their floors
+    (scalar code: after merging copies a road type has a handful of components, too few for
+    array calls); lists ``w``, ``m``, ``s`` (standard deviations), ``f``, ``log_mass`` = log
+    Phi(-alpha) (the mass above the floor); ``mean_t``, ``var_t``: the components' truncated
+    moments (arrays), for the starting point.
 
     Everything in the upper-tail form and in logs, 1 - CDF_i(x) = Phi(-z) / Phi(-alpha_i): a floor
     many sigma above its mean (a lower bound above a valid mu that contradicts it) leaves a tiny
     mass Phi(-alpha) that a difference of CDFs near 1 would lose (it put the quantile ~37 sigma
     above the mean, far above the floor, instead of just above the floor)."""
-    s = [math.sqrt(v) for v in P]
-    log_mass = [float(log_ndtr(-(fi - mi) / si)) for mi, si, fi in zip(m, s, f)]   # log Phi(-alpha)
-    if len(w) == 1:   # closed form: Phi(-z) = (1 - level) Phi(-alpha), in logs
-        z = -float(ndtri_exp(math.log1p(-level) + log_mass[0]))
-        return max(float(m[0] + s[0] * z), f[0])
     low = min(f)
     high = max(max(mi, fi) + 10.0 * si for mi, si, fi in zip(m, s, f))
     mean = float(np.dot(w, mean_t))
@@ -178,10 +175,53 @@ def _truncated_quantile_of_one(level: float, w, m, P, f, mean_t, var_t, toleranc
     return x
 
 
+def component_moments(weights, means, variances, bounds):
+    """Mean and variance of each of M mixtures given as flat arrays of their components, mixture
+    j's being ``bounds[j]:bounds[j + 1]`` (every mixture non-empty, its weights summing to 1):
+    eq. 17 per segment."""
+    starts = bounds[:-1]
+    mean = np.add.reduceat(weights * means, starts)
+    spread = means - np.repeat(mean, np.diff(bounds))
+    return mean, np.add.reduceat(weights * (variances + spread * spread), starts)
+
+
+def component_quantiles(level: float, weights, means, variances, floors, truncated_means,
+                        truncated_variances, bounds, tolerance: float = 1e-10,
+                        max_iterations: int = 100) -> np.ndarray:
+    """The ``level`` quantile of each of M mixtures of truncated Gaussians given as flat arrays
+    of their distinct components (``bounds`` as in :func:`component_moments`; components of zero
+    weight are left out); ``truncated_*``: the components' :func:`truncated_moments`.
+
+    A mixture of one component has the closed form Phi(-z) = (1 - level) Phi(-alpha), in logs,
+    solved for all such mixtures at once; the others by :func:`_truncated_quantile_of_one`."""
+    if not 0.0 < level < 1.0:
+        raise ValueError(f'quantile level must be in (0, 1), got {level}')
+    stds = np.sqrt(variances)
+    log_mass = log_ndtr((means - floors) / stds)                  # log Phi(-alpha)
+    positive = weights > 0.0
+    starts, sizes = bounds[:-1], np.diff(bounds)
+    if not np.add.reduceat(positive, starts).all():
+        raise ValueError('mixture has no positive weight')
+    out = means[starts] + stds[starts] * -ndtri_exp(math.log1p(-level) + log_mass[starts])
+    out = np.maximum(out, floors[starts])
+    for k in np.flatnonzero(sizes > 1):
+        keep = np.flatnonzero(positive[bounds[k]:bounds[k + 1]]) + bounds[k]
+        if keep.size == 1:
+            i = keep[0]
+            out[k] = max(means[i] + stds[i] * -float(ndtri_exp(math.log1p(-level) + log_mass[i])), floors[i])
+            continue
+        out[k] = _truncated_quantile_of_one(level, weights[keep].tolist(), means[keep].tolist(),
+                                            stds[keep].tolist(), floors[keep].tolist(),
+                                            log_mass[keep].tolist(), truncated_means[keep],
+                                            truncated_variances[keep], tolerance, max_iterations)
+    return out
+
+
 def truncated_mixture_quantile(level: float, weights, means, variances, floors,
                                tolerance: float = 1e-10, max_iterations: int = 100,
                                moments=None) -> np.ndarray:
-    """The ``level`` quantile of each of K mixtures of truncated Gaussians.
+    """The ``level`` quantile of each of K mixtures of truncated Gaussians over N particles
+    (arrays (N, K)).
 
     Component i's CDF is (Phi(z) - Phi(alpha_i)) / (1 - Phi(alpha_i)) above its floor, 0 below;
     the quantile lies between the lowest floor and the highest component mean + 10 sigma, so it
@@ -190,6 +230,8 @@ def truncated_mixture_quantile(level: float, weights, means, variances, floors,
     bisection with safeguarded Newton steps (slope = the mixture density) from the moment-matched
     Gaussian's quantile (a handful of CDF evaluations). ``moments``: the components' truncated
     moments (:func:`truncated_moments` of the same arrays) when the caller has them already.
+    The fusion finds its distinct components from labels instead (:mod:`.components`) and calls
+    :func:`component_quantiles` directly.
     """
     if not 0.0 < level < 1.0:
         raise ValueError(f'quantile level must be in (0, 1), got {level}')
@@ -203,10 +245,6 @@ def truncated_mixture_quantile(level: float, weights, means, variances, floors,
     if moments is None:
         moments = truncated_moments(means, variances, floors)
     summed, m, P, f, rows, bounds = _distinct_components(weights, means, variances, floors)
-    out = np.empty(means.shape[1])
-    for k in range(means.shape[1]):
-        a, b = bounds[k], bounds[k + 1]
-        out[k] = _truncated_quantile_of_one(level, summed[a:b].tolist(), m[a:b].tolist(), P[a:b].tolist(),
-                                            f[a:b].tolist(), moments[0][rows[a:b], k], moments[1][rows[a:b], k],
-                                            tolerance, max_iterations)
-    return out
+    columns = np.repeat(np.arange(means.shape[1]), np.diff(bounds))
+    return component_quantiles(level, summed, m, P, f, moments[0][rows, columns], moments[1][rows, columns],
+                               bounds, tolerance, max_iterations)
