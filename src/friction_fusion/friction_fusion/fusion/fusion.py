@@ -42,6 +42,7 @@ class FrictionFusion:
         self.floor: np.ndarray | None = None   # (N, T) each Gaussian is truncated at this (0, or a bound)
         # which cells of m, P, floor are copies of each other (resampling): the estimate's components
         self.labels: ComponentLabels | None = None
+        self._identity = np.zeros(0, dtype=np.int64)      # the ancestors of a step that resamples nothing
         # (N, T) the type has a measured mu in the particle: configured types by their prior, a type
         # born on line once a valid mu reached it (until then its estimate is the conservative
         # type's, as an unknown road's; a lower bound raises its floor but says nothing of where
@@ -212,6 +213,7 @@ class FrictionFusion:
         self.P = np.tile(variance, (n_particles, 1))
         self.floor = np.tile(floor, (n_particles, 1))
         self.labels = ComponentLabels(n_particles, self.n_types)
+        self._identity = np.arange(n_particles)
         measured = np.arange(self.n_types) < len(self.params.type_names)
         if self.measured is not None:
             measured |= self.measured.all(axis=0)
@@ -267,16 +269,9 @@ class FrictionFusion:
                       and int(ancestors.max()) < self.n_particles)
         self._predict_to(stamp_ns)
         if consistent:
-            self.m = self.m[ancestors]
-            self.P = self.P[ancestors]
-            self.floor = self.floor[ancestors]
-            self.measured = self.measured[ancestors]
-            self.road_type = self.road_type[ancestors]
-            self.clutter_since = self.clutter_since[ancestors]
-            self.unknown = self.unknown[ancestors]
-            self.labels.resample(ancestors)
-            if self.history is not None:
-                self.history.resample(ancestors)
+            # most steps keep every particle (the classifier resamples when its weights degenerate)
+            if not np.array_equal(ancestors, self._identity):
+                self._resample(ancestors)
             self.synchronized = True
         else:
             if not first:
@@ -300,6 +295,19 @@ class FrictionFusion:
         self.weights = weights
         self.run_id, self.step = run_id, int(step)
         return self.estimate(stamp_ns)
+
+    def _resample(self, ancestors: np.ndarray) -> None:
+        """Carry the classifier's resampling along: every per-particle array indexed by ``ancestors``."""
+        self.m = self.m[ancestors]
+        self.P = self.P[ancestors]
+        self.floor = self.floor[ancestors]
+        self.measured = self.measured[ancestors]
+        self.road_type = self.road_type[ancestors]
+        self.clutter_since = self.clutter_since[ancestors]
+        self.unknown = self.unknown[ancestors]
+        self.labels.resample(ancestors)
+        if self.history is not None:
+            self.history.resample(ancestors)
 
     def _unknown_at(self, stamp_ns: int) -> np.ndarray:
         """(N,) bool: the particle has associated every road measurement with clutter from the
