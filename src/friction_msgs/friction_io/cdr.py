@@ -112,28 +112,38 @@ def _string_sequence_step(endian: str):
     return step
 
 
-def _field_step(type_name: str, endian: str):
-    """The reader of one field of a ROS 2 type string ('double', 'double[4]', 'sequence<uint8>',
-    'string', 'sequence<string, 5>', ...)."""
+def _field_kind(type_name: str) -> tuple:
+    """A ROS 2 type string ('double', 'double[4]', 'sequence<uint8>', 'string',
+    'sequence<string, 5>', ...) as ('basic', type), ('array', type, count), ('sequence', type),
+    ('string',) or ('strings',); raises Unsupported for anything else."""
     if type_name.startswith('sequence<') and type_name.endswith('>'):
         inner = type_name[len('sequence<'):-1].split(',')[0].strip()
         if inner == 'string' or inner.startswith('string<'):
-            return _string_sequence_step(endian)
+            return ('strings',)
         if inner in _BASIC:
-            code, dtype = _BASIC[inner]
-            return _array_step(code, dtype, None, endian)
-        raise Unsupported(type_name)
-    if type_name.endswith(']') and '[' in type_name:
+            return ('sequence', inner)
+    elif type_name.endswith(']') and '[' in type_name:
         inner, count = type_name[:-1].split('[')
         if inner in _BASIC and count.isdigit():
-            code, dtype = _BASIC[inner]
-            return _array_step(code, dtype, int(count), endian)
-        raise Unsupported(type_name)
-    if type_name == 'string' or type_name.startswith('string<'):
-        return _string_step(endian)
-    if type_name in _BASIC:
-        return _basic_step(_BASIC[type_name][0], endian)
+            return ('array', inner, int(count))
+    elif type_name == 'string' or type_name.startswith('string<'):
+        return ('string',)
+    elif type_name in _BASIC:
+        return ('basic', type_name)
     raise Unsupported(type_name)
+
+
+def _field_step(type_name: str, endian: str):
+    """The reader of one field of a ROS 2 type string (:func:`_field_kind`)."""
+    kind, *args = _field_kind(type_name)
+    if kind == 'strings':
+        return _string_sequence_step(endian)
+    if kind == 'string':
+        return _string_step(endian)
+    code, dtype = _BASIC[args[0]]
+    if kind == 'basic':
+        return _basic_step(code, endian)
+    return _array_step(code, dtype, args[1] if kind == 'array' else None, endian)
 
 
 def _header_step(endian: str):
@@ -274,25 +284,15 @@ def _string_sequence_put(out, values) -> None:
 
 def _field_put(type_name: str):
     """The writer of one field of a ROS 2 type string (as :func:`_field_step` reads it)."""
-    if type_name.startswith('sequence<') and type_name.endswith('>'):
-        inner = type_name[len('sequence<'):-1].split(',')[0].strip()
-        if inner == 'string' or inner.startswith('string<'):
-            return _string_sequence_put
-        if inner in _BASIC:
-            return _array_put(_BASIC[inner][1], None)
-        raise Unsupported(type_name)
-    if type_name.endswith(']') and '[' in type_name:
-        inner, count = type_name[:-1].split('[')
-        if inner in _BASIC and count.isdigit():
-            return _array_put(_BASIC[inner][1], int(count))
-        raise Unsupported(type_name)
-    if type_name == 'string' or type_name.startswith('string<'):
+    kind, *args = _field_kind(type_name)
+    if kind == 'strings':
+        return _string_sequence_put
+    if kind == 'string':
         return _string_put
-    if type_name in _BASIC:
-        code = _BASIC[type_name][0]
-        convert = float if code in 'fd' else bool if code == '?' else int
-        return _basic_put(code, convert)
-    raise Unsupported(type_name)
+    code, dtype = _BASIC[args[0]]
+    if kind == 'basic':
+        return _basic_put(code, float if code in 'fd' else bool if code == '?' else int)
+    return _array_put(dtype, args[1] if kind == 'array' else None)
 
 
 _TIME = struct.Struct('<iI').pack

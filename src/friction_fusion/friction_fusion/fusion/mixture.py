@@ -181,7 +181,7 @@ def component_moments(weights, means, variances, bounds):
     eq. 17 per segment."""
     starts = bounds[:-1]
     mean = np.add.reduceat(weights * means, starts)
-    spread = means - np.repeat(mean, np.diff(bounds))
+    spread = means - np.repeat(mean, bounds[1:] - bounds[:-1])
     return mean, np.add.reduceat(weights * (variances + spread * spread), starts)
 
 
@@ -199,7 +199,7 @@ def component_quantiles(level: float, weights, means, variances, floors, truncat
     stds = np.sqrt(variances)
     log_mass = log_ndtr((means - floors) / stds)                  # log Phi(-alpha)
     positive = weights > 0.0
-    starts, sizes = bounds[:-1], np.diff(bounds)
+    starts, sizes = bounds[:-1], bounds[1:] - bounds[:-1]
     if not np.add.reduceat(positive, starts).all():
         raise ValueError('mixture has no positive weight')
     out = means[starts] + stds[starts] * -ndtri_exp(math.log1p(-level) + log_mass[starts])
