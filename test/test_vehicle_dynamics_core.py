@@ -12,8 +12,9 @@ from test_vehicle_dynamics_synthetic import run, traction_drive
 from vehicle_dynamics_estimator import condition as cond
 from vehicle_dynamics_estimator.brush_fit import brush_force, brush_jacobian, fit_brush
 from vehicle_dynamics_estimator.estimator import SOURCE_LATERAL, SOURCE_LONGITUDINAL, VehicleDynamicsEstimator
-from vehicle_dynamics_estimator.identification import (RadiusRatioFilter, dynamic_radius, front_axle_load,
-                                                       front_slip, normalized_force, rear_axle_load)
+from vehicle_dynamics_estimator.identification import (LoadTransfer, RadiusRatioFilter, dynamic_radius,
+                                                       front_axle_load, front_slip, normalized_force,
+                                                       rear_axle_load)
 from vehicle_dynamics_estimator.params import PARAMETERS, defaults, load_params_file, resolve
 from vehicle_dynamics_estimator.vehicle import VehicleParameters
 
@@ -57,6 +58,21 @@ def test_dynamic_radius_shrinks_with_load():
     # 1000 N more on the axle = 500 N per wheel: 0.31 - 1.5e-6 * 500
     assert dynamic_radius(v, 10000.0, 9000.0) == pytest.approx(0.30925, rel=1e-12)
     assert dynamic_radius(v, 8000.0, 9000.0) == pytest.approx(0.31075, rel=1e-12)
+
+
+@pytest.mark.parametrize('vehicle', [VehicleParameters(),
+                                     VehicleParameters(mass=1823.0, wheelbase=2.71, cg_to_front_axle=1.13,
+                                                       cg_height=0.61, wheel_radius=0.327,
+                                                       radius_load_sensitivity=2.2e-6)])
+def test_load_transfer_gives_the_floats_of_eq3_and_the_dynamic_radii(vehicle):
+    # the estimator's per-sample form (constants taken once) must not move a single bit
+    loads = LoadTransfer(vehicle)
+    for a in np.random.default_rng(3).uniform(-9.0, 9.0, 2000).tolist() + [0.0, -0.0, 1e-300]:
+        front = front_axle_load(vehicle, a)
+        assert loads.front_load(a) == front
+        assert loads.front_radius(front) == dynamic_radius(vehicle, front, vehicle.static_front_axle_load)
+        assert loads.rear_radius(a) == dynamic_radius(vehicle, rear_axle_load(vehicle, a),
+                                                      vehicle.static_rear_axle_load)
 
 
 # --- brush model -----------------------------------------------------------------------------

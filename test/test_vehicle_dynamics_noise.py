@@ -1,11 +1,13 @@
 """The online CAN-noise measurement (vehicle_dynamics_estimator.noise) and what it changes."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from conftest import ROOT
-from vehicle_dynamics_estimator.noise import NoiseMonitor
+from vehicle_dynamics_estimator.noise import NoiseMonitor, _median
 
 DT = 0.01
 
@@ -129,3 +131,70 @@ def test_a_zero_noise_model_is_skipped_not_divided_by():
         out = est.process(sample)[0]
     assert est.noise.torque_scale == 1.0
     assert np.isfinite(out['normalized_force']) and np.isfinite(out['slip_stiffness'])
+
+
+def _one_at_a_time(samples, size):
+    """Reference: the second differences as a per-sample loop takes them (the monitor batches
+    them once per second), each channel's ring of the last ``size`` samples that had one."""
+    rings = {'wheels': [], 'torque': [], 'acceleration': []}
+    history = {'wheels': [], 'torque': [], 'acceleration': []}
+    last_dt = np.nan
+    for dt, steady, wheels, wheel_std, torque, torque_std, acc, acc_std in samples:
+        even = dt > 0 and last_dt == last_dt and abs(dt - last_dt) <= 0.2 * last_dt
+        last_dt = dt if dt > 0 else np.nan
+        ok = steady and even
+        for name, values, std, entered in (('wheels', list(wheels), wheel_std, ok),
+                                           ('torque', [torque], torque_std, ok),
+                                           ('acceleration', [acc], acc_std, ok and np.isfinite(acc))):
+            if not entered:
+                history[name] = []
+                continue
+            history[name] = (history[name] + [(values, std)])[-3:]
+            if len(history[name]) < 3:
+                continue
+            (a, sa), (b, sb), (c, sc) = history[name]
+            model = math.sqrt(sa * sa + 4.0 * sb * sb + sc * sc)
+            if not model > 0:
+                continue
+            ratio = [(x - 2.0 * y + z) / model for x, y, z in zip(a, b, c)]
+            if all(math.isfinite(r) for r in ratio):
+                rings[name].append(ratio)
+    out = {}
+    for name, rows in rings.items():
+        ring = [None] * size
+        for k, row in enumerate(rows):
+            ring[k % size] = row
+        out[name] = (len(rows), [v for row in ring[:min(len(rows), size)] for v in row])
+    return out
+
+
+@pytest.mark.parametrize('window', [60.0, 7.3])       # 7.3 s: the ring wraps several times
+def test_batched_second_differences_are_the_one_at_a_time_floats(window):
+    rng = np.random.default_rng(6)
+    samples = []
+    for k in range(3000):
+        dt = DT if rng.random() > 0.02 else float(rng.choice([0.025, 0.0]))
+        wheels = 40.0 + rng.normal(0, 0.07, 4)
+        if rng.random() < 0.002:
+            wheels[2] = np.inf                             # a non-finite difference: all four skipped
+        acc = 0.3 + rng.normal(0, 0.05) if rng.random() > 0.01 else np.nan
+        torque_std = 0.0 if 1000 <= k < 1100 else 6.0      # a zero noise model: skipped
+        samples.append((dt, rng.random() > 0.03, wheels, 0.05, 300.0 + rng.normal(0, 6.0), torque_std, acc, 0.05))
+    monitor = NoiseMonitor(window=window)
+    for sample in samples:
+        monitor.add(*sample)
+    monitor._refresh()                                     # the last part second too
+    reference = _one_at_a_time(samples, monitor.wheels.size)
+    for name in ('wheels', 'torque', 'acceleration'):
+        channel = getattr(monitor, name)
+        count, values = reference[name]
+        assert count > 1000 and channel.count == count
+        assert channel.values[:len(values)].tolist() == values
+
+
+def test_window_median_is_numpys_median_to_the_bit():
+    rng = np.random.default_rng(7)
+    for size in list(range(1, 40)) + [5999, 6000, 24000]:
+        values = np.abs(rng.standard_normal(size)) * 10.0 ** rng.integers(-3, 3)
+        values[rng.integers(size)] = values[0]                  # ties
+        assert _median(values.copy()) == float(np.median(values)), size

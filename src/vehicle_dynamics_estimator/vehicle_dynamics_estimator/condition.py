@@ -35,48 +35,57 @@ class ConditionClassifier:
 
     def __init__(self, p: dict):
         self.p = p
-        self.torques: deque = deque()   # (t, torque) over the last torque_rate_span seconds
+        self.times: deque = deque()     # stamps [s] and torques of the last torque_rate_span seconds
+        self.torques: deque = deque()
         self.spin_until = -1.0
         self.transient_until = -1.0
+        # the thresholds by their parameter names, taken once (classify runs per 100 Hz sample)
+        for name in ('torque_rate_span', 'torque_rate_transient', 'transient_hold', 'standstill_speed',
+                     'wheel_spin_slip', 'wheel_spin_acceleration', 'free_rolling_torque',
+                     'cornering_steering_angle', 'cornering_yaw_rate', 'cornering_lateral_acceleration'):
+            setattr(self, name, p[name])
 
     def reset(self) -> None:
+        self.times.clear()
         self.torques.clear()
 
     def torque_rate(self, t: float, torque: float) -> float:
         """Torque change over the last ``torque_rate_span`` seconds: a difference over one 10 ms
         step would turn torque noise into false transients."""
-        span = self.p['torque_rate_span']
-        torques = self.torques
-        torques.append((t, torque))
-        while len(torques) > 2 and t - torques[1][0] >= span:
+        span = self.torque_rate_span
+        times, torques = self.times, self.torques
+        times.append(t)
+        torques.append(torque)
+        while len(times) > 2 and t - times[1] >= span:
+            times.popleft()
             torques.popleft()
-        t0, m0 = torques[0]
-        return (torque - m0) / (t - t0) if t - t0 >= 0.5 * span else 0.0
+        t0 = times[0]
+        return (torque - torques[0]) / (t - t0) if t - t0 >= 0.5 * span else 0.0
 
     def classify(self, t: float, dt: float, speed: float, torque: float, brake: bool, steer: float,
                  yaw_rate: float, lateral_acceleration: float, slip: float,
                  front_wheel_acceleration: float, acceleration: float) -> int:
-        p = self.p
         rate = self.torque_rate(t, torque)
         # a fast torque drop is a gear shift or an engine intervention: clutch and driveline are not
         # in steady state until the torque is back; a fast rise from steady state (tip-in) is not
-        if rate < -p['torque_rate_transient']:
-            self.transient_until = t + p['transient_hold']
-        if speed == speed and speed >= p['standstill_speed'] and (
-                slip > p['wheel_spin_slip']
-                or front_wheel_acceleration - acceleration > p['wheel_spin_acceleration']):
-            self.spin_until = t + p['transient_hold']
-        if not speed >= p['standstill_speed']:
+        if rate < -self.torque_rate_transient:
+            self.transient_until = t + self.transient_hold
+        standstill_speed = self.standstill_speed
+        if speed == speed and speed >= standstill_speed and (
+                slip > self.wheel_spin_slip
+                or front_wheel_acceleration - acceleration > self.wheel_spin_acceleration):
+            self.spin_until = t + self.transient_hold
+        if not speed >= standstill_speed:
             return STANDSTILL
-        if brake or torque < -p['free_rolling_torque']:
+        if brake or torque < -self.free_rolling_torque:
             return BRAKING
-        if (abs(steer) > p['cornering_steering_angle'] or abs(yaw_rate) > p['cornering_yaw_rate']
-                or abs(lateral_acceleration) > p['cornering_lateral_acceleration']):
+        if (abs(steer) > self.cornering_steering_angle or abs(yaw_rate) > self.cornering_yaw_rate
+                or abs(lateral_acceleration) > self.cornering_lateral_acceleration):
             return CORNERING
         if t <= self.spin_until:
             return WHEEL_SPIN
         if t <= self.transient_until:
             return TORQUE_TRANSIENT
-        if abs(torque) <= p['free_rolling_torque']:
+        if abs(torque) <= self.free_rolling_torque:
             return FREE_ROLLING
         return TRACTION

@@ -68,6 +68,8 @@ class EffectiveMassFilter:
         mass_drift = drift * prior_mass if prior_relative_std > 0 else 0.0
         self.q = np.array([mass_drift ** 2, (rolling_drift * weight) ** 2, 0.0])
         self.mass = prior_mass                  # x[0] as a float, read every sample
+        self._mass_variance = float(self.P[0, 0])     # P[0, 0] and q[0] as floats, for std every sample
+        self._mass_drift = float(self.q[0])
         self.converged = self._relative_std() <= converged_std
         self.counters = counters if counters is not None else {}
         for name in COUNTERS:
@@ -113,7 +115,7 @@ class EffectiveMassFilter:
     @property
     def std(self) -> float:
         """Standard deviation of M [kg] now."""
-        return math.sqrt(self.P[0, 0] + self.q[0] * self._pending_dt)
+        return math.sqrt(self._mass_variance + self._mass_drift * self._pending_dt)
 
     @property
     def relative_variance(self) -> float:
@@ -151,6 +153,7 @@ class EffectiveMassFilter:
         if self.P[0, 0] < prior_var:
             self.P[0, 1:] = self.P[1:, 0] = 0.0
             self.P[0, 0] = prior_var
+            self._mass_variance = float(self.P[0, 0])
         self.converged = self._relative_std() <= self.converged_std
         self.counters['effective_mass_forgets'] += 1
         self._reset_block()
@@ -165,8 +168,9 @@ class EffectiveMassFilter:
 
     def _predict(self) -> None:
         if self._pending_dt > 0.0:
-            self.P[np.diag_indices(3)] += self.q * self._pending_dt
+            self.P.flat[::4] += self.q * self._pending_dt          # the diagonal
             self._pending_dt = 0.0
+            self._mass_variance = float(self.P[0, 0])
 
     def _update(self) -> None:
         self._predict()
@@ -186,6 +190,7 @@ class EffectiveMassFilter:
         self.P = self.P - np.outer(gain, ph)
         self.P = 0.5 * (self.P + self.P.T)
         self.mass = float(self.x[0])
+        self._mass_variance = float(self.P[0, 0])
         self.counters['effective_mass_updates'] += 1
         if not self.converged and self._relative_std() <= self.converged_std:
             self.converged = True

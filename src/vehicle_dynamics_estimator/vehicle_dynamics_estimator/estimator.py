@@ -32,8 +32,7 @@ from .brush_fit import FIT_REJECTIONS, BrushFit, fit_brush
 from .combined_slip import curve_geometry_slip, lateral_gate, lateral_utilisation
 from .condition import ConditionClassifier
 from .effective_mass import effective_mass_filter
-from .identification import (RadiusRatioFilter, SpeedAccelerationFilter, dynamic_radius, front_axle_load,
-                             front_slip, normalized_force, rear_axle_load)
+from .identification import LoadTransfer, RadiusRatioFilter, SpeedAccelerationFilter, front_slip, normalized_force
 from .lateral import LateralEstimator
 from .lower_bound import ExcitationBound
 from .noise import NoiseMonitor
@@ -45,14 +44,14 @@ SOURCE_LONGITUDINAL = 0
 SOURCE_LATERAL = 1
 NAN = math.nan
 _CONDITION_COUNTERS = {c: f'condition_{name}' for c, name in cond.CONDITION_NAMES.items()}
+_REJECTION_COUNTERS = {r: f'rejected_{r}' for r in REJECTION_REASONS}
 
 
 class VehicleDynamicsEstimator:
     def __init__(self, params: dict):
         p = self.p = params
         self.vehicle = vehicle_parameters(p)
-        self.static_front = self.vehicle.static_front_axle_load
-        self.static_rear = self.vehicle.static_rear_axle_load
+        self.loads = LoadTransfer(self.vehicle)
         self.validator = SignalValidator(p['max_wheel_acceleration'], p['spike_reset_samples'])
         self.speed_filter = SpeedAccelerationFilter(
             p['vehicle.wheel_radius'] * p['wheel_speed_noise'] / math.sqrt(2.0), p['jerk_noise'])
@@ -66,6 +65,8 @@ class VehicleDynamicsEstimator:
         self.lateral = LateralEstimator(self.vehicle, p)
         self.bound = ExcitationBound(p)
         self.bound_f = NAN                    # filtered utilisation max(|f_x|, |f_y|) of usable samples
+        self.lateral_noise = p['acceleration_noise'] / self.vehicle.gravity   # of f_y = a_y / g, configured
+        self.force_noise_variance = p['force_noise'] ** 2      # the floor of F_norm's noise
         self.last_valid_fit_t = -math.inf
         self.counters = {'samples': 0, 'accepted': 0, 'rejected': 0,
                          **{f'rejected_{r}': 0 for r in REJECTION_REASONS},
@@ -92,6 +93,20 @@ class VehicleDynamicsEstimator:
         self.last_fit: BrushFit | None = None
         self.fitted_this_step = False
         self.excitation_ns = (0, 0)           # span of the data behind the last valid mu
+        self._apply_noise_scales()
+
+    def _apply_noise_scales(self) -> None:
+        """The noise figures that follow the monitor's measured/configured ratios (noise.py), taken
+        again whenever the monitor recomputes them: the wheel-speed noise (rolling-radius ratio,
+        speed filter, slip), the torque noise's two terms and the accelerometer's noise."""
+        p, noise = self.p, self.noise
+        self.wheel_noise = p['wheel_speed_noise'] * noise.wheel_scale
+        self.wheel_sum_variance = 2.0 * self.wheel_noise ** 2       # of a sum of two wheel speeds
+        self.ratio.wheel_speed_noise = self.wheel_noise
+        self.speed_filter.R = (p['vehicle.wheel_radius'] * self.wheel_noise / math.sqrt(2.0)) ** 2
+        self.torque_relative = noise.torque_scale * p['torque_noise_relative']
+        self.torque_absolute = noise.torque_scale * p['torque_noise_absolute']
+        self.acceleration_variance = (p['acceleration_noise'] * noise.acceleration_scale) ** 2
 
     @classmethod
     def from_params(cls, params: dict | None = None) -> 'VehicleDynamicsEstimator':
@@ -100,32 +115,30 @@ class VehicleDynamicsEstimator:
 
     # -- per sample ---------------------------------------------------------------------------
     def process(self, sample: dict) -> list[dict]:
-        self.counters['samples'] += 1
+        counters = self.counters
+        counters['samples'] += 1
         self.fitted_this_step = False
-        reason, wheels = self.validator.check(sample)
-        stamp_ns = _stamp(sample)
+        reason, signals = self.validator.check(sample)
         if reason is not None:
-            self.counters['rejected'] += 1
-            self.counters[f'rejected_{reason}'] += 1
-            self.counters['condition_invalid_input'] += 1
-            return [self._invalid(stamp_ns)]
-        self.counters['accepted'] += 1
-        return self._estimate(stamp_ns, wheels, sample)
+            counters['rejected'] += 1
+            counters[_REJECTION_COUNTERS[reason]] += 1
+            counters['condition_invalid_input'] += 1
+            return [self._invalid(_stamp(sample))]
+        counters['accepted'] += 1
+        return self._estimate(signals, sample)
 
-    def _estimate(self, stamp_ns: int, wheels: tuple, sample: dict) -> list[dict]:
-        p, vehicle = self.p, self.vehicle
+    def _estimate(self, signals: tuple, sample: dict) -> list[dict]:
+        """One accepted sample; ``signals`` as SignalValidator.check converted them."""
+        p, counters = self.p, self.counters
+        stamp_ns, wheels, torque, steer, yaw_rate, acc_sensor, lateral_acc = signals
         t = stamp_ns * 1e-9
         dt = NAN if self.last_t is None else t - self.last_t
         if not dt <= p['max_sample_gap']:
             if self.last_t is not None:
-                self.counters['filter_restarts'] += 1
+                counters['filter_restarts'] += 1
             self._restart()
             dt = 0.0
         self.last_t = t
-        torque = float(sample['driveshaft_torque'])
-        steer = float(sample['steering_angle'])
-        yaw_rate = float(sample['yaw_rate'])
-        lateral_acc = float(sample['lateral_acceleration'])
         front_sum = wheels[0] + wheels[1]
         rear_sum = wheels[2] + wheels[3]
 
@@ -134,27 +147,27 @@ class VehicleDynamicsEstimator:
         # is load-compensated first and the signal fused; without one the acceleration is
         # differentiated from the wheels at their nominal radius (feeding the compensated radius
         # back from the acceleration it produces would close an unstable loop).
-        braking = bool(sample['brake_active']) or torque < -p['free_rolling_torque']
+        brake = bool(sample['brake_active'])
+        braking = brake or torque < -p['free_rolling_torque']
+        speed_filter, loads = self.speed_filter, self.loads
         if self.rear_braked and not braking:
             # braked rear wheels slip: their speed was no ground speed, start the filter afresh
-            self.speed_filter.reset()
+            speed_filter.reset()
         self.rear_braked = braking
-        acc_sensor = float(sample['longitudinal_acceleration'])
         if math.isfinite(acc_sensor):
             acc = acc_sensor
-            r_input = dynamic_radius(vehicle, rear_axle_load(vehicle, acc), self.static_rear)
-            self.speed_filter.update(0.5 * rear_sum * r_input, dt)
-            self.speed_filter.update_acceleration(
-                acc_sensor, (p['acceleration_noise'] * self.noise.acceleration_scale) ** 2)
+            r_rear = r_input = loads.rear_radius(acc)
+            speed_filter.update(0.5 * rear_sum * r_input, dt)
+            speed_filter.update_acceleration(acc_sensor, self.acceleration_variance)
         else:
-            r_input = vehicle.wheel_radius
-            acc = self.speed_filter.update(0.5 * rear_sum * r_input, dt)[1]
-            self.counters['acceleration_from_wheels'] += 1
-        speed_filtered = self.speed_filter.v
+            r_input = loads.wheel_radius
+            acc = speed_filter.update(0.5 * rear_sum * r_input, dt)[1]
+            counters['acceleration_from_wheels'] += 1
+            r_rear = loads.rear_radius(acc)
+        speed_filtered = speed_filter.v
         rear_reference = 2.0 * speed_filtered / r_input        # filtered omega_RL + omega_RR
-        load_front = front_axle_load(vehicle, acc)                       # eq. 3
-        r_rear = dynamic_radius(vehicle, rear_axle_load(vehicle, acc), self.static_rear)
-        r_front_unit = dynamic_radius(vehicle, load_front, self.static_front)
+        load_front = loads.front_load(acc)                               # eq. 3
+        r_front_unit = loads.front_radius(load_front)
         r_front = self.ratio.rho * r_front_unit
         load_front = self.effective_mass.axle_load(load_front)          # eq. 3 with the on-line effective mass
         ground_speed = 0.5 * rear_sum * r_rear
@@ -168,11 +181,12 @@ class VehicleDynamicsEstimator:
             self.front_acc += alpha * ((front_speed - self.front_speed_prev) / dt - self.front_acc)
         self.front_speed_prev = front_speed
 
-        condition = self.classifier.classify(t, dt, ground_speed, torque, bool(sample['brake_active']), steer,
+        condition = self.classifier.classify(t, dt, ground_speed, torque, brake, steer,
                                              yaw_rate, lateral_acc if math.isfinite(lateral_acc) else 0.0,
                                              slip, self.front_acc, acc)
-        self.counters[_CONDITION_COUNTERS[condition]] += 1
-        self._monitor_noise(dt, condition, braking, wheels, torque, acc_sensor)
+        counters[_CONDITION_COUNTERS[condition]] += 1
+        torque_model_std = math.hypot(p['torque_noise_relative'] * torque, p['torque_noise_absolute'])   # configured
+        self._monitor_noise(dt, condition, braking, wheels, torque, torque_model_std, acc_sensor)
 
         # rolling-radius ratio: free rolling, steady speed
         self.ratio.predict(dt)
@@ -180,9 +194,8 @@ class VehicleDynamicsEstimator:
             self.ratio.update(front_sum, rear_sum, r_front_unit, r_rear)
 
         slip_noise = (1.0 + slip) * self._relative_slip_noise(front_sum, speed_filtered) if moving else NAN
-        torque_scale = self.noise.torque_scale
-        force_noise = math.sqrt(p['force_noise'] ** 2 + (torque_scale * p['torque_noise_relative'] * force) ** 2
-                                + (torque_scale * p['torque_noise_absolute'] / (r_front * load_front)) ** 2)
+        force_noise = math.sqrt(self.force_noise_variance + (self.torque_relative * force) ** 2
+                                + (self.torque_absolute / (r_front * load_front)) ** 2)
 
         # slip stiffness on the low-slip line
         self.stiffness.predict(dt)
@@ -206,7 +219,7 @@ class VehicleDynamicsEstimator:
         lateral_share = self._fit_lateral_share(t, condition, torque, lateral_acc, yaw_rate, ground_speed, slip_noise)
         mu_valid = self._collect_and_fit(stamp_ns, t, condition, slip, force, ground_speed, slip_noise,
                                          force_noise, lateral_share)
-        self._learn_mass(t, condition, torque, r_front, acc_sensor, ground_speed)   # after: F_norm used M so far
+        self._learn_mass(t, condition, torque, torque_model_std, r_front, acc_sensor, ground_speed)   # after: F_norm used M so far
         excitation_start_ns, excitation_end_ns = self.excitation_ns if mu_valid else (0, 0)
         if mu_valid:
             self.last_valid_fit_t = t
@@ -248,36 +261,30 @@ class VehicleDynamicsEstimator:
 
     # -- blocks ---------------------------------------------------------------------------------
     def _monitor_noise(self, dt: float, condition: int, braking: bool, wheels, torque: float,
-                       acc_sensor: float) -> None:
-        """Feed the online noise measurement with steady samples and hand its wheel-speed ratio
-        to the filters that use the wheel-speed noise (noise.py)."""
+                       torque_model_std: float, acc_sensor: float) -> None:
+        """Feed the online noise measurement with steady samples; when it recomputes its ratios,
+        take the noise figures that follow them (:meth:`_apply_noise_scales`)."""
         p = self.p
         steady = condition in (cond.FREE_ROLLING, cond.TRACTION) and not braking
-        torque_std = math.hypot(p['torque_noise_relative'] * torque, p['torque_noise_absolute'])
-        self.noise.add(dt, steady, wheels, p['wheel_speed_noise'], torque, torque_std, acc_sensor,
-                       p['acceleration_noise'])
-        wheel_noise = p['wheel_speed_noise'] * self.noise.wheel_scale
-        self.ratio.wheel_speed_noise = wheel_noise
-        self.speed_filter.R = (p['vehicle.wheel_radius'] * wheel_noise / math.sqrt(2.0)) ** 2
+        if self.noise.add(dt, steady, wheels, p['wheel_speed_noise'], torque, torque_model_std, acc_sensor,
+                          p['acceleration_noise']):
+            self._apply_noise_scales()
 
-    def _learn_mass(self, t: float, condition: int, torque: float, r_front: float, acc_sensor: float,
-                    speed: float) -> None:
+    def _learn_mass(self, t: float, condition: int, torque: float, torque_model_std: float, r_front: float,
+                    acc_sensor: float, speed: float) -> None:
         """Feed the effective-mass filter (effective_mass.py): T/r = M a_x + F_0 + D v^2 holds on a
-        straight road in traction and free rolling; a_x must be the accelerometer's (grade)."""
-        p = self.p
+        straight road in traction and free rolling; a_x must be the accelerometer's (grade).
+        ``torque_model_std``: the configured torque noise at ``torque`` (before the measured ratio)."""
         eligible = condition in (cond.TRACTION, cond.FREE_ROLLING) and math.isfinite(acc_sensor)
-        torque_std = self.noise.torque_scale * math.hypot(p['torque_noise_relative'] * torque,
-                                                          p['torque_noise_absolute'])
-        acc_std = p['acceleration_noise'] * self.noise.acceleration_scale
+        torque_std = self.noise.torque_scale * torque_model_std
         self.effective_mass.step(t, condition == cond.STANDSTILL, eligible, torque / r_front, acc_sensor, speed,
-                                 (torque_std / r_front) ** 2, acc_std ** 2)
+                                 (torque_std / r_front) ** 2, self.acceleration_variance)
 
     def _relative_slip_noise(self, front_sum: float, speed_filtered: float) -> float:
         """Relative noise of the front/rear speed ratio of eq. 1: raw front wheels over the
         filtered rear reference (its Kalman variance)."""
-        wheel_noise = self.p['wheel_speed_noise'] * self.noise.wheel_scale
-        return math.sqrt(2.0 * wheel_noise ** 2 / front_sum ** 2
-                         + self.speed_filter.P[0][0] / max(speed_filtered, 0.1) ** 2)
+        return math.sqrt(self.wheel_sum_variance / front_sum ** 2
+                         + self.speed_filter.p00 / max(speed_filtered, 0.1) ** 2)
 
     def _fit_lateral_share(self, t: float, condition: int, torque: float, lateral_acc: float,
                            yaw_rate: float, speed: float, slip_noise: float) -> float:
@@ -399,13 +406,13 @@ class VehicleDynamicsEstimator:
         (traction, and cornering under engine torque: not wheel spin or a torque transient, whose
         driveshaft torque also accelerates the wheels); return the bound of an episode that ended,
         unless a valid mu was fitted since it began (that mu says more)."""
-        p, vehicle = self.p, self.vehicle
+        p, loads = self.p, self.loads
         usable = (condition == cond.TRACTION
                   or (condition == cond.CORNERING and torque > p['free_rolling_torque']))
         if usable and force == force:
             lateral = 0.0
             if math.isfinite(lateral_acc) and load_front > 0:
-                lateral = abs(vehicle.mass * lateral_acc * vehicle.cg_to_rear_axle / (vehicle.wheelbase * load_front))
+                lateral = abs(loads.mass * lateral_acc * loads.cg_to_rear_axle / (loads.wheelbase * load_front))
             utilisation = max(abs(force), lateral)
             tau = p['force_filter_time']
             beta = dt / (tau + dt) if tau > 0 and dt > 0 else 1.0
@@ -413,8 +420,7 @@ class VehicleDynamicsEstimator:
                 self.bound_f = utilisation
             else:
                 self.bound_f += beta * (utilisation - self.bound_f)
-            lateral_noise = p['acceleration_noise'] / vehicle.gravity
-            std = math.hypot(force_noise, lateral_noise) * math.sqrt(beta / (2.0 - beta))
+            std = math.hypot(force_noise, self.lateral_noise) * math.sqrt(beta / (2.0 - beta))
             self.bound.add(t, stamp_ns, self.bound_f, std)
         else:
             self.bound_f = NAN

@@ -45,53 +45,100 @@ def front_slip(front_wheel_speed_sum: float, rear_wheel_speed_sum: float,
     return front_wheel_speed_sum * front_radius / (rear_wheel_speed_sum * rear_radius) - 1.0
 
 
+class LoadTransfer:
+    """Eq. 3 and the dynamic radii of one car, its constants taken once: per 100 Hz sample the
+    same arithmetic as :func:`front_axle_load`, :func:`rear_axle_load` and :func:`dynamic_radius`
+    (equal floats), without the vehicle's properties recomputed at every call."""
+
+    def __init__(self, vehicle: VehicleParameters):
+        v = vehicle
+        self.mass = v.mass
+        self.wheelbase = v.wheelbase
+        self.cg_height = v.cg_height
+        self.cg_to_rear_axle = v.cg_to_rear_axle
+        self.front_moment = v.gravity * v.cg_to_rear_axle      # g l_r
+        self.rear_moment = v.gravity * v.cg_to_front_axle      # g l_f
+        self.wheel_radius = v.wheel_radius
+        self.half_sensitivity = v.radius_load_sensitivity * 0.5
+        self.static_front = v.static_front_axle_load
+        self.static_rear = v.static_rear_axle_load
+
+    def front_load(self, longitudinal_acceleration: float) -> float:
+        return self.mass * (self.front_moment - longitudinal_acceleration * self.cg_height) / self.wheelbase
+
+    def rear_radius(self, longitudinal_acceleration: float) -> float:
+        """Dynamic radius of a rear wheel under the rear-axle load at this acceleration."""
+        load = self.mass * (self.rear_moment + longitudinal_acceleration * self.cg_height) / self.wheelbase
+        return self.wheel_radius - self.half_sensitivity * (load - self.static_rear)
+
+    def front_radius(self, front_load: float) -> float:
+        """Dynamic radius of a front wheel (rolling-radius ratio 1) under ``front_load``."""
+        return self.wheel_radius - self.half_sensitivity * (front_load - self.static_front)
+
+
 class SpeedAccelerationFilter:
     """Kalman filter on [v, a_x] with white jerk, fed by the rear-wheel ground speed.
 
     It differentiates and filters the rear wheel speeds into a longitudinal acceleration, as the
-    paper does where the car has no acceleration signal.
+    paper does where the car has no acceleration signal. The covariance is symmetric and kept
+    as its three distinct floats ``p00``, ``p01``, ``p11`` (``P`` shows it as a matrix).
     """
 
     def __init__(self, speed_noise: float, jerk_noise: float):
         self.R = speed_noise ** 2
         self.q = jerk_noise ** 2
+        self._noise_dt = math.nan               # the step of the last process noise (CAN steps repeat)
+        self._noise = (0.0, 0.0, 0.0)
         self.reset()
+
+    @property
+    def P(self) -> list[list[float]]:
+        return [[self.p00, self.p01], [self.p01, self.p11]]
 
     def reset(self) -> None:
         self.v = math.nan
         self.a = 0.0
-        self.P = [[0.0, 0.0], [0.0, 0.0]]
+        self.p00 = self.p01 = self.p11 = 0.0
 
     def update(self, speed: float, dt: float) -> tuple[float, float]:
         if self.v != self.v:  # first sample: speed known, acceleration unknown
             self.v, self.a = speed, 0.0
-            self.P = [[self.R, 0.0], [0.0, 25.0]]
+            self.p00, self.p01, self.p11 = self.R, 0.0, 25.0
             return self.v, self.a
-        (p00, p01), (_, p11) = self.P
-        q = self.q
+        p00, p01, p11 = self.p00, self.p01, self.p11
         # predict, constant-acceleration model with white jerk
         v = self.v + dt * self.a
         a = self.a
-        p00, p01, p11 = (p00 + 2 * dt * p01 + dt * dt * p11 + q * dt ** 3 / 3,
-                         p01 + dt * p11 + q * dt ** 2 / 2,
-                         p11 + q * dt)
+        q00, q01, q11 = self._process_noise(dt)
+        p00, p01, p11 = (p00 + 2 * dt * p01 + dt * dt * p11 + q00,
+                         p01 + dt * p11 + q01,
+                         p11 + q11)
         # update with the measured speed
         s = p00 + self.R
         k0, k1 = p00 / s, p01 / s
         innovation = speed - v
         self.v, self.a = v + k0 * innovation, a + k1 * innovation
-        self.P = [[(1 - k0) * p00, (1 - k0) * p01], [(1 - k0) * p01, p11 - k1 * p01]]
+        kept = 1 - k0
+        self.p00, self.p01, self.p11 = kept * p00, kept * p01, p11 - k1 * p01
         return self.v, self.a
+
+    def _process_noise(self, dt: float) -> tuple[float, float, float]:
+        """The white-jerk process noise over ``dt`` (q dt^3/3, q dt^2/2, q dt), kept for the next
+        step of the same length."""
+        if dt != self._noise_dt:
+            q = self.q
+            self._noise_dt, self._noise = dt, (q * dt ** 3 / 3, q * dt ** 2 / 2, q * dt)
+        return self._noise
 
     def update_acceleration(self, acceleration: float, variance: float) -> None:
         """Fuse an accelerometer reading: the speed then follows torque steps without lag."""
-        (p00, p01), (_, p11) = self.P
+        p00, p01, p11 = self.p00, self.p01, self.p11
         s = p11 + variance
         k0, k1 = p01 / s, p11 / s
         innovation = acceleration - self.a
         self.v += k0 * innovation
         self.a += k1 * innovation
-        self.P = [[p00 - k0 * p01, p01 - k0 * p11], [p01 - k0 * p11, p11 - k1 * p11]]
+        self.p00, self.p01, self.p11 = p00 - k0 * p01, p01 - k0 * p11, p11 - k1 * p11
 
 
 class RadiusRatioFilter:

@@ -36,6 +36,9 @@ class ExcitationBound:
 
     def __init__(self, p: dict):
         self.p = p
+        self.bound_force_min = p['bound_force_min']      # taken once: add and poll run per sample
+        self.episode_end_ratio = p['episode_end_ratio']
+        self.episode_gap = p['episode_gap']
         self.reset()
 
     def reset(self) -> None:
@@ -47,21 +50,20 @@ class ExcitationBound:
 
     def add(self, t: float, stamp_ns: int, utilisation: float, std: float) -> None:
         """One usable sample's filtered utilisation and the std of its white noise."""
-        p = self.p
-        if not math.isfinite(utilisation) or (utilisation < p['bound_force_min'] and self.peak <= 0.0):
+        if not math.isfinite(utilisation) or (utilisation < self.bound_force_min and self.peak <= 0.0):
             return
         if self.peak <= 0.0:
             self.start_t = t
         if utilisation > self.peak:
             self.peak, self.peak_std, self.peak_ns = utilisation, std, int(stamp_ns)
-        if utilisation >= p['episode_end_ratio'] * self.peak:
+        if utilisation >= self.episode_end_ratio * self.peak:
             self.last_excited_t = t
 
     def poll(self, t: float) -> EpisodeBound | None:
         """The bound of the episode that ended by ``t`` (once), else None."""
-        p = self.p
-        if self.peak <= 0.0 or t - self.last_excited_t <= p['episode_gap']:
+        if self.peak <= 0.0 or t - self.last_excited_t <= self.episode_gap:
             return None
+        p = self.p
         bound = (self.peak * (1.0 - p['force_scale_error_relative'])
                  - p['bound_noise_sigmas'] * self.peak_std)
         memory_ns = int(3.0 * p['force_filter_time'] * 1e9)

@@ -16,6 +16,11 @@ What it is used for: each configured noise parameter is a floor. The estimator m
 noisy one gets its own; μ is never claimed with more confidence than the configuration allows.
 Only steady driving feeds the measurement (free rolling, traction below the wheel-spin and
 transient states; the caller decides), on samples evenly spaced within 20 %.
+
+Cost: per sample (100 Hz) only the raw signals are kept, in a list; once per second the second
+differences of that second's steady stretches are taken in numpy, element by element the same
+float operations as one at a time, and the window's median is taken (not again while no new
+difference came in: the same window has the same median).
 """
 from __future__ import annotations
 
@@ -27,48 +32,57 @@ MAD_TO_STD = 1.482602218505602        # sigma of a Gaussian over its median abso
 SECOND_DIFFERENCE_STD = math.sqrt(6.0)
 
 
-class _Channel:
-    """Normalised second differences of one signal in a ring buffer, and their robust scale.
+class _Window:
+    """The normalised second differences of one signal (``width`` values a sample) over the last
+    ``size`` samples that had one, in a ring buffer, and their robust scale ``scale`` (>= 1)."""
 
-    Plain floats per sample (the 3-sample second difference of each element): numpy only in
-    :meth:`refresh`, once per second, where it takes the median of the whole window.
-    """
-
-    def __init__(self, size: int, width: int = 1):
-        self.values = np.zeros((size, width))
-        self.count = 0
-        self.older = None             # the last two (values, noise std) samples, oldest first
-        self.newer = None
+    def __init__(self, size: int, width: int):
+        self.size = size
+        self.width = width
+        self.values = np.zeros(size * width)
+        self.count = 0                      # samples with a second difference so far
         self.scale = 1.0
+        self.scaled_count = 0               # count when scale was last taken (same count: same window)
 
-    def add(self, value: tuple, std: float, steady: bool) -> None:
-        """One evenly spaced sample ``value`` (a tuple of ``width`` floats) with its configured
-        noise ``std``."""
-        if not steady:
-            self.older = self.newer = None
+    def append(self, differences: np.ndarray) -> None:
+        """The differences of whole samples, in time order and C order ((m, width) or (m,) for
+        width 1); the oldest values are overwritten."""
+        data = differences.ravel()
+        if not data.size:
             return
-        first, self.older, self.newer = self.older, self.newer, (value, std)
-        if first is None:
-            return
-        (a, sa), (b, sb) = first, self.older
-        # the configured std of the second difference (the same for every element)
-        model = math.sqrt(sa * sa + 4.0 * sb * sb + std * std)
-        if not model > 0:              # a noise model of zero: nothing to compare with
-            return
-        ratio = [(x - 2.0 * y + z) / model for x, y, z in zip(a, b, value)]
-        for r in ratio:
-            if not math.isfinite(r):
-                return
-        self.values[self.count % len(self.values)] = ratio
-        self.count += 1
-
-    def reset(self) -> None:
-        self.older = self.newer = None
+        ring = self.values.size
+        self.count += data.size // self.width
+        if data.size > ring:                # more than a window at once: its last window
+            data = data[-ring:]
+        start = (self.count * self.width - data.size) % ring
+        head = min(data.size, ring - start)
+        self.values[start:start + head] = data[:head]
+        self.values[:data.size - head] = data[head:]
 
     def refresh(self, minimum: int) -> None:
-        if self.count >= minimum:
-            filled = self.values[: min(self.count, len(self.values))]
-            self.scale = max(1.0, MAD_TO_STD * float(np.median(np.abs(filled))))
+        if self.count >= minimum and self.count != self.scaled_count:
+            filled = np.abs(self.values[: min(self.count, self.size) * self.width])
+            self.scale = max(1.0, MAD_TO_STD * _median(filled))
+            self.scaled_count = self.count
+
+
+def _median(values: np.ndarray) -> float:
+    """``float(np.median(values))`` of a 1-D array, partitioning ``values`` in place (faster than
+    np.median's two-element partition: one partition and the maximum of the lower half)."""
+    half = values.size // 2
+    values.partition(half)
+    upper = float(values[half])
+    if values.size % 2:
+        return upper
+    return (float(values[:half].max()) + upper) / 2
+
+
+# a sample as NoiseMonitor keeps it: whether it may enter (steady, evenly spaced: 1.0 or 0.0), the
+# four wheel speeds and their std, torque and its std, acceleration and its std
+_ROW = 10
+_VALUES = [1, 2, 3, 4, 6, 8]          # the signals: 4 wheels, torque, acceleration ...
+_STDS = [5, 5, 5, 5, 7, 9]            # ... and the configured std of each
+_ACCELERATION = 8
 
 
 class NoiseMonitor:
@@ -86,11 +100,15 @@ class NoiseMonitor:
         self.every = max(1, int(round(rate_hz)))
         self.minimum = max(1, int(round(minimum_seconds * rate_hz)))
         size = max(self.minimum, int(round(window * rate_hz)))
-        self.wheels = _Channel(size, 4)
-        self.torque = _Channel(size)
-        self.acceleration = _Channel(size)
+        self.wheels = _Window(size, 4)
+        self.torque = _Window(size, 1)
+        self.acceleration = _Window(size, 1)
         self.samples = 0
         self.last_dt = math.nan
+        # the samples since the last recomputation, _ROW floats each, and before them the last two
+        # of the previous second (a second difference spans three samples)
+        self._rows: list[float] = []
+        self._carried: list[float] = []
 
     @property
     def wheel_scale(self) -> float:
@@ -105,23 +123,52 @@ class NoiseMonitor:
         return self.acceleration.scale
 
     def add(self, dt: float, steady: bool, wheels, wheel_std: float, torque: float, torque_std: float,
-            acceleration: float, acceleration_std: float) -> None:
-        """One chassis sample. ``steady``: the car's state lets the signals move only slowly."""
+            acceleration: float, acceleration_std: float) -> bool:
+        """One chassis sample. ``steady``: the car's state lets the signals move only slowly.
+        True when the ratios were recomputed (they may have changed)."""
         if not self.enabled:
-            return
-        even = (dt > 0 and self.last_dt == self.last_dt and abs(dt - self.last_dt) <= 0.2 * self.last_dt)
+            return False
+        last_dt = self.last_dt
+        even = (dt > 0 and last_dt == last_dt and abs(dt - last_dt) <= 0.2 * last_dt)
         self.last_dt = dt if dt > 0 else math.nan
-        ok = steady and even
-        self.wheels.add(wheels, wheel_std, ok)
-        self.torque.add((torque,), torque_std, ok)
-        self.acceleration.add((acceleration,), acceleration_std, ok and math.isfinite(acceleration))
+        w0, w1, w2, w3 = wheels
+        self._rows += (1.0 if steady and even else 0.0, w0, w1, w2, w3, wheel_std, torque, torque_std,
+                       acceleration, acceleration_std)
         self.samples += 1
-        if self.samples % self.every == 0:
-            for channel in (self.wheels, self.torque, self.acceleration):
-                channel.refresh(self.minimum)
+        if self.samples % self.every:
+            return False
+        self._refresh()
+        return True
 
     def reset(self) -> None:
-        """A gap in the stream: second differences must not span it."""
+        """A gap in the stream: second differences must not span it (the next sample is not
+        evenly spaced, which ends every steady stretch)."""
         self.last_dt = math.nan
-        for channel in (self.wheels, self.torque, self.acceleration):
-            channel.reset()
+
+    def _refresh(self) -> None:
+        rows = self._carried + self._rows
+        self._carried, self._rows = rows[-2 * _ROW:], []
+        if len(rows) >= 3 * _ROW:
+            self._add_differences(np.array(rows, dtype=float).reshape(-1, _ROW).T)
+        for window in (self.wheels, self.torque, self.acceleration):
+            window.refresh(self.minimum)
+
+    def _add_differences(self, data: np.ndarray) -> None:
+        """The second difference at each sample k >= 2 of ``data`` (a row per column of _ROW,
+        a column per sample) that may enter with the two before it (and for the acceleration
+        has a finite one), normalised by its configured std; a sample with a std of zero (nothing
+        to compare with) or a non-finite difference gives none (for the wheels: all four or none)."""
+        values, stds = data[_VALUES], data[_STDS]
+        sa, sb, sc = stds[:, :-2], stds[:, 1:-1], stds[:, 2:]
+        with np.errstate(divide='ignore', invalid='ignore'):
+            model = np.sqrt(sa * sa + 4.0 * sb * sb + sc * sc)
+            ratio = (values[:, :-2] - 2.0 * values[:, 1:-1] + values[:, 2:]) / model
+        usable = (model > 0) & np.isfinite(ratio)
+        steady = data[0] > 0.0
+        with_acceleration = steady & np.isfinite(data[_ACCELERATION])
+        stretch = steady[2:] & steady[1:-1] & steady[:-2]
+        wheels = stretch & usable[:4].all(axis=0)
+        self.wheels.append(ratio[:4, wheels].T)
+        self.torque.append(ratio[4, stretch & usable[4]])
+        self.acceleration.append(ratio[5, with_acceleration[2:] & with_acceleration[1:-1] & with_acceleration[:-2]
+                                       & usable[5]])

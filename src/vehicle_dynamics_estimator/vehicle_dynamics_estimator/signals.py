@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 REJECTION_REASONS = ('malformed', 'stamp_not_increasing', 'nan_wheel_speed', 'nan_torque',
                      'nan_steering_or_yaw', 'wheel_speed_spike')
 
@@ -27,30 +29,34 @@ class SignalValidator:
         self.consecutive_spikes = 0
 
     def check(self, sample: dict) -> tuple[str | None, tuple]:
-        """Return (rejection reason or None, wheel speeds as a 4-tuple of floats)."""
+        """Return (rejection reason or None, signals): ``signals`` is the sample converted once for
+        the estimator, ``(stamp_ns, wheels, driveshaft_torque, steering_angle, yaw_rate,
+        longitudinal_acceleration, lateral_acceleration)`` with the wheel speeds a 4-tuple of
+        floats; ``()`` for a malformed sample."""
         try:
             stamp = int(sample['stamp_ns'])
-            wheels = tuple(map(float, sample['wheel_speed']))
+            wheels = _floats(sample['wheel_speed'])
             torque = float(sample['driveshaft_torque'])
             steer = float(sample['steering_angle'])
             yaw = float(sample['yaw_rate'])
-            float(sample['longitudinal_acceleration'])
-            float(sample['lateral_acceleration'])
+            acceleration = float(sample['longitudinal_acceleration'])
+            lateral = float(sample['lateral_acceleration'])
         except (KeyError, TypeError, ValueError):
             return 'malformed', ()
         if len(wheels) != 4:
             return 'malformed', ()
+        signals = (stamp, wheels, torque, steer, yaw, acceleration, lateral)
         if self.last_stamp_ns is not None and stamp <= self.last_stamp_ns:
-            return 'stamp_not_increasing', wheels
+            return 'stamp_not_increasing', signals
         self.last_stamp_ns = stamp
         isfinite = math.isfinite
         w0, w1, w2, w3 = wheels        # per sample at 100 Hz: unrolled, no generator per wheel
         if not (isfinite(w0) and isfinite(w1) and isfinite(w2) and isfinite(w3)):
-            return 'nan_wheel_speed', wheels
+            return 'nan_wheel_speed', signals
         if not isfinite(torque):
-            return 'nan_torque', wheels
+            return 'nan_torque', signals
         if not (isfinite(steer) and isfinite(yaw)):
-            return 'nan_steering_or_yaw', wheels
+            return 'nan_steering_or_yaw', signals
         if self.last_wheels is not None:
             dt = (stamp - self.last_accepted_ns) * 1e-9
             limit = self.max_wheel_acceleration * dt
@@ -58,8 +64,19 @@ class SignalValidator:
             if abs(w0 - v0) > limit or abs(w1 - v1) > limit or abs(w2 - v2) > limit or abs(w3 - v3) > limit:
                 self.consecutive_spikes += 1
                 if self.consecutive_spikes < self.spike_reset_samples:
-                    return 'wheel_speed_spike', wheels
+                    return 'wheel_speed_spike', signals
         self.consecutive_spikes = 0
         self.last_wheels = wheels
         self.last_accepted_ns = stamp
-        return None, wheels
+        return None, signals
+
+
+_FLOAT64 = np.dtype(np.float64)
+
+
+def _floats(values) -> tuple:
+    """``tuple(map(float, values))``; a float64 numpy array (what friction_io.cdr decodes) through
+    ``tolist``, which gives the same floats without a numpy scalar per element."""
+    if type(values) is np.ndarray and values.dtype is _FLOAT64 and values.ndim == 1:
+        return tuple(values.tolist())
+    return tuple(map(float, values))
