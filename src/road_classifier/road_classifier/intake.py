@@ -70,6 +70,16 @@ NOISE_RATIO_HIGH = 1.35     # std factor above which the sensor is noisier than 
 NOISE_RATIO_LOW = 0.75      # ... below which it is cleaner than trained
 
 
+def _squared_distance(r: list, inverse: list) -> float:
+    """rᵀ A r for a vector r and a matrix A given as lists of floats, summed as numpy.einsum
+    sums 'i,ij,j': over i then j, each term (r_i A_ij) r_j, from 0 (equal bit for bit)."""
+    total = 0.0
+    for r_i, row in zip(r, inverse):
+        for A_ij, r_j in zip(row, r):
+            total += r_i * A_ij * r_j
+    return total
+
+
 class NoiseWatch:
     """Road-sensor noise measured on line against the trained regions, as a factor on their
     standard deviation (1: as calibrated; the simulator's ``road_sensor.noise_scale``).
@@ -90,6 +100,12 @@ class NoiseWatch:
         covariances = np.asarray(covariances, dtype=float)
         self.inverse = np.linalg.inv(covariances)                       # (C, d, d)
         self.component_type = np.asarray(component_type)
+        # each trained type's components and their inverse covariances, as Python floats:
+        # a distance is a few products, cheaper than the array calls it would take
+        self._components = {}
+        for road_type in np.unique(self.component_type).tolist():
+            comps = np.flatnonzero(self.component_type == road_type).tolist()
+            self._components[road_type] = [(c, self.inverse[c].tolist()) for c in comps]
         self.recent: deque = deque(maxlen=window)
         self._sorted: list = []            # the same values, in order
         self._ratio: float | None = 1.0
@@ -102,10 +118,11 @@ class NoiseWatch:
     def add(self, road_type: int, means: np.ndarray, y: np.ndarray) -> None:
         """One classified measurement y (d,): the best particle's road type (0: clutter, not
         counted) and the weighted region means (C, d) of this step."""
-        comps = np.flatnonzero(self.component_type == road_type)
-        if road_type > 0 and comps.size:          # a type born on line has no calibration
-            r = y - means[comps]                                          # (K, d)
-            distance = float(np.min(np.einsum('ki,kij,kj->k', r, self.inverse[comps], r)))
+        trained = self._components.get(road_type)    # None: clutter, or a type born on line
+        if trained is not None:                     # (which has no calibration)
+            values = np.asarray(y, dtype=float).tolist()
+            distance = min(_squared_distance([v - m for v, m in zip(values, means[c].tolist())],
+                                             inverse) for c, inverse in trained)
             if len(self.recent) == self.recent.maxlen:     # the oldest leaves the window
                 del self._sorted[bisect.bisect_left(self._sorted, self.recent[0])]
             self.recent.append(distance)

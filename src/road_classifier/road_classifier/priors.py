@@ -65,6 +65,8 @@ class GammaPrior:
         self.floor = float(floor)
         self.floor_share = self.floor / n_types
         self.keep = 1.0 - self.floor
+        # as 0-d arrays for the step (a ufunc converts a Python float on every call)
+        self._floor_share, self._keep = np.array(self.floor_share), np.array(self.keep)
         self.rate = self.time_per_step / self.scale      # the Gamma normaliser cancels
         self._table = self._exp_table() if self.shape == 1.0 else None
         self._type_ids = np.arange(1, n_types + 1)[:, None]               # (T, 1)
@@ -92,7 +94,7 @@ class GammaPrior:
             return self._log_prior_rows(np.ascontiguousarray(last), step)
         last = last.T                                                        # (T, n)
         if self.shape == 1.0:                 # -Δ_j / b up to a constant, which cancels
-            top = last.max(axis=0)
+            top = np.maximum.reduce(last, axis=0)
             if self.floor != 0.0 and self._table is not None:
                 density = self._table.take(top - last, mode='clip')         # exp((last - top) rate)
             else:
@@ -105,10 +107,10 @@ class GammaPrior:
             return (logp - logsumexp(logp, axis=0)).T
         if self.shape != 1.0 or self._table is None:
             density = np.exp(logp, out=logp)
-        scale = density.sum(axis=0)             # left to right over at most 8 types, as by rows
-        np.divide(self.keep, scale, out=scale)
+        scale = np.add.reduce(density, axis=0)  # left to right over at most 8 types, as by rows
+        np.divide(self._keep, scale, out=scale)
         density *= scale
-        density += self.floor_share
+        density += self._floor_share
         return np.log(density, out=density).T                               # (n, T)
 
     def _log_prior_rows(self, last: np.ndarray, step: int) -> np.ndarray:

@@ -117,7 +117,7 @@ class RBMCDAFilter:
             births.reset_slots(rows, births.C + slots, self.regions, noise, self.noise_state)
         self.k = 0
         self.log_evidence = 0.0
-        self.ring = np.zeros((n, self.lag + 1), dtype=np.uint8)   # last lag+1 associations
+        self.ring = np.zeros((self.lag + 1, n), dtype=np.uint8)   # last lag+1 associations
         self._ancestry: list[np.ndarray] = []      # per step (ancestors, associations), offline
         self._log_comp_weight = model.log_component_weight()
         self._log_clutter = model.log_clutter()
@@ -134,7 +134,12 @@ class RBMCDAFilter:
         # along the leading axis (one pass over contiguous rows); row 0, clutter, is constant
         self._log_joint = np.empty((C + 1, n))
         self._log_joint[0] = self._log_clutter
+        self._comp_joint = self._log_joint[1:]
+        self._comp_weight_rows = np.repeat(self._comp_weight_col, n, axis=1)   # (C, N)
         self._joint = np.empty((C + 1, n))
+        self._top, self._norm, self._log_norm = np.empty(n), np.empty(n), np.empty(n)
+        # component index of each choice (clutter -1): of the drawn choices, one take
+        self._choice_component = np.arange(-1, C)
         self._cdf = np.empty((C, n))
         self._below = np.empty((C, n), dtype=bool)
         self._count_dtype = np.uint8 if C < 255 else np.int64
@@ -240,8 +245,9 @@ class RBMCDAFilter:
         return self._commit(proposal, summaries)
 
     def _predictive(self, y):
-        """Steps 1-2 on the committed particles: (choice probabilities (C+1, N), log Z (N,))."""
-        n, k, C = self.n, self.k, self._C
+        """Steps 1-2 on the committed particles: (choice probabilities (C+1, N), log Z (N,)),
+        both in scratch arrays valid until the next step."""
+        n, k = self.n, self.k
         log_lik = self.regions.log_likelihood(y, self.noise_state)           # (C, N)
         log_type_prior = self.prior.log_prior(self.prior_state, k, n)          # (N,T)
         if self.births is not None:
@@ -249,18 +255,18 @@ class RBMCDAFilter:
         if self._comp_index is not None:
             log_type_prior = log_type_prior[:, self._comp_index]
         log_joint = self._log_joint                               # (C+1, N), row 0 clutter
-        comp = log_joint[1:]
+        comp = self._comp_joint
         np.add(log_lik, log_type_prior.T, out=comp)
-        np.add(comp, self._comp_weight_col, out=comp)
+        np.add(comp, self._comp_weight_rows, out=comp)
         if self.births is not None:
             self.births.birth_choices(comp, log_lik)      # free slots: the birth hypothesis
-        top = log_joint.max(axis=0)                  # log-sum-exp, exp kept for reuse
+        top = np.maximum.reduce(log_joint, axis=0, out=self._top)   # log-sum-exp, exp kept
         joint = np.subtract(log_joint, top, out=self._joint)
         np.exp(joint, out=joint)
         norm = np.ascontiguousarray(joint.T).sum(axis=1) if self._rowwise_norm \
-            else joint.sum(axis=0)
+            else np.add.reduce(joint, axis=0, out=self._norm)
         choice_prob = np.divide(joint, norm, out=joint)                       # (C+1, N)
-        log_norm = np.log(norm)
+        log_norm = np.log(norm, out=self._log_norm)
         log_norm += top                                                       # (N,)
         return choice_prob, log_norm
 
@@ -272,13 +278,15 @@ class RBMCDAFilter:
         # log p(y_k | y_1:k-1) = log Σ w_i Z_i: the previous normalised weights, before any
         # resampling (in either order; its estimate does not depend on the resampling draw)
         logw = np.add(self.logw, log_norm)
-        np.fmax(logw, -np.inf, out=logw)                                      # NaN -> -inf
-        top = logw.max()
+        top = np.maximum.reduce(logw)
+        if math.isnan(top):                # a NaN weight becomes -inf (fmax leaves the rest)
+            np.fmax(logw, -np.inf, out=logw)
+            top = np.maximum.reduce(logw)
         if not math.isfinite(top):
             raise FilterError('no particle can explain the measurement (every weight is zero)')
         weights = np.subtract(logw, top)
         np.exp(weights, out=weights)
-        total = weights.sum()
+        total = np.add.reduce(weights)
         step_log_likelihood = float(top + math.log(total))
         if not math.isfinite(step_log_likelihood):
             raise FilterError(f'log predictive likelihood {step_log_likelihood}')
@@ -318,11 +326,15 @@ class RBMCDAFilter:
         choice = np.add.reduce(below.view(np.uint8), axis=0, dtype=self._count_dtype)
         types = self._choice_type.take(choice)
 
-        chosen = below[0]                                     # non-clutter particles
-        component = choice[chosen].astype(np.int64) - 1
-        target = self.regions.columns(self._identity[chosen], component)   # after the step
-        source = target if not resampled else self.regions.columns(ancestors[chosen], component)
-        update = self.regions.propose(source, y, self.noise_state)
+        rows = below[0].nonzero()[0]                          # non-clutter particles
+        component = self._choice_component.take(choice.take(rows))
+        target = self.regions.columns(rows, component)                     # after the step
+        if resampled:                                   # the columns as they are, to update
+            parents = ancestors.take(rows)
+            source = self.regions.columns(parents, component)
+        else:
+            parents, source = rows, target
+        update = self.regions.propose(source, parents, component, y, self.noise_state)
         if not summaries:
             marginal = None
         elif self.births is None:
@@ -334,7 +346,7 @@ class RBMCDAFilter:
                                             ancestors if resampled and not self.adapted else None)
         return {'ancestors': ancestors, 'resampled': resampled, 'logw': logw, 'weights': weights,
                 'types': types, 'target': target, 'update': update,
-                'chosen': (self._identity[chosen], component),
+                'chosen': (rows, component),
                 'step_log_likelihood': step_log_likelihood, 'marginal': marginal}
 
     def _commit(self, p: dict, summaries: bool = True):
@@ -345,10 +357,10 @@ class RBMCDAFilter:
         target = p['target']
         self.regions.commit(ancestors if p['resampled'] else None, target, p['update'])
         if p['resampled']:
-            self.ring = self.ring[ancestors]
+            self.ring = self.ring[:, ancestors]
             self.prior_state = {key: v[ancestors] for key, v in self.prior_state.items()}
             self.noise_state = {key: v[ancestors] for key, v in self.noise_state.items()}
-        changes = p['update'][2]
+        changes = p['update'][1]
         if changes:
             rows, comps = p['chosen']
             if hasattr(self.noise, 'write_changes'):   # per-particle keys (sensor_scale.py)
@@ -365,7 +377,7 @@ class RBMCDAFilter:
         self.logw = p['logw']
         self._weights = weights = p['weights']
         self._ess = ess = effective_sample_size(weights)
-        self.ring[:, k % (self.lag + 1)] = types
+        self.ring[k % (self.lag + 1)] = types
         if self.keep_history:
             self._ancestry.append((ancestors, types.astype(np.uint8)))
         self.k = k + 1
@@ -378,11 +390,11 @@ class RBMCDAFilter:
         best = int(weights.argmax())         # the first of equal weights, as the fusion takes it
         smoothed = None
         if k >= self.lag:
-            smoothed = self._lagged_marginal(k - self.lag)
+            smoothed = self._lagged_marginal(k - self.lag, best)
         marginal = p['marginal']
         means = self.regions.weighted_means(weights)
         if self.births is None:
-            covariances = R if R.ndim == 3 else (weights @ R.reshape(n, -1)).reshape(R.shape[1:])
+            covariances = R if R.ndim == 3 else weights.dot(R.reshape(n, -1)).reshape(R.shape[1:])
             component_type = self.model.component_type.copy()
         else:
             means, covariances, component_type = self.births.outputs(means, R, weights,
@@ -395,11 +407,13 @@ class RBMCDAFilter:
             smoothed=smoothed, step_log_likelihood=p['step_log_likelihood'],
             log_evidence=self.log_evidence)
 
-    def _lagged_marginal(self, step: int) -> tuple:
-        """(step, fixed-lag marginal, best particle's association) of a step in the ring."""
-        lagged = self.ring[:, step % (self.lag + 1)]
-        return (step, fixed_lag_marginal(self._weights, lagged, self.n_types),
-                int(lagged[self._weights.argmax()]))
+    def _lagged_marginal(self, step: int, best: int | None = None) -> tuple:
+        """(step, fixed-lag marginal, best particle's association) of a step in the ring;
+        ``best`` the highest-weight particle when the caller has it."""
+        lagged = self.ring[step % (self.lag + 1)]
+        if best is None:
+            best = int(self._weights.argmax())
+        return (step, fixed_lag_marginal(self._weights, lagged, self.n_types), int(lagged[best]))
 
     def best_history(self) -> np.ndarray:
         """(k,) associations of the currently highest-weight particle over all steps, traced

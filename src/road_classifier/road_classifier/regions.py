@@ -18,7 +18,8 @@ Three representations, one interface (``log_likelihood``, ``propose``, ``commit`
   noise model.
 
 A step reads the committed arrays only (``log_likelihood`` into scratch, ``propose`` into new
-arrays); ``commit`` writes, so a failure in between leaves the regions as they were.
+arrays: the chosen columns gathered by one take and updated there); ``commit`` writes them back,
+so a failure in between leaves the regions as they were.
 """
 from __future__ import annotations
 
@@ -34,12 +35,26 @@ def _view(array: np.ndarray, shape: tuple) -> np.ndarray:
     return view
 
 
+class _Rows:
+    """Views of one buffer of :class:`EigenRegions`, made once: its blocks of d rows, (d, C*N)
+    each (m̃, p, ỹ - m̃ first, s last), the means and residuals also as (d*C, N) for the
+    operations with a per-component constant (a step then makes no view)."""
+
+    def __init__(self, buffer: np.ndarray, d: int, C: int, n: int):
+        self.state = buffer[:2 * d]                 # m̃ and p: what resampling copies
+        self.m, self.p, self.residual = (buffer[j * d:(j + 1) * d] for j in range(3))
+        self.s = buffer[-d:]
+        self.m2 = _view(self.m, (d * C, n))
+        self.residual2 = _view(self.residual, (d * C, n))
+
+
 class EigenRegions:
     """Fixed R: the filters in the eigenbasis of each component's R (see the module). Columns
     are component-major (C, N), so every operation with a per-component constant runs along
     the particles (long contiguous rows)."""
 
     may_fail_after_draw = False
+    blocks = 4          # d-row blocks of a buffer (ScaledEigenRegions: 5)
 
     def __init__(self, model, R: np.ndarray, n: int):
         d, C = model.dimension, model.n_components
@@ -47,20 +62,28 @@ class EigenRegions:
         self.q = model.process_noise
         r, U = np.linalg.eigh(R)                              # (C, d), (C, d, d)
         self.U = U
-        self._Ut = np.ascontiguousarray(np.swapaxes(U, 1, 2))
-        self._r = np.ascontiguousarray(r.T[:, :, None])                        # (d, C, 1)
-        self._r_plus_q = self._r + self.q                                       # (d, C, 1)
-        # two buffers (4d, C*N): the state, rotated means m̃ (d rows) and variances p along
-        # the eigenvectors (d rows), then the scratch of a step, s = p + q + r (d rows) and
-        # the residual ỹ - m̃ (d rows): one take gathers what an update needs. A resampling
-        # step writes the resampled state into the other buffer and swaps.
-        self._buffers = [np.empty((4 * d, C * n)), np.empty((4 * d, C * n))]
-        current = self._buffers[0]
+        self._r = np.ascontiguousarray(r.T.reshape(-1, 1))                # (d*C, 1), j-major
+        # r + q of every column: p + (r + q) is then one operation on contiguous rows
+        self._r_plus_q = np.repeat(self._r + self.q, n, axis=1).reshape(d, -1)
+        # ỹ = U_cᵀ y of every component as one (d*C, d) matrix product, j-major as the rows
+        self._Ut_rows = np.ascontiguousarray(U.transpose(2, 0, 1).reshape(d * C, d))
+        # two buffers (blocks * d, C*N): the state, rotated means m̃ (d rows) and variances p
+        # along the eigenvectors (d rows), then the scratch of a step, the residual ỹ - m̃
+        # (d rows) and s = p + q + r (d rows), with constants a subclass gathers in between:
+        # one take of the leading rows gathers what an update needs. A resampling step writes
+        # the resampled state into the other buffer and swaps.
+        self._buffers = [np.empty((self.blocks * d, C * n)) for _ in range(2)]
+        self._rows = [_Rows(buffer, d, C, n) for buffer in self._buffers]
+        current = self._rows[0]
         rotated = np.einsum('cji,cj->ic', U, model.means)          # (d, C): U_cᵀ m_c
-        current[:d] = np.broadcast_to(rotated[:, :, None], (d, C, n)).reshape(d, -1)
-        current[d:2 * d] = model.initial_mean_variance
-        self._half_d_log2pi = 0.5 * d * LOG_2PI
+        current.m2[...] = rotated.reshape(-1, 1)
+        current.p[...] = model.initial_mean_variance
+        # the constants of every step as 0-d arrays: a ufunc converts a Python float each call
+        self._q = np.array(self.q)
+        self._minus_half = np.array(-0.5)
+        self._half_d_log2pi = np.array(0.5 * d * LOG_2PI)
         self._work = (np.empty((d, C * n)), np.empty(C * n), np.empty(C * n))
+        self._log_lik = _view(self._work[2], (C, n))
 
     def columns(self, particles: np.ndarray, components: np.ndarray) -> np.ndarray:
         """Column index of each (particle, component)."""
@@ -68,81 +91,76 @@ class EigenRegions:
 
     def log_likelihood(self, y: np.ndarray, noise_state) -> np.ndarray:
         """(C, N) log N(y; m_c, P_c + q I + R_c) of every (component, particle) (into scratch)."""
-        d, n, C = self.d, self.n, self.C
-        buffer = self._buffers[0]
-        np.add(_view(buffer[d:2 * d], (d, C, n)), self._r_plus_q,
-               out=_view(buffer[2 * d:3 * d], (d, C, n)))
+        rows = self._rows[0]
+        np.add(rows.p, self._r_plus_q, out=rows.s)
         return self._log_likelihood_from_scratch(y)
 
     def _log_likelihood_from_scratch(self, y: np.ndarray) -> np.ndarray:
         """log N(y; m_c, S) with S = p + q + r already in the scratch rows (diagonal)."""
-        d, n, C = self.d, self.n, self.C
-        buffer = self._buffers[0]
-        s, residual = buffer[2 * d:3 * d], buffer[3 * d:]
-        y_rot = (self._Ut @ y).T                                          # (d, C)
-        np.subtract(y_rot[:, :, None], _view(buffer[:d], (d, C, n)), out=_view(residual, (d, C, n)))
+        rows = self._rows[0]
+        y_rot = self._Ut_rows.dot(y)                                      # (d*C,)
+        np.subtract(y_rot[:, None], rows.m2, out=rows.residual2)
         quad, total, log_lik = self._work             # preallocated: no page faults per step
-        np.multiply(residual, residual, out=quad)
-        np.divide(quad, s, out=quad)
-        np.copyto(total, quad[0])
-        np.copyto(log_lik, s[0])                      # det S, then its log
-        for j in range(1, d):
-            np.add(total, quad[j], out=total)
-            np.multiply(log_lik, s[j], out=log_lik)
+        np.multiply(rows.residual, rows.residual, out=quad)
+        np.divide(quad, rows.s, out=quad)
+        # reductions over the leading axis run over its rows in order: (q_0 + q_1) + q_2 ...
+        np.add.reduce(quad, axis=0, out=total)
+        np.multiply.reduce(rows.s, axis=0, out=log_lik)                   # det S, then its log
         np.log(log_lik, out=log_lik)
         log_lik += total
-        log_lik *= -0.5
+        log_lik *= self._minus_half
         log_lik -= self._half_d_log2pi
-        return _view(log_lik, (C, n))           # valid until the next call
+        return self._log_lik                    # (C, N), valid until the next call
 
-    def propose(self, source: np.ndarray, y, noise_state):
-        """Updated (m̃, p) of the columns ``source`` from the scratch of ``log_likelihood``."""
+    def propose(self, source: np.ndarray, particles: np.ndarray, components: np.ndarray, y,
+                noise_state):
+        """Updated (m̃, p) of the columns ``source`` (of ``particles``, ``components``) from the
+        scratch of ``log_likelihood``: ((2d, n) new m̃ then p, noise changes)."""
         d = self.d
-        m, p, s, residual = _view(self._buffers[0].take(source, axis=1), (4, d, len(source)))
-        p += self.q                                                       # predicted
+        block = self._buffers[0].take(source, axis=1)
+        m, p, residual, s = block[:d], block[d:2 * d], block[2 * d:3 * d], block[-d:]
+        p += self._q                                                      # predicted
         gain = np.divide(p, s)
         m += gain * residual
         p -= gain * p
-        return m, p, {}
+        return block[:2 * d], {}
 
     def commit(self, ancestors, target: np.ndarray, proposal) -> None:
         """Resample (``ancestors`` or None), predict every column, write the updated ones."""
         d, n, C = self.d, self.n, self.C
         if ancestors is not None:
-            old, new = self._buffers
-            np.take(old[:2 * d].reshape(-1, C, n), ancestors, axis=2,
-                    out=new[:2 * d].reshape(-1, C, n))
+            old, new = self._rows
+            np.take(_view(old.state, (2 * d, C, n)), ancestors, axis=2,
+                    out=_view(new.state, (2 * d, C, n)))
             self._buffers.reverse()
-        state = self._buffers[0]
-        p_all = state[d:2 * d]
+            self._rows.reverse()
+        rows = self._rows[0]
         if self.q > 0:
-            np.add(p_all, self.q, out=p_all)
-        m, p, _ = proposal
-        state[:d, target] = m
-        p_all[:, target] = p
+            np.add(rows.p, self._q, out=rows.p)
+        rows.state[:, target] = proposal[0]
 
     def reset(self, columns: np.ndarray, variance: float) -> None:
         """P = variance I in ``columns`` (a freed born-type slot, births.py); I commutes with
         every R, so the eigenbasis holds."""
-        self._buffers[0][self.d:2 * self.d, columns] = variance
+        self._rows[0].p[:, columns] = variance
 
     def weighted_means(self, weights: np.ndarray) -> np.ndarray:
         """(C, d) Σ_i w_i m_ic."""
-        d, n, C = self.d, self.n, self.C
-        rotated = _view(self._buffers[0][:d], (d, C, n)) @ weights                  # (d, C)
+        d, C = self.d, self.C
+        rotated = self._rows[0].m2.dot(weights).reshape(d, C)
         return np.einsum('cij,jc->ci', self.U, rotated)
 
     @property
     def m(self) -> np.ndarray:
         """(N, C, d) Kalman means of the region means."""
         d, n, C = self.d, self.n, self.C
-        return np.einsum('cij,jcn->nci', self.U, _view(self._buffers[0][:d], (d, C, n)))
+        return np.einsum('cij,jcn->nci', self.U, _view(self._rows[0].m, (d, C, n)))
 
     @property
     def P(self) -> np.ndarray:
         """(N, C, d, d) their covariances."""
         d, n, C = self.d, self.n, self.C
-        p = _view(self._buffers[0][d:2 * d], (d, C, n))
+        p = _view(self._rows[0].p, (d, C, n))
         return np.einsum('cij,jcn,ckj->ncik', self.U, p, self.U)
 
 
@@ -199,19 +217,19 @@ class FullRegions:
         log_lik -= self._half_d_log2pi
         return log_lik.reshape(self.n, self.C).T                          # (C, N) view
 
-    def propose(self, source: np.ndarray, y, noise_state):
-        d, C = self.d, self.C
+    def propose(self, source: np.ndarray, particles: np.ndarray, components: np.ndarray, y,
+                noise_state):
+        d = self.d
         m = self._state[:d].take(source, axis=1)
         P = self._state[d:].take(source, axis=1)
         if self.q > 0:
             P[::d + 1] += self.q                                              # predicted P
-        rows, comps = np.divmod(source, C)       # particle-major columns
-        m_new, P_new, changes = self.noise.update(noise_state, rows, comps, m,
+        m_new, P_new, changes = self.noise.update(noise_state, particles, components, m,
                                                   P.reshape(d, d, -1), y)
         P_new = P_new.reshape(d * d, -1)
         if not (np.isfinite(m_new).all() and np.isfinite(P_new).all()):
             raise FloatingPointError('the VB update gave non-finite values')
-        return m_new, P_new, changes
+        return (m_new, P_new), changes
 
     def commit(self, ancestors, target: np.ndarray, proposal) -> None:
         d, n, C = self.d, self.n, self.C
@@ -222,7 +240,7 @@ class FullRegions:
         if self.q > 0:
             diag = self._state[d::d + 1]
             np.add(diag, self.q, out=diag)
-        m, P, _ = proposal
+        (m, P), _ = proposal
         self._state[:d, target] = m
         self._state[d:, target] = P
 
@@ -250,31 +268,39 @@ class ScaledEigenRegions(EigenRegions):
     as with a fixed R (:class:`EigenRegions`), S = p + q + s_i r. The update (the scale's VB
     iterations) is the noise model's, in the same basis (``ScaledNoise.update_eigen``)."""
 
+    blocks = 5          # and r of every column (rows 3d..4d, before s), for the update's take
+
     def __init__(self, model, noise, n: int):
         super().__init__(model, noise.shape.R, n)       # R_c's eigenbasis and eigenvalues _r
         self.noise = noise
-        self._scaled_r = np.empty((self.d, self.C, n))
+        d, C = self.d, self.C
+        for buffer in self._buffers:
+            _view(buffer[3 * d:4 * d], (d * C, n))[...] = self._r
+        self._r_columns = _view(self._buffers[0][3 * d:4 * d], (d * C, n))   # never written
+        self._scaled_r = np.empty((d, C * n))
+        self._scaled_r2 = _view(self._scaled_r, (d * C, n))
 
     def log_likelihood(self, y: np.ndarray, noise_state) -> np.ndarray:
         if not self.noise.learn_scale:                     # s = 1: the fixed R's numbers
             return super().log_likelihood(y, noise_state)
-        d, n, C = self.d, self.n, self.C
-        s = _view(self._buffers[0][2 * d:3 * d], (d, C, n))
-        np.multiply(self._r, self.noise.scale(noise_state), out=self._scaled_r)   # s_i r
-        np.add(_view(self._buffers[0][d:2 * d], (d, C, n)), self._scaled_r, out=s)
+        rows = self._rows[0]
+        np.multiply(self._r_columns, self.noise.scale(noise_state), out=self._scaled_r2)  # s_i r
+        np.add(rows.p, self._scaled_r, out=rows.s)
         if self.q > 0:
-            np.add(s, self.q, out=s)
+            np.add(rows.s, self._q, out=rows.s)
         # the rest as a fixed R, with S = p + q + s_i r in the scratch
         return self._log_likelihood_from_scratch(y)
 
-    def propose(self, source: np.ndarray, y, noise_state):
+    def propose(self, source: np.ndarray, particles: np.ndarray, components: np.ndarray, y,
+                noise_state):
         if not self.noise.learn_scale:                     # s = 1: the fixed R's update
-            return super().propose(source, y, noise_state)
+            return super().propose(source, particles, components, y, noise_state)
         d = self.d
-        m, p, _, residual = _view(self._buffers[0].take(source, axis=1), (4, d, len(source)))
-        p += self.q                                                       # predicted
-        comps, rows = np.divmod(source, self.n)               # component-major columns
-        return self.noise.update_eigen(noise_state, rows, m, p, self._r[:, comps, 0], residual)
+        block = self._buffers[0][:4 * d].take(source, axis=1)
+        m, p, residual, r = block[:d], block[d:2 * d], block[2 * d:3 * d], block[3 * d:]
+        p += self._q                                                      # predicted
+        _, _, changes = self.noise.update_eigen(noise_state, particles, m, p, r, residual)
+        return block[:2 * d], changes
 
 
 def make_regions(model, noise, n: int):

@@ -10,7 +10,7 @@ import numpy as np
 
 def effective_sample_size(weights: np.ndarray) -> float:
     """ESS = 1 / sum(w_i^2) of normalised weights."""
-    return float(1.0 / (weights @ weights))
+    return float(1.0 / weights.dot(weights))
 
 
 def _inverse_cdf(weights: np.ndarray, positions: np.ndarray) -> np.ndarray:

@@ -136,6 +136,9 @@ class ScaledNoise:
         self.iterations = int(iterations)
         self.a0 = float(scale_prior_strength) * self.d / 2.0
         self.learn_scale = bool(learn_scale)
+        # update_eigen's constants as 0-d arrays (a ufunc converts a Python float each call)
+        self._constants = (np.array(self.rho), np.array(1.0), np.array(0.5))
+        self._half_d = np.array(0.5 * self.d)
 
     def initial_state(self, n: int) -> dict:
         state = self.shape.initial_state(n)
@@ -186,24 +189,35 @@ class ScaledNoise:
         there, so the Kalman update with R = s r (s = b/a) is elementwise: with c = p / r and
         w = s r / (p + s r) = 1 / (1 + c / s), m⁺ = m + (1 - w) e, p⁺ = w p, y - m⁺ = w e, and
         tr(R_c⁻¹ E) for E = (y - m⁺)(y - m⁺)ᵀ + P⁺ is Σ_j w_j (w_j e_j² / r_j + c_j). The
-        iterations of :meth:`update` (only b changes between them); returns (m⁺, p⁺, changes)
-        in that basis."""
-        a = self.rho * state['scale_shape'][rows] + 0.5 * self.d
-        b_pred = self.rho * state['scale_rate'][rows]
+        iterations of :meth:`update` (only b changes between them). In place: m and p become
+        m⁺ and p⁺ in that basis; returns (m⁺, p⁺, changes)."""
+        rho, one, half = self._constants
+        a = state['scale_shape'].take(rows)
+        a *= rho
+        a += self._half_d
+        b_pred = state['scale_rate'].take(rows)
+        b_pred *= rho
         b = b_pred
         c = p / r
         square = residual * residual
         square /= r
+        w = term = None
         for _ in range(self.iterations):
-            w = c * (a / b)
-            w += 1.0
+            w = np.multiply(c, a / b, out=w)
+            w += one
             np.reciprocal(w, out=w)
-            term = w * square
+            term = np.multiply(w, square, out=term)
             term += c
             term *= w
-            b = b_pred + 0.5 * np.add.reduce(term, axis=0)
+            b = np.add.reduce(term, axis=0)
+            b *= half
+            b += b_pred
         # the last Kalman update is the one with the scale before the last b
-        return m + (1.0 - w) * residual, w * p, {'scale_shape': a, 'scale_rate': b}
+        np.subtract(one, w, out=term)
+        term *= residual
+        m += term
+        p *= w
+        return m, p, {'scale_shape': a, 'scale_rate': b}
 
     def write_changes(self, state: dict, rows, comps, changes: dict) -> None:
         """Commit: the shape's keys per (particle, component), the scale's per particle (each

@@ -21,8 +21,8 @@ def association_marginal(weights: np.ndarray, choice_prob: np.ndarray,
                          indicator: np.ndarray | None) -> np.ndarray:
     """(T+1,) Σ_i w_i p_i(c), choice_prob (N, C+1) per particle over the choices (clutter
     first); ``indicator`` (C+1, T+1) sums components into types (None: one per type)."""
-    marginal = weights @ choice_prob
-    return marginal if indicator is None else marginal @ indicator
+    marginal = weights.dot(choice_prob)
+    return marginal if indicator is None else marginal.dot(indicator)
 
 
 def fixed_lag_marginal(weights: np.ndarray, associations: np.ndarray, n_types: int) -> np.ndarray:
