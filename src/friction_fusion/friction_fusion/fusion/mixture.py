@@ -202,13 +202,13 @@ def component_quantiles(level: float, weights, means, variances, floors, truncat
     starts, sizes = bounds[:-1], bounds[1:] - bounds[:-1]
     if not np.add.reduceat(positive, starts).all():
         raise ValueError('mixture has no positive weight')
-    out = means[starts] + stds[starts] * -ndtri_exp(math.log1p(-level) + log_mass[starts])
-    out = np.maximum(out, floors[starts])
+    # each component's own quantile, the answer for a mixture of one
+    alone = np.maximum(means + stds * -ndtri_exp(math.log1p(-level) + log_mass), floors)
+    out = alone[starts]
     for k in np.flatnonzero(sizes > 1):
         keep = np.flatnonzero(positive[bounds[k]:bounds[k + 1]]) + bounds[k]
         if keep.size == 1:
-            i = keep[0]
-            out[k] = max(means[i] + stds[i] * -float(ndtri_exp(math.log1p(-level) + log_mass[i])), floors[i])
+            out[k] = alone[keep[0]]
             continue
         out[k] = _truncated_quantile_of_one(level, weights[keep].tolist(), means[keep].tolist(),
                                             stds[keep].tolist(), floors[keep].tolist(),
