@@ -260,3 +260,54 @@ def test_a_deferred_input_waits_for_the_loops_next_wake_up_unless_needed(context
         assert order[-1] == ('slow', 7)
     finally:
         node.destroy_node()
+
+
+def test_the_wait_set_loop_runs_idle_work_when_nothing_is_ready_and_sleeps_without_it(context):
+    """friction_io.waitset idle work: while pending() says there is work, a look at the wait set
+    does not block and, finding nothing ready, runs one slice; without work the loop sleeps."""
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import UInt32
+
+    from friction_io.waitset import WaitSetExecutor
+    node = rclpy.create_node('waitset_idle', context=context)
+    try:
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        got, slices = [], []
+        node.create_subscription(UInt32, '/idle_probe', lambda m: got.append(m.data), qos)
+        publisher = node.create_publisher(UInt32, '/idle_probe', qos)
+        executor = WaitSetExecutor(context=context, check_period=60.0)
+        executor.add_node(node)
+        executor.add_idle_work(lambda: len(slices) < 5, lambda: slices.append(len(got)))
+        deadline = time.monotonic() + 10
+        while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        slices.clear()
+        start = time.monotonic()
+        for _ in range(5):
+            executor.spin_once(timeout_sec=5.0)
+        assert len(slices) == 5 and time.monotonic() - start < 4.0    # one slice a look, no sleep
+        start = time.monotonic()
+        executor.spin_once(timeout_sec=0.3)
+        assert len(slices) == 5 and time.monotonic() - start >= 0.25  # no work left: it slept
+        # a message is served before a slice: the look that finds it ready runs no slice
+        slices.clear()
+        publisher.publish(UInt32(data=1))
+        while not got and time.monotonic() < deadline:
+            before = len(slices)
+            executor.spin_once(timeout_sec=0.05)
+            if got:
+                assert len(slices) == before
+        assert got == [1]
+    finally:
+        node.destroy_node()
+
+
+def test_bench_graph_reads_the_machines_steal_time():
+    """bench_graph's ``machine`` figures: the hypervisor's steal from /proc/stat, never negative."""
+    from friction_fusion.bench_graph import _machine, machine_steal_s
+    first = machine_steal_s()
+    assert first >= 0.0
+    assert machine_steal_s() >= first
+    figures = _machine(first, 1.0)
+    assert 0.0 <= figures['steal_fraction'] <= 1.0 and figures['cpus'] >= 1 and len(figures['load_average']) == 3

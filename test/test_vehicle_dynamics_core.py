@@ -457,3 +457,77 @@ def test_an_ill_posed_window_is_a_counted_invalid_fit_not_an_exception():
                         (np.linspace(0.0, 0.05, 3), np.linspace(0.0, 0.3, 3))]:
         fit = fit_brush(slip, force, np.full(slip.size, 0.002), 0.004, 0.0, 0.001, 2.0, 0.1)
         assert not fit.identifiable and fit.reason == 'failed' and fit.mu_variance == float('inf')
+
+
+# --- a fit's result due a fixed data time after its window closed (pending_fit.py) -------------
+
+def _fit_outputs(delay: float, idle_slices: int = 0, seed: int = 1):
+    """A drive's longitudinal outputs at ``fit_result_delay`` = delay; ``idle_slices`` slices of
+    the pending fit computed after every sample, as the node's idle time would."""
+    rows = traction_drive(np.random.default_rng(seed), utilisations=(0.8, 0.85, 0.9, 0.15, 0.2),
+                          ratio=1.004, hold=1.0, cruise=1.5)
+    est = VehicleDynamicsEstimator.from_params({'fit_result_delay': delay})
+    outputs, ahead = [], 0
+    for row in rows:
+        outputs.extend(o for o in est.process(row) if o['source'] == SOURCE_LONGITUDINAL)
+        if idle_slices:
+            ahead += int(est.pending is not None and not est.pending.computed and est.pending.due_t > row['stamp_ns'] * 1e-9)
+            est.advance_pending_fit(idle_slices)
+    return est, outputs, ahead
+
+
+def test_a_fit_result_is_applied_its_delay_after_the_window_closed_with_the_same_numbers():
+    at_once, now, _ = _fit_outputs(0.0)
+    later, delayed, _ = _fit_outputs(0.25)
+    stamps = np.array([o['stamp_ns'] for o in now])
+    valid_now = [o for o in now if o['mu_valid']]
+    valid_later = [o for o in delayed if o['mu_valid']]
+    assert len(valid_now) >= 3 and len(valid_later) == len(valid_now)
+    assert at_once.counters['fits'] == later.counters['fits'] and at_once.counters['fits_valid'] == len(valid_now)
+    for a, b in zip(valid_now, valid_later):
+        # the same fit, bit for bit, named by the same data, on the first sample 0.25 s later
+        assert (a['mu'], a['mu_variance'], a['excitation_start_ns'], a['excitation_end_ns']) == (
+            b['mu'], b['mu_variance'], b['excitation_start_ns'], b['excitation_end_ns'])
+        assert b['stamp_ns'] == stamps[np.searchsorted(stamps, a['stamp_ns'] + 0.25e9)]
+    # the bounds of the episodes without a valid mu: the same ones, none lost to the delay
+    bounds = [(o['mu_lower_bound'], o['excitation_start_ns'], o['excitation_end_ns']) for o in now if o['mu_lower_bound_valid']]
+    assert len(bounds) >= 1
+    assert bounds == [(o['mu_lower_bound'], o['excitation_start_ns'], o['excitation_end_ns'])
+                      for o in delayed if o['mu_lower_bound_valid']]
+    assert (at_once.counters['lower_bounds'], at_once.counters['lower_bounds_superseded']) == (
+        later.counters['lower_bounds'], later.counters['lower_bounds_superseded'])
+
+
+def test_a_pending_fit_computed_in_idle_slices_gives_the_same_outputs():
+    _, plain, _ = _fit_outputs(0.25)
+    est, sliced, ahead = _fit_outputs(0.25, idle_slices=1)
+    assert ahead > 10                   # slices were computed on samples before the results were due
+    assert sliced == plain              # every field of every output, bit for bit (NaN-free fields compared)
+
+
+def test_a_pending_fit_that_raises_in_a_slice_raises_at_its_due_time():
+    from vehicle_dynamics_estimator.pending_fit import PendingFit
+
+    def failing():
+        yield
+        raise ArithmeticError('slice 2')
+    pending = PendingFit(failing(), 1.0, 1.25, (0, 0), 0.0)
+    assert pending.advance(1) and not pending.advance(1)       # computed: the error is kept
+    assert not pending.due(1.2) and pending.due(1.25) and pending.due(0.5)   # (time went back: due)
+    with pytest.raises(ArithmeticError, match='slice 2'):
+        pending.finish()
+
+
+def test_the_brush_fit_in_slices_is_the_fit_at_once():
+    from vehicle_dynamics_estimator.brush_fit import fit_brush_steps
+    from vehicle_dynamics_estimator.stepwise import SlicedTask
+    rng = np.random.default_rng(4)
+    slip = np.concatenate([rng.uniform(0.0, 0.002, 200), np.linspace(0.0, 0.06, 300)])
+    force = brush_force(slip, 0.9, 22.0) + rng.normal(0, 0.004, slip.size)
+    args = (slip + rng.normal(0, 0.0005, slip.size), force, np.full(slip.size, 0.0005),
+            np.full(slip.size, 0.004), 0.0, 0.001, 2.0, 0.005)
+    task = SlicedTask(fit_brush_steps(*args))
+    while not task.advance(1):
+        pass
+    assert task.units >= 10                      # grid rows, fit iterations, profile refits
+    assert task.result == fit_brush(*args) and task.result.identifiable

@@ -16,7 +16,12 @@ JSON line with
   process's own; ``graph_cpu_by_thread_s`` the same per process and thread name (``MainThread``
   runs the Python callbacks, the others are the middleware's);
 - ``rss_mb``: resident memory of each process sampled every ``--rss-every`` seconds (first, last,
-  max), to show it stays flat over a long drive.
+  max), to show it stays flat over a long drive;
+- ``machine``: what the machine gave meanwhile: ``steal_s``, the CPU time the hypervisor gave
+  other guests while this one's CPUs wanted to run (``/proc/stat``, all CPUs), and
+  ``steal_fraction`` of the run's CPU capacity (wall time x CPUs); ``load_average`` at the end.
+  On a virtual machine a callback's wall time includes the steal that fell into it, so
+  latencies of runs with different steal are not comparable.
 
 ``--executor`` runs the nodes on another executor (friction_io.spin), to compare them.
 """
@@ -212,6 +217,7 @@ def run(messages, args, procs) -> dict:
         cpu_start = {name: cpu_s(proc.pid) for name, proc in procs.items()}
         threads_start = {name: thread_cpu_s(proc.pid) for name, proc in procs.items()}
         own_start = _own_cpu_s()
+        steal_start = machine_steal_s()
         t0_bag, t0 = messages[0][2], time.monotonic()
         next_rss = t0
         road_sent = 0
@@ -244,6 +250,7 @@ def run(messages, args, procs) -> dict:
         threads = {name: _thread_delta(thread_cpu_s(proc.pid), threads_start[name])
                    for name, proc in procs.items()}
         own = _own_cpu_s() - own_start
+        machine = _machine(steal_start, time.monotonic() - t0)
         for name, proc in procs.items():
             rss[name].append(rss_mb(proc.pid))
     finally:
@@ -264,10 +271,28 @@ def run(messages, args, procs) -> dict:
         'lost': len(sent_at) - len(latency), 'wall_s': round(wall, 3),
         'messages_per_s': round(len(messages) / wall, 1),
         'latency_ms': {'p50': _pct(lat, 50), 'p99': _pct(lat, 99), 'max': _pct(lat, 100)},
+        'machine': machine,
         '_latencies': answered,
         'rss_mb': {name: {'first': round(v[0], 1), 'last': round(v[-1], 1), 'max': round(max(v), 1),
                           'samples': len(v)} for name, v in rss.items() if v},
     }
+
+
+def machine_steal_s() -> float:
+    """CPU seconds stolen by the hypervisor so far, all CPUs (``/proc/stat``); NaN if unknown."""
+    try:
+        with open('/proc/stat') as stat:
+            fields = stat.readline().split()
+        return int(fields[8]) / os.sysconf('SC_CLK_TCK') if fields[0] == 'cpu' and len(fields) > 8 else float('nan')
+    except (OSError, ValueError):
+        return float('nan')
+
+
+def _machine(steal_start: float, wall: float) -> dict:
+    steal = machine_steal_s() - steal_start
+    capacity = wall * (os.cpu_count() or 1)
+    return {'steal_s': round(steal, 2), 'steal_fraction': round(steal / capacity, 3) if capacity > 0 else None,
+            'cpus': os.cpu_count(), 'load_average': [round(v, 2) for v in os.getloadavg()]}
 
 
 def _thread_delta(now: dict, start: dict) -> dict:

@@ -15,6 +15,10 @@ to the fusion only at the next road step, so it is taken in the loop's other wak
 measurement, a timer) and at least every ``estimator_node.chassis_batch_period`` (0.05 s), and
 at once while the fusion holds a road step for it (friction_io.waitset, deferred inputs). The
 estimates are the same; /friction/tyre reaches outside observers up to that period later.
+
+A brush fit, whose result is due ``estimator_node.fit_result_delay`` after its window closed, is
+computed in the loop's idle time meanwhile (vehicle_dynamics_estimator.pending_fit), so it
+no longer holds up the road measurements that arrive while it runs.
 """
 from __future__ import annotations
 
@@ -50,8 +54,9 @@ def make_nodes(handover):
     return nodes
 
 
-def defer_chassis(executor, nodes) -> None:
-    """The wait-set loop takes /vehicle/chassis deferred (module doc); other executors as they are."""
+def configure_loop(executor, nodes) -> None:
+    """The wait-set loop takes /vehicle/chassis deferred and computes the estimator's pending fit
+    in its idle time (module doc); other executors as they are."""
     from friction_io.waitset import WaitSetExecutor
 
     from .fusion_node import FusionNode
@@ -61,6 +66,7 @@ def defer_chassis(executor, nodes) -> None:
     period = estimator.get_parameter('chassis_batch_period').value
     if isinstance(executor, WaitSetExecutor) and period > 0:
         executor.defer('/vehicle/chassis', period, needed=fusion.waiting_for_tyres)
+    estimator.use_idle_time(executor)
 
 
 def main(args=None) -> int:
@@ -74,7 +80,7 @@ def main(args=None) -> int:
     nodes = []
     try:
         nodes = make_nodes(Handover(HANDED_OVER))
-        spin(*nodes, configure=lambda executor: defer_chassis(executor, nodes))
+        spin(*nodes, configure=lambda executor: configure_loop(executor, nodes))
         # (returns on SIGINT/SIGTERM with the publishers still up)
         for node in nodes:
             if isinstance(node, ClassifierNode):

@@ -29,6 +29,11 @@ at the latest ``period`` seconds after its last drain; while its ``needed()`` sa
 waits for it (the fusion holding a road step until the tyre stream reaches its stamp), it is in
 the wait set as any other. At 120 input messages per second, one wake-up per message was most of
 the composed graph's CPU: each one ran its callbacks from cold caches.
+**Idle work** (:meth:`WaitSetExecutor.add_idle_work`): work that has a due time of its own in the
+data and may be done earlier when the loop has nothing else to do (the estimator's pending brush
+fit, vehicle_dynamics_estimator.pending_fit). While some is pending the loop does not sleep: it
+looks at the wait set without blocking and, when nothing is ready, runs one slice (about 1 ms),
+so a message that arrives meanwhile waits at most a slice.
 Clients (whose responses complete futures) are not served: :meth:`add_node` refuses a node with
 one. Shutdown of the context (SIGINT, SIGTERM, ``rclpy.shutdown``) ends :meth:`spin` with
 ``ExternalShutdownException``, as rclpy's executors do.
@@ -56,6 +61,12 @@ class WaitSetExecutor:
         self._deferred_topics: dict = {}          # topic -> (period s, needed() or None)
         self._deferred: list = []                  # [(subscription, with_info, period, needed)]
         self._next_drain = 0.0
+        self._idle: list = []                      # [(pending() -> bool, run_slice())]
+
+    def add_idle_work(self, pending, run_slice) -> None:
+        """Run ``run_slice()`` whenever a look at the wait set finds nothing ready and
+        ``pending()`` says there is work (module doc)."""
+        self._idle.append((pending, run_slice))
 
     def defer(self, topic: str, period: float, needed=None) -> None:
         """Take ``topic``'s messages in the loop's other wake-ups and at least every ``period``
@@ -104,6 +115,9 @@ class WaitSetExecutor:
         timeout_ns = int(max(wake_at - time.monotonic(), 0.0) * 1e9)
         if timeout_sec is not None:
             timeout_ns = min(timeout_ns, int(timeout_sec * 1e9))
+        idle = [run for pending, run in self._idle if pending()]
+        if idle:
+            timeout_ns = 0
         wait_set, (subscriptions, timers, _) = self._wait_set, self._plan
         wait_set.clear_entities()
         try:
@@ -125,24 +139,27 @@ class WaitSetExecutor:
         try:
             if self._deferred:
                 self._drain_deferred()
-            self._run_ready(wait_set, subscriptions, timers)
+            if not self._run_ready(wait_set, subscriptions, timers) and idle:
+                idle[0]()
         except Exception:
             if self.context.ok():
                 raise
             # shut down (SIGINT, SIGTERM) in the middle of a callback: its publishers are gone
 
-    def _run_ready(self, wait_set, subscriptions, timers) -> None:
-        ready = wait_set.get_ready_entities('timer')
-        if ready:
+    def _run_ready(self, wait_set, subscriptions, timers) -> bool:
+        """Fire the ready timers and take the ready subscriptions' messages; whether any was ready."""
+        timers_ready = wait_set.get_ready_entities('timer')
+        if timers_ready:
             for timer in timers:
-                if timer.handle.pointer in ready and timer.handle.is_timer_ready():
+                if timer.handle.pointer in timers_ready and timer.handle.is_timer_ready():
                     timer.handle.call_timer()
                     timer.callback()
         ready = wait_set.get_ready_entities('subscription')
         if ready:
             for sub, with_info in subscriptions:
                 if sub.handle.pointer in ready and not self._take_queued(sub, with_info):
-                    return
+                    break
+        return bool(timers_ready or ready)
 
     def _drain_deferred(self) -> None:
         """Every queued message of each deferred input (at most ``max_batch`` each), in order."""

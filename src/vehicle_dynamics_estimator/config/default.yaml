@@ -44,6 +44,7 @@ estimator_node:
     fit_min_samples: 60   # [samples] fewest samples an episode-end fit uses
     fit_min_speed: 3.0   # [m/s] slowest ground speed whose samples enter a fit
     episode_gap: 0.5   # [s] time without a traction sample near the peak force that ends an excitation episode
+    fit_result_delay: 0.25   # [s] a fit's result is applied this long after its window closed, computed meanwhile when the node is idle; 0: on the sample that closes the window
     episode_end_ratio: 0.7   # [-] a traction sample above this fraction of the window peak force keeps the episode going
     fit_force_span: 0.5   # [-] a window must reach down to this fraction of its peak force: it has to show the curve
     excitation_force_ratio: 0.5   # [-] samples of a fit window above this fraction of its peak force are the excitation that identifies mu (its stamps: excitation_start_ns, excitation_end_ns)

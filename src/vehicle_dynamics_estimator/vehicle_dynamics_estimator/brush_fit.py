@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .combined_slip import longitudinal_share
-from .trust_region import least_squares_bounded
+from .stepwise import Steps, run_to_end
+from .trust_region import least_squares_bounded_steps
 
 FIT_REJECTIONS = ('failed', 'no_force_span', 'mu_at_bound', 'variance', 'stiffness_undetermined', 'saturated_plateau',
                   'misfit', 'profile_low', 'profile_high')
@@ -194,10 +195,19 @@ class BrushFit:
 
 
 def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_prior_std: float,
-              mu_upper: float, mu_relative_std_max: float, stiffness_guess: float = 20.0,
-              stiffness_relative_std_max: float = 0.3, saturated_fraction_max: float = 0.1,
-              force_span: float = 0.5, residual_scale_max: float = 1.5, lateral=None) -> BrushFit:
-    """Fit (mu, C, delta) to one window; decide identifiability from mu's variance.
+              mu_upper: float, mu_relative_std_max: float, **options) -> BrushFit:
+    """:func:`fit_brush_steps` run at once: the BrushFit of one window."""
+    return run_to_end(fit_brush_steps(slip, force, slip_noise, force_noise, offset_prior, offset_prior_std,
+                                      mu_upper, mu_relative_std_max, **options))
+
+
+def fit_brush_steps(slip, force, slip_noise, force_noise, offset_prior: float, offset_prior_std: float,
+                    mu_upper: float, mu_relative_std_max: float, stiffness_guess: float = 20.0,
+                    stiffness_relative_std_max: float = 0.3, saturated_fraction_max: float = 0.1,
+                    force_span: float = 0.5, residual_scale_max: float = 1.5, lateral=None) -> Steps:
+    """Fit (mu, C, delta) to one window; decide identifiability from mu's variance. A computation
+    in slices (stepwise.py): it yields after each row of the start grid and after each evaluation
+    of the trust-region fit and of the two profile refits, and returns the BrushFit.
 
     Both coordinates are noisy: the slip carries the wheel-speed noise (``slip_noise`` per sample,
     large at low speed), the force the torque noise and model error (``force_noise``, per sample
@@ -244,12 +254,13 @@ def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_
     # point of a coarse grid (mu from just above the peak force to the bound, C log-spaced)
     mu_grid = np.unique(np.clip(mu_lower * np.array([1.02, 1.1, 1.25, 1.5, 2.0, 3.0, 5.0]), 0.05, mu_upper))
     c_grid = np.append(np.geomspace(2.0, 100.0, 12), stiffness_guess)
-    x0 = grid_start(cost, mu_grid, c_grid, offset_prior)
+    x0 = yield from grid_start_steps(cost, mu_grid, c_grid, offset_prior)
     if x0 is None:
         return BrushFit(nan, nan, nan, float('inf'), float('inf'), n, False, 'failed')
     x0 = np.clip(x0, lower + 1e-9, upper - 1e-9)
     try:
-        best = least_squares_bounded(residuals, jacobian, x0, lower, upper, x_scale=[0.1, 5.0, 0.002], max_nfev=200)
+        best = yield from least_squares_bounded_steps(residuals, jacobian, x0, lower, upper,
+                                                      x_scale=[0.1, 5.0, 0.002], max_nfev=200)
     except (ValueError, np.linalg.LinAlgError):
         return BrushFit(nan, nan, nan, float('inf'), float('inf'), n, False, 'failed')
     mu, c, delta = (float(v) for v in best.x)
@@ -288,8 +299,8 @@ def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_
         reason = 'misfit'            # residuals too wide or correlated: e.g. two surfaces in one window
     rise_low = rise_high = float('nan')
     if not reason:
-        rise_low, rise_high = profile_rises(cost, best.cost, lower, upper, mu, delta, mu_lower,
-                                            2.0 * mu_relative_std_max * mu, scale, c_grid)
+        rise_low, rise_high = yield from profile_rises_steps(cost, best.cost, lower, upper, mu, delta, mu_lower,
+                                                             2.0 * mu_relative_std_max * mu, scale, c_grid)
         if rise_low < 4.0:
             reason = 'profile_low'
         elif rise_high < 4.0:
@@ -300,7 +311,16 @@ def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_
 def grid_start(cost: BrushCost, mu_grid, c_grid, delta):
     """(mu, C, delta) of the lowest cost on the grid mu_grid x c_grid (the first of equal ones, mu
     before C, as a loop over mu then C would pick); None when no cost is finite."""
-    costs = cost.grid_costs(mu_grid, c_grid, delta)
+    return run_to_end(grid_start_steps(cost, mu_grid, c_grid, delta))
+
+
+def grid_start_steps(cost: BrushCost, mu_grid, c_grid, delta) -> Steps:
+    """:func:`grid_start` in slices (stepwise.py): it yields after each mu's row of costs."""
+    rows = []
+    for mu in mu_grid:
+        rows.append(cost.grid_costs([mu], c_grid, delta)[0])
+        yield
+    costs = np.array(rows)
     finite = costs < np.inf                  # the loop's `cost < best_cost` from best_cost = inf
     if not np.any(finite):
         return None
@@ -308,8 +328,9 @@ def grid_start(cost: BrushCost, mu_grid, c_grid, delta):
     return mu_grid[i], c_grid[j], delta
 
 
-def profile_rises(cost: BrushCost, best_cost, lower, upper, mu, delta, mu_lower, step, scale, c_grid):
-    """Cost rise (in sigma^2) when mu is held at mu - step and at mu + step and C, delta refitted.
+def profile_rises_steps(cost: BrushCost, best_cost, lower, upper, mu, delta, mu_lower, step, scale, c_grid) -> Steps:
+    """Cost rise (in sigma^2) when mu is held at mu - step and at mu + step and C, delta refitted:
+    in slices (stepwise.py), the two refits' evaluations; returns (rise low, rise high).
 
     The variance is a local (linearised) figure at the optimum; this checks it over a finite
     step. A rise under 4 (2 sigma) means the data do not exclude that mu. A held mu below the
@@ -331,8 +352,9 @@ def profile_rises(cost: BrushCost, best_cost, lower, upper, mu, delta, mu_lower,
         def held_jacobian(theta2, mu_test=mu_test):
             return cost.jacobian((mu_test, theta2[0], theta2[1]), mu_held=True)
         c0 = _profile_start(cost, mu_test, c_grid, delta)
-        res = least_squares_bounded(held, held_jacobian, np.clip([c0, delta], lower[1:] + 1e-9, upper[1:] - 1e-9),
-                                    lower[1:], upper[1:], x_scale=[5.0, 0.002], max_nfev=100)
+        start = np.clip([c0, delta], lower[1:] + 1e-9, upper[1:] - 1e-9)
+        res = yield from least_squares_bounded_steps(held, held_jacobian, start, lower[1:], upper[1:],
+                                                     x_scale=[5.0, 0.002], max_nfev=100)
         rises.append((2.0 * res.cost - 2.0 * best_cost) / scale)
     return rises[0], rises[1]
 

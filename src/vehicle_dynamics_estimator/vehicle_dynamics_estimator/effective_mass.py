@@ -129,8 +129,8 @@ class EffectiveMassFilter:
         return configured_load * (self.mass / self.prior_mass)
 
     def mu_variance(self, mu: float, fit_variance: float) -> float:
-        """Variance of a fitted mu including the effective mass's relative uncertainty."""
-        return fit_variance + mu * mu * self.relative_variance
+        """Variance of a fitted mu including the effective mass's relative uncertainty now."""
+        return mu_variance_with_mass(mu, fit_variance, self.relative_variance)
 
     @property
     def rolling_force(self) -> float:
@@ -194,6 +194,12 @@ class EffectiveMassFilter:
         self.counters['effective_mass_updates'] += 1
         if not self.converged and self._relative_std() <= self.converged_std:
             self.converged = True
+
+
+def mu_variance_with_mass(mu: float, fit_variance: float, mass_relative_variance: float) -> float:
+    """Variance of a fitted mu including an effective mass's relative variance: F_norm, hence
+    mu, scales with 1 / M."""
+    return fit_variance + mu * mu * mass_relative_variance
 
 
 def effective_mass_filter(vehicle, params: dict, counters: dict | None = None) -> EffectiveMassFilter:

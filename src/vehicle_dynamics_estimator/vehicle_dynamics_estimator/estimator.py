@@ -28,15 +28,16 @@ from collections import deque
 import numpy as np
 
 from . import condition as cond
-from .brush_fit import FIT_REJECTIONS, BrushFit, fit_brush
+from .brush_fit import FIT_REJECTIONS, BrushFit, fit_brush_steps
 from .combined_slip import curve_geometry_slip, lateral_gate, lateral_utilisation
 from .condition import ConditionClassifier
-from .effective_mass import effective_mass_filter
+from .effective_mass import effective_mass_filter, mu_variance_with_mass
 from .identification import LoadTransfer, RadiusRatioFilter, SpeedAccelerationFilter, front_slip, normalized_force
 from .lateral import LateralEstimator
 from .lower_bound import ExcitationBound
 from .noise import NoiseMonitor
 from .params import resolve, vehicle_parameters
+from .pending_fit import PendingFit
 from .signals import REJECTION_REASONS, SignalValidator
 from .slip_stiffness import SlipStiffnessFilter
 
@@ -91,6 +92,9 @@ class VehicleDynamicsEstimator:
         self.mu = NAN
         self.mu_variance = NAN
         self.last_fit: BrushFit | None = None
+        self.pending: PendingFit | None = None     # a fit whose result is not due yet (pending_fit.py)
+        self.ready_bounds: deque = deque()          # episode bounds to publish, one per output
+        self.fits_computed_when_due = 0            # delayed fits the idle time had not finished
         self.fitted_this_step = False
         self.excitation_ns = (0, 0)           # span of the data behind the last valid mu
         self._apply_noise_scales()
@@ -221,12 +225,12 @@ class VehicleDynamicsEstimator:
                                          force_noise, lateral_share)
         self._learn_mass(t, condition, torque, torque_model_std, r_front, acc_sensor, ground_speed)   # after: F_norm used M so far
         excitation_start_ns, excitation_end_ns = self.excitation_ns if mu_valid else (0, 0)
-        if mu_valid:
-            self.last_valid_fit_t = t
-        episode = self._episode_bound(t, dt, stamp_ns, condition, torque, force, lateral_acc, load_front,
-                                      force_noise)
-        bound_valid = episode is not None and not mu_valid
+        self._route_bound(self._episode_bound(t, dt, stamp_ns, condition, torque, force, lateral_acc,
+                                              load_front, force_noise))
+        bound_valid = bool(self.ready_bounds) and not mu_valid
         if bound_valid:
+            episode = self.ready_bounds.popleft()
+            self.counters['lower_bounds'] += 1
             lower_bound = episode.bound
             excitation_start_ns, excitation_end_ns = episode.start_ns, episode.end_ns
 
@@ -311,10 +315,12 @@ class VehicleDynamicsEstimator:
         curve bending. The episode is over when, for ``episode_gap`` seconds, no sample came within
         ``episode_end_ratio`` of the window's peak force; a full window is fitted while its
         episode goes on and otherwise loses its older half unused. After a fit the window is
-        emptied: no sample enters two fits.
+        emptied: no sample enters two fits. A fit's result is applied ``fit_result_delay`` after
+        its window closed (pending_fit.py); True when a valid mu is applied on this sample.
         """
         p = self.p
         window = self.window
+        mu_valid = self.pending is not None and self.pending.due(t) and self._apply_fit()
         if lateral_share == lateral_share and slip == slip and speed >= p['fit_min_speed']:
             window.append(((slip + 1.0) / self.ratio.rho, force, slip_noise, force_noise, stamp_ns,
                            self.effective_mass.mass, lateral_share, condition == cond.CORNERING))
@@ -323,20 +329,24 @@ class VehicleDynamicsEstimator:
             if abs(force) >= p['episode_end_ratio'] * self.window_peak:
                 self.last_excited_t = t
         if not window:
-            return False
+            return mu_valid
         episode_over = t - self.last_excited_t > p['episode_gap']
         full = len(window) >= p['fit_window_samples']
         if not (episode_over or full):
-            return False
+            return mu_valid
         if self._excited() and len(window) >= p['fit_min_samples']:
-            return self._fit()
-        if episode_over:
+            if self.pending is not None:      # a window closed before the last fit was due: that one first
+                mu_valid = self._apply_fit() or mu_valid
+            self._start_fit(t)
+            if self.pending is not None and p['fit_result_delay'] <= 0.0:
+                mu_valid = self._apply_fit() or mu_valid
+        elif episode_over:
             self._clear_window()
         else:                         # full without an excitation: forget the older half unused
             for _ in range(len(window) // 2):
                 window.popleft()
             self.window_peak = max(abs(s[1]) for s in window)
-        return False
+        return mu_valid
 
     def _ratio_known(self) -> bool:
         """The ratio is identified: the slip itself, not only its shape, can be trusted."""
@@ -347,7 +357,9 @@ class VehicleDynamicsEstimator:
         return self.window_peak >= self.p['low_slip_force_min'] and min(
             abs(s[1]) for s in self.window) <= self.p['fit_force_span'] * self.window_peak
 
-    def _fit(self) -> bool:
+    def _start_fit(self, t: float) -> None:
+        """Close the window: its samples become a fit (pending_fit.py) whose result is due
+        ``fit_result_delay`` later; the window is emptied."""
         p = self.p
         # an error e of the radius ratio makes every slip (1 + e) kappa + e: a scale, which the free
         # slip stiffness absorbs, and an offset, which delta absorbs under a prior that holds the
@@ -366,20 +378,36 @@ class VehicleDynamicsEstimator:
                 a[kept] for a in (slip, force, slip_noise, force_noise, stamps, mass, lateral))
         if force.size == 0:           # every sample beyond what the friction circle explains
             self._clear_window()
-            return False
+            return
         peak = float(np.max(np.abs(force)))
         excited = stamps[np.abs(force) >= p['excitation_force_ratio'] * peak]
         mass_scale = mass / self.effective_mass.mass      # every F_norm with today's effective mass
         force, force_noise = force * mass_scale, force_noise * mass_scale
-        fit = fit_brush(slip, force, slip_noise, force_noise, 0.0, offset_std,
-                        p['mu_max_bound'], p['mu_relative_std_max'],
-                        stiffness_guess=min(max(self.stiffness.stiffness, 2.0), 150.0),
-                        stiffness_relative_std_max=p['stiffness_relative_std_max'],
-                        saturated_fraction_max=p['saturated_fraction_max'],
-                        force_span=p['fit_force_span'], residual_scale_max=p['fit_residual_scale_max'],
-                        lateral=lateral)
+        steps = fit_brush_steps(slip, force, slip_noise, force_noise, 0.0, offset_std,
+                                p['mu_max_bound'], p['mu_relative_std_max'],
+                                stiffness_guess=min(max(self.stiffness.stiffness, 2.0), 150.0),
+                                stiffness_relative_std_max=p['stiffness_relative_std_max'],
+                                saturated_fraction_max=p['saturated_fraction_max'],
+                                force_span=p['fit_force_span'], residual_scale_max=p['fit_residual_scale_max'],
+                                lateral=lateral)
         self._clear_window()
+        self.pending = PendingFit(steps, t, t + p['fit_result_delay'], (int(excited[0]), int(excited[-1])),
+                                  self.effective_mass.relative_variance)
+
+    def advance_pending_fit(self, units: int) -> bool:
+        """Compute up to ``units`` slices of the pending fit ahead of its due time (the node's
+        idle work); True while more remains. The outputs do not depend on it (pending_fit.py)."""
+        return self.pending is not None and self.pending.advance(units)
+
+    def _apply_fit(self) -> bool:
+        """The pending fit's result, on this sample: True for a valid mu. Bounds held for it are
+        superseded by a valid mu, else published."""
+        p, pending = self.p, self.pending
+        self.pending = None
+        fit = pending.finish()
         self.fitted_this_step = True
+        # not a counter (those depend on the data only): whether the loop's idle time finished it
+        self.fits_computed_when_due += int(pending.left_when_due and p['fit_result_delay'] > 0.0)
         self.last_fit = fit
         self.counters['fits'] += 1
         if fit.identifiable:
@@ -390,10 +418,14 @@ class VehicleDynamicsEstimator:
             # uncertainty (its relative variance, the prior's until it has converged)
             self.mu = fit.mu
             model_variance = (p['mu_model_error_relative'] * fit.mu) ** 2 + p['mu_model_error_absolute'] ** 2
-            self.mu_variance = self.effective_mass.mu_variance(fit.mu, fit.mu_variance + model_variance)
-            self.excitation_ns = (int(excited[0]), int(excited[-1]))
+            self.mu_variance = mu_variance_with_mass(fit.mu, fit.mu_variance + model_variance,
+                                                     pending.mass_relative_variance)
+            self.excitation_ns = pending.excitation_ns
+            self.last_valid_fit_t = pending.start_t
+            self.counters['lower_bounds_superseded'] += len(pending.held_bounds)
             return True
         self.counters[f'fits_rejected_{fit.reason}'] += 1
+        self.ready_bounds.extend(pending.held_bounds)
         return False
 
     def _clear_window(self) -> None:
@@ -404,8 +436,7 @@ class VehicleDynamicsEstimator:
                        lateral_acc: float, load_front: float, force_noise: float):
         """Feed the episode tracker (lower_bound.py) with the filtered utilisation of usable samples
         (traction, and cornering under engine torque: not wheel spin or a torque transient, whose
-        driveshaft torque also accelerates the wheels); return the bound of an episode that ended,
-        unless a valid mu was fitted since it began (that mu says more)."""
+        driveshaft torque also accelerates the wheels); return the episode that ended, if one did."""
         p, loads = self.p, self.loads
         usable = (condition == cond.TRACTION
                   or (condition == cond.CORNERING and torque > p['free_rolling_torque']))
@@ -424,14 +455,20 @@ class VehicleDynamicsEstimator:
             self.bound.add(t, stamp_ns, self.bound_f, std)
         else:
             self.bound_f = NAN
-        episode = self.bound.poll(t)
+        return self.bound.poll(t)
+
+    def _route_bound(self, episode) -> None:
+        """An ended episode's bound is superseded by a valid mu fitted from a window that closed
+        since the episode began (that mu says more), held while such a fit is pending, and
+        otherwise published (on the next output without a valid mu)."""
         if episode is None:
-            return None
+            return
         if self.last_valid_fit_t >= episode.episode_start_t:
             self.counters['lower_bounds_superseded'] += 1
-            return None
-        self.counters['lower_bounds'] += 1
-        return episode
+        elif self.pending is not None and self.pending.start_t >= episode.episode_start_t:
+            self.pending.held_bounds.append(episode)
+        else:
+            self.ready_bounds.append(episode)
 
     def _lower_bound(self, t: float, condition: int) -> float:
         """mu_max >= the utilised friction: sliding max of the filtered |F_norm| in traction."""

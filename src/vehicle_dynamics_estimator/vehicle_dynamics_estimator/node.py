@@ -93,6 +93,20 @@ class EstimatorNode(Node):
             self.outputs += 1
             self.window_outputs += 1
 
+    def use_idle_time(self, executor) -> None:
+        """Let a wait-set loop (friction_io.waitset) compute the pending brush fit when it has
+        nothing else to do, one slice at a time, ahead of its due time (pending_fit.py); on other
+        executors the fit is computed at its due time. The outputs are the same either way."""
+        if hasattr(executor, 'add_idle_work'):
+            executor.add_idle_work(self.fit_pending, self.advance_fit)
+
+    def fit_pending(self) -> bool:
+        pending = self.estimator.pending
+        return pending is not None and not pending.computed
+
+    def advance_fit(self) -> None:
+        self.estimator.advance_pending_fit(1)
+
     def publish_diagnostics(self) -> None:
         now = time.monotonic()
         span = max(now - self.last_diagnostics, 1e-6)
@@ -112,6 +126,9 @@ class EstimatorNode(Node):
             'processing_errors': self.errors, 'malformed_messages': malformed_count(self),
             'mean_step_us': 1e6 * self.step_time_sum / self.step_count if self.step_count else float('nan'),
             'max_step_us': 1e6 * self.step_time_max,
+            # brush fits whose result came due before the loop's idle time had computed them
+            # (friction_io.waitset idle work; pending_fit.py): then they held the loop as before
+            'fits_computed_when_due': est.fits_computed_when_due,
             'mu': est.mu, 'mu_variance': est.mu_variance,
             'rolling_radius_ratio': est.ratio.rho, 'slip_stiffness': est.stiffness.stiffness,
             'noise_ratio_wheel_speed': est.noise.wheel_scale, 'noise_ratio_torque': est.noise.torque_scale,
@@ -136,7 +153,7 @@ def main(args=None) -> int:
         except (ValueError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
             rclpy.logging.get_logger('estimator_node').error(f'invalid parameter: {exc}')
             return 1
-        spin(node)
+        spin(node, configure=node.use_idle_time)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

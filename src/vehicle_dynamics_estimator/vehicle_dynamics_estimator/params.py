@@ -81,6 +81,9 @@ PARAMETERS: dict[str, Parameter] = {
     'fit_min_speed': Parameter(3.0, 'm/s', 0.5, 50.0, 'slowest ground speed whose samples enter a fit'),
     'episode_gap': Parameter(0.5, 's', 0.0, 10.0,
                              'time without a traction sample near the peak force that ends an excitation episode'),
+    'fit_result_delay': Parameter(0.25, 's', 0.0, 2.0,
+                                  'a fit\'s result is applied this long after its window closed, computed meanwhile '
+                                  'when the node is idle; 0: on the sample that closes the window'),
     'episode_end_ratio': Parameter(0.7, '-', 0.05, 1.0,
                                    'a traction sample above this fraction of the window peak force keeps the episode going'),
     'fit_force_span': Parameter(0.5, '-', 0.0, 1.0,

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .stepwise import Steps, run_to_end
+
 
 @dataclass
 class Solution:
@@ -68,6 +70,14 @@ def least_squares_bounded(fun, jac, x0, lower, upper, x_scale, max_nfev: int = 2
     ``fun(x)`` returns the residuals, ``jac(x)`` their Jacobian (arrays; x is a list of floats);
     ``x_scale`` the typical change of each parameter (the trust region is round in x / x_scale).
     Raises ValueError if the residuals are not finite at x0."""
+    return run_to_end(least_squares_bounded_steps(fun, jac, x0, lower, upper, x_scale, max_nfev, ftol, xtol))
+
+
+def least_squares_bounded_steps(fun, jac, x0, lower, upper, x_scale, max_nfev: int = 200, ftol: float = 1e-12,
+                                xtol: float = 1e-10) -> Steps:
+    """:func:`least_squares_bounded` in slices (stepwise.py): it yields after the start's
+    evaluation and after each iteration (one evaluation of the residuals, and of the Jacobian
+    when the step is taken), and returns the Solution."""
     scale = [float(v) for v in x_scale]
     low, high = [float(v) for v in lower], [float(v) for v in upper]
     k = len(scale)
@@ -80,6 +90,7 @@ def least_squares_bounded(fun, jac, x0, lower, upper, x_scale, max_nfev: int = 2
     nfev = 1
     radius = math.sqrt(sum((xi / si) ** 2 for xi, si in zip(x, scale))) or 1.0
     while nfev < max_nfev:
+        yield
         # gradient and Gauss-Newton Hessian in the scaled parameters z = x / scale
         g = (J.T @ r).tolist()
         H = (J.T @ J).tolist()

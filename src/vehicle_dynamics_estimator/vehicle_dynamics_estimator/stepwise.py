@@ -1,0 +1,46 @@
+"""Work done in slices: a computation written as a generator that yields after each unit of work
+(one evaluation of a cost, say) and returns its result.
+
+The brush fit is such a computation (:func:`.brush_fit.fit_brush_steps`): run at once it holds
+the loop of a live graph for 5-70 ms, in which no road measurement is answered; advanced by a few
+units per chassis sample (:class:`SlicedTask`) it costs each sample a bounded slice and ends a
+fixed number of samples later, the same number live and offline, so the results are the same
+in both.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Generator
+
+Steps = Generator[None, None, Any]
+
+
+def run_to_end(steps: Steps) -> Any:
+    """Every unit of ``steps`` now; its result."""
+    while True:
+        try:
+            next(steps)
+        except StopIteration as done:
+            return done.value
+
+
+class SlicedTask:
+    """A computation advanced a given number of units at a time (:meth:`advance`)."""
+
+    def __init__(self, steps: Steps):
+        self._steps = steps
+        self.done = False
+        self.result: Any = None
+        self.units = 0               # units run so far (the generator's yields, and its last part)
+
+    def advance(self, units: int) -> bool:
+        """Run at most ``units`` units (0: all that remain); True once the computation has ended."""
+        budget = units if units > 0 else math.inf
+        while not self.done and budget > 0:
+            try:
+                next(self._steps)
+            except StopIteration as ended:
+                self.done, self.result = True, ended.value
+            self.units += 1
+            budget -= 1
+        return self.done
