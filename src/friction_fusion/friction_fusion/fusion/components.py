@@ -17,7 +17,9 @@ label, kept so that equal labels in a column mean equal (m, P, floor):
 Labels are conservative: two cells with different labels may still hold equal numbers (they are
 then two components of equal value, which changes no figure), never the other way round. A
 component is a (column, label) pair; its weight in a mixture is found by counting (``bincount``),
-with no sort.
+with no sort. Which cell belongs to which component depends on the labels alone, so it is worked
+out once and kept until the labels change (a resampling, an update, a born type); most road steps
+change only the weights.
 """
 from __future__ import annotations
 
@@ -29,41 +31,71 @@ import numpy as np
 class Components(NamedTuple):
     """The distinct filters, column by column: component c is cell (rows[c], cols[c]) of the
     (N, T) arrays; ``weights`` its summed weight in its road type's mixture, column j's
-    components being ``bounds[j]:bounds[j + 1]``; ``keys`` (N, T) the component key of every cell
-    and ``position`` the component of a key (-1 for keys no cell holds)."""
+    components being ``bounds[j]:bounds[j + 1]``; ``cells`` (N, T) the component of every cell;
+    ``index`` the flat index rows * T + cols of each component's cell."""
     rows: np.ndarray
     cols: np.ndarray
     weights: np.ndarray
     bounds: np.ndarray
-    keys: np.ndarray
-    position: np.ndarray
+    cells: np.ndarray
+    index: np.ndarray
 
-    def of(self, rows: np.ndarray, columns: np.ndarray) -> np.ndarray:
-        """The component of each cell (rows[i], columns[i])."""
-        return self.position[self.keys[rows, columns]]
+    def at(self, values: np.ndarray) -> np.ndarray:
+        """Each component's entry of an (N, T) array of the filters (m, P or floor)."""
+        return values.take(self.index)
+
+    def of(self, row: int, column: int) -> int:
+        """The component of cell (row, column)."""
+        return int(self.cells[row, column])
 
     def mixture_weights(self, columns: np.ndarray, weights: np.ndarray) -> np.ndarray:
         """The weight of every component in the mixture over particles that takes particle i's
         filter of type ``columns[i]`` with weight ``weights[i]`` (e.g. each particle's own type)."""
-        keys = self.keys[np.arange(columns.size), columns]
-        return np.bincount(self.position[keys], weights=weights, minlength=self.rows.size)
+        return np.bincount(self.cells[np.arange(columns.size), columns], weights=weights,
+                           minlength=self.rows.size)
+
+    def type_mixtures(self) -> list:
+        """Each road type's mixture as (its components, their weights), as
+        :func:`.mixture.component_quantiles` takes mixtures."""
+        weights, bounds = self.weights.tolist(), self.bounds.tolist()
+        return [(range(start, stop), weights[start:stop]) for start, stop in zip(bounds[:-1], bounds[1:])]
+
+    def mixture(self, weights: np.ndarray) -> tuple:
+        """The mixture of every component with ``weights`` (e.g. :meth:`mixture_weights`'), as
+        :func:`.mixture.component_quantiles` takes mixtures."""
+        return range(self.rows.size), weights.tolist()
+
+
+class _Partition(NamedTuple):
+    """What the labels alone decide: the fields of :class:`Components` but the weights, and the
+    component of every cell flattened row by row (``flat``) for counting the weights."""
+    rows: np.ndarray
+    cols: np.ndarray
+    bounds: np.ndarray
+    cells: np.ndarray
+    index: np.ndarray
+    flat: np.ndarray
 
 
 class ComponentLabels:
     """(N, T) int64 labels of the fusion's mu filters (module doc), below ``2 N + 64`` (renumbered
-    when new ones would pass it)."""
+    when new ones would pass it). Change them only through the methods: each one forgets the
+    partition into components worked out from the labels before."""
 
     def __init__(self, n_particles: int, n_types: int):
         self.labels = np.zeros((n_particles, n_types), dtype=np.int64)
         self._limit = 2 * n_particles + 64
+        self._partition: _Partition | None = None
 
     def resample(self, ancestors: np.ndarray) -> None:
         self.labels = self.labels[ancestors]
+        self._partition = None
 
     def add_columns(self, keep: int, born: int) -> None:
         """Keep the first ``keep`` columns and append ``born`` of one label each (a born type's prior)."""
         self.labels = np.hstack([self.labels[:, :keep],
                                  np.zeros((self.labels.shape[0], born), dtype=np.int64)])
+        self._partition = None
 
     def relabel(self, changed: np.ndarray, *arrays: np.ndarray) -> None:
         """New labels for the cells of the (N, T) bool mask ``changed`` (their filters were
@@ -79,6 +111,7 @@ class ComponentLabels:
             self._compact()
             first = int(self.labels.max()) + 1
         self.labels[rows, cols] = first + index
+        self._partition = None
 
     def _compact(self) -> None:
         """Renumber each column's labels 0.. (the same partition into copies)."""
@@ -87,18 +120,26 @@ class ComponentLabels:
 
     def components(self, weights: np.ndarray) -> Components:
         """The distinct filters and their weights in each road type's mixture over particles."""
+        if self._partition is None:
+            self._partition = self._partition_of_labels()
+        rows, cols, bounds, cells, index, flat = self._partition
+        n_types = cells.shape[1]
+        summed = np.bincount(flat, weights=np.repeat(weights, n_types), minlength=rows.size)
+        return Components(rows, cols, summed, bounds, cells, index)
+
+    def _partition_of_labels(self) -> _Partition:
+        """Each (column, label) pair held by a cell is a component, numbered column by column."""
         n, n_types = self.labels.shape
         span = int(self.labels.max()) + 1                 # keys: column * span + label
         keys = self.labels + span * np.arange(n_types)
         flat = keys.ravel()
         total = span * n_types
-        summed = np.bincount(flat, weights=np.repeat(weights, n_types), minlength=total)
-        held = np.bincount(flat, minlength=total) > 0
-        present = np.flatnonzero(held)
+        present = np.flatnonzero(np.bincount(flat, minlength=total))
         position = np.full(total, -1, dtype=np.int64)
         position[present] = np.arange(present.size)
         representative = np.empty(total, dtype=np.int64)
         representative[flat] = np.repeat(np.arange(n), n_types)
         cols = present // span
         bounds = np.searchsorted(cols, np.arange(n_types + 1))
-        return Components(representative[present], cols, summed[present], bounds, keys, position)
+        rows, cells = representative[present], position[keys]
+        return _Partition(rows, cols, bounds, cells, rows * n_types + cols, cells.ravel())

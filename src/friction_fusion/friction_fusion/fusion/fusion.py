@@ -17,10 +17,28 @@ from . import kalman
 from .alignment import StampAligner
 from .components import ComponentLabels
 from .history import RoadTypeHistory
-from .mixture import component_moments, component_quantiles, mixture_moments, truncated_moments
+from .mixture import component_moments, component_quantiles, mixture_moments, truncated_gaussians
 from .params import FusionParameters
 
 NS_PER_S = 1_000_000_000
+
+
+# A road step works on arrays of N (100) particles or a handful of components, where numpy's
+# reductions (min, max, all: ~4 us of fixed cost each on the dev VM) cost far more than their
+# arithmetic; argmin/argmax and count_nonzero answer the same questions for a fraction of it.
+def _least(values: np.ndarray):
+    """values.min() of a non-empty array (the first NaN if it holds one, as min)."""
+    return values[values.argmin()]
+
+
+def _greatest(values: np.ndarray):
+    """values.max() of a non-empty array (the first NaN if it holds one, as max)."""
+    return values[values.argmax()]
+
+
+def _every(mask: np.ndarray) -> bool:
+    """mask.all() of a bool array."""
+    return np.count_nonzero(mask) == mask.size
 
 
 class FrictionFusion:
@@ -42,7 +60,8 @@ class FrictionFusion:
         self.floor: np.ndarray | None = None   # (N, T) each Gaussian is truncated at this (0, or a bound)
         # which cells of m, P, floor are copies of each other (resampling): the estimate's components
         self.labels: ComponentLabels | None = None
-        self._identity = np.zeros(0, dtype=np.int64)      # the ancestors of a step that resamples nothing
+        # 0..N-1: the particles' row indices, and the ancestors of a step that resamples nothing
+        self._particles = np.zeros(0, dtype=np.int64)
         # (N, T) the type has a measured mu in the particle: configured types by their prior, a type
         # born on line once a valid mu reached it (until then its estimate is the conservative
         # type's, as an unknown road's; a lower bound raises its floor but says nothing of where
@@ -213,7 +232,7 @@ class FrictionFusion:
         self.P = np.tile(variance, (n_particles, 1))
         self.floor = np.tile(floor, (n_particles, 1))
         self.labels = ComponentLabels(n_particles, self.n_types)
-        self._identity = np.arange(n_particles)
+        self._particles = np.arange(n_particles)
         measured = np.arange(self.n_types) < len(self.params.type_names)
         if self.measured is not None:
             measured |= self.measured.all(axis=0)
@@ -266,11 +285,11 @@ class FrictionFusion:
         first = self.m is None
         consistent = (not first and run_id == self.run_id and self.step is not None
                       and step == self.step + 1 and n == self.n_particles
-                      and int(ancestors.max()) < self.n_particles)
+                      and int(_greatest(ancestors)) < self.n_particles)
         self._predict_to(stamp_ns)
         if consistent:
             # most steps keep every particle (the classifier resamples when its weights degenerate)
-            if not np.array_equal(ancestors, self._identity):
+            if not _every(ancestors == self._particles):
                 self._resample(ancestors)
             self.synchronized = True
         else:
@@ -279,14 +298,15 @@ class FrictionFusion:
             self._reinitialise(n)
             # A run observed from its first step is in sync; joined midway it is not yet.
             self.synchronized = first and step == 0
-        self.road_type = np.where(associations > 0, associations, self.road_type)
-        self.clutter_since = np.where(associations > 0, -1,
+        associated = associations > 0
+        self.road_type = np.where(associated, associations, self.road_type)
+        self.clutter_since = np.where(associated, -1,
                                       np.where(self.clutter_since < 0, int(stamp_ns), self.clutter_since))
         unknown = self._unknown_at(stamp_ns)
         if self.history is not None:
             # a road found unknown now was unknown since its clutter run began: no mu excited
             # there may go to the type held before it
-            newly = np.flatnonzero(unknown & ~self.unknown)
+            newly = (unknown & ~self.unknown).nonzero()[0]
             self.history.mark_unknown(newly, self.clutter_since[newly] + self.delay_ns)
         self.unknown = unknown
         self.known = np.where(unknown, 0, self.road_type)
@@ -317,26 +337,6 @@ class FrictionFusion:
             return np.zeros(self.road_type.size, dtype=bool)
         return (self.clutter_since >= 0) & (int(stamp_ns) - self.clutter_since >= self.unknown_ns)
 
-    @staticmethod
-    def _quantiles(level: float, components, values, own_weights=None, types: bool = True) -> np.ndarray:
-        """The ``level`` quantiles of the road types' mixtures (``types``) and, given
-        ``own_weights`` (every component's weight in it), of one more mixture over the same
-        components, in one call; ``values``: the components' m, P, floor and truncated moments."""
-        weights, bounds, arrays = [], [0], [[] for _ in values]
-        if types:
-            weights.append(components.weights)
-            bounds.extend(components.bounds[1:])
-            for part, value in zip(arrays, values):
-                part.append(value)
-        if own_weights is not None:
-            held = np.flatnonzero(own_weights > 0.0)
-            weights.append(own_weights[held])
-            bounds.append(bounds[-1] + held.size)
-            for part, value in zip(arrays, values):
-                part.append(value[held])
-        flat = [np.concatenate(part) for part in arrays]
-        return component_quantiles(level, np.concatenate(weights), *flat, np.asarray(bounds))
-
     def road_type_posterior(self) -> np.ndarray:
         """(T + 1,) marginal posterior of the road type under the car from the particle weights and
         each particle's current road type: entry 0 is the weight of particles with none (no
@@ -357,32 +357,35 @@ class FrictionFusion:
         moments and quantiles are of mixtures of truncated Gaussians, never below 0.
         """
         level = self.params.quantile_level
-        rows = np.arange(self.known.size)
+        rows = self._particles
         # each distinct filter once (components.py), its truncated moments for every mixture
         components = self.labels.components(self.weights)
-        cells = (components.rows, components.cols)
-        m, P, floor = self.m[cells], self.P[cells], self.floor[cells]
-        mean_t, variance_t = truncated_moments(m, P, floor)
+        gaussians = truncated_gaussians(components.at(self.m), components.at(self.P), components.at(self.floor))
+        mean_t, variance_t = gaussians.mean, gaussians.variance
         type_mu, type_variance = component_moments(components.weights, mean_t, variance_t, components.bounds)
+        type_mixtures = components.type_mixtures()
+        own_type = self.known - 1
         # every particle has a type and a measured one (a born type no mu has reached is not):
         # no particle falls back to the conservative type, so the own-type mixture is known now
         # and its quantile is solved with the types', in one pass
-        typed = bool((self.known > 0).all()) and bool(self.measured[rows, self.known - 1].all())
+        typed = _every(own_type >= 0) and _every(self.measured[rows, own_type])
         if typed:
-            columns = self.known - 1
+            columns = own_type
             own_weights = components.mixture_weights(columns, self.weights)
-            quantiles = self._quantiles(level, components, (m, P, floor, mean_t, variance_t), own_weights)
-            type_quantile, own_quantile = quantiles[:-1], quantiles[-1]
+            *type_quantile, own_quantile = component_quantiles(
+                level, gaussians, type_mixtures + [components.mixture(own_weights)])
         else:
-            type_quantile = self._quantiles(level, components, (m, P, floor, mean_t, variance_t))
-        conservative = int(np.argmin(type_quantile))
+            type_quantile = component_quantiles(level, gaussians, type_mixtures)
+        type_quantile = np.array(type_quantile)
+        conservative = int(type_quantile.argmin())
         posterior = self.road_type_posterior()
-        road_type = int(np.argmax(posterior))
-        # an unknown road (not merely none yet) holds most of the "no type" weight
-        none_yet = float(self.weights[(self.known == 0) & ~self.unknown].sum())
-        self.unknown_road_steps += int(road_type == 0 and float(self.weights[self.unknown].sum()) > none_yet)
+        road_type = int(posterior.argmax())
+        if road_type == 0:
+            # an unknown road (not merely none yet) holds most of the "no type" weight
+            none_yet = float(self.weights[(self.known == 0) & ~self.unknown].sum())
+            self.unknown_road_steps += int(float(self.weights[self.unknown].sum()) > none_yet)
         if not typed:
-            columns = np.where(self.known > 0, self.known - 1, conservative)
+            columns = np.where(self.known > 0, own_type, conservative)
             # a born type no mu has reached yet is as unknown as an unknown road: the conservative type
             columns = np.where(self.measured[rows, columns], columns, conservative)
         if road_type == 0:
@@ -391,13 +394,12 @@ class FrictionFusion:
         else:
             if not typed:
                 own_weights = components.mixture_weights(columns, self.weights)
-                own_quantile = self._quantiles(level, components, (m, P, floor, mean_t, variance_t),
-                                               own_weights, types=False)[0]
+                (own_quantile,) = component_quantiles(level, gaussians, [components.mixture(own_weights)])
             whole = np.array([0, own_weights.size])
             (mu,), (variance,) = component_moments(own_weights, mean_t, variance_t, whole)
             quantile = own_quantile
-        best = int(np.argmax(self.weights))
-        best_mu = mean_t[components.of(np.array([best]), columns[best:best + 1])[0]]
+        best = int(self.weights.argmax())
+        best_mu = mean_t[components.of(best, columns[best])]
         return {
             'stamp_ns': int(stamp_ns),
             'road_type': road_type,
@@ -428,7 +430,7 @@ def check_particle_set(fields: Mapping, configured_names):
         associations = np.asarray(fields['associations'], dtype=np.int64).reshape(-1)
         weights = np.asarray(fields['weights'], dtype=float).reshape(-1)
         names = fields.get('type_names')        # a list, or an array from a message
-        type_names = () if names is None else tuple(str(name) for name in names)
+        type_names = () if names is None else tuple(map(str, names))
     except (KeyError, TypeError, ValueError) as exc:
         raise ValueError(f'malformed particle set: {exc}') from None
     configured = tuple(configured_names)
@@ -442,11 +444,15 @@ def check_particle_set(fields: Mapping, configured_names):
     if ancestors.size != n or associations.size != n:
         raise ValueError(f'particle set arrays differ in length: {ancestors.size} ancestors, '
                          f'{associations.size} associations, {n} weights')
-    if ancestors.min() < 0 or associations.min() < 0 or associations.max() > n_types:
+    if _least(ancestors) < 0 or _least(associations) < 0 or _greatest(associations) > n_types:
         raise ValueError(f'particle set association outside 0..{n_types} or negative ancestor')
-    if not np.all(np.isfinite(weights)) or weights.min() < 0.0 or weights.sum() <= 0.0:
-        raise ValueError('particle set weights must be finite, non-negative, not all zero')
-    return stamp_ns, run_id, step, ancestors, associations, weights / weights.sum(), type_names
+    unusable = 'particle set weights must be finite, non-negative, not all zero'
+    if not (_least(weights) >= 0.0 and _greatest(weights) < math.inf):     # NaN fails both
+        raise ValueError(unusable)
+    total = weights.sum()
+    if total <= 0.0:
+        raise ValueError(unusable)
+    return stamp_ns, run_id, step, ancestors, associations, weights / total, type_names
 
 
 def check_tyre(fields: Mapping):

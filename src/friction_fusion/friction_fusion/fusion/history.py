@@ -46,7 +46,7 @@ class RoadTypeHistory:
         only looked up within one timeline.
         """
         effective_ns = int(effective_ns)
-        if self.size and effective_ns < self.stamps[self._slots(self.size - 1, self.size)[0]]:
+        if self.size and effective_ns < self.stamps[(self.start + self.size - 1) % self.capacity]:
             self.size = 0
         if self.size == self.capacity:
             second_oldest = self.stamps[(self.start + 1) % self.capacity]

@@ -12,12 +12,14 @@ reported moments and quantiles are those of the mixture of truncated Gaussians
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from scipy.special import log_ndtr, ndtr, ndtri, ndtri_exp
 
 _SQRT2 = math.sqrt(2.0)
 _SQRT2PI = math.sqrt(2.0 * math.pi)
+_HALF_LOG_2PI = 0.5 * np.log(2.0 * np.pi)
 
 
 def mixture_moments(weights: np.ndarray, means: np.ndarray, variances: np.ndarray):
@@ -83,8 +85,21 @@ def mixture_quantile(level, weights: np.ndarray, means: np.ndarray, variances: n
 
 
 
-def truncated_moments(means, variances, floors):
-    """Mean and variance of N(m, P) truncated to [floor, inf), elementwise:
+class TruncatedGaussians(NamedTuple):
+    """Gaussians N(m, P) truncated to [floor, inf), elementwise: the parameters, what their
+    moments and quantiles share (``stds`` sqrt(P), ``log_mass`` log Phi(-alpha), the log of the
+    mass above the floor) and the truncated moments ``mean``, ``variance``."""
+    means: np.ndarray
+    variances: np.ndarray
+    floors: np.ndarray
+    stds: np.ndarray
+    log_mass: np.ndarray
+    mean: np.ndarray
+    variance: np.ndarray
+
+
+def truncated_gaussians(means, variances, floors) -> TruncatedGaussians:
+    """N(m, P) truncated to [floor, inf), elementwise, and its moments:
 
         alpha = (floor - m) / sqrt(P),  lambda = phi(alpha) / (1 - Phi(alpha)),
         mean = m + sqrt(P) lambda,       variance = P (1 + alpha lambda - lambda^2).
@@ -94,9 +109,16 @@ def truncated_moments(means, variances, floors):
     """
     std = np.sqrt(variances)
     alpha = (floors - means) / std
-    lam = np.exp(-0.5 * alpha * alpha - 0.5 * np.log(2.0 * np.pi) - log_ndtr(-alpha))
+    log_mass = log_ndtr(-alpha)
+    lam = np.exp(-0.5 * alpha * alpha - _HALF_LOG_2PI - log_mass)
     factor = np.minimum(np.maximum(1.0 + alpha * lam - lam * lam, 1e-3), 1.0)
-    return means + std * lam, variances * factor
+    return TruncatedGaussians(means, variances, floors, std, log_mass, means + std * lam, variances * factor)
+
+
+def truncated_moments(means, variances, floors):
+    """Mean and variance of N(m, P) truncated to [floor, inf), elementwise (:func:`truncated_gaussians`)."""
+    gaussians = truncated_gaussians(means, variances, floors)
+    return gaussians.mean, gaussians.variance
 
 
 def truncated_mixture_moments(weights, means, variances, floors):
@@ -125,13 +147,13 @@ def _distinct_components(weights, means, variances, floors):
     return summed, m.ravel()[starts], P.ravel()[starts], f.ravel()[starts], order.ravel()[starts], bounds
 
 
-def _truncated_quantile_of_one(level: float, w, m, s, f, log_mass, mean_t, var_t, tolerance: float,
-                               max_iterations: int) -> float:
+def _truncated_quantile_of_one(level: float, level_z: float, w, m, s, f, log_mass, mean_t, var_t,
+                               tolerance: float, max_iterations: int) -> float:
     """The level quantile of one mixture of two or more Gaussians truncated at their floors
     (scalar code: after merging copies a road type has a handful of components, too few for
     array calls); lists ``w``, ``m``, ``s`` (standard deviations), ``f``, ``log_mass`` = log
     Phi(-alpha) (the mass above the floor); ``mean_t``, ``var_t``: the components' truncated
-    moments (arrays), for the starting point.
+    moments (arrays), for the starting point; ``level_z`` = ndtri(level).
 
     Everything in the upper-tail form and in logs, 1 - CDF_i(x) = Phi(-z) / Phi(-alpha_i): a floor
     many sigma above its mean (a lower bound above a valid mu that contradicts it) leaves a tiny
@@ -141,7 +163,7 @@ def _truncated_quantile_of_one(level: float, w, m, s, f, log_mass, mean_t, var_t
     high = max(max(mi, fi) + 10.0 * si for mi, si, fi in zip(m, s, f))
     mean = float(np.dot(w, mean_t))
     variance = float(np.dot(w, var_t + (mean_t - mean) ** 2))
-    x = min(max(mean + float(ndtri(level)) * math.sqrt(variance), low), high)
+    x = min(max(mean + level_z * math.sqrt(variance), low), high)
     # the plain tail ratio (math.erfc, fast) while it is representable, the log form beyond
     components = [(wi, mi, si, fi, li, math.exp(li) if li > -600.0 else 0.0)
                   for wi, mi, si, fi, li in zip(w, m, s, f, log_mass)]
@@ -185,35 +207,35 @@ def component_moments(weights, means, variances, bounds):
     return mean, np.add.reduceat(weights * (variances + spread * spread), starts)
 
 
-def component_quantiles(level: float, weights, means, variances, floors, truncated_means,
-                        truncated_variances, bounds, tolerance: float = 1e-10,
-                        max_iterations: int = 100) -> np.ndarray:
-    """The ``level`` quantile of each of M mixtures of truncated Gaussians given as flat arrays
-    of their distinct components (``bounds`` as in :func:`component_moments`; components of zero
-    weight are left out); ``truncated_*``: the components' :func:`truncated_moments`.
+def component_quantiles(level: float, gaussians: TruncatedGaussians, mixtures,
+                        tolerance: float = 1e-10, max_iterations: int = 100) -> list[float]:
+    """The ``level`` quantile of each of M mixtures of the truncated Gaussians ``gaussians``
+    (arrays (C,), :func:`truncated_gaussians`): ``mixtures`` is (components, weights) per mixture,
+    sequences of component indices and their weights (components of zero weight are left out).
 
     A mixture of one component has the closed form Phi(-z) = (1 - level) Phi(-alpha), in logs,
-    solved for all such mixtures at once; the others by :func:`_truncated_quantile_of_one`."""
+    solved for every component at once; the others by :func:`_truncated_quantile_of_one`."""
     if not 0.0 < level < 1.0:
         raise ValueError(f'quantile level must be in (0, 1), got {level}')
-    stds = np.sqrt(variances)
-    log_mass = log_ndtr((means - floors) / stds)                  # log Phi(-alpha)
-    positive = weights > 0.0
-    starts, sizes = bounds[:-1], bounds[1:] - bounds[:-1]
-    if not np.add.reduceat(positive, starts).all():
-        raise ValueError('mixture has no positive weight')
+    means, _, floors, stds, log_mass, mean_t, var_t = gaussians
     # each component's own quantile, the answer for a mixture of one
-    alone = np.maximum(means + stds * -ndtri_exp(math.log1p(-level) + log_mass), floors)
-    out = alone[starts]
-    for k in np.flatnonzero(sizes > 1):
-        keep = np.flatnonzero(positive[bounds[k]:bounds[k + 1]]) + bounds[k]
-        if keep.size == 1:
-            out[k] = alone[keep[0]]
+    alone = np.maximum(means + stds * -ndtri_exp(math.log1p(-level) + log_mass), floors).tolist()
+    values = level_z = None                # the components' values as lists, once a mixture needs them
+    out = []
+    for components, weights in mixtures:
+        held = [(c, w) for c, w in zip(components, weights) if w > 0.0]
+        if not held:
+            raise ValueError('mixture has no positive weight')
+        if len(held) == 1:
+            out.append(alone[held[0][0]])
             continue
-        out[k] = _truncated_quantile_of_one(level, weights[keep].tolist(), means[keep].tolist(),
-                                            stds[keep].tolist(), floors[keep].tolist(),
-                                            log_mass[keep].tolist(), truncated_means[keep],
-                                            truncated_variances[keep], tolerance, max_iterations)
+        if values is None:
+            values = means.tolist(), stds.tolist(), floors.tolist(), log_mass.tolist()
+            level_z = float(ndtri(level))
+        keep = [c for c, _ in held]
+        out.append(_truncated_quantile_of_one(level, level_z, [w for _, w in held],
+                                              *([v[c] for c in keep] for v in values),
+                                              mean_t[keep], var_t[keep], tolerance, max_iterations))
     return out
 
 
@@ -242,9 +264,11 @@ def truncated_mixture_quantile(level: float, weights, means, variances, floors,
         weights, means, variances, floors = weights[active], means[active], variances[active], floors[active]
         if moments is not None:
             moments = (moments[0][active], moments[1][active])
-    if moments is None:
-        moments = truncated_moments(means, variances, floors)
     summed, m, P, f, rows, bounds = _distinct_components(weights, means, variances, floors)
-    columns = np.repeat(np.arange(means.shape[1]), np.diff(bounds))
-    return component_quantiles(level, summed, m, P, f, moments[0][rows, columns], moments[1][rows, columns],
-                               bounds, tolerance, max_iterations)
+    gaussians = truncated_gaussians(m, P, f)
+    if moments is not None:
+        columns = np.repeat(np.arange(means.shape[1]), np.diff(bounds))
+        gaussians = gaussians._replace(mean=moments[0][rows, columns], variance=moments[1][rows, columns])
+    weights = summed.tolist()
+    mixtures = [(range(start, stop), weights[start:stop]) for start, stop in zip(bounds[:-1], bounds[1:])]
+    return np.array(component_quantiles(level, gaussians, mixtures, tolerance, max_iterations))
