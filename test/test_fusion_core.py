@@ -819,3 +819,63 @@ def test_estimate_from_component_labels_equals_the_dense_mixtures():
     counters = pipeline.counters()
     assert checked == len(steps) and distinct_fewer > 0.9 * checked * fusion.n_types
     assert counters['lower_bounds_fused'] > 5 and counters['mu_fused'] > 20
+
+
+def test_estimate_from_a_kept_component_partition_equals_the_dense_mixtures():
+    """Which cell belongs to which component is worked out from the labels once and kept until
+    they change (fusion.components): on a seeded drive where most steps neither resample nor
+    update a filter (sparse valid mu and lower bounds, resampling one step in ten, a type born
+    midway), every estimate equals the dense mixtures over all particles, own-type mixture
+    included, and the partition kept equals one worked out afresh from the labels."""
+    rng = np.random.default_rng(33)
+    n = 30
+    steps, tyres = random_drive(rng, 160, n, spans=True)
+    tyres = tyres[1:]                             # (stamp 0 cannot close a span)
+    names = FusionParameters().type_names
+    for k, s in enumerate(steps):
+        if k and rng.random() < 0.1:
+            s['ancestors'] = np.sort(rng.integers(0, n, n))
+        if k >= 80:                               # a fifth type born on line
+            s['type_names'] = list(names) + ['new_1']
+            s['associations'] = rng.integers(0, 6, n)
+    for t in tyres:
+        t['mu_valid'] = bool(rng.random() < 0.04)
+        if not t['mu_valid'] and rng.random() < 0.02:
+            t.update(mu_lower_bound_valid=True, mu_lower_bound=rng.uniform(0.05, 1.0))
+    params = FusionParameters(process_noise=(1e-3, 2e-3, 3e-3, 4e-3), attribution_horizon=5.0)
+    pipeline = FusionPipeline(params)
+    fusion = pipeline.fusion
+    events = sorted([(s['stamp_ns'], 0, s) for s in steps] + [(t['stamp_ns'], 1, t) for t in tyres],
+                    key=lambda e: (e[0], e[1]))
+    checked = kept = 0
+    level = params.quantile_level
+    for _, kind, fields in events:
+        before = fusion.labels._partition if fusion.labels is not None else None
+        estimates = pipeline.add_particles(fields) if kind == 0 else pipeline.add_tyre(fields)
+        for estimate in estimates:
+            partition = fusion.labels._partition
+            kept += partition is before
+            fresh = fusion.labels._partition_of_labels()
+            assert all(a == b if isinstance(a, list) else np.array_equal(a, b) for a, b in zip(partition, fresh))
+            w, m, P, floor = fusion.weights, fusion.m, fusion.P, fusion.floor
+            mean, variance = truncated_mixture_moments(w, m, P, floor)
+            quantile = truncated_mixture_quantile(level, w, m, P, floor)
+            np.testing.assert_allclose(estimate['type_mu'], mean, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(estimate['type_mu_variance'], variance, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(estimate['type_mu_lower_quantile'], quantile, rtol=0, atol=1e-9)
+            if estimate['road_type']:
+                rows = np.arange(n)
+                conservative = int(np.argmin(quantile))
+                own = np.where(fusion.known > 0, fusion.known - 1, conservative)
+                own = np.where(fusion.measured[rows, own], own, conservative)[:, None]
+                cells = (rows[:, None], own)
+                own_mean, own_var = truncated_mixture_moments(w, m[cells], P[cells], floor[cells])
+                assert estimate['mu'] == pytest.approx(own_mean[0], abs=1e-12)
+                assert estimate['mu_variance'] == pytest.approx(own_var[0], abs=1e-12)
+                assert estimate['mu_lower_quantile'] == pytest.approx(
+                    truncated_mixture_quantile(level, w, m[cells], P[cells], floor[cells])[0], abs=1e-9)
+            checked += 1
+    counters = pipeline.counters()
+    assert checked == len(steps) and fusion.n_types == 5
+    assert 0.5 * checked < kept < checked          # most steps kept the partition, not all
+    assert counters['mu_fused'] > 5 and counters['lower_bounds_fused'] > 2

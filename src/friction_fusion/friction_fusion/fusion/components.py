@@ -32,13 +32,15 @@ class Components(NamedTuple):
     """The distinct filters, column by column: component c is cell (rows[c], cols[c]) of the
     (N, T) arrays; ``weights`` its summed weight in its road type's mixture, column j's
     components being ``bounds[j]:bounds[j + 1]``; ``cells`` (N, T) the component of every cell;
-    ``index`` the flat index rows * T + cols of each component's cell."""
+    ``index`` the flat index rows * T + cols of each component's cell; ``segments`` column j's
+    components as range(bounds[j], bounds[j + 1])."""
     rows: np.ndarray
     cols: np.ndarray
     weights: np.ndarray
     bounds: np.ndarray
     cells: np.ndarray
     index: np.ndarray
+    segments: list
 
     def at(self, values: np.ndarray) -> np.ndarray:
         """Each component's entry of an (N, T) array of the filters (m, P or floor)."""
@@ -55,10 +57,10 @@ class Components(NamedTuple):
                            minlength=self.rows.size)
 
     def type_mixtures(self) -> list:
-        """Each road type's mixture as (its components, their weights), as
+        """Each road type's mixture as (its components, the weights of the components), as
         :func:`.mixture.component_quantiles` takes mixtures."""
-        weights, bounds = self.weights.tolist(), self.bounds.tolist()
-        return [(range(start, stop), weights[start:stop]) for start, stop in zip(bounds[:-1], bounds[1:])]
+        weights = self.weights.tolist()
+        return [(segment, weights) for segment in self.segments]
 
     def mixture(self, weights: np.ndarray) -> tuple:
         """The mixture of every component with ``weights`` (e.g. :meth:`mixture_weights`'), as
@@ -74,6 +76,7 @@ class _Partition(NamedTuple):
     bounds: np.ndarray
     cells: np.ndarray
     index: np.ndarray
+    segments: list
     flat: np.ndarray
 
 
@@ -122,10 +125,10 @@ class ComponentLabels:
         """The distinct filters and their weights in each road type's mixture over particles."""
         if self._partition is None:
             self._partition = self._partition_of_labels()
-        rows, cols, bounds, cells, index, flat = self._partition
+        rows, cols, bounds, cells, index, segments, flat = self._partition
         n_types = cells.shape[1]
         summed = np.bincount(flat, weights=np.repeat(weights, n_types), minlength=rows.size)
-        return Components(rows, cols, summed, bounds, cells, index)
+        return Components(rows, cols, summed, bounds, cells, index, segments)
 
     def _partition_of_labels(self) -> _Partition:
         """Each (column, label) pair held by a cell is a component, numbered column by column."""
@@ -142,4 +145,5 @@ class ComponentLabels:
         cols = present // span
         bounds = np.searchsorted(cols, np.arange(n_types + 1))
         rows, cells = representative[present], position[keys]
-        return _Partition(rows, cols, bounds, cells, rows * n_types + cols, cells.ravel())
+        segments = [range(start, stop) for start, stop in zip(bounds[:-1].tolist(), bounds[1:].tolist())]
+        return _Partition(rows, cols, bounds, cells, rows * n_types + cols, segments, cells.ravel())

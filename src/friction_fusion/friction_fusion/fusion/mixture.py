@@ -211,7 +211,8 @@ def component_quantiles(level: float, gaussians: TruncatedGaussians, mixtures,
                         tolerance: float = 1e-10, max_iterations: int = 100) -> list[float]:
     """The ``level`` quantile of each of M mixtures of the truncated Gaussians ``gaussians``
     (arrays (C,), :func:`truncated_gaussians`): ``mixtures`` is (components, weights) per mixture,
-    sequences of component indices and their weights (components of zero weight are left out).
+    the indices of its components and a sequence of weights indexed by component (the mixture's
+    components of zero weight are left out).
 
     A mixture of one component has the closed form Phi(-z) = (1 - level) Phi(-alpha), in logs,
     solved for every component at once; the others by :func:`_truncated_quantile_of_one`."""
@@ -223,19 +224,18 @@ def component_quantiles(level: float, gaussians: TruncatedGaussians, mixtures,
     values = level_z = None                # the components' values as lists, once a mixture needs them
     out = []
     for components, weights in mixtures:
-        held = [(c, w) for c, w in zip(components, weights) if w > 0.0]
+        held = [c for c in components if weights[c] > 0.0]
         if not held:
             raise ValueError('mixture has no positive weight')
         if len(held) == 1:
-            out.append(alone[held[0][0]])
+            out.append(alone[held[0]])
             continue
         if values is None:
             values = means.tolist(), stds.tolist(), floors.tolist(), log_mass.tolist()
             level_z = float(ndtri(level))
-        keep = [c for c, _ in held]
-        out.append(_truncated_quantile_of_one(level, level_z, [w for _, w in held],
-                                              *([v[c] for c in keep] for v in values),
-                                              mean_t[keep], var_t[keep], tolerance, max_iterations))
+        out.append(_truncated_quantile_of_one(level, level_z, [weights[c] for c in held],
+                                              *([v[c] for c in held] for v in values),
+                                              mean_t[held], var_t[held], tolerance, max_iterations))
     return out
 
 
@@ -270,5 +270,5 @@ def truncated_mixture_quantile(level: float, weights, means, variances, floors,
         columns = np.repeat(np.arange(means.shape[1]), np.diff(bounds))
         gaussians = gaussians._replace(mean=moments[0][rows, columns], variance=moments[1][rows, columns])
     weights = summed.tolist()
-    mixtures = [(range(start, stop), weights[start:stop]) for start, stop in zip(bounds[:-1], bounds[1:])]
+    mixtures = [(range(start, stop), weights) for start, stop in zip(bounds[:-1], bounds[1:])]
     return np.array(component_quantiles(level, gaussians, mixtures, tolerance, max_iterations))
