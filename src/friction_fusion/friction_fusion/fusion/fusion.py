@@ -360,7 +360,8 @@ class FrictionFusion:
         rows = self._particles
         # each distinct filter once (components.py), its truncated moments for every mixture
         components = self.labels.components(self.weights)
-        gaussians = truncated_gaussians(components.at(self.m), components.at(self.P), components.at(self.floor))
+        gaussians = truncated_gaussians(components.at(self.m), components.at(self.P),
+                                        components.at(self.floor))
         mean_t, variance_t = gaussians.mean, gaussians.variance
         type_mu, type_variance = component_moments(components.weights, mean_t, variance_t, components.bounds)
         type_mixtures = components.type_mixtures()
