@@ -11,14 +11,15 @@ measurement): traction samples are collected into a window that is fitted once, 
 ``fit_window_samples`` samples or when the excitation episode ends (traction paused for
 ``episode_gap``) with at least ``fit_min_samples``; the window is then emptied. So every sample
 enters at most one fit and each valid mu uses data no other valid mu used. ``mu_valid`` is true
-on the one output of the sample that completed an identifiable fit; afterwards ``mu`` keeps the
-last valid value for display with ``mu_valid`` false.
+on the one output that carries an identifiable fit's result: the first sample ``fit_result_delay``
+after the one that closed the window (pending_fit.py: the fit is computed meanwhile, in the node's
+idle time); afterwards ``mu`` keeps the last valid value for display with ``mu_valid`` false.
 
 Every valid mu names the data that identified it: ``excitation_start_ns`` .. ``excitation_end_ns``,
 the stamps of the first and last window sample above ``excitation_force_ratio`` of the window's
 peak force (the bent part of the curve; the low-force samples only anchor the slope), or the
 saturated stretch of a lateral mu. The fusion attributes mu to the road under the car over that
-span, not to the road at the stamp of the output (``episode_gap`` later). Both are 0 otherwise.
+span, not to the road at the stamp of the output (``episode_gap`` + ``fit_result_delay`` later). Both are 0 otherwise.
 """
 from __future__ import annotations
 
