@@ -461,24 +461,30 @@ def test_an_ill_posed_window_is_a_counted_invalid_fit_not_an_exception():
 
 # --- a fit's result due a fixed data time after its window closed (pending_fit.py) -------------
 
-def _fit_outputs(delay: float, idle_slices: int = 0, seed: int = 1):
+def _fit_outputs(delay: float, idle_slices: int = 0, seed: int = 1, epoch_ns: int = 0):
     """A drive's longitudinal outputs at ``fit_result_delay`` = delay; ``idle_slices`` slices of
-    the pending fit computed after every sample, as the node's idle time would."""
+    the pending fit computed after every sample, as the node's idle time would; ``epoch_ns`` added
+    to every stamp."""
     rows = traction_drive(np.random.default_rng(seed), utilisations=(0.8, 0.85, 0.9, 0.15, 0.2),
                           ratio=1.004, hold=1.0, cruise=1.5)
+    for row in rows:
+        row['stamp_ns'] += epoch_ns
     est = VehicleDynamicsEstimator.from_params({'fit_result_delay': delay})
     outputs, ahead = [], 0
     for row in rows:
         outputs.extend(o for o in est.process(row) if o['source'] == SOURCE_LONGITUDINAL)
         if idle_slices:
-            ahead += int(est.pending is not None and not est.pending.computed and est.pending.due_t > row['stamp_ns'] * 1e-9)
+            ahead += int(est.pending is not None and not est.pending.computed and est.pending.due_ns > row['stamp_ns'])
             est.advance_pending_fit(idle_slices)
     return est, outputs, ahead
 
 
-def test_a_fit_result_is_applied_its_delay_after_the_window_closed_with_the_same_numbers():
-    at_once, now, _ = _fit_outputs(0.0)
-    later, delayed, _ = _fit_outputs(0.25)
+# stamps from 1 s, and from an epoch like a recorded drive's (1.7e9 s), where float seconds
+# would round t + 0.25 past the sample stamped exactly 0.25 s later
+@pytest.mark.parametrize('epoch_ns', [0, 1_699_999_999_000_000_000])
+def test_a_fit_result_is_applied_its_delay_after_the_window_closed_with_the_same_numbers(epoch_ns):
+    at_once, now, _ = _fit_outputs(0.0, epoch_ns=epoch_ns)
+    later, delayed, _ = _fit_outputs(0.25, epoch_ns=epoch_ns)
     stamps = np.array([o['stamp_ns'] for o in now])
     valid_now = [o for o in now if o['mu_valid']]
     valid_later = [o for o in delayed if o['mu_valid']]
@@ -511,9 +517,10 @@ def test_a_pending_fit_that_raises_in_a_slice_raises_at_its_due_time():
     def failing():
         yield
         raise ArithmeticError('slice 2')
-    pending = PendingFit(failing(), 1.0, 1.25, (0, 0), 0.0)
+    pending = PendingFit(failing(), 1_000_000_000, 1_250_000_000, (0, 0), 0.0)
     assert pending.advance(1) and not pending.advance(1)       # computed: the error is kept
-    assert not pending.due(1.2) and pending.due(1.25) and pending.due(0.5)   # (time went back: due)
+    assert not pending.due(1_249_999_999) and pending.due(1_250_000_000)
+    assert pending.due(500_000_000)                            # (time went back: due)
     with pytest.raises(ArithmeticError, match='slice 2'):
         pending.finish()
 

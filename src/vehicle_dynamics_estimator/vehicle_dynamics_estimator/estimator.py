@@ -320,7 +320,7 @@ class VehicleDynamicsEstimator:
         """
         p = self.p
         window = self.window
-        mu_valid = self.pending is not None and self.pending.due(t) and self._apply_fit()
+        mu_valid = self.pending is not None and self.pending.due(stamp_ns) and self._apply_fit()
         if lateral_share == lateral_share and slip == slip and speed >= p['fit_min_speed']:
             window.append(((slip + 1.0) / self.ratio.rho, force, slip_noise, force_noise, stamp_ns,
                            self.effective_mass.mass, lateral_share, condition == cond.CORNERING))
@@ -337,7 +337,7 @@ class VehicleDynamicsEstimator:
         if self._excited() and len(window) >= p['fit_min_samples']:
             if self.pending is not None:      # a window closed before the last fit was due: that one first
                 mu_valid = self._apply_fit() or mu_valid
-            self._start_fit(t)
+            self._start_fit(stamp_ns)
             if self.pending is not None and p['fit_result_delay'] <= 0.0:
                 mu_valid = self._apply_fit() or mu_valid
         elif episode_over:
@@ -357,7 +357,7 @@ class VehicleDynamicsEstimator:
         return self.window_peak >= self.p['low_slip_force_min'] and min(
             abs(s[1]) for s in self.window) <= self.p['fit_force_span'] * self.window_peak
 
-    def _start_fit(self, t: float) -> None:
+    def _start_fit(self, stamp_ns: int) -> None:
         """Close the window: its samples become a fit (pending_fit.py) whose result is due
         ``fit_result_delay`` later; the window is emptied."""
         p = self.p
@@ -391,8 +391,8 @@ class VehicleDynamicsEstimator:
                                 force_span=p['fit_force_span'], residual_scale_max=p['fit_residual_scale_max'],
                                 lateral=lateral)
         self._clear_window()
-        self.pending = PendingFit(steps, t, t + p['fit_result_delay'], (int(excited[0]), int(excited[-1])),
-                                  self.effective_mass.relative_variance)
+        self.pending = PendingFit(steps, stamp_ns, stamp_ns + round(p['fit_result_delay'] * 1e9),
+                                  (int(excited[0]), int(excited[-1])), self.effective_mass.relative_variance)
 
     def advance_pending_fit(self, units: int) -> bool:
         """Compute up to ``units`` slices of the pending fit ahead of its due time (the node's

@@ -2,9 +2,9 @@
 
 Run at once, a fit (5-70 ms here) held the loop of the live graph: the road measurements that
 came meanwhile waited for it. With ``fit_result_delay`` > 0 the estimator starts the fit when
-the window closes (data time ``start_t``) and applies its result on the first chassis sample
-stamped ``due_t = start_t + delay`` or later. In between, the node's loop computes it in slices
-when it has nothing else to do (friction_io.waitset, idle work); whatever is left at ``due_t`` is
+the window closes (stamp ``start_ns``) and applies its result on the first chassis sample
+stamped ``due_ns = start_ns + delay`` or later. In between, the node's loop computes it in slices
+when it has nothing else to do (friction_io.waitset, idle work); whatever is left at ``due_ns`` is
 computed then. So the result, and the sample that carries it, depend on the data only: the same
 live, offline, on any executor, at any replay rate.
 
@@ -12,8 +12,12 @@ Nothing is lost in attribution: the valid mu names the span of the data behind i
 (``excitation_start_ns``..``excitation_end_ns``), which the fusion attributes to the road
 under the car then, whenever the mu arrives.
 
-An exception raised in a slice is kept and raised again at ``due_t``, where a fit run at once
+An exception raised in a slice is kept and raised again at ``due_ns``, where a fit run at once
 would have raised it.
+
+The due time is compared in integer nanoseconds: in float seconds a stamp of today's epoch
+(1.7e9 s) carries only about 0.2 us, and ``t + delay`` would round past the sample stamped
+exactly ``delay`` later about one time in four at 100 Hz.
 """
 from __future__ import annotations
 
@@ -22,12 +26,13 @@ from .stepwise import SlicedTask, Steps
 
 
 class PendingFit:
-    def __init__(self, steps: Steps, start_t: float, due_t: float, excitation_ns: tuple[int, int],
+    def __init__(self, steps: Steps, start_ns: int, due_ns: int, excitation_ns: tuple[int, int],
                  mass_relative_variance: float):
         self._task = SlicedTask(steps)
         self._error: BaseException | None = None
-        self.start_t = start_t                # data time the window closed [s]
-        self.due_t = due_t                    # data time its result is applied [s]
+        self.start_ns = int(start_ns)         # stamp of the sample that closed the window
+        self.start_t = self.start_ns * 1e-9   # the same as the estimator's data time [s]
+        self.due_ns = int(due_ns)             # its result is applied on a sample stamped this or later
         self.excitation_ns = excitation_ns    # span of the data behind the mu
         # the effective mass's relative variance when the window closed: the fit's forces used
         # that mass, so its uncertainty enters mu's variance as it was then
@@ -35,9 +40,9 @@ class PendingFit:
         self.held_bounds: list = []           # episode bounds a valid mu of this fit would supersede
         self.left_when_due = False
 
-    def due(self, t: float) -> bool:
-        """The result belongs on a sample at data time ``t`` (or time went back past the start)."""
-        return t >= self.due_t or t < self.start_t
+    def due(self, stamp_ns: int) -> bool:
+        """The result belongs on a sample stamped ``stamp_ns`` (or time went back past the start)."""
+        return stamp_ns >= self.due_ns or stamp_ns < self.start_ns
 
     @property
     def computed(self) -> bool:
