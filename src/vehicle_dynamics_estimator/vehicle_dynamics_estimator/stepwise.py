@@ -2,10 +2,10 @@
 (one evaluation of a cost, say) and returns its result.
 
 The brush fit is such a computation (:func:`.brush_fit.fit_brush_steps`): run at once it holds
-the loop of a live graph for 5-70 ms, in which no road measurement is answered; advanced by a few
-units per chassis sample (:class:`SlicedTask`) it costs each sample a bounded slice and ends a
-fixed number of samples later, the same number live and offline, so the results are the same
-in both.
+the loop of a live graph for 5-70 ms, in which no road measurement is answered; advanced a unit
+at a time (:class:`SlicedTask`) in the loop's idle time, it holds the loop for one unit at most.
+Its result is used at a data time fixed when it began (:mod:`.pending_fit`), so how many units
+were run ahead of then changes nothing.
 """
 from __future__ import annotations
 
