@@ -20,10 +20,7 @@ step that differs and its fields. ``--set KEY=VALUE`` overrides a parameter (YAM
 """
 import argparse
 import gc
-import importlib
 import json
-import shutil
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -32,6 +29,8 @@ import numpy as np
 import yaml
 from friction_io.bag import read_bag
 
+from revisions import load_revision, same_bits, step_summary   # tools/bench/revisions.py
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -39,30 +38,6 @@ def road_measurements(bag: str) -> list:
     """(stamp ns, values (d,)) of every /road/surface message of the bag."""
     return [(item.stamp_ns, np.asarray(item.msg.values, dtype=float))
             for item in read_bag(bag, ['/road/surface'], required=['/road/surface'])]
-
-
-def load_package(directory: str | None, alias: str, scratch: Path):
-    """(intake, params, rbmcda) modules of the road_classifier package in ``directory`` (None:
-    the installed one), imported as ``alias`` so that two revisions live in one process."""
-    if directory is None:
-        name = 'road_classifier'
-    else:
-        shutil.copytree(directory, scratch / alias)    # the package imports itself relatively
-        if str(scratch) not in sys.path:
-            sys.path.insert(0, str(scratch))
-        name = alias
-    return tuple(importlib.import_module(f'{name}.{module}')
-                 for module in ('intake', 'params', 'rbmcda'))
-
-
-def same_bits(a, b) -> bool:
-    """a and b equal bit for bit (arrays: dtype, shape and bytes; tuples item by item)."""
-    if isinstance(a, tuple):
-        return isinstance(b, tuple) and len(a) == len(b) and all(map(same_bits, a, b))
-    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        a, b = np.asarray(a), np.asarray(b)
-        return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
-    return type(a) is type(b) and (a == b or a != a and b != b)        # NaN equals NaN
 
 
 def time_steps(packages: dict, params_path: str, overrides: dict, particles: int, seed: int,
@@ -109,14 +84,6 @@ def output_differences(first: tuple, second: tuple) -> list:
             if not same_bits(getattr(a, name), getattr(b, name))]
 
 
-def summary(seconds: np.ndarray) -> dict:
-    us = seconds * 1e6
-    return {'median_us': round(float(np.median(us)), 1),
-            'p90_us': round(float(np.percentile(us, 90)), 1),
-            'p99_us': round(float(np.percentile(us, 99)), 1),
-            'mean_us': round(float(us.mean()), 1)} if len(us) else {}
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -139,10 +106,11 @@ def main() -> int:
                  for key, value in (item.split('=', 1) for item in args.set)}
     measurements = road_measurements(args.bag)
     with tempfile.TemporaryDirectory(prefix='classifier_step_') as scratch:
-        packages = {'this': load_package(None, 'road_classifier', Path(scratch))}
+        modules = ('intake', 'params', 'rbmcda')
+        packages = {'this': load_revision('road_classifier', None, 'road_classifier', Path(scratch), modules)}
         if args.against:
-            packages['against'] = load_package(args.against, 'road_classifier_against',
-                                               Path(scratch))
+            packages['against'] = load_revision('road_classifier', args.against, 'road_classifier_against',
+                                                Path(scratch), modules)
         runs = [time_steps(packages, args.params, overrides, args.particles, args.seed,
                            measurements) for _ in range(args.repeat)]
     passes = [times for times, _ in runs]
@@ -151,9 +119,9 @@ def main() -> int:
     for label in packages:
         seconds = np.min([run[label][0] for run in passes], axis=0)
         resampled = passes[0][label][1]
-        line[label] = {'steps': len(seconds), **summary(seconds),
+        line[label] = {'steps': len(seconds), **step_summary(seconds),
                        'resampling_steps': int(resampled.sum()),
-                       'resampling': summary(seconds[resampled])}
+                       'resampling': step_summary(seconds[resampled])}
     if args.against:
         line['ratio_median'] = round(line['this']['median_us'] / line['against']['median_us'], 3)
         difference = runs[0][1]

@@ -25,15 +25,14 @@ and its largest relative difference (``differences``).
 import argparse
 import dataclasses
 import gc
-import importlib
 import json
-import shutil
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+from revisions import load_revision, same_bits, step_summary   # tools/bench/revisions.py
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -67,19 +66,6 @@ def streams(bag: str, params: str | None, seed: int | None, particles: int | Non
     return pipeline.params, events
 
 
-def load_package(directory: str | None, alias: str, scratch: Path):
-    """The ``fusion`` module of the friction_fusion package in ``directory`` (None: the installed
-    one), imported as ``alias`` so that two revisions live in one process."""
-    if directory is None:
-        name = 'friction_fusion'
-    else:
-        shutil.copytree(directory, scratch / alias)    # the package imports itself relatively
-        if str(scratch) not in sys.path:
-            sys.path.insert(0, str(scratch))
-        name = alias
-    return importlib.import_module(f'{name}.fusion')
-
-
 def relative_difference(a, b) -> float:
     """The largest |a - b| / max(|a|, |b|) over two numbers or arrays of equal shape (0 where
     both are 0, inf where one of them is not finite and they differ)."""
@@ -91,18 +77,6 @@ def relative_difference(a, b) -> float:
         ratio = np.where(a == b, 0.0, np.abs(a - b) / scale)
     ratio = np.where(np.isnan(ratio), np.inf, ratio)
     return float(ratio.max()) if ratio.size else 0.0
-
-
-def same_bits(a, b) -> bool:
-    """a and b equal bit for bit (arrays: dtype, shape and bytes; lists and dicts item by item)."""
-    if isinstance(a, (list, tuple)):
-        return type(a) is type(b) and len(a) == len(b) and all(map(same_bits, a, b))
-    if isinstance(a, dict):
-        return isinstance(b, dict) and a.keys() == b.keys() and all(same_bits(a[k], b[k]) for k in a)
-    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        a, b = np.asarray(a), np.asarray(b)
-        return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
-    return type(a) is type(b) and (a == b or a != a and b != b)        # NaN equals NaN
 
 
 class Comparison:
@@ -164,14 +138,6 @@ def run_pass(packages: dict, params, events: list, comparison: Comparison | None
     return {label: (np.array(step_seconds[label]), tyre_seconds[label]) for label in packages}
 
 
-def summary(seconds: np.ndarray) -> dict:
-    us = seconds * 1e6
-    return {'median_us': round(float(np.median(us)), 1),
-            'p90_us': round(float(np.percentile(us, 90)), 1),
-            'p99_us': round(float(np.percentile(us, 99)), 1),
-            'mean_us': round(float(us.mean()), 1)} if len(us) else {}
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -196,9 +162,10 @@ def main() -> int:
         parser.error(str(exc))
     comparison = Comparison() if args.against else None
     with tempfile.TemporaryDirectory(prefix='fusion_step_') as scratch:
-        packages = {'this': load_package(None, 'friction_fusion', Path(scratch))}
+        packages = {'this': load_revision('friction_fusion', None, 'friction_fusion', Path(scratch), ('fusion',))[0]}
         if args.against:
-            packages['against'] = load_package(args.against, 'friction_fusion_against', Path(scratch))
+            packages['against'] = load_revision('friction_fusion', args.against, 'friction_fusion_against',
+                                                Path(scratch), ('fusion',))[0]
         passes = [run_pass(packages, params, events, comparison if k == 0 else None)
                   for k in range(args.repeat)]
     line = {'bag': args.bag, 'params': args.params, 'particles': args.particles, 'repeat': args.repeat,
@@ -206,7 +173,7 @@ def main() -> int:
     for label in packages:
         seconds = np.min([run[label][0] for run in passes], axis=0)
         tyre = min(run[label][1] for run in passes)
-        line[label] = {'steps': len(seconds), **summary(seconds),
+        line[label] = {'steps': len(seconds), **step_summary(seconds),
                        'add_tyre_us_per_step': round(1e6 * tyre / max(len(seconds), 1), 1)}
     if args.against:
         line['ratio_median'] = round(line['this']['median_us'] / line['against']['median_us'], 3)
