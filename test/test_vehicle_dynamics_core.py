@@ -538,3 +538,18 @@ def test_the_brush_fit_in_slices_is_the_fit_at_once():
         pass
     assert task.units >= 10                      # grid rows, fit iterations, profile refits
     assert task.result == fit_brush(*args) and task.result.identifiable
+
+
+def test_bounds_held_for_a_fit_that_raises_are_published_not_lost():
+    from vehicle_dynamics_estimator.pending_fit import PendingFit
+
+    def failing():
+        yield
+        raise FloatingPointError('bad window')
+    est = VehicleDynamicsEstimator.from_params({'fit_result_delay': 0.25})
+    est.pending = PendingFit(failing(), 1_000_000_000, 1_250_000_000, (0, 0), 0.0)
+    held = object()
+    est.pending.held_bounds.append(held)
+    with pytest.raises(FloatingPointError):
+        est._apply_fit()
+    assert est.pending is None and list(est.ready_bounds) == [held]

@@ -405,7 +405,11 @@ class VehicleDynamicsEstimator:
         superseded by a valid mu, else published."""
         p, pending = self.p, self.pending
         self.pending = None
-        fit = pending.finish()
+        try:
+            fit = pending.finish()
+        except Exception:
+            self.ready_bounds.extend(pending.held_bounds)    # no mu will supersede them
+            raise
         self.fitted_this_step = True
         # not a counter (those depend on the data only): whether the loop's idle time finished it
         self.fits_computed_when_due += int(pending.left_when_due and p['fit_result_delay'] > 0.0)
