@@ -36,6 +36,8 @@ import struct
 import sys
 import time
 
+from revisions import relative_difference   # tools/bench/revisions.py
+
 
 def load_samples(bag: str) -> list[dict]:
     from friction_fusion.replay import load_messages
@@ -152,12 +154,6 @@ def same(a, b) -> bool:
     if isinstance(a, (list, tuple)):
         return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
     return a == b
-
-
-def relative_difference(a, b) -> float:
-    if isinstance(a, float) and isinstance(b, float) and math.isfinite(a) and math.isfinite(b):
-        return abs(a - b) / max(abs(a), abs(b), 1e-300)
-    return math.inf
 
 
 def compare(outputs: list, reference: list) -> int:

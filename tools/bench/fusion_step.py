@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from revisions import load_revision, same_bits, step_summary   # tools/bench/revisions.py
+from revisions import load_revision, relative_difference, same_bits, step_summary   # tools/bench/revisions.py
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -64,19 +64,6 @@ def streams(bag: str, params: str | None, seed: int | None, particles: int | Non
                 particle_set = particle_set_fields(result, run_id, classifier.type_names)
                 events.append(('particles', carried_fields(ParticleSet, particle_set, stamp_ns)))
     return pipeline.params, events
-
-
-def relative_difference(a, b) -> float:
-    """The largest |a - b| / max(|a|, |b|) over two numbers or arrays of equal shape (0 where
-    both are 0, inf where one of them is not finite and they differ)."""
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    if a.shape != b.shape:
-        return float('inf')
-    scale = np.maximum(np.abs(a), np.abs(b))
-    with np.errstate(invalid='ignore', divide='ignore'):
-        ratio = np.where(a == b, 0.0, np.abs(a - b) / scale)
-    ratio = np.where(np.isnan(ratio), np.inf, ratio)
-    return float(ratio.max()) if ratio.size else 0.0
 
 
 class Comparison:

@@ -1,4 +1,4 @@
-"""What the per-step benchmarks share (classifier_step.py, fusion_step.py): another revision's
+"""What the per-step benchmarks share (classifier_step.py, fusion_step.py, estimator_step.py): another revision's
 package imported beside the installed one, a bit-for-bit comparison of outputs, and the figures
 of a series of step times."""
 import importlib
@@ -34,6 +34,21 @@ def same_bits(a, b) -> bool:
         a, b = np.asarray(a), np.asarray(b)
         return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
     return type(a) is type(b) and (a == b or a != a and b != b)
+
+def relative_difference(a, b) -> float:
+    """The largest |a - b| / max(|a|, |b|) over two numbers or arrays of equal shape (0 where
+    both are 0, inf where one of them is not finite and they differ, or is not a number)."""
+    try:
+        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    except (TypeError, ValueError):
+        return float('inf')
+    if a.shape != b.shape:
+        return float('inf')
+    scale = np.maximum(np.abs(a), np.abs(b))
+    with np.errstate(invalid='ignore', divide='ignore'):
+        ratio = np.where(a == b, 0.0, np.abs(a - b) / scale)
+    ratio = np.where(np.isnan(ratio), np.inf, ratio)
+    return float(ratio.max()) if ratio.size else 0.0
 
 
 def step_summary(seconds: np.ndarray) -> dict:

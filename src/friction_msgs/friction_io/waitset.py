@@ -32,7 +32,8 @@ the composed graph's CPU: each one ran its callbacks from cold caches.
 **Idle work** (:meth:`WaitSetExecutor.add_idle_work`): work that has a due time of its own in the
 data and may be done earlier when the loop has nothing else to do (the estimator's pending brush
 fit, vehicle_dynamics_estimator.pending_fit). While some is pending the loop does not sleep: it
-looks at the wait set without blocking and, when nothing is ready, runs one slice (about 1 ms),
+looks at the wait set without blocking and, when nothing is ready, runs one slice (a brush-fit
+slice: 0.6 ms median, 2.5 ms at most),
 so a message that arrives meanwhile waits at most a slice.
 Clients (whose responses complete futures) are not served: :meth:`add_node` refuses a node with
 one. Shutdown of the context (SIGINT, SIGTERM, ``rclpy.shutdown``) ends :meth:`spin` with

@@ -34,7 +34,6 @@ class ConditionClassifier:
     one can)."""
 
     def __init__(self, p: dict):
-        self.p = p
         self.times: deque = deque()     # stamps [s] and torques of the last torque_rate_span seconds
         self.torques: deque = deque()
         self.spin_until = -1.0

@@ -339,7 +339,7 @@ class VehicleDynamicsEstimator:
             if self.pending is not None:      # a window closed before the last fit was due: that one first
                 mu_valid = self._apply_fit() or mu_valid
             self._start_fit(stamp_ns)
-            if self.pending is not None and p['fit_result_delay'] <= 0.0:
+            if self.pending is not None and self.pending.due(stamp_ns):     # fit_result_delay 0
                 mu_valid = self._apply_fit() or mu_valid
         elif episode_over:
             self._clear_window()

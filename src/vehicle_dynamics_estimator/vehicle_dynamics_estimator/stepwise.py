@@ -17,11 +17,9 @@ Steps = Generator[None, None, Any]
 
 def run_to_end(steps: Steps) -> Any:
     """Every unit of ``steps`` now; its result."""
-    while True:
-        try:
-            next(steps)
-        except StopIteration as done:
-            return done.value
+    task = SlicedTask(steps)
+    task.advance(0)
+    return task.result
 
 
 class SlicedTask:

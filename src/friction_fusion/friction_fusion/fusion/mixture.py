@@ -128,12 +128,12 @@ def truncated_mixture_moments(weights, means, variances, floors):
 
 
 def _distinct_components(weights, means, variances, floors):
-    """Each of K mixtures' distinct components (m, P, floor), their summed weights and the row of
-    one copy of each, all K mixtures sorted in one pass (arrays (N, K) in).
+    """Each of K mixtures' distinct components (m, P, floor) and their summed weights, all K
+    mixtures sorted in one pass (arrays (N, K) in).
 
     Resampling copies particles, and a particle's mu filter changes only when it fuses a
     measurement, so most of the N components of a road type are exact copies. Returns flat
-    arrays (summed weights, m, P, floor, row) over all distinct components, mixture by mixture,
+    arrays (summed weights, m, P, floor) over all distinct components, mixture by mixture,
     and ``bounds`` (K + 1,): mixture k's are ``bounds[k]:bounds[k + 1]``."""
     n, k = means.shape
     order = np.lexsort((floors.T, variances.T, means.T))         # (K, N): each mixture's rows sorted
@@ -144,7 +144,7 @@ def _distinct_components(weights, means, variances, floors):
     starts = np.flatnonzero(new)                                 # every mixture's row 0 starts one
     summed = np.add.reduceat(weights[order].ravel(), starts)
     bounds = np.searchsorted(starts, np.arange(k + 1) * n)
-    return summed, m.ravel()[starts], P.ravel()[starts], f.ravel()[starts], order.ravel()[starts], bounds
+    return summed, m.ravel()[starts], P.ravel()[starts], f.ravel()[starts], bounds
 
 
 def _truncated_quantile_of_one(level: float, level_z: float, w, m, s, f, log_mass, mean_t, var_t,
@@ -240,8 +240,7 @@ def component_quantiles(level: float, gaussians: TruncatedGaussians, mixtures,
 
 
 def truncated_mixture_quantile(level: float, weights, means, variances, floors,
-                               tolerance: float = 1e-10, max_iterations: int = 100,
-                               moments=None) -> np.ndarray:
+                               tolerance: float = 1e-10, max_iterations: int = 100) -> np.ndarray:
     """The ``level`` quantile of each of K mixtures of truncated Gaussians over N particles
     (arrays (N, K)).
 
@@ -250,9 +249,7 @@ def truncated_mixture_quantile(level: float, weights, means, variances, floors,
     is never below the lowest floor, hence never negative with floors >= 0. Per road type: the
     distinct components (copies merged), the closed form for one, otherwise a bracket shrunk as by
     bisection with safeguarded Newton steps (slope = the mixture density) from the moment-matched
-    Gaussian's quantile (a handful of CDF evaluations). ``moments``: the components' truncated
-    moments (:func:`truncated_moments` of the same arrays) when the caller has them already.
-    The fusion finds its distinct components from labels instead (:mod:`.components`) and calls
+    Gaussian's quantile (a handful of CDF evaluations). The fusion finds its distinct components from labels instead (:mod:`.components`) and calls
     :func:`component_quantiles` directly.
     """
     if not 0.0 < level < 1.0:
@@ -262,13 +259,8 @@ def truncated_mixture_quantile(level: float, weights, means, variances, floors,
         raise ValueError('mixture has no positive weight')
     if not active.all():
         weights, means, variances, floors = weights[active], means[active], variances[active], floors[active]
-        if moments is not None:
-            moments = (moments[0][active], moments[1][active])
-    summed, m, P, f, rows, bounds = _distinct_components(weights, means, variances, floors)
+    summed, m, P, f, bounds = _distinct_components(weights, means, variances, floors)
     gaussians = truncated_gaussians(m, P, f)
-    if moments is not None:
-        columns = np.repeat(np.arange(means.shape[1]), np.diff(bounds))
-        gaussians = gaussians._replace(mean=moments[0][rows, columns], variance=moments[1][rows, columns])
     weights = summed.tolist()
     mixtures = [(range(start, stop), weights) for start, stop in zip(bounds[:-1], bounds[1:])]
     return np.array(component_quantiles(level, gaussians, mixtures, tolerance, max_iterations))
