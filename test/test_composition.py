@@ -102,6 +102,31 @@ def test_observers_outside_get_every_message_and_a_failing_consumer_harms_no_one
     assert publisher.consumer_errors == 3 and len(node.errors) == 3 and 'bad' in node.errors[0]
 
 
+def test_whether_an_observer_listens_is_asked_once_per_check_period_and_on_request():
+    from friction_msgs.msg import TyreFrictionMeasurement
+    dds = FakePublisher(subscribers=0)
+    asked = []
+    count = dds.get_subscription_count
+    dds.get_subscription_count = lambda: asked.append(1) or count()
+    publisher = FieldsPublisher(dds, TyreFrictionMeasurement)
+    publisher.observer_check_period = 3600.0
+    for i in range(5):
+        publisher.publish_fields(_tyre_fields(i), i)
+    assert len(asked) == 1 and dds.published == []         # asked at the first message only
+    dds.subscribers = 1                                     # an observer matches meanwhile
+    publisher.publish_fields(_tyre_fields(5), 5)
+    assert dds.published == []                              # not yet looked again
+    assert publisher.get_subscription_count() == 1          # asking looks again
+    publisher.publish_fields(_tyre_fields(6), 6)
+    assert len(dds.published) == 1 and len(asked) == 2
+    eager = FieldsPublisher(dds, TyreFrictionMeasurement)
+    eager.observer_check_period = 0.0                       # every message looks
+    eager.publish_fields(_tyre_fields(7), 7)
+    dds.subscribers = 0
+    eager.publish_fields(_tyre_fields(8), 8)
+    assert len(dds.published) == 2 and len(asked) == 4
+
+
 def test_a_dds_subscription_decodes_to_fields_and_counts_what_does_not_decode():
     from rclpy.serialization import serialize_message
 

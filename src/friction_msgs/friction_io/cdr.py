@@ -158,17 +158,82 @@ def _header_step(endian: str):
     return step
 
 
+def _run_step(items: list, endian: str):
+    """The reader of a run of consecutive fixed-size fields, ``items`` [(code, dtype, count or
+    None for a scalar)], in one ``struct`` read: (the values, scalars as Python numbers and fixed
+    arrays as numpy arrays as :func:`_array_step` gives them, the position after). The padding
+    between them depends only on where the run starts modulo 8, so one layout per start."""
+    layouts: dict = {}
+
+    def layout(residue: int):
+        code, arrays, first, pos = endian, [], 0, residue
+        for item_code, dtype, count in items:
+            size = struct.calcsize(item_code)
+            pad = -pos % size
+            code += 'x' * pad + (f'{count}{item_code}' if count else item_code)
+            if count:
+                arrays.append((first, first + count, dtype))
+            first += count or 1
+            pos += pad + size * (count or 1)
+        reader = struct.Struct(code)
+        found = layouts[residue] = (reader.unpack_from, reader.size, arrays[::-1])
+        return found
+
+    def step(buf, pos):
+        residue = (pos - _ORIGIN) % 8
+        unpack, size, arrays = layouts.get(residue) or layout(residue)
+        values = unpack(buf, pos)
+        if arrays:          # the last first, so that the earlier ones' places hold
+            values = list(values)
+            for a, b, dtype in arrays:
+                values[a:b] = (np.array(values[a:b], dtype=dtype),)
+        return values, pos + size
+    return step
+
+
+def _fixed_size(kind: tuple) -> tuple | None:
+    """(struct code, dtype or None, count or None) of a field :func:`_run_step` can read, else None:
+    a scalar, or a fixed array of a type whose values a struct read gives exactly (not float32,
+    which it would widen)."""
+    if kind[0] == 'basic':
+        return _BASIC[kind[1]][0], None, None
+    if kind[0] == 'array' and kind[2] > 0 and kind[1] != 'float':
+        code, dtype = _BASIC[kind[1]]
+        return code, dtype, kind[2]
+    return None
+
+
 def _compile(msg_cls, endian: str):
-    """The decoder bytes -> fields of ``msg_cls`` (raises Unsupported)."""
+    """The decoder bytes -> fields of ``msg_cls`` (raises Unsupported). Consecutive fixed-size
+    fields are read together (:func:`_run_step`)."""
     fields = msg_cls.get_fields_and_field_types()
-    steps = []
+    steps = []          # (None: the header | a field's name | a tuple of names: a run, reader)
+    run_names, run_items = [], []
+
+    def close_run():
+        if len(run_names) == 1:
+            (name,), ((code, dtype, count),) = run_names, run_items
+            steps.append((name, _basic_step(code, endian) if count is None
+                          else _array_step(code, dtype, count, endian)))
+        elif run_names:
+            steps.append((tuple(run_names), _run_step(list(run_items), endian)))
+        run_names.clear()
+        run_items.clear()
+
     for index, (name, type_name) in enumerate(fields.items()):
         if name == 'header' and type_name == 'std_msgs/Header':
             if index != 0:
                 raise Unsupported('header not first')
             steps.append((None, _header_step(endian)))
+            continue
+        fixed = _fixed_size(_field_kind(type_name))
+        if fixed is not None:
+            run_names.append(name)
+            run_items.append(fixed)
         else:
+            close_run()
             steps.append((name, _field_step(type_name, endian)))
+    close_run()
 
     def decode(buf) -> dict:
         out = {}
@@ -178,6 +243,8 @@ def _compile(msg_cls, endian: str):
                 value, pos = step(buf, pos)
                 if name is None:
                     out['stamp_ns'], out['frame_id'] = value
+                elif type(name) is tuple:
+                    out.update(zip(name, value))
                 else:
                     out[name] = value
         except (struct.error, UnicodeDecodeError) as exc:

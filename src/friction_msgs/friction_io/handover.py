@@ -30,6 +30,8 @@ Nothing here imports rclpy at module level.
 """
 from __future__ import annotations
 
+import math
+import time
 from typing import Callable, Iterable
 
 from .convert import carried_fields, to_rclpy
@@ -57,20 +59,44 @@ class Handover:
 class FieldsPublisher:
     """An rclpy publisher that is given field dicts (``publish_fields``) and serializes them
     (friction_io.cdr's encoder, no rclpy message object; a class it has no plan for is built as
-    an rclpy message) only when a DDS reader is matched."""
+    an rclpy message) only when a DDS reader is matched.
+
+    Whether one is matched is asked of the middleware at most every ``observer_check_period``
+    (0.1 s) and whenever :meth:`get_subscription_count` is called, not for every message: the
+    question cost more than the rest of a tyre message's hand-over (``tools/bench.sh composed``,
+    README). An observer matched since the last look misses at most that period's messages, as
+    it misses every message published before its match on these volatile topics.
+    """
+
+    observer_check_period = 0.1     # [s]
 
     def __init__(self, publisher, msg_type):
         from .cdr import encoder
         self.publisher = publisher
         self.msg_type = msg_type
         self.encode = encoder(msg_type)
+        self._observers = 0
+        self._next_check = -math.inf
 
     def __getattr__(self, name):
         """Everything else an rclpy Publisher offers (topic_name, wait_for_all_acked, ...)."""
         return getattr(self.publisher, name)
 
+    def get_subscription_count(self) -> int:
+        """The DDS readers matched now (asked of the middleware; also what publish_fields goes by
+        until the next look)."""
+        self._observers = self.publisher.get_subscription_count()
+        self._next_check = time.monotonic() + self.observer_check_period
+        return self._observers
+
+    def observed(self) -> bool:
+        """Whether a DDS reader was matched at the last look, looking again when it is due."""
+        if time.monotonic() >= self._next_check:
+            self.get_subscription_count()
+        return self._observers > 0
+
     def publish_fields(self, fields, stamp_ns=None, frame_id: str = '') -> None:
-        if self.publisher.get_subscription_count():
+        if self.observed():
             if self.encode is not None:
                 self.publisher.publish(self.encode(fields, stamp_ns, frame_id))
             else:
