@@ -228,27 +228,41 @@ def _carrier(msg_cls):
     body = plan[1:] if header_first else plan
     sequences = {name for name, _ in body if isinstance(getattr(default, name), (list, np.ndarray))
                  or type(getattr(default, name)).__name__ == 'array'}
-    steps = [(name, convert, name in sequences) for name, convert in body]
+    return _compiled_carrier(msg_cls.__name__, header_first,
+                             [(name, convert, name in sequences) for name, convert in body])
 
-    def carry(fields, stamp_ns, frame_id):
-        if header_first:
-            if 'header' in fields:
-                header = fields['header']
-                out = {'stamp_ns': stamp_to_ns(header.stamp), 'frame_id': header.frame_id}
-            else:
-                out = {'stamp_ns': int(stamp_ns or 0), 'frame_id': str(frame_id)}
-        else:
-            out = {}
-        for name, convert, sequence in steps:
-            try:
-                value = convert(fields[name])
-            except KeyError:
-                raise KeyError(f'{msg_cls.__name__}: field {name!r} missing from core output') from None
-            if sequence:    # as message_to_fields reads a sequence slot
-                value = _sequence_value(value)
-            out[name] = value
-        return out
-    return carry
+
+def _compiled_carrier(class_name: str, header_first: bool, steps: list):
+    """``carry(fields, stamp_ns, frame_id)`` for ``steps`` [(name, convert, is a sequence)]: one
+    dict display with every field's conversion written out (compiled once per class, as
+    ``dataclasses`` writes its ``__init__``), a third of the time of a loop over the steps."""
+    namespace = {'_sequence_value': _sequence_value, 'stamp_to_ns': stamp_to_ns, '_missing': _missing,
+                 'class_name': class_name}
+    entries = []
+    for index, (name, convert, sequence) in enumerate(steps):
+        if not name.isidentifier():
+            raise ValueError(f'{class_name}: field name {name!r}')
+        namespace[f'convert_{index}'] = convert
+        value = f'convert_{index}(fields[{name!r}])'
+        entries.append(f'{name!r}: ' + (f'_sequence_value({value})' if sequence else value))
+    if header_first:
+        head = ("    if 'header' in fields:\n"
+                "        header = fields['header']\n"
+                "        stamp_ns, frame_id = stamp_to_ns(header.stamp), header.frame_id\n"
+                "    else:\n"
+                "        stamp_ns, frame_id = int(stamp_ns or 0), str(frame_id)\n")
+        entries = ["'stamp_ns': stamp_ns", "'frame_id': frame_id"] + entries
+    else:
+        head = ''
+    source = ('def carry(fields, stamp_ns, frame_id):\n' + head
+              + '    try:\n        return {' + ', '.join(entries) + '}\n'
+              + '    except KeyError as exc:\n        _missing(class_name, exc)\n')
+    exec(compile(source, f'<carrier of {class_name}>', 'exec'), namespace)
+    return namespace['carry']
+
+
+def _missing(class_name: str, exc: KeyError):
+    raise KeyError(f'{class_name}: field {exc.args[0]!r} missing from core output') from None
 
 
 def _plan_fills_slots(msg_cls, plan) -> bool:

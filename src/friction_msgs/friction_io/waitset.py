@@ -56,13 +56,18 @@ class WaitSetExecutor:
         self.nodes: list = []
         self._wake = GuardCondition(None, None, context=self.context)
         self._sigint = SignalHandlerGuardCondition(self.context)
-        self.context.on_shutdown(self._wake.trigger)
+        self._shut_down = False         # set by the context's shutdown: cheaper to read than context.ok()
+        self.context.on_shutdown(self._on_shutdown)
         self._key = None
         self._plan = self._wait_set = self._waitables = self._waitable_set = None
         self._deferred_topics: dict = {}          # topic -> (period s, needed() or None)
         self._deferred: list = []                  # [(subscription, with_info, period, needed)]
         self._next_drain = 0.0
         self._idle: list = []                      # [(pending() -> bool, run_slice())]
+
+    def _on_shutdown(self) -> None:
+        self._shut_down = True
+        self._wake.trigger()
 
     def add_idle_work(self, pending, run_slice) -> None:
         """Run ``run_slice()`` whenever a look at the wait set finds nothing ready and
@@ -172,11 +177,12 @@ class WaitSetExecutor:
 
     def _take_queued(self, sub, with_info: bool) -> bool:
         """Take and deliver the messages queued on ``sub`` (at most ``max_batch``), in order; False
-        when the context shut down meanwhile (the rest is left in the queue)."""
-        ok = self.context.ok
+        when the context's shutdown was called meanwhile (the rest is left in the queue; a shutdown
+        that bypasses its callbacks ends the loop at the next wake-up instead, and a callback that
+        fails for it meanwhile is not an error, see :meth:`spin_once`)."""
         take, callback, msg_type, raw = sub.handle.take_message, sub.callback, sub.msg_type, sub.raw
         for _ in range(self.max_batch):
-            if not ok():
+            if self._shut_down:
                 return False
             taken = take(msg_type, raw)
             if taken is None:
