@@ -336,3 +336,18 @@ def test_bench_graph_reads_the_machines_steal_time():
     assert machine_steal_s() >= first
     figures = _machine(first, 1.0)
     assert 0.0 <= figures['steal_fraction'] <= 1.0 and figures['cpus'] >= 1 and len(figures['load_average']) == 3
+
+
+def test_bench_graph_answers_carry_each_road_measurements_publication_time():
+    """An estimate's latency is measured from its road measurement's publication, which the
+    latency CSV keeps (to put a trace of the graph beside it); a stamp answered twice counts once."""
+    from types import SimpleNamespace
+
+    from friction_fusion.bench_graph import _answer
+    sent_at, latency, answered = {5_000_000_001: time.monotonic() - 0.004}, [], []
+    msg = SimpleNamespace(header=SimpleNamespace(stamp=SimpleNamespace(sec=5, nanosec=1)))
+    sent = sent_at[5_000_000_001]
+    _answer(msg, sent_at, latency, answered)
+    _answer(msg, sent_at, latency, answered)
+    assert len(answered) == 1 and answered[0][0] == 5_000_000_001 and answered[0][2] == sent
+    assert 0.004 <= answered[0][1] < 5.0 and sent_at == {5_000_000_001: None}

@@ -159,7 +159,8 @@ def main(argv=None) -> int:
     parser.add_argument('--composed', action='store_true',
                         help='the graph in one process (friction_fusion graph) instead of three')
     parser.add_argument('--latency-out', default=None, metavar='CSV',
-                        help='write each road measurement\'s stamp [ns] and latency [ms] there')
+                        help='write each road measurement\'s stamp [ns], latency [ms] and the '
+                             'CLOCK_MONOTONIC time it was published [s] there')
     parser.add_argument('--executor', choices=EXECUTORS, default=None,
                         help='executor of the nodes (default: friction_io.spin\'s)')
     args = parser.parse_args(argv)
@@ -184,8 +185,8 @@ def main(argv=None) -> int:
     if args.latency_out:
         latencies = result.pop('_latencies')
         with open(args.latency_out, 'w') as out:
-            out.write('stamp_ns,latency_ms\n')
-            out.writelines(f'{stamp},{1e3 * value:.3f}\n' for stamp, value in latencies)
+            out.write('stamp_ns,latency_ms,sent_monotonic_s\n')
+            out.writelines(f'{stamp},{1e3 * value:.3f},{sent:.6f}\n' for stamp, value, sent in latencies)
     result.pop('_latencies', None)
     result['logs'] = str(log_dir)
     print_json_line(result)
@@ -317,7 +318,7 @@ def _answer(msg, sent_at, latency, answered) -> None:
     sent = sent_at.pop(stamp, None)
     if sent is not None:
         latency.append(time.monotonic() - sent)
-        answered.append((stamp, latency[-1]))
+        answered.append((stamp, latency[-1], sent))
         sent_at[stamp] = None  # keep the key so 'lost' counts only unanswered ones
 
 
