@@ -315,8 +315,8 @@ def _pct(values, q):
 
 def _answer(msg, sent_at, latency, answered) -> None:
     stamp = msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
-    sent = sent_at.pop(stamp, None)
-    if sent is not None:
+    sent = sent_at.get(stamp)
+    if sent is not None:      # a second estimate of the stamp (a resync) is not a second answer
         latency.append(time.monotonic() - sent)
         answered.append((stamp, latency[-1], sent))
         sent_at[stamp] = None  # keep the key so 'lost' counts only unanswered ones
