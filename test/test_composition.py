@@ -201,6 +201,73 @@ def test_wait_set_loop_delivers_every_message_once_in_order_and_fires_timers(con
         node.destroy_node()
 
 
+def test_the_wait_set_loop_stops_taking_messages_once_its_context_is_shut_down(context):
+    """A shutdown inside a callback: through the context (its callbacks run), the rest of that
+    subscription's queue is left; one that bypasses them (rcl_shutdown, as rclpy's own signal
+    handler does it) is seen at the next subscription's turn."""
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import UInt32
+
+    from friction_io.waitset import WaitSetExecutor
+    node = rclpy.create_node('waitset_shutdown', context=context)
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    got = {'a': [], 'b': []}
+
+    def on_a(msg):
+        got['a'].append(msg.data)
+        if msg.data == 2:
+            shutdown()
+    node.create_subscription(UInt32, '/shutdown_a', on_a, qos)
+    node.create_subscription(UInt32, '/shutdown_b', lambda msg: got['b'].append(msg.data), qos)
+    publishers = [node.create_publisher(UInt32, topic, qos) for topic in ('/shutdown_a', '/shutdown_b')]
+    executor = WaitSetExecutor(context=context)
+    executor.add_node(node)
+    deadline = time.monotonic() + 10
+    while not all(p.get_subscription_count() for p in publishers) and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    for publisher in publishers:
+        for i in range(10):
+            publisher.publish(UInt32(data=i))
+    time.sleep(0.5)                             # every message queued before the loop looks
+    shutdown = context.shutdown                 # its on_shutdown callbacks run
+    executor.spin_once(timeout_sec=1.0)
+    assert got == {'a': [0, 1, 2], 'b': []}
+
+
+def test_a_shutdown_that_bypasses_the_contexts_callbacks_stops_the_loop_at_the_next_subscription():
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import UInt32
+
+    from friction_io.waitset import WaitSetExecutor
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node('waitset_bypass', context=context)
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    got = {'a': [], 'b': []}
+
+    def on_a(msg):
+        got['a'].append(msg.data)
+        if msg.data == 2:
+            context.handle.shutdown()           # rcl_shutdown: no Python callbacks
+    node.create_subscription(UInt32, '/bypass_a', on_a, qos)
+    node.create_subscription(UInt32, '/bypass_b', lambda msg: got['b'].append(msg.data), qos)
+    publishers = [node.create_publisher(UInt32, topic, qos) for topic in ('/bypass_a', '/bypass_b')]
+    executor = WaitSetExecutor(context=context)
+    executor.add_node(node)
+    deadline = time.monotonic() + 10
+    while not all(p.get_subscription_count() for p in publishers) and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    for publisher in publishers:
+        for i in range(10):
+            publisher.publish(UInt32(data=i))
+    time.sleep(0.5)
+    executor.spin_once(timeout_sec=1.0)
+    assert got['a'] == list(range(10)) and got['b'] == []     # a's queue taken, b's left
+    assert not context.ok()
+
+
 def test_wait_set_loop_answers_parameter_requests_within_its_check_period(context):
     """The parameter services are served with the waitables, once per check_period, not in
     every wake-up (they were half of a wake-up's cost): a request still gets its answer."""

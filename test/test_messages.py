@@ -352,6 +352,25 @@ def test_carried_fields_equal_the_message_read_back(seed):
                      message_to_fields(to_rclpy(cls, fields, stamp, frame)))
 
 
+def test_carried_fields_name_the_missing_field_and_keep_a_converters_own_error():
+    from friction_io.convert import _compiled_carrier, carried_fields
+    from friction_msgs.msg import TyreFrictionMeasurement
+    fields = {name: 0.5 for name in TyreFrictionMeasurement.get_fields_and_field_types() if name != 'header'}
+    fields.update(mu_valid=True, source=0, driving_condition=3, excitation_start_ns=1, excitation_end_ns=2)
+    del fields['normalized_force'], fields['mu']
+    with pytest.raises(KeyError, match="TyreFrictionMeasurement: field 'normalized_force' missing"):
+        carried_fields(TyreFrictionMeasurement, fields, 5, 'x')
+
+    def broken(_value):
+        raise KeyError('inner')
+    carry = _compiled_carrier('Probe', False, [('a', float, False), ('b', broken, False)])
+    with pytest.raises(KeyError, match="'inner'"):
+        carry({'a': 1, 'b': 2}, None, '')
+    with pytest.raises(KeyError, match="Probe: field 'b' missing"):
+        carry({'a': 1}, None, '')
+    assert _compiled_carrier('Probe', False, [('a', float, False)])({'a': 1}, None, '') == {'a': 1.0}
+
+
 @pytest.mark.parametrize('seed', [0, 1, 2])
 def test_cdr_encoder_bytes_are_the_message_rclpy_builds(seed):
     """friction_io.cdr's encoder turns a field dict into bytes that rclpy deserializes into the

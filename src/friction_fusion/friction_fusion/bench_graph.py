@@ -203,7 +203,7 @@ def run(messages, args, procs) -> dict:
             for topic, t, *_ in {(m[0], m[1]): m for m in messages}.values()}
     sent_at: dict[int, float] = {}
     latency: list[float] = []
-    answered: list[tuple[int, float]] = []
+    answered: list[tuple[int, float, float]] = []     # (stamp ns, latency s, published at s)
     node.create_subscription(FrictionEstimate, '/friction/estimate',
                              lambda msg: _answer(msg, sent_at, latency, answered), qos)
     rss = {name: [] for name in procs}

@@ -193,8 +193,9 @@ def _run_step(items: list, endian: str):
 
 def _fixed_size(kind: tuple) -> tuple | None:
     """(struct code, dtype or None, count or None) of a field :func:`_run_step` can read, else None:
-    a scalar, or a fixed array of a type whose values a struct read gives exactly (not float32,
-    which it would widen)."""
+    a scalar, or a fixed array of a type other than float32 (a struct read widens a float32 to a
+    double and back, which quiets a signalling NaN: the array's bytes would not be kept bit for
+    bit)."""
     if kind[0] == 'basic':
         return _BASIC[kind[1]][0], None, None
     if kind[0] == 'array' and kind[2] > 0 and kind[1] != 'float':

@@ -237,7 +237,7 @@ def _compiled_carrier(class_name: str, header_first: bool, steps: list):
     dict display with every field's conversion written out (compiled once per class, as
     ``dataclasses`` writes its ``__init__``), a third of the time of a loop over the steps."""
     namespace = {'_sequence_value': _sequence_value, 'stamp_to_ns': stamp_to_ns, '_missing': _missing,
-                 'class_name': class_name}
+                 'class_name': class_name, 'names': tuple(name for name, _, _ in steps)}
     entries = []
     for index, (name, convert, sequence) in enumerate(steps):
         if not name.isidentifier():
@@ -256,13 +256,17 @@ def _compiled_carrier(class_name: str, header_first: bool, steps: list):
         head = ''
     source = ('def carry(fields, stamp_ns, frame_id):\n' + head
               + '    try:\n        return {' + ', '.join(entries) + '}\n'
-              + '    except KeyError as exc:\n        _missing(class_name, exc)\n')
+              + '    except KeyError:\n        _missing(class_name, names, fields)\n        raise\n')
     exec(compile(source, f'<carrier of {class_name}>', 'exec'), namespace)
     return namespace['carry']
 
 
-def _missing(class_name: str, exc: KeyError):
-    raise KeyError(f'{class_name}: field {exc.args[0]!r} missing from core output') from None
+def _missing(class_name: str, names: tuple, fields) -> None:
+    """Raise the KeyError naming the first of ``names`` missing from ``fields``; return when none
+    is (a KeyError of a converter's own, which the caller re-raises)."""
+    missing = next((name for name in names if name not in fields), None)
+    if missing is not None:
+        raise KeyError(f'{class_name}: field {missing!r} missing from core output') from None
 
 
 def _plan_fills_slots(msg_cls, plan) -> bool:

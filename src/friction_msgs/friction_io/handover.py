@@ -63,9 +63,11 @@ class FieldsPublisher:
 
     Whether one is matched is asked of the middleware at most every ``observer_check_period``
     (0.1 s) and whenever :meth:`get_subscription_count` is called, not for every message: the
-    question cost more than the rest of a tyre message's hand-over (``tools/bench.sh composed``,
-    README). An observer matched since the last look misses at most that period's messages, as
-    it misses every message published before its match on these volatile topics.
+    question costs 2.9 µs, more than half of what building a tyre message's in-process fields costs
+    (``carried_fields``, 5.4 µs; timeit, 2-core dev VM, 2026-12-20). A reader matched since the
+    last look (in this process's graph or another: every node publishes through this class) misses
+    at most that period's messages, as it misses every message published before its match on
+    these volatile topics.
     """
 
     observer_check_period = 0.1     # [s]

@@ -177,9 +177,14 @@ class WaitSetExecutor:
 
     def _take_queued(self, sub, with_info: bool) -> bool:
         """Take and deliver the messages queued on ``sub`` (at most ``max_batch``), in order; False
-        when the context's shutdown was called meanwhile (the rest is left in the queue; a shutdown
-        that bypasses its callbacks ends the loop at the next wake-up instead, and a callback that
-        fails for it meanwhile is not an error, see :meth:`spin_once`)."""
+        when the context was shut down before or meanwhile (the rest is left in the queue). The
+        context is asked once per call; per message a flag its shutdown callbacks set is read
+        (``context.ok()`` costs 4 µs). A shutdown that bypasses the callbacks (rclpy's own signal
+        handler calls rcl_shutdown directly; the nodes here use friction_io.spin's) is seen at the
+        next subscription, and a callback that fails for it meanwhile is not an error, see
+        :meth:`spin_once`."""
+        if not self.context.ok():       # shut down without its callbacks (rclpy's signal handler)
+            return False
         take, callback, msg_type, raw = sub.handle.take_message, sub.callback, sub.msg_type, sub.raw
         for _ in range(self.max_batch):
             if self._shut_down:
