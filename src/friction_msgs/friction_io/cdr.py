@@ -366,18 +366,60 @@ def _field_put(type_name: str):
 _TIME = struct.Struct('<iI').pack
 
 
+def _run_put(codes: list):
+    """The writer of a run of consecutive scalar fields of struct ``codes``, in one ``struct``
+    pack (the mirror of :func:`_run_step`): ``put(out, values)``, the padding before each from
+    where the run starts modulo 8, as :func:`_pad` would put it."""
+    converts = [float if code in 'fd' else bool if code == '?' else int for code in codes]
+    layouts: dict = {}
+
+    def layout(residue: int):
+        code, pos = '<', residue
+        for item_code in codes:
+            size = struct.calcsize(item_code)
+            pad = -pos % size
+            code += 'x' * pad + item_code
+            pos += pad + size
+        found = layouts[residue] = struct.Struct(code).pack
+        return found
+
+    def put(out, values):
+        residue = (len(out) - _ORIGIN) % 8
+        pack = layouts.get(residue) or layout(residue)
+        out += pack(*[convert(value) for convert, value in zip(converts, values)])
+    return put
+
+
 def _compile_encoder(msg_cls):
-    """``encode(fields, stamp_ns, frame_id) -> bytes`` of ``msg_cls`` (raises Unsupported)."""
+    """``encode(fields, stamp_ns, frame_id) -> bytes`` of ``msg_cls`` (raises Unsupported).
+    Consecutive scalar fields are packed together (:func:`_run_put`)."""
     fields = msg_cls.get_fields_and_field_types()
     header = False
-    puts = []
+    puts = []           # (a field's name, its writer) | (a tuple of names, a run's writer)
+    run_names, run_codes = [], []
+
+    def close_run():
+        if len(run_names) == 1:
+            puts.append((run_names[0], _field_put(fields[run_names[0]])))
+        elif run_names:
+            puts.append((tuple(run_names), _run_put(list(run_codes))))
+        run_names.clear()
+        run_codes.clear()
+
     for index, (name, type_name) in enumerate(fields.items()):
         if name == 'header' and type_name == 'std_msgs/Header':
             if index != 0:
                 raise Unsupported('header not first')
             header = True
+            continue
+        kind = _field_kind(type_name)
+        if kind[0] == 'basic':
+            run_names.append(name)
+            run_codes.append(_BASIC[kind[1]][0])
         else:
+            close_run()
             puts.append((name, _field_put(type_name)))
+    close_run()
     name_of = msg_cls.__name__
 
     def encode(values, stamp_ns=None, frame_id: str = '') -> bytes:
@@ -393,7 +435,10 @@ def _compile_encoder(msg_cls):
                     out += _TIME(sec, nanosec)
                 out += _string_bytes(frame_id)
             for name, put in puts:
-                put(out, values[name])
+                if type(name) is tuple:
+                    put(out, [values[n] for n in name])
+                else:
+                    put(out, values[name])
         except KeyError as exc:
             raise KeyError(f'{name_of}: field {exc.args[0]!r} missing from core output') from None
         except struct.error as exc:
