@@ -201,26 +201,25 @@ def test_wait_set_loop_delivers_every_message_once_in_order_and_fires_timers(con
         node.destroy_node()
 
 
-def test_the_wait_set_loop_stops_taking_messages_once_its_context_is_shut_down(context):
-    """A shutdown inside a callback: through the context (its callbacks run), the rest of that
-    subscription's queue is left; one that bypasses them (rcl_shutdown, as rclpy's own signal
-    handler does it) is seen at the next subscription's turn."""
+def _loop_with_two_queued_topics(context, name: str, shutdown_at_a2):
+    """A wait-set loop over a node with topics a and b, ten messages queued on each; a's
+    callback calls ``shutdown_at_a2()`` at its message 2. (executor, {topic: data taken})."""
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import UInt32
 
     from friction_io.waitset import WaitSetExecutor
-    node = rclpy.create_node('waitset_shutdown', context=context)
+    node = rclpy.create_node(name, context=context)
     qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     got = {'a': [], 'b': []}
 
     def on_a(msg):
         got['a'].append(msg.data)
         if msg.data == 2:
-            shutdown()
-    node.create_subscription(UInt32, '/shutdown_a', on_a, qos)
-    node.create_subscription(UInt32, '/shutdown_b', lambda msg: got['b'].append(msg.data), qos)
-    publishers = [node.create_publisher(UInt32, topic, qos) for topic in ('/shutdown_a', '/shutdown_b')]
+            shutdown_at_a2()
+    node.create_subscription(UInt32, f'/{name}_a', on_a, qos)
+    node.create_subscription(UInt32, f'/{name}_b', lambda msg: got['b'].append(msg.data), qos)
+    publishers = [node.create_publisher(UInt32, f'/{name}_{topic}', qos) for topic in 'ab']
     executor = WaitSetExecutor(context=context)
     executor.add_node(node)
     deadline = time.monotonic() + 10
@@ -230,39 +229,24 @@ def test_the_wait_set_loop_stops_taking_messages_once_its_context_is_shut_down(c
         for i in range(10):
             publisher.publish(UInt32(data=i))
     time.sleep(0.5)                             # every message queued before the loop looks
-    shutdown = context.shutdown                 # its on_shutdown callbacks run
+    return executor, got
+
+
+def test_the_wait_set_loop_stops_taking_messages_once_its_context_is_shut_down(context):
+    """A shutdown inside a callback through the context (its callbacks run): the rest of that
+    subscription's queue and the other subscription's are left."""
+    executor, got = _loop_with_two_queued_topics(context, 'waitset_shutdown', lambda: context.shutdown())
     executor.spin_once(timeout_sec=1.0)
     assert got == {'a': [0, 1, 2], 'b': []}
 
 
 def test_a_shutdown_that_bypasses_the_contexts_callbacks_stops_the_loop_at_the_next_subscription():
+    """rcl_shutdown directly, as rclpy's own signal handler does it: seen at the next
+    subscription's turn."""
     import rclpy
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import UInt32
-
-    from friction_io.waitset import WaitSetExecutor
     context = rclpy.Context()
     rclpy.init(context=context)
-    node = rclpy.create_node('waitset_bypass', context=context)
-    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-    got = {'a': [], 'b': []}
-
-    def on_a(msg):
-        got['a'].append(msg.data)
-        if msg.data == 2:
-            context.handle.shutdown()           # rcl_shutdown: no Python callbacks
-    node.create_subscription(UInt32, '/bypass_a', on_a, qos)
-    node.create_subscription(UInt32, '/bypass_b', lambda msg: got['b'].append(msg.data), qos)
-    publishers = [node.create_publisher(UInt32, topic, qos) for topic in ('/bypass_a', '/bypass_b')]
-    executor = WaitSetExecutor(context=context)
-    executor.add_node(node)
-    deadline = time.monotonic() + 10
-    while not all(p.get_subscription_count() for p in publishers) and time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.05)
-    for publisher in publishers:
-        for i in range(10):
-            publisher.publish(UInt32(data=i))
-    time.sleep(0.5)
+    executor, got = _loop_with_two_queued_topics(context, 'waitset_bypass', lambda: context.handle.shutdown())
     executor.spin_once(timeout_sec=1.0)
     assert got['a'] == list(range(10)) and got['b'] == []     # a's queue taken, b's left
     assert not context.ok()
