@@ -19,6 +19,8 @@
 #   tools/bench.sh composed     the graph in one process against three, at 1x, 4x and --max-rate
 #                               (bags/calibration, trained parameters, 100 particles; CPU, latency)
 #   tools/bench.sh executors    the same at 4x on each executor rclpy offers and our wait-set loop
+#   tools/bench.sh callbacks    the composed graph's callbacks over bags/calibration in process, no
+#                               DDS, the least of 5 passes per message (tools/bench/graph_callbacks.py)
 #   tools/bench.sh births       road types born on line (issue 14): slush visited twice, births
 #                               off/on, seeds 0-4; no birth on the drives without a new surface;
 #                               classifier step cost births on / off at N = 100 (tools/bench/births.py)
@@ -81,6 +83,11 @@ if [[ $what == composed || $what == executors || $what == all ]]; then
   params="$work/calibration_params.yaml"
   ./run road_classifier train bags/calibration -o "$params" >/dev/null
   bench() { ./run friction_fusion bench_graph bags/calibration --particles 100 --params "$params" "$@"; }
+fi
+if [[ $what == callbacks || $what == all ]]; then
+  params="$work/calibration_params.yaml"
+  ./run road_classifier train bags/calibration -o "$params" >/dev/null
+  (set +u; source tools/env.sh; python tools/bench/graph_callbacks.py --params "$params" --repeat 5)
 fi
 if [[ $what == composed || $what == all ]]; then
   for speed in "--rate 1" "--rate 4" "--max-rate"; do
