@@ -158,6 +158,12 @@ def test_a_dds_subscription_decodes_to_fields_and_counts_what_does_not_decode():
     assert got[0].keys() == expected.keys()
 
 
+def _spin_until_matched(executor, publishers, deadline: float) -> None:
+    """Spin ``executor`` until every publisher has a matched subscription (or ``deadline``)."""
+    while not all(p.get_subscription_count() for p in publishers) and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+
+
 @pytest.fixture
 def context():
     import rclpy
@@ -184,8 +190,7 @@ def test_wait_set_loop_delivers_every_message_once_in_order_and_fires_timers(con
         executor = WaitSetExecutor(context=context, max_batch=7)
         executor.add_node(node)
         deadline = time.monotonic() + 10
-        while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
+        _spin_until_matched(executor, [publisher], deadline)
         for i in range(500):
             publisher.publish(UInt32(data=i))
         while (len(got) < 500 or len(ticks) < 3) and time.monotonic() < deadline:
@@ -223,8 +228,7 @@ def _loop_with_two_queued_topics(context, name: str, shutdown_at_a2):
     executor = WaitSetExecutor(context=context)
     executor.add_node(node)
     deadline = time.monotonic() + 10
-    while not all(p.get_subscription_count() for p in publishers) and time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.05)
+    _spin_until_matched(executor, publishers, deadline)
     for publisher in publishers:
         for i in range(10):
             publisher.publish(UInt32(data=i))
@@ -307,8 +311,7 @@ def test_a_deferred_input_waits_for_the_loops_next_wake_up_unless_needed(context
         with pytest.raises(ValueError, match='positive'):
             executor.defer('/defer_fast', 0.0)
         deadline = time.monotonic() + 10
-        while not (slow.get_subscription_count() and fast.get_subscription_count()) and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
+        _spin_until_matched(executor, [slow, fast], deadline)
         executor.spin_once(timeout_sec=0.05)
 
         def spin_once(timeout):
@@ -356,8 +359,7 @@ def test_the_wait_set_loop_runs_idle_work_when_nothing_is_ready_and_sleeps_witho
         executor.add_node(node)
         executor.add_idle_work(lambda: len(slices) < 5, lambda: slices.append(len(got)))
         deadline = time.monotonic() + 10
-        while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
+        _spin_until_matched(executor, [publisher], deadline)
         slices.clear()
         start = time.monotonic()
         for _ in range(5):

@@ -14,8 +14,8 @@ the few per cent a change to the per-message code makes; the least of several pa
 less.
 
 Prints the total over the drive [s] (the sum of the per-message least), per topic the total,
-median and p99 [us], the estimates published, and the passes. To compare two revisions, run
-each checkout's copy from its own environment, alternately:
+median, p90, p99 and mean [us], the estimates published, and the passes. To compare two
+revisions, run each checkout's copy from its own environment, alternately:
 
     unshare -n bash -c 'ip link set lo up; source tools/local_graph.sh 63;
         python tools/bench/graph_callbacks.py --params PARAMS.yaml [--bag BAG] [--repeat 5]'
@@ -32,6 +32,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from revisions import step_summary   # tools/bench/revisions.py
 
 ROOT = Path(__file__).resolve().parents[2]
 TOPICS = ('/vehicle/chassis', '/road/surface')
@@ -103,10 +105,8 @@ def main(argv=None) -> int:
     topics = np.array([topic for topic, _ in messages])
     by_topic = {}
     for topic in TOPICS:
-        t = least[topics == topic] * 1e6
-        by_topic[topic] = {'messages': int(t.size), 'total_s': round(float(t.sum()) / 1e6, 4),
-                           'median_us': round(float(np.median(t)), 1),
-                           'p99_us': round(float(np.percentile(t, 99)), 1)}
+        t = least[topics == topic]
+        by_topic[topic] = {'messages': int(t.size), 'total_s': round(float(t.sum()), 4), **step_summary(t)}
     print(json.dumps({'bag': args.bag, 'params': args.params, 'particles': args.particles,
                       'repeat': args.repeat, 'total_s': round(float(least.sum()), 4),
                       'pass_totals_s': [round(float(p.sum()), 4) for p in passes],

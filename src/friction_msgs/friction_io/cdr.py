@@ -158,32 +158,42 @@ def _header_step(endian: str):
     return step
 
 
+def _run_struct(endian: str, items, residue: int) -> struct.Struct:
+    """One ``struct`` for a run of consecutive fixed-size fields ``items`` [(struct code, count or
+    None for a scalar)] that starts ``residue`` (0..7) bytes past an 8-byte boundary of the
+    aligned stream: each item aligned to its own size, the padding as ``x`` bytes."""
+    code, pos = endian, residue
+    for item_code, count in items:
+        size = struct.calcsize(item_code)
+        pad = -pos % size
+        code += 'x' * pad + (f'{count}{item_code}' if count else item_code)
+        pos += pad + size * (count or 1)
+    return struct.Struct(code)
+
+
 def _run_step(items: list, endian: str):
     """The reader of a run of consecutive fixed-size fields, ``items`` [(code, dtype, count or
     None for a scalar)], in one ``struct`` read: (the values, scalars as Python numbers and fixed
     arrays as numpy arrays as :func:`_array_step` gives them, the position after). The padding
     between them depends only on where the run starts modulo 8, so one layout per start."""
     layouts: dict = {}
+    arrays, first = [], 0          # (first value, past its last, dtype) of each fixed array
+    for _code, dtype, count in items:
+        if count:
+            arrays.append((first, first + count, dtype))
+        first += count or 1
+    arrays.reverse()               # the last first, so that the earlier ones' places hold
 
     def layout(residue: int):
-        code, arrays, first, pos = endian, [], 0, residue
-        for item_code, dtype, count in items:
-            size = struct.calcsize(item_code)
-            pad = -pos % size
-            code += 'x' * pad + (f'{count}{item_code}' if count else item_code)
-            if count:
-                arrays.append((first, first + count, dtype))
-            first += count or 1
-            pos += pad + size * (count or 1)
-        reader = struct.Struct(code)
-        found = layouts[residue] = (reader.unpack_from, reader.size, arrays[::-1])
+        reader = _run_struct(endian, [(code, count) for code, _, count in items], residue)
+        found = layouts[residue] = (reader.unpack_from, reader.size)
         return found
 
     def step(buf, pos):
         residue = (pos - _ORIGIN) % 8
-        unpack, size, arrays = layouts.get(residue) or layout(residue)
+        unpack, size = layouts.get(residue) or layout(residue)
         values = unpack(buf, pos)
-        if arrays:          # the last first, so that the earlier ones' places hold
+        if arrays:
             values = list(values)
             for a, b, dtype in arrays:
                 values[a:b] = (np.array(values[a:b], dtype=dtype),)
@@ -374,13 +384,7 @@ def _run_put(codes: list):
     layouts: dict = {}
 
     def layout(residue: int):
-        code, pos = '<', residue
-        for item_code in codes:
-            size = struct.calcsize(item_code)
-            pad = -pos % size
-            code += 'x' * pad + item_code
-            pos += pad + size
-        found = layouts[residue] = struct.Struct(code).pack
+        found = layouts[residue] = _run_struct('<', [(code, None) for code in codes], residue).pack
         return found
 
     def put(out, values):

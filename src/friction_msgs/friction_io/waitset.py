@@ -121,8 +121,8 @@ class WaitSetExecutor:
         timeout_ns = int(max(wake_at - time.monotonic(), 0.0) * 1e9)
         if timeout_sec is not None:
             timeout_ns = min(timeout_ns, int(timeout_sec * 1e9))
-        idle = [run for pending, run in self._idle if pending()]
-        if idle:
+        idle = next((run for pending, run in self._idle if pending()), None)
+        if idle is not None:
             timeout_ns = 0
         wait_set, (subscriptions, timers, _) = self._wait_set, self._plan
         wait_set.clear_entities()
@@ -145,8 +145,8 @@ class WaitSetExecutor:
         try:
             if self._deferred:
                 self._drain_deferred()
-            if not self._run_ready(wait_set, subscriptions, timers) and idle:
-                idle[0]()
+            if not self._run_ready(wait_set, subscriptions, timers) and idle is not None:
+                idle()
         except Exception:
             if self.context.ok():
                 raise
