@@ -21,6 +21,9 @@
 #   tools/bench.sh executors    the same at 4x on each executor rclpy offers and our wait-set loop
 #   tools/bench.sh callbacks    the composed graph's callbacks over bags/calibration in process, no
 #                               DDS, the least of 5 passes per message (tools/bench/graph_callbacks.py)
+#   tools/bench.sh paced        the same callbacks at the bag's recorded times (sleeping between) against
+#                               back to back, alternately twice; then after_pause.py: small probes right
+#                               after a pause of 0-50 ms, sleeping and spinning (README "Session 10")
 #   tools/bench.sh births       road types born on line (issue 14): slush visited twice, births
 #                               off/on, seeds 0-4; no birth on the drives without a new surface;
 #                               classifier step cost births on / off at N = 100 (tools/bench/births.py)
@@ -88,6 +91,16 @@ if [[ $what == callbacks || $what == all ]]; then
   params="$work/calibration_params.yaml"
   ./run road_classifier train bags/calibration -o "$params" >/dev/null
   (set +u; source tools/env.sh; python tools/bench/graph_callbacks.py --params "$params" --repeat 5)
+fi
+if [[ $what == paced || $what == all ]]; then
+  params="$work/calibration_params.yaml"
+  ./run road_classifier train bags/calibration -o "$params" >/dev/null
+  for _ in 1 2; do
+    for mode in "" --paced; do
+      (set +u; source tools/env.sh; python tools/bench/graph_callbacks.py --params "$params" --repeat 1 $mode)
+    done
+  done
+  (set +u; source tools/env.sh; python tools/bench/after_pause.py; python tools/bench/after_pause.py --wait spin)
 fi
 if [[ $what == composed || $what == all ]]; then
   for speed in "--rate 1" "--rate 4" "--max-rate"; do

@@ -13,6 +13,12 @@ varies from nothing to a fifth of both CPUs within an hour, moves graph-level ru
 the few per cent a change to the per-message code makes; the least of several passes moves far
 less.
 
+``--paced`` gives each message at its recorded time instead (the bag's log times, from the
+first message; one chassis message at a time, as ``estimator_node.chassis_batch_period`` 0),
+sleeping in between as the graph's loop does at the recorded rate: on this VM code that runs
+after a pause runs slower than the same code back to back (README "Session 10"), and the two
+passes set side by side measure that without DDS or the loop.
+
 Prints the total over the drive [s] (the sum of the per-message least), per topic the total,
 median, p90, p99 and mean [us], the estimates published, and the passes. To compare two
 revisions, run each checkout's copy from its own environment, alternately:
@@ -39,8 +45,9 @@ ROOT = Path(__file__).resolve().parents[2]
 TOPICS = ('/vehicle/chassis', '/road/surface')
 
 
-def one_pass(messages: list) -> tuple[np.ndarray, int]:
-    """(CPU seconds of each message's callback, estimates published) over one drive, fresh nodes."""
+def one_pass(messages: list, due: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+    """(CPU seconds of each message's callback, estimates published) over one drive, fresh nodes;
+    with ``due`` (seconds from the first message, per message) each callback waits for its time."""
     from friction_fusion.graph import HANDED_OVER, make_nodes
     from friction_fusion.fusion_node import FusionNode
     from friction_io.handover import Handover
@@ -55,7 +62,12 @@ def one_pass(messages: list) -> tuple[np.ndarray, int]:
         clock = time.thread_time
         gc.collect()
         gc.freeze()                  # what is loaded so far is never collected during the pass
+        origin = time.monotonic()
         for i, (callback, raw) in enumerate(feed):
+            if due is not None:
+                wait = origin + due[i] - time.monotonic()
+                if wait > 0:
+                    time.sleep(wait)
             start = clock()
             callback(raw)
             times[i] = clock() - start
@@ -74,6 +86,8 @@ def main(argv=None) -> int:
     parser.add_argument('--particles', type=int, default=100)
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--repeat', type=int, default=3)
+    parser.add_argument('--paced', action='store_true',
+                        help='each message at its recorded time (sleeping in between), not back to back')
     args = parser.parse_args(argv)
     if not Path(args.params).is_file():
         print(f'error: no parameter file {args.params}', file=sys.stderr)
@@ -86,17 +100,22 @@ def main(argv=None) -> int:
         return 2
     import rclpy
     from friction_fusion.replay import load_messages
-    messages = [(topic, bytes(raw)) for topic, _type, _log, _stamp, raw in load_messages(args.bag, TOPICS)]
+    loaded = list(load_messages(args.bag, TOPICS))
+    messages = [(topic, bytes(raw)) for topic, _type, _log, _stamp, raw in loaded]
     if not messages:
         print(f'error: bag {args.bag} has no {" or ".join(TOPICS)} messages', file=sys.stderr)
         return 2
+    due = None
+    if args.paced:
+        log_ns = np.array([log for _topic, _type, log, _stamp, _raw in loaded], dtype=np.int64)
+        due = (log_ns - log_ns[0]) * 1e-9
     rclpy.init(args=['--ros-args', '--params-file', args.params,
                      '-p', f'classifier_node:particles:={args.particles}',
                      '-p', f'classifier_node:seed:={args.seed}'])
     try:
         passes, estimates = [], set()
         for _ in range(args.repeat):
-            times, published = one_pass(messages)
+            times, published = one_pass(messages, due)
             passes.append(times)
             estimates.add(published)
     finally:
@@ -108,7 +127,7 @@ def main(argv=None) -> int:
         t = least[topics == topic]
         by_topic[topic] = {'messages': int(t.size), 'total_s': round(float(t.sum()), 4), **step_summary(t)}
     print(json.dumps({'bag': args.bag, 'params': args.params, 'particles': args.particles,
-                      'repeat': args.repeat, 'total_s': round(float(least.sum()), 4),
+                      'repeat': args.repeat, 'paced': args.paced, 'total_s': round(float(least.sum()), 4),
                       'pass_totals_s': [round(float(p.sum()), 4) for p in passes],
                       'by_topic': by_topic, 'estimates': sorted(estimates)}))
     return 0
