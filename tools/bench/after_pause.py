@@ -19,7 +19,8 @@ The probes, none of them touching DDS:
         [--wait sleep|spin]
 
 Prints the median and p90 in µs per probe and pause, and the ratio of the median to the
-probe's median back to back. A missing bag is one ``error:`` line, exit 2.
+probe's median back to back. A missing or unreadable bag, or one without /vehicle/chassis, is one
+``error:`` line, exit 2.
 """
 from __future__ import annotations
 
@@ -102,7 +103,12 @@ def main(argv=None) -> int:
     if not Path(args.bag).exists():
         print(f'error: no bag {args.bag}', file=sys.stderr)
         return 2
-    made = probes(args.bag)
+    from friction_io.cli import UserError
+    try:
+        made = probes(args.bag)
+    except UserError as exc:            # not a bag, or no /vehicle/chassis in it
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
     for name, probe in made.items():
         warm = None
         for pause in pauses:
