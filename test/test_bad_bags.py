@@ -58,6 +58,16 @@ def test_bad_bag_gets_one_line(bad_bags, tmp_path, kind, package, tool, args):
     assert not any(Path(a).exists() for a in argv if a.startswith(str(tmp_path / 'OUT')))
 
 
+def test_bag_info_lists_a_wrong_typed_bag(bad_bags):
+    """bag_info is what one runs to see what a bag holds: a wrong type is listed, not refused."""
+    import json
+    proc = run_exe('friction_fusion', 'bag_info', bad_bags['wrong_type'], '--json')
+    assert proc.returncode == 0 and proc.stderr == '', proc.stderr   # was: the type error line
+    topics = json.loads(proc.stdout)['topics']
+    assert topics == {t: {'type': 'std_msgs/msg/String', 'count': 3}
+                      for t in ('/vehicle/chassis', '/road/surface', '/ground_truth/road')}
+
+
 def _cut_bag(base: Path, fraction: float) -> Path:
     bag = base / f'cut_{fraction}'
     shutil.copytree(ROOT / 'bags' / 'calibration', bag)

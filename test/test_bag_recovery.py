@@ -212,6 +212,64 @@ for n, m in enumerate(read_bag({str(CALIBRATION)!r}, decode=False), 1):
     subprocess.run([sys.executable, '-c', code], check=True, timeout=120)
     assert _messages(out) == full_calibration[:2000]
     (out / 'metadata.yaml').unlink()
+    assert _messages(out) == full_calibration[:2000]   # read from the .db3 (was an error line)
     proc = run_exe('friction_fusion', 'reindex', out, check=True)
     assert json.loads(proc.stdout.strip().splitlines()[-1])['messages'] == 2000
     assert _messages(out) == full_calibration[:2000]
+
+
+def test_sqlite3_write_ahead_log_left_by_a_power_cut(tmp_path, full_calibration, capsys):
+    """`ros2 bag record --storage-preset-profile resilient` writes sqlite3 in WAL mode: committed
+    transactions sit in FILE.db3-wal until a checkpoint. A power cut leaves the log unmerged, its
+    last transaction maybe torn. rosbags opens the file immutable and sees none of the log; every
+    committed message is read here (one warning line), and reindex merges the log."""
+    import sqlite3
+    from friction_io.bag import BagReport
+    from friction_io.bag_stream import FlushingBagWriter
+    source = full_calibration[:3000]
+    closed = tmp_path / 'closed'
+    with FlushingBagWriter(closed, storage='sqlite3') as writer:   # the schema and definitions
+        for topic, log_time, raw in source[:1000]:
+            writer.write_raw(topic, raw, log_time, TOPICS[topic])
+    bag = tmp_path / 'wal'
+    bag.mkdir()
+    shutil.copy(closed / 'metadata.yaml', bag / 'metadata.yaml')
+    db = tmp_path / 'closed.db3'
+    shutil.copy(closed / 'closed.db3', db)
+    conn = sqlite3.connect(db)
+    conn.execute('PRAGMA journal_mode=WAL')
+    conn.execute('PRAGMA wal_autocheckpoint=0')   # the recorder's log is never checkpointed
+    topic_ids = dict((name, i) for i, name in conn.execute('SELECT id, name FROM topics'))
+    sizes = []
+    for batch in (source[1000:2000], source[2000:3000]):   # two commits, in the log only
+        conn.executemany('INSERT INTO messages(topic_id, timestamp, data) VALUES (?, ?, ?)',
+                         [(topic_ids[topic], t, raw) for topic, t, raw in batch])
+        conn.commit()
+        sizes.append(Path(f'{db}-wal').stat().st_size)
+    # the power cut: the files as they are on disk, the log torn inside its last transaction
+    shutil.copy(db, bag / 'closed.db3')
+    log = Path(f'{db}-wal').read_bytes()
+    (bag / 'closed.db3-wal').write_bytes(log[:(sizes[0] + sizes[1]) // 2])
+    conn.close()
+    assert len(_rosbags_messages(bag)) == 1000          # what rosbags alone reads
+    capsys.readouterr()
+    report = BagReport()
+    assert _messages(bag, report=report) == source[:2000]   # every committed message, in order
+    err = capsys.readouterr().err.splitlines()
+    assert err == [f'warning: bag {bag}: the write-ahead log of closed.db3 not merged: read from its '
+                   'files, every committed message (friction_fusion reindex completes the bag)'], err
+    assert report.unclosed and (bag / 'closed.db3-wal').stat().st_size > 0   # the bag is untouched
+    proc = run_exe('friction_fusion', 'reindex', bag, check=True)
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert summary['messages'] == 2000 and summary['files'][0]['wal_merged'] is True
+    assert not (bag / 'closed.db3-wal').exists() or (bag / 'closed.db3-wal').stat().st_size == 0
+    assert len(_rosbags_messages(bag)) == 2000
+    capsys.readouterr()
+    assert _messages(bag) == source[:2000] and capsys.readouterr().err == ''
+
+
+def _rosbags_messages(bag):
+    from rosbags.highlevel import AnyReader
+    from friction_io.bag import typestore
+    with AnyReader([bag], default_typestore=typestore()) as reader:
+        return [(c.topic, t, bytes(raw)) for c, t, raw in reader.messages()]

@@ -4,8 +4,11 @@ Like ``ros2 bag reindex``, it rebuilds ``metadata.yaml`` from the data; for MCAP
 a file that lacks its end (cut by a power loss, or a recorder killed outright) or holds a chunk
 that fails its CRC into a complete MCAP (summary, indexes, footer) holding every complete,
 intact record, in log-time order. A complete, intact file is left as it is. The rewritten file
-replaces the old one in one step. Prints one JSON line: what was kept (messages per topic, time
-span) and, per file, where it was cut and which chunks were dropped.
+replaces the old one in one step. For sqlite3 (every schema rosbag2 has written, Foxy's to
+Jazzy's) it merges a write-ahead log the recorder left unmerged (WAL mode, a power cut) into its
+file, keeping every committed message. A split bag's files are each handled so, and
+``metadata.yaml`` lists them all. Prints one JSON line: what was kept (messages per topic, time
+span) and, per file, where it was cut, which chunks were dropped, whether a log was merged.
 """
 from __future__ import annotations
 
@@ -16,7 +19,8 @@ from pathlib import Path
 
 from friction_io import mcap_scan
 from friction_io.bag import check_input_bag, mcap_files
-from friction_io.bag_metadata import BagTally, TopicTally, fsync_dir, type_hash, write_metadata
+from friction_io.bag_metadata import (BagTally, TopicTally, fsync_dir, merge_wal, sqlite_tally, type_hash,
+                                      write_metadata_files)
 from friction_io.cli import UserError, print_json_line, run_cli
 
 
@@ -39,7 +43,6 @@ def reindex_mcap(bag_dir: Path, file: Path) -> dict:
     else:
         for _, channel_id, log_time, _ in records:
             tally.add(scan.channels[channel_id].topic, log_time)
-    write_metadata(bag_dir, 'mcap', file.name, tally)
     return {'file': file.name, 'bytes': scan.size, 'complete_before': scan.complete,
             'cut_at_byte': scan.cut_at, 'cut_reason': scan.cut_reason or None,
             'chunks_kept': len(scan.chunks) - len(scan.bad_chunks),
@@ -74,19 +77,13 @@ def _rewrite(scan, file: Path, records, tally: BagTally) -> None:
 def reindex_sqlite(bag_dir: Path, file: Path) -> dict:
     import sqlite3
     try:
-        conn = sqlite3.connect(f'file:{file}?mode=ro', uri=True)
-        topics = conn.execute('SELECT id, name, type, type_description_hash FROM topics').fetchall()
-        counts = dict(conn.execute('SELECT topic_id, COUNT(*) FROM messages GROUP BY topic_id').fetchall())
-        first, last = conn.execute('SELECT MIN(timestamp), MAX(timestamp) FROM messages').fetchone()
-        conn.close()
+        merged = merge_wal(file)
+        tally = sqlite_tally(file)
     except sqlite3.Error as exc:
         raise UserError(f'cannot read {file}: {exc}') from None
-    tally = BagTally(first_ns=first, last_ns=last)
-    for topic_id, name, msgtype, digest in topics:
-        tally.topics[name] = TopicTally(name, msgtype, digest or '', counts.get(topic_id, 0))
-    write_metadata(bag_dir, 'sqlite3', file.name, tally)
-    return {'file': file.name, 'bytes': file.stat().st_size, 'complete_before': True, 'cut_at_byte': None,
-            'cut_reason': None, 'chunks_kept': None, 'chunks_dropped': [], 'rewritten': False, 'tally': tally}
+    return {'file': file.name, 'bytes': file.stat().st_size, 'complete_before': not merged, 'cut_at_byte': None,
+            'cut_reason': None, 'chunks_kept': None, 'chunks_dropped': [], 'rewritten': False,
+            'wal_merged': merged, 'tally': tally}
 
 
 def reindex(bag: str | os.PathLike) -> dict:
@@ -94,29 +91,42 @@ def reindex(bag: str | os.PathLike) -> dict:
     if not bag_dir.is_dir():
         raise UserError(f'{bag_dir} is not a bag directory')
     files = mcap_files(bag_dir)
-    databases = sorted(bag_dir.glob('*.db3'))
-    if len(files) + len(databases) != 1:
+    databases = sorted(p for p in bag_dir.glob('*.db3') if p.is_file())
+    if bool(files) == bool(databases):
         raise UserError(f'{bag_dir} holds {len(files)} mcap and {len(databases)} sqlite3 files; '
-                        'reindex handles bags of exactly one file')
-    result = reindex_mcap(bag_dir, files[0]) if files else reindex_sqlite(bag_dir, databases[0])
-    tally = result.pop('tally')
-    span = 0.0 if tally.first_ns is None else (tally.last_ns - tally.first_ns) * 1e-9
-    return {'bag': str(bag_dir), 'messages': tally.count, 'duration_s': round(span, 6),
-            'last_log_time_ns': tally.last_ns,
-            'topics': {name: t.count for name, t in tally.topics.items()}, 'files': [result]}
+                        'reindex needs a bag of mcap files or of sqlite3 files')
+    results = ([reindex_mcap(bag_dir, file) for file in files] if files else
+               [reindex_sqlite(bag_dir, file) for file in databases])
+    # a split recording's files in recording order (not by name: _10 sorts before _2)
+    results.sort(key=lambda r: (r['tally'].first_ns is None, r['tally'].first_ns or 0, r['file']))
+    write_metadata_files(bag_dir, 'mcap' if files else 'sqlite3', [(r['file'], r['tally']) for r in results])
+    tallies = [r.pop('tally') for r in results]
+    topics: dict[str, int] = {}
+    for tally in tallies:
+        for name, t in tally.topics.items():
+            topics[name] = topics.get(name, 0) + t.count
+    firsts = [t.first_ns for t in tallies if t.first_ns is not None]
+    lasts = [t.last_ns for t in tallies if t.last_ns is not None]
+    span = (max(lasts) - min(firsts)) * 1e-9 if firsts else 0.0
+    return {'bag': str(bag_dir), 'messages': sum(topics.values()), 'duration_s': round(span, 6),
+            'last_log_time_ns': max(lasts) if lasts else None, 'topics': topics, 'files': results}
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog='friction_fusion reindex', description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('bag', help='rosbag2 directory (one mcap or sqlite3 file; metadata.yaml may be missing)')
+    parser.add_argument('bag', help='rosbag2 directory (mcap or sqlite3 files, split bags too; '
+                        'metadata.yaml may be missing)')
     args = parser.parse_args(argv)
     summary = reindex(args.bag)
-    file = summary['files'][0]
-    if file['cut_at_byte'] is not None:
-        print(f"reindex: {file['file']} was cut at byte {file['cut_at_byte']} of {file['bytes']} "
-              f"({file['cut_reason']}); kept {summary['messages']} messages, {summary['duration_s']:.3f} s",
-              file=sys.stderr)
+    for file in summary['files']:
+        if file['cut_at_byte'] is not None:
+            print(f"reindex: {file['file']} was cut at byte {file['cut_at_byte']} of {file['bytes']} "
+                  f"({file['cut_reason']}); the bag keeps {summary['messages']} messages, {summary['duration_s']:.3f} s",
+                  file=sys.stderr)
+        if file.get('wal_merged'):
+            print(f"reindex: {file['file']}: merged the write-ahead log its recorder left "
+                  f"(every committed message; the bag keeps {summary['messages']} messages)", file=sys.stderr)
     print_json_line(summary)
     return 0
 

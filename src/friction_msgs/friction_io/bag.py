@@ -94,6 +94,10 @@ class BagReport:
     last_ns: int | None = None
     cuts: list = field(default_factory=list)          # (file, byte offset, reason) of cut files
     bad_chunks: list = field(default_factory=list)    # (file, byte offset, reason) skipped
+    malformed: dict = field(default_factory=dict)     # topic -> [count, first log time, reason]
+    unclosed: str = ''                                # sqlite3 recording not closed: what was found
+    missing_files: list = field(default_factory=list)  # named by metadata.yaml, not there
+    _attempts: dict = field(default_factory=dict)     # topic -> messages decoded or tried
 
     @property
     def truncated(self) -> bool:
@@ -104,9 +108,16 @@ class BagReport:
 class _Connection:
     topic: str
     msgtype: str
+    encoding: str = 'cdr'
 
 
 _WARNED: set = set()
+
+
+def _one_line(exc, limit: int = 300) -> str:
+    """An exception's text on one line (rosbags' parse errors span several), shortened."""
+    text = ' '.join(str(exc).split())
+    return text if len(text) <= limit else text[:limit - 3] + '...'
 
 
 def _warn_once(key, line: str) -> None:
@@ -134,30 +145,37 @@ def read_bag(path: str | os.PathLike, topics: Iterable[str] | None = None,
     """Yield the messages of ``topics`` (all when None) in bag-time order, decoded (with
     ``decode=False``: ``msg`` and ``stamp_ns`` None, for tools that only count).
 
-    Raises :class:`UserError` (one clear line) for a missing or unreadable bag, or one lacking a
-    ``required`` topic. Reads every storage rosbags reads (mcap, sqlite3) and uses the message
-    definitions stored in the bag, so bags written by other tools work. An MCAP file cut by a
-    power loss is read up to its last complete record, and a chunk that fails its CRC is skipped;
-    each is said in one warning line on stderr, and recorded in ``report``.
+    Raises :class:`UserError` (one clear line) for a missing or unreadable bag, one lacking a
+    ``required`` topic, one whose topic has another type or an older definition of ours. Reads
+    every storage rosbags reads (mcap, sqlite3 of every rosbag2 version) and uses the message
+    definitions stored in the bag, so bags written by other tools work. Said in one warning line
+    on stderr each, and recorded in ``report``: an MCAP file cut by a power loss is read up to
+    its last complete record, a chunk that fails its CRC is skipped, files metadata.yaml names
+    but that are missing are left out, a sqlite3 recording that was not closed (no metadata.yaml,
+    a write-ahead log not merged) is read with every committed message, and messages that do not
+    decode are skipped and counted (unless more than 1 % of a topic's, and 10: then it is an error).
     """
     path = check_input_bag(path)
     report = report if report is not None else BagReport()
     files = mcap_files(path)
+    if path.is_dir() and not files and not (path / 'metadata.yaml').exists() \
+            and not any(p.is_file() for p in path.glob('*.db3')):
+        raise UserError(f'bag {path} holds no bag file (.mcap, .db3) and no metadata.yaml')
     if files:
         yield from _read_mcap(path, files, topics, required, report, decode)
     else:
         yield from _read_rosbags(path, topics, required, report, decode)
 
 
-def _check_connections(path, connections, topics, required):
+def _check_connections(path, connections, topics, required, check_types=True, note=''):
     present = {c.topic for c in connections}
     missing = [t for t in required if t not in present]
     if missing:
         raise UserError(f'bag {path} lacks topic(s) {", ".join(missing)} '
-                        f'(it has: {", ".join(sorted(present)) or "none"})')
+                        f'(it has: {", ".join(sorted(present)) or "none"}{note})')
     wanted = None if topics is None else set(topics)
     conns = [c for c in connections if wanted is None or c.topic in wanted]
-    for conn in conns:
+    for conn in conns if check_types else ():
         expected = TOPICS.get(conn.topic)
         if expected is not None and conn.msgtype != expected:
             raise UserError(f'bag {path}: topic {conn.topic} has type {conn.msgtype}, '
@@ -165,39 +183,133 @@ def _check_connections(path, connections, topics, required):
     return conns
 
 
-def _decoded(path, conn, log_time, raw, deserialize, report) -> BagMessage:
+def _check_definitions(path, store, conns) -> None:
+    """A bag recorded with another version of our messages decodes with its own definitions; the
+    tools then need every field of ours. One missing is said here, not as an AttributeError later."""
+    ours = typestore()
+    for conn in conns:
+        if conn.msgtype not in ours.fielddefs or conn.msgtype not in store.fielddefs:
+            continue
+        theirs = {name for name, _ in store.fielddefs[conn.msgtype][1]}
+        lacking = [name for name, _ in ours.fielddefs[conn.msgtype][1] if name not in theirs]
+        if lacking:
+            raise UserError(f'bag {path}: its definition of {conn.msgtype} (topic {conn.topic}) lacks '
+                            f'field(s) {", ".join(lacking)} of this friction_msgs; it was recorded '
+                            'with another version of the messages')
+
+
+# A topic whose messages fail to decode more often than this (and at least _MALFORMED_MIN times)
+# is not damaged here and there: its definition is not the one the bag was written with.
+_MALFORMED_SHARE = 0.01
+_MALFORMED_MIN = 10
+
+
+def _decoded(path, conn, log_time, raw, deserialize, report) -> BagMessage | None:
+    """The message, or None for one that does not decode (counted in ``report.malformed``)."""
     msg = stamp = None
     if deserialize is not None:
+        tried = report._attempts[conn.topic] = report._attempts.get(conn.topic, 0) + 1
         try:
             msg = deserialize(raw, conn.msgtype)
-        except Exception as exc:  # noqa: BLE001
-            raise UserError(f'bag {path}: cannot decode a {conn.msgtype} message on '
-                            f'{conn.topic}: {exc}') from None
-        header = getattr(msg, 'header', None)
-        stamp = stamp_to_ns(header.stamp) if header is not None else None
+            header = getattr(msg, 'header', None)
+            stamp = stamp_to_ns(header.stamp) if header is not None else None
+        except Exception as exc:  # noqa: BLE001 - cut short, garbage: rosbags raises several types
+            entry = report.malformed.setdefault(conn.topic, [0, int(log_time), f'{type(exc).__name__}: {_one_line(exc)}'])
+            entry[0] += 1
+            if entry[0] >= _MALFORMED_MIN and entry[0] > _MALFORMED_SHARE * tried:
+                raise UserError(f'bag {path}: {entry[0]} of {tried} {conn.msgtype} messages on {conn.topic} '
+                                f'do not decode ({entry[2]})') from None
+            return None
     report.messages += 1
     report.first_ns = log_time if report.first_ns is None else min(report.first_ns, log_time)
     report.last_ns = log_time if report.last_ns is None else max(report.last_ns, log_time)
     return BagMessage(conn.topic, conn.msgtype, int(log_time), stamp, msg, bytes(raw))
 
 
+def _warn_malformed(path, report) -> None:
+    for topic, (count, first, reason) in sorted(report.malformed.items()):
+        _warn_once((str(path), 'malformed', topic),
+                   f'bag {path}: {count} of {report._attempts[topic]} messages on {topic} do not decode, '
+                   f'skipped (the first at log time {first} ns: {reason})')
+
+
+def _metadata(path: Path) -> dict:
+    """The bag's ``metadata.yaml`` (its rosbag2_bagfile_information), {} if none or unreadable:
+    MCAP is read from its files, so metadata only adds what the files cannot say."""
+    import yaml
+    try:
+        info = yaml.safe_load((path / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+        return info if isinstance(info, dict) else {}
+    except Exception:  # noqa: BLE001 - missing, half-written or foreign: the files are read anyway
+        return {}
+
+
+def _message_compression(path: Path):
+    """A decompressor for bags recorded with ``--compression-mode message`` (each message zstd
+    compressed inside the MCAP file), None for the others."""
+    info = _metadata(path) if path.is_dir() else {}
+    mode = str(info.get('compression_mode') or '').lower()
+    if mode != 'message':
+        return None
+    if info.get('compression_format') != 'zstd':
+        raise UserError(f'bag {path}: compression format {info.get("compression_format")!r} '
+                        'is not supported (zstd is)')
+    import zstandard
+    decompressor = zstandard.ZstdDecompressor()
+
+    def decompress(raw):
+        try:
+            return decompressor.decompress(bytes(raw))
+        except zstandard.ZstdError:
+            return b''   # does not decode: counted as malformed
+    return decompress
+
+
+def _missing_files(path: Path, files, report) -> None:
+    """Files ``metadata.yaml`` names that are not there (a split bag copied in part): the bag is
+    read without them, and that is said once."""
+    names = _metadata(path).get('relative_file_paths') if path.is_dir() else None
+    if not isinstance(names, list):
+        return
+    present = {f.name for f in files}
+    missing = [Path(str(n)).name for n in names if Path(str(n)).name not in present]
+    if missing:
+        report.missing_files = missing
+        _warn_once((str(path), 'missing'), f'bag {path}: metadata.yaml names {", ".join(missing)}, '
+                   f'not there; read without {"it" if len(missing) == 1 else "them"}')
+
+
 def _read_mcap(path, files, topics, required, report, decode):
     from . import mcap_scan
+    _missing_files(path, files, report)
     scans = []
     for file in files:
         try:
             scans.append(mcap_scan.scan(file))
         except Exception as exc:  # noqa: BLE001 - unreadable file, not an MCAP
-            raise UserError(f'cannot open bag {path}: {exc}') from None
+            raise UserError(f'cannot open bag {path}: {_one_line(exc)}') from None
     connections = {}   # (file index, channel id) -> _Connection
     for index, file_scan in enumerate(scans):
         for channel in file_scan.channels.values():
             schema = file_scan.schemas.get(channel.schema_id)
-            if schema is None:
-                continue
-            connections[index, channel.id] = _Connection(channel.topic, schema.name)
-    conns = _check_connections(path, list(connections.values()), topics, required)
-    store = _bag_typestore(path, scans)
+            msgtype = schema.name if schema is not None else TOPICS.get(channel.topic)
+            if msgtype is None:
+                continue   # no schema: nothing says what its messages are
+            connections[index, channel.id] = _Connection(channel.topic, msgtype, channel.message_encoding)
+    cuts = [f'{file_scan.path.name} is empty (0 bytes)' if file_scan.size == 0 else
+            f'{file_scan.path.name} ({file_scan.size} bytes) is cut at byte {file_scan.cut_at}'
+            for file_scan in scans if file_scan.cut_at is not None]
+    conns = _check_connections(path, list(connections.values()), topics, required, decode,
+                               ''.join(f'; {cut}' for cut in cuts))
+    if decode:
+        for conn in conns:
+            if conn.encoding != 'cdr':
+                raise UserError(f'bag {path}: topic {conn.topic} is encoded as {conn.encoding!r}, not CDR')
+    store = None
+    if decode:
+        store = _bag_typestore(path, scans, {c.msgtype for c in conns})
+        _check_definitions(path, store, conns)
+    compressed = _message_compression(path)
     wanted = [{cid for (i, cid), c in connections.items() if i == index and c in conns}
               for index in range(len(scans))]
 
@@ -207,8 +319,13 @@ def _read_mcap(path, files, topics, required, report, decode):
                    f'bag {path}: chunk at byte {offset} of {file_scan.path.name} skipped ({reason})')
 
     for index, channel_id, log_time, raw in mcap_scan.messages(scans, wanted, on_bad_chunk):
-        yield _decoded(path, connections[index, channel_id], log_time, raw,
-                       store.deserialize_cdr if decode else None, report)
+        if compressed is not None:
+            raw = compressed(raw)
+        message = _decoded(path, connections[index, channel_id], log_time, raw,
+                           store.deserialize_cdr if decode else None, report)
+        if message is not None:
+            yield message
+    _warn_malformed(path, report)
     for file_scan in scans:
         if file_scan.cut_at is not None:
             report.cuts.append((str(file_scan.path), file_scan.cut_at, file_scan.cut_reason))
@@ -227,65 +344,165 @@ _BAG_STORES: dict = {}
 _BAG_STORES_MAX = 16
 
 
-def _bag_typestore(path, scans):
-    """A typestore with the bag's own definitions (as rosbags' AnyReader builds it), else ours."""
+def _bag_typestore(path, scans, needed=frozenset()):
+    """A typestore with the bag's own definitions (as rosbags' AnyReader builds it), ours (and
+    ROS 2 Jazzy's) for the types the bag defines with an empty definition or not at all.
+
+    A definition that does not parse (another tool's topic, a broken recorder) matters only if
+    one of the ``needed`` types is defined by it: then it is one error line.
+    """
     key = tuple(sorted({(schema.name, schema.encoding, bytes(schema.data))
                         for file_scan in scans for schema in file_scan.schemas.values()}))
-    store = _BAG_STORES.get(key)
-    if store is None:
-        store = _build_bag_typestore(path, key)
+    built = _BAG_STORES.get(key)
+    if built is None:
+        built = _build_bag_typestore(path, key)
         if len(_BAG_STORES) >= _BAG_STORES_MAX:
             _BAG_STORES.pop(next(iter(_BAG_STORES)))
-        _BAG_STORES[key] = store
+        _BAG_STORES[key] = built
+    store, failed = built
+    for name in sorted(set(needed) & set(failed)):
+        raise UserError(f'bag {path}: unreadable message definition of {name}: {failed[name]}')
     return store
+
+
+def _type_refs(ftype):
+    """Message type names a rosbags field type refers to."""
+    from rosbags.interfaces import Nodetype
+    kind, detail = ftype
+    if kind == Nodetype.NAME:
+        return [detail]
+    if kind in (Nodetype.ARRAY, Nodetype.SEQUENCE):
+        return _type_refs(detail[0])
+    return []
 
 
 def _build_bag_typestore(path, schemas):
-    """A typestore of ``schemas`` ((name, encoding, definition) each), ours if there are none."""
+    """``(store, failed)``: a typestore of ``schemas`` ((name, encoding, definition) each)
+    completed from ours, and the schemas that did not parse (name -> reason)."""
     from rosbags.typesys import Stores, get_typestore, get_types_from_idl, get_types_from_msg
-    types = {}
-    try:
-        for name, encoding, data in schemas:
+    types, failed = {}, {}
+    for name, encoding, data in schemas:
+        try:
             text = data.decode()
+            if not text.strip():
+                continue   # no definition recorded: ours (rosbags does the same)
             if encoding == 'ros2msg':
-                types.update(get_types_from_msg(text, name))
+                found = get_types_from_msg(text, name)
             elif encoding in ('ros2idl', 'omgidl'):
+                found = {}
                 sep = '=' * 80 + '\n'
                 parts = text.split(sep)[1:] if text.startswith(f'{sep}IDL: ') else [text]
                 for part in parts:
-                    types.update(get_types_from_idl(part.split('\n', 1)[1] if part.startswith('IDL: ')
+                    found.update(get_types_from_idl(part.split('\n', 1)[1] if part.startswith('IDL: ')
                                                     else part))
-    except Exception as exc:  # noqa: BLE001 - a definition rosbags cannot parse
-        raise UserError(f'bag {path}: unreadable message definition: {exc}') from None
+            else:
+                continue   # protobuf, json schema...: not a ROS 2 message, never decoded here
+        except Exception as exc:  # noqa: BLE001 - a definition rosbags cannot parse
+            failed[name] = f'{type(exc).__name__}: {_one_line(exc)}'
+            continue
+        types.update(found)
     if not types:
-        return typestore()
+        return typestore(), failed
+    ours = typestore().fielddefs
+    pending = [ref for fields in types.values() for _, ftype in fields[1] for ref in _type_refs(ftype)]
+    pending += [name for name, _, _ in schemas if name not in failed]
+    while pending:
+        name = pending.pop()
+        if name not in types and name in ours:
+            types[name] = ours[name]
+            pending += [ref for _, ftype in ours[name][1] for ref in _type_refs(ftype)]
     store = get_typestore(Stores.EMPTY)
-    store.register(types)
-    return store
+    try:
+        store.register(types)
+    except Exception as exc:  # noqa: BLE001
+        raise UserError(f'bag {path}: unreadable message definitions: {_one_line(exc)}') from None
+    return store, failed
+
+
+def _sqlite_view(path: Path, tmp: Path):
+    """``(directory for rosbags, problem)``: ``path`` itself for a closed sqlite3 bag; for one whose
+    recording was not closed (a power cut, a killed ``ros2 bag record``): no ``metadata.yaml``, a
+    write-ahead log never merged (which rosbags, opening the file immutable, would ignore), or a
+    bare ``.db3`` file, a view of it in ``tmp``: each file linked, or copied with its log merged,
+    and a ``metadata.yaml`` built from the files if it has none. ``problem`` says what was found."""
+    from .bag_metadata import merge_wal, sqlite_tally, write_metadata_files
+    if path.is_file():
+        if path.suffix != '.db3':
+            return path, ''
+        files, metadata = [path], None
+    else:
+        files = sorted(p for p in path.glob('*.db3') if p.is_file())
+        metadata = path / 'metadata.yaml' if (path / 'metadata.yaml').exists() else None
+    logs = [f for f in files if f.with_name(f.name + '-wal').exists()
+            and f.with_name(f.name + '-wal').stat().st_size > 0]
+    names = _metadata(path).get('relative_file_paths') if metadata is not None else []
+    missing = [Path(str(n)).name for n in names if not (path / Path(str(n)).name).exists()] \
+        if isinstance(names, list) else []
+    if not files or (metadata is not None and not logs and not missing):
+        return path, ''
+    import shutil
+    import sqlite3
+    for file in files:
+        if file in logs:
+            shutil.copyfile(file, tmp / file.name)
+            shutil.copyfile(file.with_name(file.name + '-wal'), tmp / (file.name + '-wal'))
+            try:
+                merge_wal(tmp / file.name)
+            except sqlite3.Error as exc:
+                raise UserError(f'cannot open bag {path}: the write-ahead log of {file.name} '
+                                f'does not merge: {_one_line(exc)}') from None
+        else:
+            (tmp / file.name).symlink_to(file.resolve())
+    problems = []
+    if metadata is not None and not missing:
+        shutil.copyfile(metadata, tmp / 'metadata.yaml')
+    else:
+        try:
+            write_metadata_files(tmp, 'sqlite3', [(f.name, sqlite_tally(tmp / f.name, immutable=True))
+                                                   for f in files])
+        except sqlite3.Error as exc:
+            raise UserError(f'cannot open bag {path}: {_one_line(exc)}') from None
+        problems.append(f'metadata.yaml names {", ".join(missing)}, not there' if missing else
+                        'no metadata.yaml' if path.is_dir() else 'a bare .db3 file')
+    if logs:
+        problems.append(f'the write-ahead log of {", ".join(f.name for f in logs)} not merged')
+    return tmp, ', '.join(problems)
 
 
 def _read_rosbags(path, topics, required, report, decode):
+    import tempfile
     from rosbags.highlevel import AnyReader
-    try:
-        reader = AnyReader([path], default_typestore=typestore())
-        reader.open()
-    except Exception as exc:  # noqa: BLE001 - rosbags raises several types for unreadable bags
-        hint = '' if (path / 'metadata.yaml').exists() or path.is_file() else \
-            ' (no metadata.yaml: friction_fusion reindex rebuilds it)'
-        raise UserError(f'cannot open bag {path}: {exc}{hint}') from None
-    try:
-        conns = _check_connections(path, reader.connections, topics, required)
-        if not conns:
-            return
+    with tempfile.TemporaryDirectory(prefix='friction_bag_') as tmp:
+        source, problem = _sqlite_view(path, Path(tmp))
         try:
-            for conn, log_time, raw in reader.messages(connections=conns):
-                yield _decoded(path, conn, int(log_time), raw, reader.deserialize if decode else None, report)
-        except UserError:
-            raise
-        except Exception as exc:  # noqa: BLE001 - corrupt storage
-            raise UserError(f'bag {path} is corrupt: {exc}') from None
-    finally:
-        reader.close()
+            reader = AnyReader([source], default_typestore=typestore())
+            reader.open()
+        except Exception as exc:  # noqa: BLE001 - rosbags raises several types for unreadable bags
+            message = _one_line(exc).replace(str(source), str(path))
+            raise UserError(f'cannot open bag {path}: {message}') from None
+        if problem:
+            _warn_once((str(path), 'unclosed'), f'bag {path}: {problem}: read from its files, every '
+                       'committed message (friction_fusion reindex completes the bag)')
+            report.unclosed = problem
+        try:
+            conns = _check_connections(path, reader.connections, topics, required, decode)
+            if not conns:
+                return
+            if decode:
+                _check_definitions(path, reader.typestore, conns)
+            try:
+                for conn, log_time, raw in reader.messages(connections=conns):
+                    message = _decoded(path, conn, int(log_time), raw,
+                                       reader.deserialize if decode else None, report)
+                    if message is not None:
+                        yield message
+            except UserError:
+                raise
+            except Exception as exc:  # noqa: BLE001 - corrupt storage
+                raise UserError(f'bag {path} is corrupt: {_one_line(exc).replace(str(source), str(path))}') from None
+            _warn_malformed(path, report)
+        finally:
+            reader.close()
 
 
 def bag_message_count(path: str | os.PathLike, topics: Iterable[str] | None = None) -> int:

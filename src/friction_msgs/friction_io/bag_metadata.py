@@ -51,29 +51,85 @@ def type_hash(msgtype: str) -> str:
 
 
 def write_metadata(bag_dir: Path, storage: str, file_name: str, tally: BagTally) -> None:
-    start = tally.first_ns or 0
-    duration = 0 if tally.first_ns is None else tally.last_ns - tally.first_ns
+    """``metadata.yaml`` of a bag of one file."""
+    write_metadata_files(bag_dir, storage, [(file_name, tally)])
+
+
+def write_metadata_files(bag_dir: Path, storage: str, parts) -> None:
+    """``metadata.yaml`` of a bag of one or more files (a split recording): ``parts`` is a list of
+    (file name, :class:`BagTally`) in recording order."""
+    topics: dict = {}
+    for _, tally in parts:
+        for t in tally.topics.values():
+            total = topics.setdefault(t.name, TopicTally(t.name, t.msgtype, t.type_hash))
+            total.count += t.count
+    firsts = [t.first_ns for _, t in parts if t.first_ns is not None]
+    lasts = [t.last_ns for _, t in parts if t.last_ns is not None]
+    start = min(firsts) if firsts else 0
+    duration = max(lasts) - start if firsts else 0
+
+    def span(tally):
+        return ({'nanoseconds_since_epoch': tally.first_ns or 0},
+                {'nanoseconds': 0 if tally.first_ns is None else tally.last_ns - tally.first_ns})
+
     info = {
         'version': 9,
         'storage_identifier': storage,
-        'relative_file_paths': [file_name],
+        'relative_file_paths': [name for name, _ in parts],
         'duration': {'nanoseconds': duration},
         'starting_time': {'nanoseconds_since_epoch': start},
-        'message_count': tally.count,
+        'message_count': sum(t.count for t in topics.values()),
         'topics_with_message_count': [
             {'topic_metadata': {'name': t.name, 'type': t.msgtype, 'serialization_format': 'cdr',
                                 'offered_qos_profiles': [], 'type_description_hash': t.type_hash},
              'message_count': t.count}
-            for t in tally.topics.values()],
+            for t in topics.values()],
         'compression_format': '',
         'compression_mode': '',
-        'files': [{'path': file_name, 'starting_time': {'nanoseconds_since_epoch': start},
-                   'duration': {'nanoseconds': duration}, 'message_count': tally.count}],
+        'files': [{'path': name, 'starting_time': span(tally)[0], 'duration': span(tally)[1],
+                   'message_count': tally.count} for name, tally in parts],
         'custom_data': None,
         'ros_distro': 'jazzy',
     }
     atomic_write(Path(bag_dir) / 'metadata.yaml',
                  yaml.safe_dump({'rosbag2_bagfile_information': info}, sort_keys=True).encode())
+
+
+def sqlite_tally(file: Path, immutable: bool = False) -> BagTally:
+    """Topics, counts and time span of a rosbag2 sqlite3 file, of every schema rosbag2 has written
+    (Foxy's topics table without QoS or definition hash, up to Jazzy's). Raises sqlite3.Error."""
+    import sqlite3
+    uri = f'file:{file}?{"immutable=1" if immutable else "mode=ro"}'
+    conn = sqlite3.connect(uri, uri=True)
+    try:
+        columns = {row[1] for row in conn.execute('PRAGMA table_info(topics)')}
+        digest = 'type_description_hash' if 'type_description_hash' in columns else "''"
+        topics = conn.execute(f'SELECT id, name, type, {digest} FROM topics ORDER BY id').fetchall()
+        counts = dict(conn.execute('SELECT topic_id, COUNT(*) FROM messages GROUP BY topic_id').fetchall())
+        first, last = conn.execute('SELECT MIN(timestamp), MAX(timestamp) FROM messages').fetchone()
+    finally:
+        conn.close()
+    tally = BagTally(first_ns=first, last_ns=last)
+    for topic_id, name, msgtype, digest in topics:
+        tally.topics[name] = TopicTally(name, msgtype, digest or '', counts.get(topic_id, 0))
+    return tally
+
+
+def merge_wal(file: Path) -> bool:
+    """Merge the write-ahead log a sqlite3 recording left unmerged (``FILE-wal``: the recorder was
+    killed or lost power in WAL mode) into ``file``, as sqlite does on its next open; True if
+    there was one. sqlite keeps only the log's committed transactions. Raises sqlite3.Error."""
+    import sqlite3
+    wal = file.with_name(file.name + '-wal')
+    if not wal.exists() or wal.stat().st_size == 0:
+        return False
+    conn = sqlite3.connect(file)
+    try:
+        conn.execute('PRAGMA wal_checkpoint(TRUNCATE)').fetchall()
+        conn.execute('PRAGMA journal_mode=DELETE').fetchall()
+    finally:
+        conn.close()
+    return True
 
 
 def atomic_write(path: Path, data: bytes) -> None:
