@@ -19,3 +19,21 @@ def test_plot_writes_the_five_figures(tmp_path):
         assert data[:8] == b'\x89PNG\r\n\x1a\n' and len(data) > 10_000, name
     unknown = run_exe('friction_fusion', 'plot', bag, tmp_path / 'out', '-o', tmp_path / 'p2', '--type', 'gravel')
     assert unknown.returncode == 2 and 'unknown road type' in unknown.stderr and 'Traceback' not in unknown.stderr
+
+
+def test_plot_leaves_no_partial_figures(tmp_path):
+    """A drive without /road/surface is found wanting after Fig. 4 is drawn: nothing is left."""
+    from friction_io.bag import BagWriter, read_bag
+    bag = ROOT / 'bags' / 'calibration'
+    no_road = tmp_path / 'no_road'
+    with BagWriter(no_road) as writer:
+        for m in read_bag(bag, ['/vehicle/chassis', '/ground_truth/road'], decode=False):
+            if m.log_time_ns < 1_700_000_010_000_000_000:
+                writer.write_raw(m.topic, m.rawdata, m.log_time_ns, m.msgtype)
+    # outputs with tyre measurements, so Fig. 4 is drawn before the road is looked for
+    run_exe('vehicle_dynamics_estimator', 'estimate', no_road, '-o', tmp_path / 'tyre', check=True)
+    proc = run_exe('friction_fusion', 'plot', no_road, tmp_path / 'tyre', '-o', tmp_path / 'plots')
+    assert proc.returncode == 2 and 'Traceback' not in proc.stderr, proc.stderr
+    assert proc.stderr.strip().splitlines() == [
+        f'friction_fusion plot: error: bag {no_road} has no /road/surface messages']
+    assert not (tmp_path / 'plots').exists()   # was: fig4_force_slip.png left there

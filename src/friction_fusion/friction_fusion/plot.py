@@ -139,16 +139,24 @@ def main(argv=None) -> int:
     truth = read_truth(args.in_bag)
     out = read_outputs(args.out_bag)
     directory = Path(args.output)
-    directory.mkdir(parents=True, exist_ok=True)
-    written = []
-    if out.tyre_stamp:
-        fig4_force_slip(truth, out, directory / 'fig4_force_slip.png')
-        written.append('fig4_force_slip.png')
-    fig5_regions(args.in_bag, truth, args.out_bag, out, directory / 'fig5_regions.png')
-    written.append('fig5_regions.png')
-    fig6_classification(truth, out, directory / 'fig6_classification.png')
-    written.append('fig6_classification.png')
-    written += particle_figures(args, truth, out, directory)
+    # The figures are drawn in a scratch directory and moved into place only when all are drawn:
+    # a bag found wanting half-way (no /road/surface, no particles) leaves no partial set.
+    import shutil
+    import tempfile
+    with tempfile.TemporaryDirectory(prefix='friction_plot_') as scratch:
+        scratch = Path(scratch)
+        written = []
+        if out.tyre_stamp:
+            fig4_force_slip(truth, out, scratch / 'fig4_force_slip.png')
+            written.append('fig4_force_slip.png')
+        fig5_regions(args.in_bag, truth, args.out_bag, out, scratch / 'fig5_regions.png')
+        written.append('fig5_regions.png')
+        fig6_classification(truth, out, scratch / 'fig6_classification.png')
+        written.append('fig6_classification.png')
+        written += particle_figures(args, truth, out, scratch)
+        directory.mkdir(parents=True, exist_ok=True)
+        for name in written:
+            shutil.move(str(scratch / name), str(directory / name))
     for name in written:
         print(directory / name)
     return 0
