@@ -19,8 +19,8 @@ from pathlib import Path
 
 from friction_io import mcap_scan
 from friction_io.bag import check_input_bag, mcap_files
-from friction_io.bag_metadata import (BagTally, TopicTally, fsync_dir, merge_wal, sqlite_tally, type_hash,
-                                      write_metadata_files)
+from friction_io.bag_metadata import BagTally, TopicTally, fsync_dir, type_hash, write_metadata_files
+from friction_io.sqlite_bags import merge_wal, sqlite_tally
 from friction_io.cli import UserError, print_json_line, run_cli
 
 

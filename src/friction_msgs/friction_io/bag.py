@@ -12,7 +12,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Iterator, Mapping
 
-from .cli import UserError
+from .bag_metadata import read_metadata
+from .cli import UserError, one_line
+from .sqlite_bags import unclosed_view
 from .convert import stamp_to_ns, to_rosbags
 
 MSG_PACKAGE = 'friction_msgs'
@@ -114,12 +116,6 @@ class _Connection:
 _WARNED: set = set()
 
 
-def _one_line(exc, limit: int = 300) -> str:
-    """An exception's text on one line (rosbags' parse errors span several), shortened."""
-    text = ' '.join(str(exc).split())
-    return text if len(text) <= limit else text[:limit - 3] + '...'
-
-
 def _warn_once(key, line: str) -> None:
     """One warning line per cut or bad chunk per process (a tool may read a bag twice)."""
     import sys
@@ -214,7 +210,7 @@ def _decoded(path, conn, log_time, raw, deserialize, report) -> BagMessage | Non
             header = getattr(msg, 'header', None)
             stamp = stamp_to_ns(header.stamp) if header is not None else None
         except Exception as exc:  # noqa: BLE001 - cut short, garbage: rosbags raises several types
-            entry = report.malformed.setdefault(conn.topic, [0, int(log_time), f'{type(exc).__name__}: {_one_line(exc)}'])
+            entry = report.malformed.setdefault(conn.topic, [0, int(log_time), f'{type(exc).__name__}: {one_line(exc)}'])
             entry[0] += 1
             if entry[0] >= _MALFORMED_MIN and entry[0] > _MALFORMED_SHARE * tried:
                 raise UserError(f'bag {path}: {entry[0]} of {tried} {conn.msgtype} messages on {conn.topic} '
@@ -233,21 +229,10 @@ def _warn_malformed(path, report) -> None:
                    f'skipped (the first at log time {first} ns: {reason})')
 
 
-def _metadata(path: Path) -> dict:
-    """The bag's ``metadata.yaml`` (its rosbag2_bagfile_information), {} if none or unreadable:
-    MCAP is read from its files, so metadata only adds what the files cannot say."""
-    import yaml
-    try:
-        info = yaml.safe_load((path / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
-        return info if isinstance(info, dict) else {}
-    except Exception:  # noqa: BLE001 - missing, half-written or foreign: the files are read anyway
-        return {}
-
-
 def _message_compression(path: Path):
     """A decompressor for bags recorded with ``--compression-mode message`` (each message zstd
     compressed inside the MCAP file), None for the others."""
-    info = _metadata(path) if path.is_dir() else {}
+    info = read_metadata(path) if path.is_dir() else {}
     mode = str(info.get('compression_mode') or '').lower()
     if mode != 'message':
         return None
@@ -268,7 +253,7 @@ def _message_compression(path: Path):
 def _missing_files(path: Path, files, report) -> None:
     """Files ``metadata.yaml`` names that are not there (a split bag copied in part): the bag is
     read without them, and that is said once."""
-    names = _metadata(path).get('relative_file_paths') if path.is_dir() else None
+    names = read_metadata(path).get('relative_file_paths') if path.is_dir() else None
     if not isinstance(names, list):
         return
     present = {f.name for f in files}
@@ -287,7 +272,7 @@ def _read_mcap(path, files, topics, required, report, decode):
         try:
             scans.append(mcap_scan.scan(file))
         except Exception as exc:  # noqa: BLE001 - unreadable file, not an MCAP
-            raise UserError(f'cannot open bag {path}: {_one_line(exc)}') from None
+            raise UserError(f'cannot open bag {path}: {one_line(exc)}') from None
     connections = {}   # (file index, channel id) -> _Connection
     for index, file_scan in enumerate(scans):
         for channel in file_scan.channels.values():
@@ -398,7 +383,7 @@ def _build_bag_typestore(path, schemas):
             else:
                 continue   # protobuf, json schema...: not a ROS 2 message, never decoded here
         except Exception as exc:  # noqa: BLE001 - a definition rosbags cannot parse
-            failed[name] = f'{type(exc).__name__}: {_one_line(exc)}'
+            failed[name] = f'{type(exc).__name__}: {one_line(exc)}'
             continue
         types.update(found)
     if not types:
@@ -415,70 +400,20 @@ def _build_bag_typestore(path, schemas):
     try:
         store.register(types)
     except Exception as exc:  # noqa: BLE001
-        raise UserError(f'bag {path}: unreadable message definitions: {_one_line(exc)}') from None
+        raise UserError(f'bag {path}: unreadable message definitions: {one_line(exc)}') from None
     return store, failed
-
-
-def _sqlite_view(path: Path, tmp: Path):
-    """``(directory for rosbags, problem)``: ``path`` itself for a closed sqlite3 bag; for one whose
-    recording was not closed (a power cut, a killed ``ros2 bag record``): no ``metadata.yaml``, a
-    write-ahead log never merged (which rosbags, opening the file immutable, would ignore), or a
-    bare ``.db3`` file, a view of it in ``tmp``: each file linked, or copied with its log merged,
-    and a ``metadata.yaml`` built from the files if it has none. ``problem`` says what was found."""
-    from .bag_metadata import merge_wal, sqlite_tally, write_metadata_files
-    if path.is_file():
-        if path.suffix != '.db3':
-            return path, ''
-        files, metadata = [path], None
-    else:
-        files = sorted(p for p in path.glob('*.db3') if p.is_file())
-        metadata = path / 'metadata.yaml' if (path / 'metadata.yaml').exists() else None
-    logs = [f for f in files if f.with_name(f.name + '-wal').exists()
-            and f.with_name(f.name + '-wal').stat().st_size > 0]
-    names = _metadata(path).get('relative_file_paths') if metadata is not None else []
-    missing = [Path(str(n)).name for n in names if not (path / Path(str(n)).name).exists()] \
-        if isinstance(names, list) else []
-    if not files or (metadata is not None and not logs and not missing):
-        return path, ''
-    import shutil
-    import sqlite3
-    for file in files:
-        if file in logs:
-            shutil.copyfile(file, tmp / file.name)
-            shutil.copyfile(file.with_name(file.name + '-wal'), tmp / (file.name + '-wal'))
-            try:
-                merge_wal(tmp / file.name)
-            except sqlite3.Error as exc:
-                raise UserError(f'cannot open bag {path}: the write-ahead log of {file.name} '
-                                f'does not merge: {_one_line(exc)}') from None
-        else:
-            (tmp / file.name).symlink_to(file.resolve())
-    problems = []
-    if metadata is not None and not missing:
-        shutil.copyfile(metadata, tmp / 'metadata.yaml')
-    else:
-        try:
-            write_metadata_files(tmp, 'sqlite3', [(f.name, sqlite_tally(tmp / f.name, immutable=True))
-                                                   for f in files])
-        except sqlite3.Error as exc:
-            raise UserError(f'cannot open bag {path}: {_one_line(exc)}') from None
-        problems.append(f'metadata.yaml names {", ".join(missing)}, not there' if missing else
-                        'no metadata.yaml' if path.is_dir() else 'a bare .db3 file')
-    if logs:
-        problems.append(f'the write-ahead log of {", ".join(f.name for f in logs)} not merged')
-    return tmp, ', '.join(problems)
 
 
 def _read_rosbags(path, topics, required, report, decode):
     import tempfile
     from rosbags.highlevel import AnyReader
     with tempfile.TemporaryDirectory(prefix='friction_bag_') as tmp:
-        source, problem = _sqlite_view(path, Path(tmp))
+        source, problem = unclosed_view(path, Path(tmp))
         try:
             reader = AnyReader([source], default_typestore=typestore())
             reader.open()
         except Exception as exc:  # noqa: BLE001 - rosbags raises several types for unreadable bags
-            message = _one_line(exc).replace(str(source), str(path))
+            message = one_line(exc).replace(str(source), str(path))
             raise UserError(f'cannot open bag {path}: {message}') from None
         if problem:
             _warn_once((str(path), 'unclosed'), f'bag {path}: {problem}: read from its files, every '
@@ -499,7 +434,7 @@ def _read_rosbags(path, topics, required, report, decode):
             except UserError:
                 raise
             except Exception as exc:  # noqa: BLE001 - corrupt storage
-                raise UserError(f'bag {path} is corrupt: {_one_line(exc).replace(str(source), str(path))}') from None
+                raise UserError(f'bag {path} is corrupt: {one_line(exc).replace(str(source), str(path))}') from None
             _warn_malformed(path, report)
         finally:
             reader.close()

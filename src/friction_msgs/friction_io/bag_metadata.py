@@ -95,41 +95,14 @@ def write_metadata_files(bag_dir: Path, storage: str, parts) -> None:
                  yaml.safe_dump({'rosbag2_bagfile_information': info}, sort_keys=True).encode())
 
 
-def sqlite_tally(file: Path, immutable: bool = False) -> BagTally:
-    """Topics, counts and time span of a rosbag2 sqlite3 file, of every schema rosbag2 has written
-    (Foxy's topics table without QoS or definition hash, up to Jazzy's). Raises sqlite3.Error."""
-    import sqlite3
-    uri = f'file:{file}?{"immutable=1" if immutable else "mode=ro"}'
-    conn = sqlite3.connect(uri, uri=True)
+def read_metadata(path: Path) -> dict:
+    """The bag's ``metadata.yaml`` (its rosbag2_bagfile_information), {} if none or unreadable:
+    MCAP is read from its files, so metadata only adds what the files cannot say."""
     try:
-        columns = {row[1] for row in conn.execute('PRAGMA table_info(topics)')}
-        digest = 'type_description_hash' if 'type_description_hash' in columns else "''"
-        topics = conn.execute(f'SELECT id, name, type, {digest} FROM topics ORDER BY id').fetchall()
-        counts = dict(conn.execute('SELECT topic_id, COUNT(*) FROM messages GROUP BY topic_id').fetchall())
-        first, last = conn.execute('SELECT MIN(timestamp), MAX(timestamp) FROM messages').fetchone()
-    finally:
-        conn.close()
-    tally = BagTally(first_ns=first, last_ns=last)
-    for topic_id, name, msgtype, digest in topics:
-        tally.topics[name] = TopicTally(name, msgtype, digest or '', counts.get(topic_id, 0))
-    return tally
-
-
-def merge_wal(file: Path) -> bool:
-    """Merge the write-ahead log a sqlite3 recording left unmerged (``FILE-wal``: the recorder was
-    killed or lost power in WAL mode) into ``file``, as sqlite does on its next open; True if
-    there was one. sqlite keeps only the log's committed transactions. Raises sqlite3.Error."""
-    import sqlite3
-    wal = file.with_name(file.name + '-wal')
-    if not wal.exists() or wal.stat().st_size == 0:
-        return False
-    conn = sqlite3.connect(file)
-    try:
-        conn.execute('PRAGMA wal_checkpoint(TRUNCATE)').fetchall()
-        conn.execute('PRAGMA journal_mode=DELETE').fetchall()
-    finally:
-        conn.close()
-    return True
+        info = yaml.safe_load((path / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+        return info if isinstance(info, dict) else {}
+    except Exception:  # noqa: BLE001 - missing, half-written or foreign: the files are read anyway
+        return {}
 
 
 def atomic_write(path: Path, data: bytes) -> None:

@@ -11,6 +11,12 @@ class UserError(Exception):
     """A mistake of the user's (missing file, bad option, wrong bag): one line, non-zero exit."""
 
 
+def one_line(exc, limit: int = 300) -> str:
+    """An exception's text on one line (rosbags' parse errors span several), shortened."""
+    text = ' '.join(str(exc).split())
+    return text if len(text) <= limit else text[:limit - 3] + '...'
+
+
 def run_cli(main: Callable[[Sequence[str] | None], int | None], argv: Sequence[str] | None = None,
             prog: str = '') -> int:
     """Run ``main(argv)``; turn :class:`UserError` and Ctrl-C into one stderr line and an exit code."""
