@@ -21,6 +21,8 @@ def _bags(tmp_path):
     smoothed = [1, 1, 1, 0, 1, 1, 2, 2, 2, 2]    # all right
     retrospective = [1, 1, 1, 0, 1, 2, 2, 2, 2, 2]    # wrong at 5
     est_mu = [1.0, 1.1, 1.2, 1.2, 1.2, 1.25, 0.9, 0.8, 0.75, 0.85]
+    # lower quantile 0.2 below the mean, except at 6 and 7 (wet, truth 0.75): 0.15 and 0.05 above it
+    lower = [m - (0.0 if i in (6, 7) else 0.2) for i, m in enumerate(est_mu)]
     in_bag, out_bag = tmp_path / 'in', tmp_path / 'out'
     with BagWriter(in_bag) as w:
         for i in range(10):
@@ -41,7 +43,7 @@ def _bags(tmp_path):
                 w.write('/friction/estimate', {
                     'road_type': classified[i], 'mu': est_mu[i], 'mu_variance': 0.01,
                     'type_mu': [1.2, 0.8], 'type_mu_variance': [0.0004, 0.0009],
-                    'mu_lower_quantile': est_mu[i] - 0.2, 'quantile_level': 0.05, 'mu_best_particle': est_mu[i],
+                    'mu_lower_quantile': lower[i], 'quantile_level': 0.05, 'mu_best_particle': est_mu[i],
                     'type_mu_lower_quantile': [1.1, 0.7], 'type_names': ['dry_tarmac', 'wet_tarmac'],
                     'mu_measurements_fused': 0, 'synchronized': True}, stamp)
         tyre = dict(source=0, slip=0.01, normalized_force=0.3, slip_stiffness=25.0, slip_stiffness_variance=1.0,
@@ -70,6 +72,9 @@ def test_evaluate_figures(tmp_path):
     err = np.array([1.0, 1.1, 1.2, 1.2, 1.2, 1.25, 0.9, 0.8, 0.75]) - np.array([1.25] * 6 + [0.75] * 3)
     assert f['rmse'] == pytest.approx(np.sqrt(np.mean(err ** 2)))
     assert f['rmse_second_half'] == pytest.approx(np.sqrt(np.mean(err[5:] ** 2)))
+    assert f['quantile_above_truth_fraction'] == pytest.approx(2 / 9)
+    assert f['quantile_above_truth_max_excess'] == pytest.approx(0.15)
+    assert f['quantile_above_truth_longest_run'] == 2
     assert f['final_type_mu']['wet_tarmac']['error'] == pytest.approx(0.05)
     assert f['final_type_mu']['dry_tarmac']['std'] == pytest.approx(0.02)
     v = result['vehicle_dynamics']
@@ -82,6 +87,7 @@ def test_evaluate_cli_table_and_json(tmp_path):
     in_bag, out_bag = _bags(tmp_path)
     table = run_exe('friction_fusion', 'evaluate', in_bag, out_bag, check=True).stdout
     assert 'misclassified (filtered)      2 of 9' in table
+    assert 'lower quantile > truth   22.22 % of road measurements, largest excess +0.150, longest run 2' in table
     data = json.loads(run_exe('friction_fusion', 'evaluate', in_bag, out_bag, '--json', check=True).stdout)
     assert data['classification_filtered']['misclassified'] == 2
 

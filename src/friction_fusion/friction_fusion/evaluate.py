@@ -27,7 +27,9 @@ def format_table(result: dict) -> str:
     if f.get('rmse') is not None:
         lines.append(f"mu RMSE road under car   {f['rmse']:.3f} (second half {f['rmse_second_half']:.3f})")
     if f.get('quantile_above_truth_fraction') is not None:
-        lines.append(f"lower quantile > truth   {100.0 * f['quantile_above_truth_fraction']:.2f} % of road measurements")
+        lines.append(f"lower quantile > truth   {100.0 * f['quantile_above_truth_fraction']:.2f} % of road measurements, "
+                     f"largest excess {f['quantile_above_truth_max_excess']:+.3f}, "
+                     f"longest run {f['quantile_above_truth_longest_run']}")
     for name, t in f.get('final_type_mu', {}).items():
         lines.append(f"  final mu {name:14s} {t['estimate']:.3f} ± {t['std']:.3f}  truth {t['truth']:.3f}  "
                      f"error {t['error']:+.3f}")

@@ -119,6 +119,15 @@ def road_under_car(truth: Truth, stamps_ns) -> np.ndarray:
     return np.clip(idx, 0, len(truth.stamp_ns) - 1)
 
 
+def _longest_run(flags: np.ndarray) -> int:
+    """Length of the longest run of consecutive true values."""
+    best = run = 0
+    for flag in flags.tolist():
+        run = run + 1 if flag else 0
+        best = max(best, run)
+    return best
+
+
 def friction_figures(truth: Truth, out: Outputs) -> dict:
     if not out.estimate_stamp:
         return {'coverage': 0.0}
@@ -137,6 +146,10 @@ def friction_figures(truth: Truth, out: Outputs) -> dict:
         'rmse': float(np.sqrt(np.mean(err ** 2))) if err.size else None,
         'rmse_second_half': float(np.sqrt(np.mean(err[second] ** 2))) if second.any() else None,
         'quantile_above_truth_fraction': float(np.mean(q > true_mu)) if q.size else None,
+        # the worst the lower quantile claimed: its largest excess over the true mu (negative: never
+        # above) and the longest run of consecutive road measurements with it above the truth
+        'quantile_above_truth_max_excess': float(np.max(q - true_mu)) if q.size else None,
+        'quantile_above_truth_longest_run': _longest_run(q > true_mu),
         'final_type_mu': {},
     }
     final = out.estimate_type_mu[-1]
