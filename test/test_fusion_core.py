@@ -7,8 +7,8 @@ from scipy.stats import norm
 
 from friction_fusion.fusion import FusionParameters, FusionPipeline
 from friction_fusion.fusion.alignment import StampAligner
-from friction_fusion.fusion.mixture import (mixture_cdf, mixture_moments, mixture_quantile, truncated_mixture_moments,
-                                           truncated_mixture_quantile, truncated_moments)
+from friction_fusion.fusion.mixture import (censored_mixture_quantile, mixture_cdf, mixture_moments, mixture_quantile,
+                                           truncated_mixture_moments, truncated_mixture_quantile, truncated_moments)
 
 MS = 1_000_000
 # no innovation gate: the random drives below jump mu across 0.1-1.2 to test the filter itself
@@ -16,6 +16,8 @@ PARAMS = FusionParameters(process_noise=(1e-3, 2e-3, 3e-3, 4e-3), innovation_gat
 # the hand-computed Kalman figures below start from one prior variance for every type (the
 # defaults scale the prior std with mu, config/fusion.yaml); the filter's arithmetic is the same
 FLAT_PRIOR = (0.1,) * 4
+# the dense reference of the published lower quantile, per fusion parameter lower_quantile
+QUANTILE = {'censored': censored_mixture_quantile, 'truncated': truncated_mixture_quantile}
 
 
 def particle_set(stamp_ns, step, associations, ancestors=None, weights=None, run_id='run'):
@@ -636,8 +638,10 @@ def test_a_road_only_clutter_explains_becomes_unknown_and_teaches_no_type():
     # quantile (ice) reported, road_type 0
     for k in range(30, 50):
         e = by_step[k]
-        column = int(np.argmin(e['type_mu_lower_quantile']))
+        # (under flat priors every censored lower quantile is 0: the lowest mean among them)
+        column = int(np.lexsort((e['type_mu'], e['type_mu_lower_quantile']))[0])
         assert e['road_type'] == 0 and column == 3
+        assert e['type_mu_lower_quantile'][3] == min(e['type_mu_lower_quantile'])
         assert e['mu'] == pytest.approx(e['type_mu'][3]) and e['mu_lower_quantile'] == e['type_mu_lower_quantile'][3]
     assert by_step[50]['road_type'] == 2                          # wet again at once
     assert pipeline.counters()['unknown_road_steps'] == 20        # steps 30-49, for diagnostics
@@ -689,10 +693,11 @@ def test_truncated_mixture_quantile_and_moments_equal_numerical_integration():
     assert plain[0] < -0.2 and 0.0 < truncated[0] < 0.05
 
 
-def test_road_type_is_the_marginal_argmax_not_the_best_particle():
+@pytest.mark.parametrize('form', ['censored', 'truncated'])
+def test_road_type_is_the_marginal_argmax_not_the_best_particle(form):
     """One heavy particle on ice, many light ones on wet (together 0.7): the road is wet, and its
     mu mixes the wet particles' own wet filters with the ice particle's ice filter."""
-    pipeline = FusionPipeline(FusionParameters(prior_mu_variance=FLAT_PRIOR))
+    pipeline = FusionPipeline(FusionParameters(prior_mu_variance=FLAT_PRIOR, lower_quantile=form))
     weights = np.array([0.3] + [0.1] * 7)
     pipeline.add_particles(particle_set(0, 0, [4] + [2] * 7, weights=weights))
     (estimate,) = pipeline.flush()
@@ -700,7 +705,7 @@ def test_road_type_is_the_marginal_argmax_not_the_best_particle():
     own = (np.array([[0.1]] + [[0.7]] * 7), np.full((8, 1), 0.1), np.zeros((8, 1)))
     assert estimate['mu'] == pytest.approx(truncated_mixture_moments(weights, *own)[0][0], abs=1e-12)
     assert estimate['mu_best_particle'] == pytest.approx(truncated_moments(0.1, 0.1, 0.0)[0])   # its own type
-    own_q = truncated_mixture_quantile(0.05, weights, *own)
+    own_q = QUANTILE[form](0.05, weights, *own)
     assert estimate['mu_lower_quantile'] == pytest.approx(own_q[0], abs=1e-12)
 
 
@@ -768,7 +773,8 @@ def test_truncated_quantile_of_a_floor_far_above_its_mean_is_just_above_the_floo
     assert cdf == pytest.approx(0.05, abs=1e-9) and 1.019 < q < 1.02
 
 
-def test_estimate_from_component_labels_equals_the_dense_mixtures():
+@pytest.mark.parametrize('form', ['censored', 'truncated'])
+def test_estimate_from_component_labels_equals_the_dense_mixtures(form):
     """The estimate takes each distinct filter once, found from labels (fusion.components), not by
     comparing the (N, T) arrays: on a seeded drive with heavy resampling (many copies), valid mu
     over spans and lower bounds, every step's figures equal those of the dense mixtures over all
@@ -783,7 +789,8 @@ def test_estimate_from_component_labels_equals_the_dense_mixtures():
         if not t['mu_valid'] and rng.random() < 0.2:
             t.update(mu_lower_bound_valid=True, mu_lower_bound=rng.uniform(0.05, 1.0))
     params = FusionParameters(process_noise=(1e-3, 2e-3, 3e-3, 4e-3), attribution_horizon=5.0,
-                              innovation_gate=3.0)
+                              innovation_gate=3.0, lower_quantile=form)
+    quantile_of = QUANTILE[form]
     pipeline = FusionPipeline(params)
     fusion = pipeline.fusion
     events = sorted([(s['stamp_ns'], 0, s) for s in steps] + [(t['stamp_ns'], 1, t) for t in tyres],
@@ -804,7 +811,7 @@ def test_estimate_from_component_labels_equals_the_dense_mixtures():
             np.testing.assert_allclose(estimate['type_mu'], mean, rtol=0, atol=1e-12)
             np.testing.assert_allclose(estimate['type_mu_variance'], variance, rtol=0, atol=1e-12)
             np.testing.assert_allclose(estimate['type_mu_lower_quantile'],
-                                       truncated_mixture_quantile(params.quantile_level, w, m, P, floor),
+                                       quantile_of(params.quantile_level, w, m, P, floor),
                                        rtol=0, atol=1e-9)
             if estimate['road_type'] and (fusion.known > 0).all():
                 own = (fusion.known - 1)[:, None]
@@ -813,7 +820,7 @@ def test_estimate_from_component_labels_equals_the_dense_mixtures():
                 assert estimate['mu'] == pytest.approx(own_mean[0], abs=1e-12)
                 assert estimate['mu_variance'] == pytest.approx(own_var[0], abs=1e-12)
                 assert estimate['mu_lower_quantile'] == pytest.approx(
-                    truncated_mixture_quantile(params.quantile_level, w, m[cells], P[cells], floor[cells])[0],
+                    quantile_of(params.quantile_level, w, m[cells], P[cells], floor[cells])[0],
                     abs=1e-9)
             checked += 1
     counters = pipeline.counters()
@@ -821,7 +828,8 @@ def test_estimate_from_component_labels_equals_the_dense_mixtures():
     assert counters['lower_bounds_fused'] > 5 and counters['mu_fused'] > 20
 
 
-def test_estimate_from_a_kept_component_partition_equals_the_dense_mixtures():
+@pytest.mark.parametrize('form', ['censored', 'truncated'])
+def test_estimate_from_a_kept_component_partition_equals_the_dense_mixtures(form):
     """Which cell belongs to which component is worked out from the labels once and kept until
     they change (fusion.components): on a seeded drive where most steps neither resample nor
     update a filter (sparse valid mu and lower bounds, resampling one step in ten, a type born
@@ -842,7 +850,9 @@ def test_estimate_from_a_kept_component_partition_equals_the_dense_mixtures():
         t['mu_valid'] = bool(rng.random() < 0.04)
         if not t['mu_valid'] and rng.random() < 0.02:
             t.update(mu_lower_bound_valid=True, mu_lower_bound=rng.uniform(0.05, 1.0))
-    params = FusionParameters(process_noise=(1e-3, 2e-3, 3e-3, 4e-3), attribution_horizon=5.0)
+    params = FusionParameters(process_noise=(1e-3, 2e-3, 3e-3, 4e-3), attribution_horizon=5.0,
+                              lower_quantile=form)
+    quantile_of = QUANTILE[form]
     pipeline = FusionPipeline(params)
     fusion = pipeline.fusion
     events = sorted([(s['stamp_ns'], 0, s) for s in steps] + [(t['stamp_ns'], 1, t) for t in tyres],
@@ -859,13 +869,15 @@ def test_estimate_from_a_kept_component_partition_equals_the_dense_mixtures():
             assert all(a == b if isinstance(a, list) else np.array_equal(a, b) for a, b in zip(partition, fresh))
             w, m, P, floor = fusion.weights, fusion.m, fusion.P, fusion.floor
             mean, variance = truncated_mixture_moments(w, m, P, floor)
-            quantile = truncated_mixture_quantile(level, w, m, P, floor)
+            quantile = quantile_of(level, w, m, P, floor)
             np.testing.assert_allclose(estimate['type_mu'], mean, rtol=0, atol=1e-12)
             np.testing.assert_allclose(estimate['type_mu_variance'], variance, rtol=0, atol=1e-12)
             np.testing.assert_allclose(estimate['type_mu_lower_quantile'], quantile, rtol=0, atol=1e-9)
             if estimate['road_type']:
                 rows = np.arange(n)
-                conservative = int(np.argmin(quantile))
+                # the lowest quantile (then mean) among the types some particle has measured
+                candidates = np.flatnonzero(fusion.measured.any(axis=0))
+                conservative = int(candidates[np.lexsort((mean[candidates], quantile[candidates]))[0]])
                 own = np.where(fusion.known > 0, fusion.known - 1, conservative)
                 own = np.where(fusion.measured[rows, own], own, conservative)[:, None]
                 cells = (rows[:, None], own)
@@ -873,7 +885,7 @@ def test_estimate_from_a_kept_component_partition_equals_the_dense_mixtures():
                 assert estimate['mu'] == pytest.approx(own_mean[0], abs=1e-12)
                 assert estimate['mu_variance'] == pytest.approx(own_var[0], abs=1e-12)
                 assert estimate['mu_lower_quantile'] == pytest.approx(
-                    truncated_mixture_quantile(level, w, m[cells], P[cells], floor[cells])[0], abs=1e-9)
+                    quantile_of(level, w, m[cells], P[cells], floor[cells])[0], abs=1e-9)
             checked += 1
     counters = pipeline.counters()
     assert checked == len(steps) and fusion.n_types == 5

@@ -17,7 +17,8 @@ from . import kalman
 from .alignment import StampAligner
 from .components import ComponentLabels
 from .history import RoadTypeHistory
-from .mixture import component_moments, component_quantiles, mixture_moments, truncated_gaussians
+from .mixture import (censored_component_quantiles, component_moments, component_quantiles, mixture_moments,
+                      truncated_gaussians)
 from .params import FusionParameters
 
 NS_PER_S = 1_000_000_000
@@ -354,9 +355,11 @@ class FrictionFusion:
         that no valid mu has reached yet. When "no type" is the most probable
         entry, road_type is 0 and the figures are the conservative type's mixture, as before.
         Every component is its Gaussian truncated at its floor (0, or the highest lower bound fused):
-        moments and quantiles are of mixtures of truncated Gaussians, never below 0.
+        moments are of mixtures of truncated Gaussians; quantiles of the same Gaussians censored at
+        their floors (``lower_quantile: censored``, the default) or truncated; never below 0.
         """
         level = self.params.quantile_level
+        quantiles = censored_component_quantiles if self.params.lower_quantile == 'censored' else component_quantiles
         rows = self._particles
         # each distinct filter once (components.py), its truncated moments for every mixture
         components = self.labels.components(self.weights)
@@ -373,12 +376,18 @@ class FrictionFusion:
         if typed:
             columns = own_type
             own_weights = components.mixture_weights(columns, self.weights)
-            *type_quantile, own_quantile = component_quantiles(
+            *type_quantile, own_quantile = quantiles(
                 level, gaussians, type_mixtures + [components.mixture(own_weights)])
         else:
-            type_quantile = component_quantiles(level, gaussians, type_mixtures)
+            type_quantile = quantiles(level, gaussians, type_mixtures)
         type_quantile = np.array(type_quantile)
-        conservative = int(type_quantile.argmin())
+        # the lowest lower quantile among the types some particle has measured (configured types
+        # by their prior; a born type no valid mu has reached is what falls back, not a fallback:
+        # its broad prior censored at 0 has quantile 0); among equal ones (censored quantiles held
+        # on one floor, e.g. 0 under flat priors) the lowest mean
+        candidates = np.flatnonzero(self.measured.any(axis=0))
+        order = np.lexsort((type_mu[candidates], type_quantile[candidates]))
+        conservative = int(candidates[order[0]])
         posterior = self.road_type_posterior()
         road_type = int(posterior.argmax())
         if road_type == 0:
@@ -395,7 +404,7 @@ class FrictionFusion:
         else:
             if not typed:
                 own_weights = components.mixture_weights(columns, self.weights)
-                (own_quantile,) = component_quantiles(level, gaussians, [components.mixture(own_weights)])
+                (own_quantile,) = quantiles(level, gaussians, [components.mixture(own_weights)])
             whole = np.array([0, own_weights.size])
             (mu,), (variance,) = component_moments(own_weights, mean_t, variance_t, whole)
             quantile = own_quantile

@@ -6,8 +6,11 @@ at once (K = the road types).
 
 Friction is never negative, and every excitation proves a lower bound: each component is a
 Gaussian truncated at its own floor (0 to start with, raised by the fusion's lower bounds), and the
-reported moments and quantiles are those of the mixture of truncated Gaussians
-(:func:`truncated_mixture_moments`, :func:`truncated_mixture_quantile`).
+reported moments are those of the mixture of truncated Gaussians (:func:`truncated_mixture_moments`);
+the reported lower quantile is that of the mixture of the same Gaussians censored at their floors
+(the mass below a floor held on it, :func:`censored_component_quantiles`, fusion parameter
+``lower_quantile``, default ``censored``) or, with ``truncated``, of the truncated mixture
+(:func:`truncated_mixture_quantile`).
 """
 from __future__ import annotations
 
@@ -239,6 +242,84 @@ def component_quantiles(level: float, gaussians: TruncatedGaussians, mixtures,
     return out
 
 
+def _censored_quantile_of_one(level: float, w, m, s, f, tolerance: float, max_iterations: int) -> float:
+    """The level quantile of one mixture of censored Gaussians: component i is N(m_i, s_i^2) with
+    the mass below its floor f_i moved onto the floor, so CDF_i(x) = Phi((x - m_i) / s_i) for
+    x >= f_i and 0 below. The mixture CDF jumps at each floor and is continuous between floors:
+    the quantile is the first floor at which the CDF reaches ``level``, or lies in the open
+    stretch before it (solved there by bisection with safeguarded Newton steps)."""
+    def cdf_and_density(x):
+        cdf = density = 0.0
+        for wi, mi, si, fi in zip(w, m, s, f):
+            if x >= fi:
+                z = (x - mi) / si
+                cdf += wi * 0.5 * math.erfc(-z / _SQRT2)
+                density += wi * math.exp(-0.5 * z * z) / (_SQRT2PI * si)
+        return cdf, density
+
+    low = -math.inf
+    for floor in sorted(set(f)) + [math.inf]:
+        if floor < math.inf and cdf_and_density(floor)[0] < level:
+            low = floor
+            continue
+        # the quantile lies in (low, floor]: the CDF is continuous below floor, with the components
+        # whose floors are <= low; it reaches level before floor unless the jump at floor does it
+        if low == -math.inf:
+            return floor                    # the lowest floor already holds level (f >= 0: never -inf)
+        active = [(wi, mi, si) for wi, mi, si, fi in zip(w, m, s, f) if fi <= low]
+        high = floor if floor < math.inf else max(mi + 10.0 * si for _, mi, si in active)
+        x_high = cdf_and_density(math.nextafter(floor, -math.inf))[0] if floor < math.inf else 1.0
+        if x_high < level:
+            return floor
+        x = 0.5 * (low + high)
+        for _ in range(max_iterations):
+            cdf, density = cdf_and_density(x)
+            excess = cdf - level
+            if excess < 0.0:
+                low = x
+            else:
+                high = x
+            newton = x - excess / density if density > 0.0 else math.nan
+            step = newton - x if math.isfinite(newton) and low < newton < high else 0.5 * (low + high) - x
+            x += step
+            if abs(step) <= tolerance or high - low <= tolerance:
+                break
+        return x
+    raise AssertionError('unreachable: the CDF reaches every level below 1')
+
+
+def censored_component_quantiles(level: float, gaussians: TruncatedGaussians, mixtures,
+                                 tolerance: float = 1e-10, max_iterations: int = 100) -> list[float]:
+    """As :func:`component_quantiles`, but of each component *censored* at its floor instead of
+    truncated: the mass N(m, P) puts below the floor sits on the floor (``lower_quantile:
+    censored``, friction_fusion README "The lower quantile next to a lower bound").
+
+    A lower bound proves mu >= floor and nothing about how far above it mu lies; truncation
+    spreads the mass below the floor over [floor, inf) in proportion to the Gaussian, which moves
+    the quantile above the floor by what the prior's shape says, censoring moves that mass no
+    further than the bound proves. One component: max(floor, m + sqrt(P) ndtri(level)); never
+    above the truncated quantile."""
+    if not 0.0 < level < 1.0:
+        raise ValueError(f'quantile level must be in (0, 1), got {level}')
+    means, floors, stds = gaussians.means, gaussians.floors, gaussians.stds
+    alone = np.maximum(means + stds * float(ndtri(level)), floors).tolist()
+    values = None
+    out = []
+    for components, weights in mixtures:
+        held = [c for c in components if weights[c] > 0.0]
+        if not held:
+            raise ValueError('mixture has no positive weight')
+        if len(held) == 1:
+            out.append(alone[held[0]])
+            continue
+        if values is None:
+            values = means.tolist(), stds.tolist(), floors.tolist()
+        out.append(_censored_quantile_of_one(level, [weights[c] for c in held],
+                                             *([v[c] for c in held] for v in values),
+                                             tolerance, max_iterations))
+    return out
+
+
 def truncated_mixture_quantile(level: float, weights, means, variances, floors,
                                tolerance: float = 1e-10, max_iterations: int = 100) -> np.ndarray:
     """The ``level`` quantile of each of K mixtures of truncated Gaussians over N particles
@@ -264,3 +345,22 @@ def truncated_mixture_quantile(level: float, weights, means, variances, floors,
     weights = summed.tolist()
     mixtures = [(range(start, stop), weights) for start, stop in zip(bounds[:-1], bounds[1:])]
     return np.array(component_quantiles(level, gaussians, mixtures, tolerance, max_iterations))
+
+
+def censored_mixture_quantile(level: float, weights, means, variances, floors,
+                              tolerance: float = 1e-10, max_iterations: int = 100) -> np.ndarray:
+    """The ``level`` quantile of each of K mixtures of Gaussians censored at their floors over N
+    particles (arrays (N, K)): :func:`truncated_mixture_quantile`'s counterpart for
+    ``lower_quantile: censored`` (:func:`censored_component_quantiles`)."""
+    if not 0.0 < level < 1.0:
+        raise ValueError(f'quantile level must be in (0, 1), got {level}')
+    active = weights > 0.0
+    if not active.any():
+        raise ValueError('mixture has no positive weight')
+    if not active.all():
+        weights, means, variances, floors = weights[active], means[active], variances[active], floors[active]
+    summed, m, P, f, bounds = _distinct_components(weights, means, variances, floors)
+    gaussians = truncated_gaussians(m, P, f)
+    weights = summed.tolist()
+    mixtures = [(range(start, stop), weights) for start, stop in zip(bounds[:-1], bounds[1:])]
+    return np.array(censored_component_quantiles(level, gaussians, mixtures, tolerance, max_iterations))

@@ -24,6 +24,7 @@ class FusionParameters:
     process_noise: tuple = (4e-6, 4e-6, 4e-6, 4e-6)
     road_sensor_delay: float = 0.0                        # [s] road sample reaches the tyres this much later
     quantile_level: float = 0.05                          # probability of the conservative lower quantile
+    lower_quantile: str = 'censored'                      # censored | truncated: the quantile next to a bound
     tyre_wait_timeout: float = 0.2                        # [s wall] wait for the tyre stream before a step
     max_buffered_tyre: int = 2000                         # valid mu kept waiting for the next road step
     attribution_horizon: float = 20.0                     # [s] road-type history for excitation spans (0: off)
@@ -39,6 +40,10 @@ class FusionParameters:
         'process_noise': 'random-walk variance growth of each type\'s mu per second [1/s] (eq. 15)',
         'road_sensor_delay': 'time [s] after its stamp at which a road measurement applies to the tyres',
         'quantile_level': 'probability of the reported lower quantile of mu (0 < level < 0.5)',
+        'lower_quantile': ('how the lower quantile treats the mass a component\'s Gaussian puts below its '
+                           'floor (the highest lower bound): truncated (spread over the floor and above, '
+                           'as the moments) or censored (held on the floor: the quantile never rises above '
+                           'what a bound proves from the prior\'s shape alone)'),
         'tyre_wait_timeout': ('wall time [s] of tyre-stream silence after which a waiting road step '
                               'is fused anyway (it waits 10x this at most)'),
         'max_buffered_tyre': 'valid mu measurements buffered while waiting for the next road step',
@@ -100,6 +105,8 @@ class FusionParameters:
             raise ValueError(f'road_sensor_delay must be in [0, 10] s, got {self.road_sensor_delay}')
         if not 0.0 < self.quantile_level < 0.5:
             raise ValueError(f'quantile_level must be in (0, 0.5), got {self.quantile_level}')
+        if self.lower_quantile not in ('truncated', 'censored'):
+            raise ValueError(f'lower_quantile must be truncated or censored, got {self.lower_quantile!r}')
         if not (math.isfinite(self.tyre_wait_timeout) and self.tyre_wait_timeout > 0.0):
             raise ValueError(f'tyre_wait_timeout must be > 0 s, got {self.tyre_wait_timeout}')
         if not (isinstance(self.max_buffered_tyre, int) and self.max_buffered_tyre >= 1):
