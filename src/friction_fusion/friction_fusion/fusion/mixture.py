@@ -224,21 +224,29 @@ def component_quantiles(level: float, gaussians: TruncatedGaussians, mixtures,
     means, _, floors, stds, log_mass, mean_t, var_t = gaussians
     # each component's own quantile, the answer for a mixture of one
     alone = np.maximum(means + stds * -ndtri_exp(math.log1p(-level) + log_mass), floors).tolist()
-    values = level_z = None                # the components' values as lists, once a mixture needs them
+    lists = []                             # the components' values as lists, once a mixture needs them
+
+    def solve(held, weights):
+        if not lists:
+            lists.extend(((means.tolist(), stds.tolist(), floors.tolist(), log_mass.tolist()),
+                          float(ndtri(level))))
+        values, level_z = lists
+        return _truncated_quantile_of_one(level, level_z, [weights[c] for c in held],
+                                          *([v[c] for c in held] for v in values),
+                                          mean_t[held], var_t[held], tolerance, max_iterations)
+    return _each_mixture(mixtures, alone, solve)
+
+
+def _each_mixture(mixtures, alone: list, solve) -> list[float]:
+    """Per (components, weights) of ``mixtures``: the one component's own quantile ``alone[c]``,
+    or ``solve(held, weights)`` for a mixture of several (``held``: its components of positive
+    weight)."""
     out = []
     for components, weights in mixtures:
         held = [c for c in components if weights[c] > 0.0]
         if not held:
             raise ValueError('mixture has no positive weight')
-        if len(held) == 1:
-            out.append(alone[held[0]])
-            continue
-        if values is None:
-            values = means.tolist(), stds.tolist(), floors.tolist(), log_mass.tolist()
-            level_z = float(ndtri(level))
-        out.append(_truncated_quantile_of_one(level, level_z, [weights[c] for c in held],
-                                              *([v[c] for c in held] for v in values),
-                                              mean_t[held], var_t[held], tolerance, max_iterations))
+        out.append(alone[held[0]] if len(held) == 1 else solve(held, weights))
     return out
 
 
@@ -303,21 +311,15 @@ def censored_component_quantiles(level: float, gaussians: TruncatedGaussians, mi
         raise ValueError(f'quantile level must be in (0, 1), got {level}')
     means, floors, stds = gaussians.means, gaussians.floors, gaussians.stds
     alone = np.maximum(means + stds * float(ndtri(level)), floors).tolist()
-    values = None
-    out = []
-    for components, weights in mixtures:
-        held = [c for c in components if weights[c] > 0.0]
-        if not held:
-            raise ValueError('mixture has no positive weight')
-        if len(held) == 1:
-            out.append(alone[held[0]])
-            continue
-        if values is None:
-            values = means.tolist(), stds.tolist(), floors.tolist()
-        out.append(_censored_quantile_of_one(level, [weights[c] for c in held],
-                                             *([v[c] for c in held] for v in values),
-                                             tolerance, max_iterations))
-    return out
+    lists = []
+
+    def solve(held, weights):
+        if not lists:
+            lists.extend((means.tolist(), stds.tolist(), floors.tolist()))
+        return _censored_quantile_of_one(level, [weights[c] for c in held],
+                                         *([v[c] for c in held] for v in lists),
+                                         tolerance, max_iterations)
+    return _each_mixture(mixtures, alone, solve)
 
 
 def truncated_mixture_quantile(level: float, weights, means, variances, floors,
@@ -333,18 +335,8 @@ def truncated_mixture_quantile(level: float, weights, means, variances, floors,
     Gaussian's quantile (a handful of CDF evaluations). The fusion finds its distinct components from labels instead (:mod:`.components`) and calls
     :func:`component_quantiles` directly.
     """
-    if not 0.0 < level < 1.0:
-        raise ValueError(f'quantile level must be in (0, 1), got {level}')
-    active = weights > 0.0
-    if not active.any():
-        raise ValueError('mixture has no positive weight')
-    if not active.all():
-        weights, means, variances, floors = weights[active], means[active], variances[active], floors[active]
-    summed, m, P, f, bounds = _distinct_components(weights, means, variances, floors)
-    gaussians = truncated_gaussians(m, P, f)
-    weights = summed.tolist()
-    mixtures = [(range(start, stop), weights) for start, stop in zip(bounds[:-1], bounds[1:])]
-    return np.array(component_quantiles(level, gaussians, mixtures, tolerance, max_iterations))
+    return _dense_mixture_quantile(component_quantiles, level, weights, means, variances, floors,
+                                   tolerance, max_iterations)
 
 
 def censored_mixture_quantile(level: float, weights, means, variances, floors,
@@ -352,6 +344,14 @@ def censored_mixture_quantile(level: float, weights, means, variances, floors,
     """The ``level`` quantile of each of K mixtures of Gaussians censored at their floors over N
     particles (arrays (N, K)): :func:`truncated_mixture_quantile`'s counterpart for
     ``lower_quantile: censored`` (:func:`censored_component_quantiles`)."""
+    return _dense_mixture_quantile(censored_component_quantiles, level, weights, means, variances, floors,
+                                   tolerance, max_iterations)
+
+
+def _dense_mixture_quantile(quantiles, level: float, weights, means, variances, floors,
+                            tolerance: float, max_iterations: int) -> np.ndarray:
+    """``quantiles`` (:func:`component_quantiles` or :func:`censored_component_quantiles`) of each
+    of K mixtures over N particles (arrays (N, K)), their distinct components found by sorting."""
     if not 0.0 < level < 1.0:
         raise ValueError(f'quantile level must be in (0, 1), got {level}')
     active = weights > 0.0
@@ -363,4 +363,4 @@ def censored_mixture_quantile(level: float, weights, means, variances, floors,
     gaussians = truncated_gaussians(m, P, f)
     weights = summed.tolist()
     mixtures = [(range(start, stop), weights) for start, stop in zip(bounds[:-1], bounds[1:])]
-    return np.array(censored_component_quantiles(level, gaussians, mixtures, tolerance, max_iterations))
+    return np.array(quantiles(level, gaussians, mixtures, tolerance, max_iterations))
