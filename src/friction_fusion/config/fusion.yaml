@@ -34,6 +34,11 @@ fusion_node:
     # its estimate (stops single cross-surface outliers; can lock in a wrong first value, and
     # measured no benefit with the attribution above). 0: off.
     innovation_gate: 0.0
+    # A valid mu this many of its own standard deviations below the floor (highest lower bound) of
+    # the road type it updates drops that floor in the particle: the two cannot both hold for one
+    # surface, and the valid mu identifies mu where the bound only shows it was exceeded
+    # (README, "A bound a valid mu contradicts"). 0: a floor is never dropped.
+    bound_conflict_sigma: 3.0
     # A particle that has associated every road measurement with clutter for this long holds an
     # unknown road (no trained type explains it): valid mu are not attributed to any type for it,
     # and while it is the best particle the estimate is the type with the lowest lower quantile,

@@ -91,6 +91,8 @@ class FrictionFusion:
         self.resyncs = 0
         self.unknown_road_steps = 0    # steps whose most probable road was an unknown one
         self.bounds_fused = 0          # lower bounds mu >= u fused into at least one particle
+        self.floors_dropped = 0        # valid mu that dropped a contradicted floor in at least one particle
+        self.particle_floors_dropped = 0
 
     @property
     def n_particles(self) -> int:
@@ -126,8 +128,16 @@ class FrictionFusion:
             columns, no_type = self._attributed_columns(0, 0)
             self._mark_measured(columns)
             updated, gated = kalman.update(self.m, self.P, columns, float(mu), float(variance),
-                                           self.params.innovation_gate)
+                                           self.params.innovation_gate, updated_columns=columns)
+            self._drop_conflicting_floors(columns, mu, variance)
         return self._count_fused(updated, gated, no_type)
+
+    def _drop_conflicting_floors(self, columns: np.ndarray, mu: float, variance: float) -> None:
+        """The floors the valid mu just fused into ``columns`` contradicts (:func:`kalman.drop_conflicting_floors`)."""
+        dropped = kalman.drop_conflicting_floors(self.floor, columns, float(mu), float(variance),
+                                                 self.params.bound_conflict_sigma)
+        self.particle_floors_dropped += dropped
+        self.floors_dropped += int(dropped > 0)
 
     @contextmanager
     def _relabelling_updates(self):
@@ -173,6 +183,7 @@ class FrictionFusion:
         self.particle_mixed_span += fused_mixed
         self.mixed_span += int(fused_mixed > 0)
         self._mark_measured(columns)
+        self._drop_conflicting_floors(columns, mu, variance)
         return self._count_fused(int(np.count_nonzero(columns >= 0)), gated, no_type)
 
     def fuse_lower_bound(self, stamp_ns: int, bound: float, excitation_start_ns: int = 0,
@@ -593,6 +604,7 @@ class FusionPipeline:
             'particle_skips_type_change': fusion.particle_skips_type_change,
             'mu_mixed_span': fusion.mixed_span, 'particle_mixed_span': fusion.particle_mixed_span,
             'mu_gated': fusion.gated, 'particle_gated': fusion.particle_gated,
+            'floors_dropped': fusion.floors_dropped, 'particle_floors_dropped': fusion.particle_floors_dropped,
             'resyncs': fusion.resyncs, 'unknown_road_steps': fusion.unknown_road_steps,
             'synchronized': fusion.synchronized, 'late_tyres': aligner.late_tyres,
             'overflow_tyres': aligner.overflow_tyres, 'forced_steps': aligner.forced_steps,

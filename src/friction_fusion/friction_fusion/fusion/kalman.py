@@ -17,13 +17,15 @@ def predict(P: np.ndarray, process_noise: np.ndarray | float, dt: float) -> None
 
 
 def update(m: np.ndarray, P: np.ndarray, columns: np.ndarray, y: float, r: float,
-           gate: float = 0.0) -> tuple[int, int]:
+           gate: float = 0.0, updated_columns: np.ndarray | None = None) -> tuple[int, int]:
     """Kalman update of one mu measurement ``y`` with variance ``r``, in place (eq. 16).
 
     Particle i updates only its own road type ``columns[i]`` (0-based; -1 = this particle has no
     road type for the measurement and skips it). ``gate`` > 0 is an innovation gate: a particle
     whose innovation exceeds ``gate`` standard deviations, |y - m| > gate sqrt(P + r), skips the
-    measurement too. Returns (particles updated, particles gated).
+    measurement too; ``updated_columns`` (an (N,) array, e.g. ``columns`` itself) gets -1 for
+    each gated particle, so that it names the cells updated. Returns (particles updated,
+    particles gated).
     """
     rows = np.flatnonzero(columns >= 0)
     if rows.size == 0:
@@ -38,6 +40,8 @@ def update(m: np.ndarray, P: np.ndarray, columns: np.ndarray, y: float, r: float
         inside = innovation * innovation <= gate * gate * innovation_variance
         gated = int(rows.size - np.count_nonzero(inside))
         if gated:
+            if updated_columns is not None:
+                updated_columns[rows[~inside]] = -1
             rows, cols = rows[inside], cols[inside]
             prior_m, prior_P = prior_m[inside], prior_P[inside]
             innovation_variance, innovation = innovation_variance[inside], innovation[inside]
@@ -121,3 +125,27 @@ def update_lower_bound(floor: np.ndarray, columns: np.ndarray, bound: float) -> 
     rising = bound > floor[rows, cols]
     floor[rows[rising], cols[rising]] = bound
     return int(np.count_nonzero(rising))
+
+
+def drop_conflicting_floors(floor: np.ndarray, columns: np.ndarray, y: float, r: float,
+                            sigma: float) -> int:
+    """Floors that a valid mu ``y`` (variance ``r``) contradicts, dropped to 0 in place: particle i
+    updated its type ``columns[i]`` (-1: it did not) with y, and y + ``sigma`` sqrt(r) lies below
+    that type's floor (a lower bound fused earlier).
+
+    Under the fusion's model both are evidence on one surface's mu, and a mu measured that far
+    below a proven bound means they are not: the bound was reached on another surface the
+    particle took for this type, or the road's friction changed. The valid mu identifies mu, the
+    bound only shows it was exceeded, so the bound goes; keeping it would hold the type's
+    estimate and its lower quantile at the bound, above the mu just measured. Dropping a floor
+    only lowers the type's estimate: the conservative side. Returns the number of floors dropped.
+    """
+    if sigma <= 0.0:
+        return 0
+    rows = np.flatnonzero(columns >= 0)
+    if rows.size == 0:
+        return 0
+    cols = columns[rows]
+    conflict = y + sigma * np.sqrt(r) < floor[rows, cols]
+    floor[rows[conflict], cols[conflict]] = 0.0
+    return int(np.count_nonzero(conflict))

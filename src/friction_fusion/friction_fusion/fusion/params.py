@@ -29,6 +29,7 @@ class FusionParameters:
     max_buffered_tyre: int = 2000                         # valid mu kept waiting for the next road step
     attribution_horizon: float = 20.0                     # [s] road-type history for excitation spans (0: off)
     innovation_gate: float = 0.0                          # |mu - m| > gate sqrt(P + R) skips a particle (0: off)
+    bound_conflict_sigma: float = 3.0                     # a valid mu this many sigma below a floor drops it (0: never)
     unknown_road_after: float = 1.0                       # [s] of clutter in a row: road unknown (0: never)
     born_prior_mu: float = 0.65                           # prior mean of mu of a road type born on line
     born_prior_mu_variance: float = 0.16                  # its prior variance (std 0.4: train's unnamed surface)
@@ -52,6 +53,11 @@ class FusionParameters:
                                 'of the latest road step (0: to the road type at its stamp)'),
         'innovation_gate': ('a particle skips a valid mu whose innovation exceeds this many standard '
                             'deviations, |mu - m| > gate sqrt(P + R) (0: no gate)'),
+        'bound_conflict_sigma': ('a valid mu whose value plus this many of its standard deviations lies '
+                                 'below the floor (highest lower bound) of the road type it updates drops '
+                                 'that floor to 0 in the particle: the two cannot both hold for one surface, '
+                                 'and the valid mu identifies mu where the bound only says it was exceeded '
+                                 '(0: a floor is never dropped)'),
         'unknown_road_after': ('time [s] a particle must have associated every road measurement with '
                                'clutter before the road under it counts as unknown: no valid mu is '
                                'attributed to it and, for the best particle, the estimate falls back to '
@@ -117,7 +123,7 @@ class FusionParameters:
                 and math.isfinite(self.born_prior_mu_variance) and self.born_prior_mu_variance > 0.0):
             raise ValueError(f'born_prior_mu_variance must be > 0, got {self.born_prior_mu_variance!r}')
         for name, upper in (('attribution_horizon', 3600.0), ('innovation_gate', 100.0),
-                            ('unknown_road_after', 3600.0)):
+                            ('bound_conflict_sigma', 100.0), ('unknown_road_after', 3600.0)):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and 0.0 <= value <= upper):
                 raise ValueError(f'{name} must be in [0, {upper:g}], got {value!r}')
