@@ -10,34 +10,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-MS = 1_000_000
+from fusion_drives import MS, one_type_drive
 
 
 def _dry_bound_then_valid_mu(sigma, mu, variance=0.027 ** 2, bound=0.551):
     """Every particle on dry; an episode bound on dry at 1 s, a valid mu on dry at 2 s (no
     excitation span: attributed at its stamp); the last estimate at 3 s and the counters."""
-    from friction_fusion.fusion import FusionParameters, FusionPipeline
-    pipeline = FusionPipeline(FusionParameters(bound_conflict_sigma=sigma))
-    n = 20
-    events = []
-    for k in range(61):
-        events.append((50 * MS * k, 0, {'stamp_ns': 50 * MS * k, 'run_id': 'r', 'step': k,
-                                        'ancestors': np.arange(n), 'associations': np.full(n, 1),
-                                        'weights': np.full(n, 1.0 / n)}))
-    for j in range(301):
-        fields = {'stamp_ns': 10 * MS * j, 'mu': float('nan'), 'mu_variance': float('nan'), 'mu_valid': False}
-        if j == 100:
-            fields.update(mu_lower_bound_valid=True, mu_lower_bound=bound,
-                          excitation_start_ns=700 * MS, excitation_end_ns=1000 * MS)
-        if j == 200:
-            fields.update(mu=mu, mu_variance=variance, mu_valid=True)
-        events.append((fields['stamp_ns'], 1, fields))
-    estimates = []
-    for _, kind, fields in sorted(events, key=lambda e: (e[0], e[1])):
-        estimates += pipeline.add_particles(fields) if kind == 0 else pipeline.add_tyre(fields)
-    estimates += pipeline.flush()
-    return estimates[-1], pipeline.counters()
+    from friction_fusion.fusion import FusionParameters
+    bound_at_1s = {'mu_lower_bound_valid': True, 'mu_lower_bound': bound,
+                   'excitation_start_ns': 700 * MS, 'excitation_end_ns': 1000 * MS}
+    valid_at_2s = {'mu': mu, 'mu_variance': variance, 'mu_valid': True}
+    return one_type_drive(FusionParameters(bound_conflict_sigma=sigma), 1, 3.0,
+                          {100: bound_at_1s, 200: valid_at_2s})
 
 
 def test_a_valid_mu_far_below_a_bound_drops_the_bound():

@@ -16,31 +16,16 @@ import pytest
 from scipy.stats import norm
 
 from conftest import ROOT, run_exe
+from fusion_drives import MS, one_type_drive
 
-MS = 1_000_000
 
 
 def _wet_with_one_bound(form, bound):
     """Every particle on wet from the start; one episode bound on wet at 1 s; the estimate at 2 s."""
-    from friction_fusion.fusion import FusionParameters, FusionPipeline
-    pipeline = FusionPipeline(FusionParameters(lower_quantile=form))
-    n = 20
-    events = []
-    for k in range(41):
-        events.append((50 * MS * k, 0, {'stamp_ns': 50 * MS * k, 'run_id': 'r', 'step': k,
-                                        'ancestors': np.arange(n), 'associations': np.full(n, 2),
-                                        'weights': np.full(n, 1.0 / n)}))
-    for j in range(201):
-        fields = {'stamp_ns': 10 * MS * j, 'mu': float('nan'), 'mu_variance': float('nan'), 'mu_valid': False}
-        if j == 100:
-            fields.update(mu_lower_bound_valid=True, mu_lower_bound=bound,
-                          excitation_start_ns=700 * MS, excitation_end_ns=1000 * MS)
-        events.append((fields['stamp_ns'], 1, fields))
-    estimates = []
-    for _, kind, fields in sorted(events, key=lambda e: (e[0], e[1])):
-        estimates += pipeline.add_particles(fields) if kind == 0 else pipeline.add_tyre(fields)
-    estimates += pipeline.flush()
-    return estimates[-1], pipeline.counters()
+    from friction_fusion.fusion import FusionParameters
+    bound_at_1s = {'mu_lower_bound_valid': True, 'mu_lower_bound': bound,
+                   'excitation_start_ns': 700 * MS, 'excitation_end_ns': 1000 * MS}
+    return one_type_drive(FusionParameters(lower_quantile=form), 2, 2.0, {100: bound_at_1s})
 
 
 def test_a_bound_near_a_truth_in_the_priors_tail_does_not_lift_the_quantile_above_it():

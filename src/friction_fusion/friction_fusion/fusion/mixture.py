@@ -150,6 +150,17 @@ def _distinct_components(weights, means, variances, floors):
     return summed, m.ravel()[starts], P.ravel()[starts], f.ravel()[starts], bounds
 
 
+def _shrunk_bracket(x: float, excess: float, density: float, low: float, high: float) -> tuple:
+    """(low, high, Newton point) after evaluating a CDF at ``x``: the quantile lies above x where
+    the CDF falls short of the level (``excess`` = CDF - level < 0), else at or below it; the
+    Newton point x - excess / density (NaN without density) for the caller's safeguard."""
+    if excess < 0.0:
+        low = x
+    else:
+        high = x
+    return low, high, (x - excess / density if density > 0.0 else math.nan)
+
+
 def _truncated_quantile_of_one(level: float, level_z: float, w, m, s, f, log_mass, mean_t, var_t,
                                tolerance: float, max_iterations: int) -> float:
     """The level quantile of one mixture of two or more Gaussians truncated at their floors
@@ -183,12 +194,7 @@ def _truncated_quantile_of_one(level: float, level_z: float, w, m, s, f, log_mas
                     ratio = math.exp(float(log_ndtr(-z)) - li)
                 cdf += wi * (1.0 - min(ratio, 1.0))
                 density += wi * math.exp(-0.5 * z * z - li) / (_SQRT2PI * si)
-        excess = cdf - level
-        if excess < 0.0:
-            low = x
-        else:
-            high = x
-        newton = x - excess / density if density > 0.0 else math.nan
+        low, high, newton = _shrunk_bracket(x, cdf - level, density, low, high)
         if math.isfinite(newton) and low <= newton <= high and abs(newton - x) <= 0.5 * abs(older_step):
             step = newton - x
         else:
@@ -282,12 +288,7 @@ def _censored_quantile_of_one(level: float, w, m, s, f, tolerance: float, max_it
         x = 0.5 * (low + high)
         for _ in range(max_iterations):
             cdf, density = cdf_and_density(x)
-            excess = cdf - level
-            if excess < 0.0:
-                low = x
-            else:
-                high = x
-            newton = x - excess / density if density > 0.0 else math.nan
+            low, high, newton = _shrunk_bracket(x, cdf - level, density, low, high)
             step = newton - x if math.isfinite(newton) and low < newton < high else 0.5 * (low + high) - x
             x += step
             if abs(step) <= tolerance or high - low <= tolerance:
