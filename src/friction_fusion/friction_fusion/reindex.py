@@ -19,7 +19,8 @@ from pathlib import Path
 
 from friction_io import mcap_scan
 from friction_io.bag import check_input_bag, mcap_files
-from friction_io.bag_metadata import BagTally, TopicTally, fsync_dir, type_hash, write_metadata_files
+from friction_io.bag_metadata import (BagTally, TopicTally, fsync_dir, merged_tally, type_hash,
+                                      write_metadata_files)
 from friction_io.sqlite_bags import merge_wal, sqlite_tally
 from friction_io.cli import UserError, print_json_line, run_cli
 
@@ -100,16 +101,11 @@ def reindex(bag: str | os.PathLike) -> dict:
     # a split recording's files in recording order (not by name: _10 sorts before _2)
     results.sort(key=lambda r: (r['tally'].first_ns is None, r['tally'].first_ns or 0, r['file']))
     write_metadata_files(bag_dir, 'mcap' if files else 'sqlite3', [(r['file'], r['tally']) for r in results])
-    tallies = [r.pop('tally') for r in results]
-    topics: dict[str, int] = {}
-    for tally in tallies:
-        for name, t in tally.topics.items():
-            topics[name] = topics.get(name, 0) + t.count
-    firsts = [t.first_ns for t in tallies if t.first_ns is not None]
-    lasts = [t.last_ns for t in tallies if t.last_ns is not None]
-    span = (max(lasts) - min(firsts)) * 1e-9 if firsts else 0.0
-    return {'bag': str(bag_dir), 'messages': sum(topics.values()), 'duration_s': round(span, 6),
-            'last_log_time_ns': max(lasts) if lasts else None, 'topics': topics, 'files': results}
+    whole = merged_tally([r.pop('tally') for r in results])
+    span = 0.0 if whole.first_ns is None else (whole.last_ns - whole.first_ns) * 1e-9
+    return {'bag': str(bag_dir), 'messages': whole.count, 'duration_s': round(span, 6),
+            'last_log_time_ns': whole.last_ns,
+            'topics': {name: t.count for name, t in whole.topics.items()}, 'files': results}
 
 
 def main(argv=None) -> int:

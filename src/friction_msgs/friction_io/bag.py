@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Iterator, Mapping
 
-from .bag_metadata import read_metadata
+from .bag_metadata import missing_files, read_metadata
 from .cli import UserError, one_line
 from .sqlite_bags import unclosed_view
 from .convert import stamp_to_ns, to_rosbags
@@ -250,14 +250,10 @@ def _message_compression(path: Path):
     return decompress
 
 
-def _missing_files(path: Path, files, report) -> None:
+def _missing_files(path: Path, report) -> None:
     """Files ``metadata.yaml`` names that are not there (a split bag copied in part): the bag is
     read without them, and that is said once."""
-    names = read_metadata(path).get('relative_file_paths') if path.is_dir() else None
-    if not isinstance(names, list):
-        return
-    present = {f.name for f in files}
-    missing = [Path(str(n)).name for n in names if Path(str(n)).name not in present]
+    missing = missing_files(path)
     if missing:
         report.missing_files = missing
         _warn_once((str(path), 'missing'), f'bag {path}: metadata.yaml names {", ".join(missing)}, '
@@ -266,7 +262,7 @@ def _missing_files(path: Path, files, report) -> None:
 
 def _read_mcap(path, files, topics, required, report, decode):
     from . import mcap_scan
-    _missing_files(path, files, report)
+    _missing_files(path, report)
     scans = []
     for file in files:
         try:
@@ -345,8 +341,9 @@ def _bag_typestore(path, scans, needed=frozenset()):
             _BAG_STORES.pop(next(iter(_BAG_STORES)))
         _BAG_STORES[key] = built
     store, failed = built
-    for name in sorted(set(needed) & set(failed)):
-        raise UserError(f'bag {path}: unreadable message definition of {name}: {failed[name]}')
+    unreadable = sorted(set(needed) & set(failed))
+    if unreadable:
+        raise UserError(f'bag {path}: unreadable message definition of {unreadable[0]}: {failed[unreadable[0]]}')
     return store
 
 

@@ -41,6 +41,18 @@ class BagTally:
         return sum(t.count for t in self.topics.values())
 
 
+def merged_tally(tallies) -> BagTally:
+    """One tally of several files' (a split recording): counts per topic summed, the whole span."""
+    whole = BagTally()
+    for tally in tallies:
+        for t in tally.topics.values():
+            whole.topics.setdefault(t.name, TopicTally(t.name, t.msgtype, t.type_hash)).count += t.count
+        if tally.first_ns is not None:
+            whole.first_ns = tally.first_ns if whole.first_ns is None else min(whole.first_ns, tally.first_ns)
+            whole.last_ns = tally.last_ns if whole.last_ns is None else max(whole.last_ns, tally.last_ns)
+    return whole
+
+
 def type_hash(msgtype: str) -> str:
     """RIHS01 hash of a type our typestore knows ('' otherwise), as rosbags records it."""
     from .bag import typestore
@@ -58,15 +70,10 @@ def write_metadata(bag_dir: Path, storage: str, file_name: str, tally: BagTally)
 def write_metadata_files(bag_dir: Path, storage: str, parts) -> None:
     """``metadata.yaml`` of a bag of one or more files (a split recording): ``parts`` is a list of
     (file name, :class:`BagTally`) in recording order."""
-    topics: dict = {}
-    for _, tally in parts:
-        for t in tally.topics.values():
-            total = topics.setdefault(t.name, TopicTally(t.name, t.msgtype, t.type_hash))
-            total.count += t.count
-    firsts = [t.first_ns for _, t in parts if t.first_ns is not None]
-    lasts = [t.last_ns for _, t in parts if t.last_ns is not None]
-    start = min(firsts) if firsts else 0
-    duration = max(lasts) - start if firsts else 0
+    whole = merged_tally([tally for _, tally in parts])
+    topics = whole.topics
+    start = whole.first_ns or 0
+    duration = 0 if whole.first_ns is None else whole.last_ns - whole.first_ns
 
     def span(tally):
         return ({'nanoseconds_since_epoch': tally.first_ns or 0},
@@ -78,7 +85,7 @@ def write_metadata_files(bag_dir: Path, storage: str, parts) -> None:
         'relative_file_paths': [name for name, _ in parts],
         'duration': {'nanoseconds': duration},
         'starting_time': {'nanoseconds_since_epoch': start},
-        'message_count': sum(t.count for t in topics.values()),
+        'message_count': whole.count,
         'topics_with_message_count': [
             {'topic_metadata': {'name': t.name, 'type': t.msgtype, 'serialization_format': 'cdr',
                                 'offered_qos_profiles': [], 'type_description_hash': t.type_hash},
@@ -103,6 +110,15 @@ def read_metadata(path: Path) -> dict:
         return info if isinstance(info, dict) else {}
     except Exception:  # noqa: BLE001 - missing, half-written or foreign: the files are read anyway
         return {}
+
+
+def missing_files(path: Path) -> list[str]:
+    """Names of the files the bag directory's ``metadata.yaml`` lists that are not there (a split
+    bag copied in part); [] without a readable metadata.yaml."""
+    names = read_metadata(path).get('relative_file_paths') if path.is_dir() else None
+    if not isinstance(names, list):
+        return []
+    return [Path(str(n)).name for n in names if not (path / Path(str(n)).name).exists()]
 
 
 def atomic_write(path: Path, data: bytes) -> None:

@@ -11,7 +11,7 @@ import shutil
 import sqlite3
 from pathlib import Path
 
-from .bag_metadata import BagTally, TopicTally, read_metadata, write_metadata_files
+from .bag_metadata import BagTally, TopicTally, missing_files, write_metadata_files
 from .cli import UserError, one_line
 
 
@@ -34,12 +34,17 @@ def sqlite_tally(file: Path, immutable: bool = False) -> BagTally:
     return tally
 
 
+def has_unmerged_log(file: Path) -> bool:
+    """Whether a sqlite3 file has a non-empty write-ahead log beside it (``FILE-wal``)."""
+    wal = file.with_name(file.name + '-wal')
+    return wal.exists() and wal.stat().st_size > 0
+
+
 def merge_wal(file: Path) -> bool:
     """Merge the write-ahead log a sqlite3 recording left unmerged (``FILE-wal``: the recorder was
     killed or lost power in WAL mode) into ``file``, as sqlite does on its next open; True if
     there was one. sqlite keeps only the log's committed transactions. Raises sqlite3.Error."""
-    wal = file.with_name(file.name + '-wal')
-    if not wal.exists() or wal.stat().st_size == 0:
+    if not has_unmerged_log(file):
         return False
     conn = sqlite3.connect(file)
     try:
@@ -63,11 +68,8 @@ def unclosed_view(path: Path, tmp: Path):
     else:
         files = sorted(p for p in path.glob('*.db3') if p.is_file())
         metadata = path / 'metadata.yaml' if (path / 'metadata.yaml').exists() else None
-    logs = [f for f in files if f.with_name(f.name + '-wal').exists()
-            and f.with_name(f.name + '-wal').stat().st_size > 0]
-    names = read_metadata(path).get('relative_file_paths') if metadata is not None else []
-    missing = [Path(str(n)).name for n in names if not (path / Path(str(n)).name).exists()] \
-        if isinstance(names, list) else []
+    logs = [f for f in files if has_unmerged_log(f)]
+    missing = missing_files(path) if metadata is not None else []
     if not files or (metadata is not None and not logs and not missing):
         return path, ''
     for file in files:

@@ -55,6 +55,9 @@ class FrictionFusion:
         self.process_noise = np.asarray(self.params.process_noise, dtype=float)
         self.delay_ns = round(self.params.road_sensor_delay * NS_PER_S)
         self.horizon_ns = round(self.params.attribution_horizon * NS_PER_S)
+        # the published lower quantiles' form (``lower_quantile``: censored or truncated)
+        self._quantiles = censored_component_quantiles if self.params.lower_quantile == 'censored' \
+            else component_quantiles
         self.history: RoadTypeHistory | None = None
         self.m: np.ndarray | None = None
         self.P: np.ndarray | None = None
@@ -370,7 +373,7 @@ class FrictionFusion:
         their floors (``lower_quantile: censored``, the default) or truncated; never below 0.
         """
         level = self.params.quantile_level
-        quantiles = censored_component_quantiles if self.params.lower_quantile == 'censored' else component_quantiles
+        quantiles = self._quantiles
         rows = self._particles
         # each distinct filter once (components.py), its truncated moments for every mixture
         components = self.labels.components(self.weights)
