@@ -62,7 +62,7 @@ def test_bag_info_lists_a_wrong_typed_bag(bad_bags):
     """bag_info is what one runs to see what a bag holds: a wrong type is listed, not refused."""
     import json
     proc = run_exe('friction_fusion', 'bag_info', bad_bags['wrong_type'], '--json')
-    assert proc.returncode == 0 and proc.stderr == '', proc.stderr   # was: the type error line
+    assert proc.returncode == 0 and proc.stderr == '', proc.stderr
     topics = json.loads(proc.stdout)['topics']
     assert topics == {t: {'type': 'std_msgs/msg/String', 'count': 3}
                       for t in ('/vehicle/chassis', '/road/surface', '/ground_truth/road')}

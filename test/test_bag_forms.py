@@ -191,7 +191,7 @@ def test_split_bags_are_read_and_reindexed(tmp_path, source):
     for bag, ext, expected in ((mcap, 'mcap', cut), (db3, 'db3', source)):
         (bag / 'metadata.yaml').unlink(missing_ok=True)
         proc = run_exe('friction_fusion', 'reindex', bag)
-        assert proc.returncode == 0, proc.stderr   # was: "reindex handles bags of exactly one file"
+        assert proc.returncode == 0, proc.stderr
         summary = json.loads(proc.stdout)
         assert summary['messages'] == len(expected) and len(summary['files']) == 2
         files = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']['files']
@@ -233,7 +233,7 @@ def test_message_compressed_mcap_reads_like_the_original(tmp_path, source):
             if topic not in conns:
                 conns[topic] = writer.add_connection(topic, msgtype, typestore=typestore())
             writer.write(conns[topic], log_time, raw)
-    assert _read(tmp_path / 'compressed') == source   # was: "cannot decode ... CDR encapsulation"
+    assert _read(tmp_path / 'compressed') == source
 
 
 def test_messages_that_do_not_decode_are_skipped_and_counted(tmp_path, source):
@@ -303,7 +303,7 @@ def test_an_empty_directory_or_file_is_said_so(tmp_path):
     from friction_io.cli import UserError
     (tmp_path / 'empty').mkdir()
     with pytest.raises(UserError, match=r'holds no bag file \(.mcap, .db3\) and no metadata.yaml'):
-        _read(tmp_path / 'empty')   # was: "Expected metadata file ... (reindex rebuilds it)"
+        _read(tmp_path / 'empty')
     (tmp_path / 'zero').mkdir()
     (tmp_path / 'zero' / 'zero_0.mcap').write_bytes(b'')
     proc = run_exe('friction_fusion', 'offline', tmp_path / 'zero', '-o', tmp_path / 'out')

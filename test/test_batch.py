@@ -39,7 +39,7 @@ def fleet(tmp_path_factory):
     broken = base / 'broken'
     shutil.copytree(drives[0], broken)
     data = next(p for p in broken.iterdir() if p.suffix == '.mcap')
-    # not an MCAP at all (a bag cut by a power cut is readable up to the cut, issue 12)
+    # not an MCAP at all (a bag cut by a power cut is readable up to the cut)
     data.write_bytes(b'not an mcap file, whatever its name says')
     return base, drives, broken
 

@@ -1,4 +1,4 @@
-"""The brush fit's cheap parts (issue 13): the vectorised start grid picks what a loop over the
+"""The brush fit's cheap parts: the vectorised start grid picks what a loop over the
 residuals picks, and the trust-region least squares reaches the minimum scipy's reaches."""
 import numpy as np
 import pytest

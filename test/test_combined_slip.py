@@ -1,4 +1,4 @@
-"""Combined slip in the brush fit (issue 10, item 3) and priors whose width scales with mu.
+"""Combined slip in the brush fit and priors whose width scales with mu.
 
 Traction in a curve: the friction circle leaves sqrt(1 - (f_y/mu)^2) of the longitudinal curve;
 the fit uses that model (exact Jacobian), gates only samples whose lateral share it cannot

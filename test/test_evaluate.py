@@ -14,7 +14,7 @@ T0 = 1_700_000_000 * 10**9
 
 def _bags(tmp_path):
     from friction_io.bag import BagWriter
-    truth_type = [1] * 6 + [2] * 4            # 10 road measurements, #3 is clutter
+    truth_type = [1] * 6 + [2] * 4            # 10 road measurements, number 3 is clutter
     truth_mu = [1.25] * 6 + [0.75] * 4
     clutter = [i == 3 for i in range(10)]
     classified = [1, 1, 2, 0, 1, 1, 2, 2, 1, 2]  # wrong at 2 and 8 (3 is clutter: not counted)

@@ -62,8 +62,8 @@ def test_current_road_mu_rmse_over_the_second_half(paper_run):
     rmse = float(np.sqrt(np.mean(error ** 2)))
     assert rmse == pytest.approx(summary['truth']['rmse_mu_second_half'], abs=1e-12)
     # Snow and ice: priors whose std is 0.4 of their mu keep the truncated mean within 0.7 % of the
-    # prior mu until measured (the former absolute std 0.32 truncated at 0 reported 0.29 for ice's
-    # 0.1: RMSE 0.117). Measured 0.017 on this drive, seed 0 (issue 10).
+    # prior mu until measured (an absolute std 0.32 truncated at 0 would report 0.29 for ice's
+    # 0.1: RMSE 0.117). Measured 0.017 on this drive, seed 0.
     assert rmse <= 0.04
 
 

@@ -36,4 +36,4 @@ def test_plot_leaves_no_partial_figures(tmp_path):
     assert proc.returncode == 2 and 'Traceback' not in proc.stderr, proc.stderr
     assert proc.stderr.strip().splitlines() == [
         f'friction_fusion plot: error: bag {no_road} has no /road/surface messages']
-    assert not (tmp_path / 'plots').exists()   # was: fig4_force_slip.png left there
+    assert not (tmp_path / 'plots').exists()

@@ -1,4 +1,4 @@
-"""Road types born on line (road_classifier/births.py, issue 14) and the fusion following them.
+"""Road types born on line (road_classifier/births.py) and the fusion following them.
 
 Seeded, plain NumPy, no ROS. The drives are synthetic road-sensor sequences around the bundled
 model's regions (dry tarmac) and an untrained surface (slush, a region far from every trained

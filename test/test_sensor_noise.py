@@ -1,4 +1,4 @@
-"""A road sensor that differs from its calibration (issue 17): the simulator's noise and drift
+"""A road sensor that differs from its calibration: the simulator's noise and drift
 factors, the classifier's noise watch, and the default noise model on a 1.6x noisier drive.
 
 The drive is test/scenarios/paper_sensor_1.6.yaml (the paper-like drive, sensor noise 1.6x in
@@ -104,7 +104,7 @@ def _classify(drive, **overrides):
 
 def test_default_noise_model_follows_a_noisier_sensor(noisy_drive):
     """Measured (seed 0): default fixed+scale 4 filtered (marginal argmax) / 18 smoothed of
-    4914 (vb-full 17 / 19), fixed 408 / 330 (best particle's draw, before issue 11); the watch
+    4914 (vb-full 17 / 19), fixed 408 / 330 (best particle's draw); the watch
     reads about 1.5 (it under-reads: the measurements that fit a region best go to it)."""
     assert load_params(default_params_path())['noise_model'] == 'fixed+scale'
     filtered, smoothed, noise, road = _classify(noisy_drive)

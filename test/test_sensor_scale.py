@@ -1,4 +1,4 @@
-"""The sensor-wide noise scale (road_classifier/sensor_scale.py, issue 17): learnt from every
+"""The sensor-wide noise scale (road_classifier/sensor_scale.py): learnt from every
 type's measurements, so that a type met after the sensor has changed arrives with a widened
 region; with the scale held at 1 it is the model it extends."""
 from __future__ import annotations

@@ -13,7 +13,7 @@ misclassified non-clutter smoothed 3-6 of ~4550 (≤ 0.13 %), filtered 23-81 (�
 median abs error 0.001-0.005, none overestimating by > 0.2; final μ of every type with valid μ
 within 0.011 of truth; RMSE of the road under the car over the second half 0.041-0.080; coverage
 100 %. Seed 1: 6 / 63 misclassified, 9 valid μ (median error 0.0047), final errors ≤ 0.011,
-second-half RMSE 0.051 (fixed region noise); with the default vb-full (issue 17): 7 / 47
+second-half RMSE 0.051 (fixed region noise); with vb-full region noise: 7 / 47
 misclassified, 9 valid μ (0.005), final errors ≤ 0.011, second-half RMSE 0.040, RMSE 0.083,
 lower quantile above the truth on 0.23 %.
 
@@ -89,8 +89,7 @@ def test_vehicle_dynamics_mu_on_the_unseen_drive(unseen_run):
     """Goal: overestimates by more than 0.2 at most 1 % of the valid μ; a small median error."""
     _, summary, figures, _ = unseen_run
     vd = figures['vehicle_dynamics']
-    # measured 5 since the combined-slip fit (issue 10: one fit more, rejected as a misfit, at its
-    # bound or without force span), 6 before it, 9 in the first version of this drive
+    # measured 5 (one fit is rejected as a misfit, at its bound or without force span)
     assert vd['valid_mu'] >= 5, vd
     assert vd['valid_mu'] == summary['fusion']['valid_mu']
     assert vd['overestimates_over_0.2'] <= 0.01 * vd['valid_mu'], vd  # i.e. none; measured 0

@@ -1,4 +1,4 @@
-"""The car as it is today (issue 16): the on-line effective mass M = m / g_T.
+"""The car as it is today: the on-line effective mass M = m / g_T.
 
 Filter tests on synthetic samples of T/r = M a + F_0 + D v^2 (seeded, milliseconds), then two
 simulated paper drives at the corners of the goal range (mass -10 % and +25 % of the configured

@@ -1,4 +1,4 @@
-"""vehicle_dynamics_estimator on the simulator's paper-like drive: the goals of issue 5.
+"""vehicle_dynamics_estimator on the simulator's paper-like drive: its goals.
 
 One simulated drive (seed 0, dry -> wet -> snow -> ice, 250 s at 100 Hz) through the core,
 module-scoped; every assertion reads the same run.

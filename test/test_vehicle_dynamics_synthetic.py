@@ -1,6 +1,6 @@
 """Synthetic straight-line drives for the vehicle_dynamics_estimator tests (brush model, eq. 1-3).
 
-Helpers only (no tests here); the test modules import them.
+Shared drives and fixtures only (no tests here); the test modules import them.
 
 Not a simulator of the project: just enough physics, built from the same equations the
 estimator inverts, to give known slip, force, mu and C.

@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
-# The benchmarks behind README's "Measured figures" (not tests: they print figures).
+# The benchmarks behind docs/benchmarks.md (not tests: they print figures).
 #   tools/bench.sh classifier   road_classifier bench, N = 10..10000, each noise model
 #   tools/bench.sh offline      friction_fusion offline over bags/paper (100 particles)
 #   tools/bench.sh graph        live graph: --max-rate throughput, latency at 100 and 1000 particles
 #   tools/bench.sh memory       live graph over a one-hour drive at full rate: node memory
 #   tools/bench.sh sensor       classifier on drives whose sensor noise is 1.0/1.3/1.6x its
 #                               calibration's, seeds 0-4, the default noise model and fixed
-#   tools/bench.sh goals        classifier goals of issue 11: misclassifications over drives and seeds
+#   tools/bench.sh goals        classifier goals: misclassifications over drives and seeds
 #   tools/bench.sh tune         road_classifier tune on bags/paper (defaults: 30 particles, 3 seeds,
 #                               2 workers); its JSON line ends with wall_s and cpu_s
 #   tools/bench.sh record       recorder CPU at 4x the calibration drive's rate (mcap, sqlite3),
@@ -23,8 +23,8 @@
 #                               DDS, the least of 5 passes per message (tools/bench/graph_callbacks.py)
 #   tools/bench.sh paced        the same callbacks at the bag's recorded times (sleeping between) against
 #                               back to back, alternately twice; then after_pause.py: small probes right
-#                               after a pause of 0-50 ms, sleeping and spinning (README "Session 10")
-#   tools/bench.sh births       road types born on line (issue 14): slush visited twice, births
+#                               after a pause of 0-50 ms, sleeping and spinning (docs/benchmarks.md)
+#   tools/bench.sh births       road types born on line: slush visited twice, births
 #                               off/on, seeds 0-4; no birth on the drives without a new surface;
 #                               classifier step cost births on / off at N = 100 (tools/bench/births.py)
 # Run on a quiet machine; each prints JSON lines.

@@ -1,4 +1,4 @@
-"""Honest-friction benchmark (issue 10): figures of the friction output over the bundled drives,
+"""Honest-friction benchmark: figures of the friction output over the bundled drives,
 the unseen-drive scenarios and the Magic-Formula-with-curves drive, per seed. Not a test.
 
 usage: tools/bench_friction.py [--seeds 0,1,2,3,4] [--drives paper,calibration,...]

@@ -1,4 +1,4 @@
-"""Is mu identifiable on a drive? (issue 10) Per visit of a surface: the highest utilisation the
+"""Is mu identifiable on a drive? Per visit of a surface: the highest utilisation the
 drive reached against the true mu, the valid mu and lower bounds the estimator published there,
 and what the fusion can make of a visit without a valid mu (its prior truncated at the best bound).
 Not a test; prints one JSON row per visit and writes a figure.

@@ -1,4 +1,4 @@
-"""Measure the estimator's model error (issue 10): valid mu against truth on tyres and vehicle
+"""Measure the estimator's model error: valid mu against truth on tyres and vehicle
 parameters the estimator does not assume. Not a test; prints one JSON row per case and a summary.
 
 usage: tools/model_error.py [--seeds 0,1,2] [--floor 0.0] [--relative 0.05]

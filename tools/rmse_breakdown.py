@@ -1,4 +1,4 @@
-"""Where the RMSE of mu (road under the car) comes from (issue 10): a decomposition of its squared
+"""Where the RMSE of mu (road under the car) comes from: a decomposition of its squared
 error over a drive, by true surface visit and by cause, and two floors. Not a test.
 
 usage: tools/rmse_breakdown.py IN_BAG OUT_BAG [--params FILE] [--steps FILE]

@@ -18,7 +18,7 @@ source "$root/tools/env.sh"
 set -u
 mkdir -p "$root/log"
 echo "[setup] colcon build"
-# One build at a time in this workspace (parallel shells, helpers, tests): serialise on a lock.
+# One build at a time in this workspace (parallel shells, tests): serialise on a lock.
 exec 9>"$root/log/.build.lock"
 flock 9
 colcon build --base-paths src \

@@ -48,7 +48,7 @@ function(_friction_msgs_drop_missing_includes)
 endfunction()
 _friction_msgs_drop_missing_includes()
 
-# Shared Python helpers of the workspace (bag I/O, message conversion, CLI errors); plain Python.
+# Shared Python code of the workspace (bag I/O, message conversion, CLI errors); plain Python.
 ament_python_install_package(friction_io)
 
 ament_export_dependencies(rosidl_default_runtime)

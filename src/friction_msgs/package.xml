@@ -3,7 +3,7 @@
 <package format="3">
   <name>friction_msgs</name>
   <version>0.1.0</version>
-  <description>Messages of the tyre-road friction estimation system, and friction_io: shared bag I/O and message conversion helpers.</description>
+  <description>Messages of the tyre-road friction estimation system, and friction_io: shared bag I/O and message conversion.</description>
   <maintainer email="friction@example.com">Friction team</maintainer>
   <license>Apache-2.0</license>
 

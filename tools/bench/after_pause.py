@@ -1,5 +1,5 @@
 """What a small piece of code costs right after the thread has paused, against back to back: one
-JSON line per (probe, pause) (issue 13; README "Session 10").
+JSON line per (probe, pause) (docs/benchmarks.md).
 
 At the recorded rate the graph's loop sleeps between messages (10 ms between chassis messages,
 50 ms between road measurements), and every callback then runs after a pause. On a shared VM the

@@ -1,4 +1,4 @@
-"""Issue 14's goals: road types born on line (a benchmark: it prints figures, asserts nothing).
+"""Goals of road types born on line (a benchmark: it prints figures, asserts nothing).
 
     tools/bench.sh births          (or: python tools/bench/births.py [--seeds 0 1 2 3 4])
 

@@ -1,4 +1,4 @@
-"""Benchmark of issue 13 (not a test; prints figures): the cost of one brush fit.
+"""Benchmark (not a test; prints figures): the cost of one brush fit.
 
 usage:
   tools/bench/brush_fit.py record WINDOWS [--drives calibration,paper,shifted,...]

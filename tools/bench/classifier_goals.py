@@ -1,4 +1,4 @@
-"""Classifier goals of issue 11 (a benchmark: it prints figures, it asserts nothing).
+"""Classifier goals (a benchmark: it prints figures, it asserts nothing).
 
     tools/bench.sh goals            (or: python tools/bench/classifier_goals.py [--seeds 0 1 2 3 4])
 
@@ -14,9 +14,9 @@ non-clutter measurements, mean and per seed, for
 - ``retrospective``: the final best particle's history (the paper's figure);
 - ``best_particle``: the best particle's draw (today's ``best_particle_type``),
 
-and whether every classification carried a finite ``log_evidence``. It also runs against the
-code before issue 11 (the classifier package on PYTHONPATH), where ``filtered`` was the draw and
-the smoothed output the best particle's lineage.
+and whether every classification carried a finite ``log_evidence``. It also runs against another
+revision of the classifier package put on PYTHONPATH, whose outputs may be the draw and the best
+particle's lineage.
 """
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Benchmark of issue 16 (not a test; prints figures): a car heavier or lighter than configured,
+"""Benchmark (not a test; prints figures): a car heavier or lighter than configured,
 a torque signal a few per cent off, through `friction_fusion offline` + `evaluate`.
 
 usage: tools/bench.sh mass [--before] [--seeds 0,1,2,3,4] [--cases 1725x1.0,1875x1.05,...]

@@ -1,4 +1,4 @@
-"""Core-only figures of issue 16 (not a test; prints one JSON line per drive): the estimator in
+"""Core-only figures of the effective mass (not a test; prints one JSON line per drive): the estimator in
 process on simulated paper drives of a car MASS x GAIN off its 1500 kg configuration; effective
 mass error at 60 s and at the end, valid mu, median |error| and largest overestimate.
 

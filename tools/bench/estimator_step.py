@@ -1,4 +1,4 @@
-"""Per-sample CPU of the vehicle-dynamics estimator on a bag (issue 13), and its outputs for an
+"""Per-sample CPU of the vehicle-dynamics estimator on a bag, and its outputs for an
 equality check between two versions of the code.
 
 Each /vehicle/chassis message of BAG is decoded to its field dict (friction_io.cdr, as the nodes

@@ -1,5 +1,5 @@
 """CPU of the composed graph's callbacks over a bag, without DDS transport or the loop: one JSON
-line (issue 13; README "Session 9").
+line (docs/benchmarks.md).
 
 The three nodes of ``friction_fusion graph`` (the same classes, parameters and in-process
 hand-over) are made in this process, and the raw CDR bytes of every /vehicle/chassis and
@@ -16,7 +16,7 @@ less.
 ``--paced`` gives each message at its recorded time instead (the bag's log times, from the
 first message; one chassis message at a time, as ``estimator_node.chassis_batch_period`` 0),
 sleeping in between as the graph's loop does at the recorded rate: on this VM code that runs
-after a pause runs slower than the same code back to back (README "Session 10"), and the two
+after a pause runs slower than the same code back to back (docs/benchmarks.md), and the two
 passes set side by side measure that without DDS or the loop.
 
 Prints the total over the drive [s] (the sum of the per-message least), per topic the total,

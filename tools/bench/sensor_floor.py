@@ -1,4 +1,4 @@
-"""The floor under the classifier's errors on a noisier sensor (issue 17): what the true model
+"""The floor under the classifier's errors on a noisier sensor: what the true model
 itself gets wrong.
 
 On the drives of tools/bench/sensor_noise.py (paper-like, sensor noise 1.0x / 1.3x / 1.6x the

@@ -1,4 +1,4 @@
-"""Benchmark: the classifier on a sensor that differs from its calibration (issue 17).
+"""Benchmark: the classifier on a sensor that differs from its calibration.
 
 The bundled parameters (road_classifier/config/default.yaml, trained on bags/calibration, sensor
 noise 1.0x) classify paper-like drives whose road-sensor noise is 1.0x (bundled `paper`), 1.3x
@@ -9,7 +9,7 @@ model and factor (total misclassified non-clutter steps: filtered = `road_type` 
 best_particle = the highest-weight particle's draw (`best_particle_type`); smoothed = the
 fixed-lag marginal of /road/classification_smoothed, the last `fixed_lag` steps from the final
 posterior as the offline tools publish them; retrospective = the final best particle's history,
-/road/classification_retrospective) and the issue's goals checked. Models: `default` is the bundled file's noise_model.
+/road/classification_retrospective) and the goals checked. Models: `default` is the bundled file's noise_model.
 
 usage: tools/bench/sensor_noise.py [--models default,fixed,vb-diag,vb-full] [--seeds 0,1,2,3,4]
                                    [--factors 1.0,1.3,1.6] [--particles 100] [--set KEY=VALUE ...]

@@ -1,4 +1,4 @@
-# Issue 14's drive: an untrained surface visited twice. Slush (mu 0.22) whose sensor region lies
+# The births benchmark's drive: an untrained surface visited twice. Slush (mu 0.22) whose sensor region lies
 # away from every trained one (the four others use the default regions the bundled model,
 # trained on bags/calibration, knows). tools/bench/births.py classifies it with births on and off.
 description: "slush (id 5, mu 0.22, untrained region) visited twice: dry, slush, wet, slush, dry"

@@ -20,8 +20,8 @@ fusion_node:
     # The mass a component's Gaussian puts below its floor (the highest lower bound fused) sits on
     # the floor for the quantile (censored), not spread above it in proportion to the prior
     # (truncated, as the moments): a bound proves mu >= floor, not how far above; the truncated
-    # quantile of a prior with a bound near the truth lay above the truth (README, "The lower
-    # quantile next to a lower bound"). truncated: the figure before session 10.
+    # quantile of a prior with a bound near the truth lay above the truth (README, docs/design.md).
+    # truncated: spread above the floor as the moments are.
     lower_quantile: censored
     tyre_wait_timeout: 0.2        # [s wall] a road step waits this long for a silent tyre stream
     max_buffered_tyre: 2000       # valid mu waiting for the next road step

@@ -43,6 +43,8 @@ class Outputs:
     estimate_mu: list = field(default_factory=list)
     estimate_var: list = field(default_factory=list)
     estimate_q: list = field(default_factory=list)
+    estimate_road_type: list = field(default_factory=list)
+    quantile_level: float | None = None
     estimate_type_mu: list = field(default_factory=list)
     estimate_type_var: list = field(default_factory=list)
     type_names: list = field(default_factory=list)
@@ -54,11 +56,16 @@ class Outputs:
     tyre_force: list = field(default_factory=list)
     tyre_condition: list = field(default_factory=list)
     tyre_span: list = field(default_factory=list)        # (excitation_start_ns, excitation_end_ns)
+    tyre_lower_bound: list = field(default_factory=list)
+    tyre_bound_valid: list = field(default_factory=list)
 
 
-def read_truth(path) -> Truth:
+def read_truth(path, required: bool = True) -> Truth | None:
+    """The drive's ground truth; None for a drive without it when not ``required``."""
     rows = [(m.stamp_ns, m.msg.road_type, m.msg.mu_max, m.msg.clutter)
-            for m in read_bag(path, [TRUTH_TOPIC], required=[TRUTH_TOPIC])]
+            for m in read_bag(path, [TRUTH_TOPIC], required=[TRUTH_TOPIC] if required else [])]
+    if not rows and not required:
+        return None
     if not rows:
         raise UserError(f'bag {path} has no {TRUTH_TOPIC} messages')
     stamp, road_type, mu, clutter = (np.array(c) for c in zip(*rows))
@@ -84,6 +91,8 @@ def read_outputs(path) -> Outputs:
             out.estimate_mu.append(msg.mu)
             out.estimate_var.append(msg.mu_variance)
             out.estimate_q.append(getattr(msg, 'mu_lower_quantile', np.nan))
+            out.estimate_road_type.append(int(msg.road_type))
+            out.quantile_level = float(getattr(msg, 'quantile_level', 0.0)) or None
             out.estimate_type_mu.append(np.asarray(msg.type_mu, dtype=float))
             out.estimate_type_var.append(np.asarray(msg.type_mu_variance, dtype=float))
             out.type_names = list(getattr(msg, 'type_names', []))
@@ -97,6 +106,8 @@ def read_outputs(path) -> Outputs:
             out.tyre_condition.append(int(getattr(msg, 'driving_condition', 0)))
             out.tyre_span.append((int(getattr(msg, 'excitation_start_ns', 0)),
                                   int(getattr(msg, 'excitation_end_ns', 0))))
+            out.tyre_lower_bound.append(float(getattr(msg, 'mu_lower_bound', np.nan)))
+            out.tyre_bound_valid.append(bool(getattr(msg, 'mu_lower_bound_valid', False)))
     if not seen:
         raise UserError(f'bag {path} has none of the output topics {", ".join(OUTPUT_TOPICS)}')
     return out

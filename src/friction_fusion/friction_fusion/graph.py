@@ -18,7 +18,7 @@ estimates are the same; /friction/tyre reaches outside observers up to that peri
 
 A brush fit, whose result is due ``estimator_node.fit_result_delay`` after its window closed, is
 computed in the loop's idle time meanwhile (vehicle_dynamics_estimator.pending_fit), so it
-no longer holds up the road measurements that arrive while it runs.
+does not hold up the road measurements that arrive while it runs.
 """
 from __future__ import annotations
 

@@ -1,5 +1,8 @@
-"""``friction_fusion plot IN_BAG OUT_BAG -o DIR``: PNG figures like the paper's.
+"""``friction_fusion plot IN_BAG OUT_BAG -o DIR``: the friction figure and PNG figures like the paper's.
 
+- ``friction.png``: μ of the road under the car over the drive, its lower quantile, the true μ,
+  the valid μ and lower bounds of the vehicle dynamics, the road type under the car as a band
+  (friction_figure.py); the only figure drawn for a drive without ``/ground_truth/road``;
 - ``fig4_force_slip.png``: normalised tyre force against slip, coloured by true surface (Fig. 4);
 - ``fig5_regions.png``: road measurements by true type and each type's estimated region (Fig. 5);
 - ``fig6_classification.png``: classified road type against truth over time, filtered and smoothed (Fig. 6);
@@ -22,6 +25,7 @@ from friction_io.bag import read_bag
 from friction_io.cli import UserError, run_cli
 
 from .evaluation import read_outputs, read_truth, road_under_car
+from .friction_figure import draw_friction_figure
 
 TYPE_COLOURS = ['0.5', 'black', 'red', 'blue', 'magenta', 'green', 'orange', 'cyan']  # clutter, then types (paper's colours)
 
@@ -136,8 +140,11 @@ def main(argv=None) -> int:
                         help='road steps of Fig. 8 (default: 3 steps spread over the drive)')
     parser.add_argument('--params', default=None, help='parameter file the run used (fusion section)')
     args = parser.parse_args(argv)
-    truth = read_truth(args.in_bag)
+    truth = read_truth(args.in_bag, required=False)
     out = read_outputs(args.out_bag)
+    if truth is None and not out.estimate_stamp:
+        raise UserError(f'bag {args.in_bag} has no /ground_truth/road and {args.out_bag} no /friction/estimate: '
+                        'nothing to draw')
     directory = Path(args.output)
     # The figures are drawn in a scratch directory and moved into place only when all are drawn:
     # a bag found wanting half-way (no /road/surface, no particles) leaves no partial set.
@@ -146,20 +153,32 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix='friction_plot_') as scratch:
         scratch = Path(scratch)
         written = []
-        if out.tyre_stamp:
-            fig4_force_slip(truth, out, scratch / 'fig4_force_slip.png')
-            written.append('fig4_force_slip.png')
-        fig5_regions(args.in_bag, truth, args.out_bag, out, scratch / 'fig5_regions.png')
-        written.append('fig5_regions.png')
-        fig6_classification(truth, out, scratch / 'fig6_classification.png')
-        written.append('fig6_classification.png')
-        written += particle_figures(args, truth, out, scratch)
+        if out.estimate_stamp:
+            draw_friction_figure(truth, out, scratch / 'friction.png')
+            written.append('friction.png')
+        if truth is None:
+            print(f'plot: {args.in_bag} has no /ground_truth/road; the paper\'s figures skipped', file=sys.stderr)
+        else:
+            written += paper_figures(args, truth, out, scratch)
         directory.mkdir(parents=True, exist_ok=True)
         for name in written:
             shutil.move(str(scratch / name), str(directory / name))
     for name in written:
         print(directory / name)
     return 0
+
+
+def paper_figures(args, truth, out, scratch: Path) -> list[str]:
+    """Figs. 4-8 of the paper, drawn into ``scratch``; their file names."""
+    written = []
+    if out.tyre_stamp:
+        fig4_force_slip(truth, out, scratch / 'fig4_force_slip.png')
+        written.append('fig4_force_slip.png')
+    fig5_regions(args.in_bag, truth, args.out_bag, out, scratch / 'fig5_regions.png')
+    written.append('fig5_regions.png')
+    fig6_classification(truth, out, scratch / 'fig6_classification.png')
+    written.append('fig6_classification.png')
+    return written + particle_figures(args, truth, out, scratch)
 
 
 def particle_history(out_bag, params_path, type_name):

@@ -1,4 +1,4 @@
-"""Shared plain-Python helpers of the friction workspace.
+"""Shared plain-Python code of the friction workspace.
 
 - :mod:`friction_io.bag`: read and write rosbag2 files (mcap, sqlite3) with rosbags, with the
   friction_msgs types registered from their installed .msg definitions.

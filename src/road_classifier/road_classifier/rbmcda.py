@@ -168,7 +168,7 @@ class RBMCDAFilter:
                             round(params['birth_confirm_window'] * params['nominal_rate_hz']),
                             params['birth_share'])
             model = extend_model(model, params['birth_max_types'])
-        scaled = params['noise_model'] in SCALED_NOISE_MODELS     # sensor-wide scale (issue 17)
+        scaled = params['noise_model'] in SCALED_NOISE_MODELS     # sensor-wide scale (sensor_scale.py)
         noise = (SCALED_NOISE_MODELS if scaled else NOISE_MODELS)[params['noise_model']](
             model.covariances, forgetting=params['vb_forgetting'],
             iterations=params['vb_iterations'], prior_strength=params['vb_prior_strength'],

@@ -1,4 +1,4 @@
-"""A sensor-wide noise scale per particle: R_c = s Σ_c for every component c (issue 17).
+"""A sensor-wide noise scale per particle: R_c = s Σ_c for every component c.
 
 A road sensor that is noisier than on its calibration drive (spray, dirt on the window, ageing)
 widens every region at once. The per-region VB models of :mod:`.noise` learn that from each
