@@ -28,14 +28,35 @@ def read_topics(path, topics):
 
 
 @pytest.fixture(scope='module')
-def paper_run(tmp_path_factory):
+def paper_out(tmp_path_factory):
+    """offline on bags/paper as README's example runs it (seed 0, 100 particles): its bag and summary."""
     from friction_fusion.offline import run_offline
     out = tmp_path_factory.mktemp('offline') / 'paper_out'
-    summary = run_offline(PAPER, out, seed=0, particles=100, show_progress=False)
+    return out, run_offline(PAPER, out, seed=0, particles=100, show_progress=False)
+
+
+@pytest.fixture(scope='module')
+def paper_run(paper_out):
+    out, summary = paper_out
     topics = read_topics(out, ['/friction/estimate', '/ground_truth/road', '/road/classification',
                                '/road/classification_smoothed', '/road/classification_retrospective',
                                '/road/particles', '/friction/tyre'])
     return summary, topics
+
+
+def test_readme_example_is_what_the_code_gives(paper_out):
+    """README's example block (tools/readme_example.py writes it) equals evaluate on this run, line for line."""
+    import importlib.util
+    from friction_fusion.evaluate import format_table
+    from friction_fusion.evaluation import evaluate
+    spec = importlib.util.spec_from_file_location('readme_example', ROOT / 'tools' / 'readme_example.py')
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    assert (example.SEED, example.PARTICLES) == (0, 100)
+    table = format_table(evaluate(PAPER, paper_out[0]))
+    readme = example.readme_table((ROOT / 'README.md').read_text())
+    assert example.compare(readme, table) == [], 'README.md example differs: run tools/readme_example.py'
+    assert 'misclassified (smoothed)' in readme and 'missing 0' in readme
 
 
 def test_an_estimate_for_every_road_measurement_with_its_stamp(paper_run):

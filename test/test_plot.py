@@ -1,13 +1,13 @@
-"""friction_fusion plot on a real offline run: the five figures of the paper, as PNG files."""
+"""friction_fusion plot on a real offline run: the friction figure and the paper's five figures, as PNG files."""
 from __future__ import annotations
 
 from conftest import ROOT, run_exe
 
-FIGURES = ['fig4_force_slip.png', 'fig5_regions.png', 'fig6_classification.png',
+FIGURES = ['friction.png', 'fig4_force_slip.png', 'fig5_regions.png', 'fig6_classification.png',
            'fig7_particles_mu.png', 'fig8_mu_posterior.png']
 
 
-def test_plot_writes_the_five_figures(tmp_path):
+def test_plot_writes_the_six_figures(tmp_path):
     bag = ROOT / 'bags' / 'calibration'
     # the figures, not the filter, are under test: few particles do
     run_exe('friction_fusion', 'offline', bag, '-o', tmp_path / 'out', '--particles', '10', check=True, timeout=300)
@@ -19,6 +19,17 @@ def test_plot_writes_the_five_figures(tmp_path):
         assert data[:8] == b'\x89PNG\r\n\x1a\n' and len(data) > 10_000, name
     unknown = run_exe('friction_fusion', 'plot', bag, tmp_path / 'out', '-o', tmp_path / 'p2', '--type', 'gravel')
     assert unknown.returncode == 2 and 'unknown road type' in unknown.stderr and 'Traceback' not in unknown.stderr
+    # a drive without ground truth (a car's): the friction figure alone, and a line saying so
+    from friction_io.bag import BagWriter, read_bag
+    no_truth = tmp_path / 'no_truth'
+    with BagWriter(no_truth) as writer:
+        for m in read_bag(bag, ['/vehicle/chassis', '/road/surface'], decode=False):
+            writer.write_raw(m.topic, m.rawdata, m.log_time_ns, m.msgtype)
+    alone = run_exe('friction_fusion', 'plot', no_truth, tmp_path / 'out', '-o', tmp_path / 'p3', check=True)
+    assert alone.stdout.split() == [str(tmp_path / 'p3' / 'friction.png')]
+    assert alone.stderr.strip().splitlines()[-1] == (f"plot: {no_truth} has no /ground_truth/road; "
+                                                     "the paper's figures skipped")
+    assert (tmp_path / 'p3' / 'friction.png').stat().st_size > 10_000
 
 
 def test_plot_leaves_no_partial_figures(tmp_path):

@@ -45,9 +45,9 @@ def _band(ax, t: np.ndarray, types: np.ndarray, row: float, names: list[str], la
         start, end = t[a], (t[b] if b < t.size else t[-1] + step)
         ax.axvspan(start, end, ymin=row, ymax=row + 0.5, color=type_colour(type_id, names), linewidth=0)
         if label_runs and type_id > 0 and end - start > 0.06 * (t[-1] - t[0] + step):
-            name = names[type_id - 1] if type_id <= len(names) else f'type {type_id}'
+            name = _type_label(type_id, names)
             dark = type_colour(type_id, names) in ('#4d4d4d', '#2b7bba', '#9e6ad4')
-            ax.text((start + end) / 2, row + 0.25, name.replace('_', ' '), ha='center', va='center',
+            ax.text((start + end) / 2, row + 0.25, name, ha='center', va='center',
                     fontsize=9, color='white' if dark else 'black', transform=ax.get_xaxis_transform())
 
 
@@ -89,12 +89,12 @@ def draw_friction_figure(truth, out, path: Path) -> None:
     if bound.any():
         ax.scatter(tyre_t[bound], np.asarray(out.tyre_lower_bound, dtype=float)[bound], s=60, marker='^',
                    facecolor='#2ca02c', edgecolor='black', linewidth=0.6, zorder=4,
-                   label=f'lower bound μ ≥ (vehicle dynamics, {int(bound.sum())})')
-    top = max(1.0, float(np.nanmax(np.concatenate([mu, truth.mu if truth is not None else mu]))) * 1.12)
+                   label=f'lower bound: μ at least this (vehicle dynamics, {int(bound.sum())})')
+    top = max(1.0, float(np.nanmax(np.concatenate([mu, truth.mu if truth is not None else mu]))) * 1.3)
     ax.set_ylim(0.0, top)
     ax.set_ylabel('friction potential μ')
     ax.grid(True, alpha=0.3)
-    ax.legend(loc='upper right', fontsize=8.5, framealpha=0.9)
+    ax.legend(loc='upper right', fontsize=8.5, framealpha=0.9, ncol=2)
     ax.set_title('Friction of the road under the car over the drive')
 
     _band(strip, seconds, road, 0.5, names, label_runs=False)
@@ -102,14 +102,14 @@ def draw_friction_figure(truth, out, path: Path) -> None:
     if truth is not None:
         _band(strip, (truth.stamp_ns - t0) * 1e-9, truth.road_type, 0.0, names, label_runs=True)
         rows.append('truth')
+        strip.axhline(0.5, color='white', linewidth=3)   # keeps the two rows apart where they agree
     strip.set_yticks([0.75, 0.25][:len(rows)], rows)
     strip.set_ylim(0.0 if truth is not None else 0.5, 1.0)
     strip.set_xlabel('time [s]')
     strip.tick_params(axis='y', length=0)
     shown = sorted(set(road.tolist()) | (set(truth.road_type.tolist()) if truth is not None else set()))
     strip.legend(handles=[Patch(facecolor=type_colour(k, names), edgecolor='0.6',
-                                label=(names[k - 1] if 0 < k <= len(names) else ('none / clutter' if k == 0
-                                                                                  else f'type {k}')))
+                                label=_type_label(k, names))
                           for k in shown],
                  loc='upper center', bbox_to_anchor=(0.5, -0.55), ncol=min(len(shown), 6), fontsize=8.5,
                  frameon=False, title='road type under the car', title_fontsize=8.5)
@@ -117,6 +117,12 @@ def draw_friction_figure(truth, out, path: Path) -> None:
         strip.set_xlim(0.0, float(seconds[-1]))
     fig.savefig(path, dpi=100, bbox_inches='tight')
     plt.close(fig)
+
+
+def _type_label(type_id: int, names: list[str]) -> str:
+    if type_id == 0:
+        return 'none known / clutter'
+    return names[type_id - 1].replace('_', ' ') if type_id <= len(names) else f'type {type_id}'
 
 
 def _quantile_level(out) -> str:
