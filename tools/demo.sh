@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # make demo: train on the bundled calibration bag, run the three nodes as separate processes on the
-# bundled paper-like drive (replay -> nodes -> record), then evaluate and plot.
+# bundled paper-like drive (replay -> nodes -> record), then evaluate (one line per output, with its
+# missing count), compare with README's example and plot (the friction figure first).
 set -euo pipefail
 source "$(dirname "$0")/local_graph.sh" 42
 out="${DEMO_OUT:-$root/out/demo}"
@@ -45,7 +46,10 @@ echo "   recorded: $(tail -n 1 "$out/record.log")"
 echo "== 4. evaluate (live graph)"
 ./run friction_fusion evaluate "$drive" "$out/live" | tee "$out/evaluation.txt"
 ./run friction_fusion evaluate "$drive" "$out/live" --json > "$out/evaluation.json"
+if [[ "$drive" == bags/paper && "$calibration" == bags/calibration && "$particles" == 100 ]]; then
+  python tools/readme_example.py --compare "$out/evaluation.txt"
+fi
 
 echo "== 5. plot"
 ./run friction_fusion plot "$drive" "$out/live" -o "$out/plots" --params "$out/params.yaml"
-echo "Plots are in $out/plots; node logs and the recorded bag in $out"
+echo "Plots are in $out/plots (the friction figure: $out/plots/friction.png); node logs and the recorded bag in $out"

@@ -48,14 +48,28 @@ def run_table(out_dir: Path) -> str:
     return format_table(evaluate(DRIVE, out_dir))
 
 
+OFFLINE_ONLY = ('misclassified (retro.)',)   # the final best particle's history: no node publishes it
+
+
+def _by_label(table: str) -> dict:
+    """Lines keyed by their label (the text before the figures); the order is kept."""
+    return {line[:25].strip(): line for line in table.splitlines()}
+
+
 def compare(expected: str, got: str) -> list[str]:
-    """Lines of ``got`` that differ from ``expected``, each with what README says."""
+    """The lines of ``got`` that differ from ``expected`` (matched by label), each beside README's.
+
+    A line only the offline tools can give (OFFLINE_ONLY) may be absent from ``got``.
+    """
+    want, have = _by_label(expected), _by_label(got)
     lines = []
-    a, b = expected.splitlines(), got.splitlines()
-    for i in range(max(len(a), len(b))):
-        want, have = (a[i] if i < len(a) else ''), (b[i] if i < len(b) else '')
-        if want != have:
-            lines.append(f'  README: {want}\n  run:    {have}')
+    for label, line in want.items():
+        if label not in have:
+            if label not in OFFLINE_ONLY:
+                lines.append(f'  README: {line}\n  run:    (no such line)')
+        elif have[label] != line:
+            lines.append(f'  README: {line}\n  run:    {have[label]}')
+    lines += [f'  README: (no such line)\n  run:    {line}' for label, line in have.items() if label not in want]
     return lines
 
 
