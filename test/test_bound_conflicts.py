@@ -4,7 +4,7 @@ Both are evidence on one surface's friction under the fusion's model. A surface 
 takes for dry (an untrained one near dry's region, test/scenarios/untrained_between.yaml) shows
 the conflict: dry's episode bound 0.551 from the real dry road, then a valid mu 0.186 +- 0.027
 measured on the other surface. Kept, the bound held dry's estimate and lower quantile at 0.55 on
-a road of 0.19; dropped, they follow the valid mu (README, "Bounds a valid mu contradicts").
+a road of 0.19; dropped, they follow the valid mu (friction_fusion README, "A bound a valid μ contradicts").
 """
 from __future__ import annotations
 

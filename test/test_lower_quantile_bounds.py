@@ -6,7 +6,7 @@ below b over [b, inf) in proportion to the prior, which lifts the 5 % quantile a
 the prior's shape says; with a truth in the prior's lower tail (worn tyres: wet 0.38 for the
 prior 0.7 +- 0.28) and b = 0.91 of it, that quantile (0.407) lay above the truth for the rest of
 the visit. Censoring holds that mass on b, so the quantile never rises above what a bound proves
-from the prior alone, while a valid mu's information is kept (README, "The lower quantile next
+from the prior alone, while a valid mu's information is kept (friction_fusion README, "The lower quantile next
 to a lower bound").
 """
 from __future__ import annotations

@@ -8,7 +8,7 @@
    after a gc.collect(), in the order the worker ran them): after drive 1, 5, 10, 20 and the
    least-squares slope over the last 10 drives (never including the first), MB per drive; goal:
    flat (a slope of a few hundredths of a MB per drive is allocator noise; Dask's profiler made
-   ~13 MB per drive on the loaded VM, README "Fleet re-processing on Dask").
+   ~13 MB per drive on the loaded VM, docs/batch.md).
    The same per worker of the W-worker run is printed too (each worker ran about D / W drives).
 
 Drives are simulated (scenario ``calibration``, 80 s, seeds 1..D) into the work directory once.

@@ -1,4 +1,4 @@
-"""Recorder CPU at a fixed message rate: one JSON line (README "Power cuts").
+"""Recorder CPU at a fixed message rate: one JSON line (docs/bags.md, "Power cuts").
 
 Starts `friction_fusion record` on the input topics, replays a bag into it with its recorded
 timing scaled by --rate, and reads the recorder's CPU time (user + system, /proc) from just

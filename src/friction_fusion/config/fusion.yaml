@@ -28,7 +28,7 @@ fusion_node:
     # A valid mu goes to the road type each particle held over the mu's excitation span (the data
     # that identified it), looked up in a per-particle history of this many seconds; a particle
     # whose type changed inside the span updates the type it held longest, weighed by the time
-    # shares (README, "Attribution by excitation span"). 0: the road type at the message stamp.
+    # shares (friction_fusion README, "Stamp alignment"). 0: the road type at the message stamp.
     attribution_horizon: 20.0     # [s]
     # A particle skips a mu more than this many innovation standard deviations, sqrt(P + R), from
     # its estimate (stops single cross-surface outliers; can lock in a wrong first value, and
@@ -37,7 +37,7 @@ fusion_node:
     # A valid mu this many of its own standard deviations below the floor (highest lower bound) of
     # the road type it updates drops that floor in the particle: the two cannot both hold for one
     # surface, and the valid mu identifies mu where the bound only shows it was exceeded
-    # (README, "A bound a valid mu contradicts"). 0: a floor is never dropped.
+    # (friction_fusion README, "A bound a valid μ contradicts"). 0: a floor is never dropped.
     bound_conflict_sigma: 3.0
     # A particle that has associated every road measurement with clutter for this long holds an
     # unknown road (no trained type explains it): valid mu are not attributed to any type for it,

@@ -1,7 +1,7 @@
 """rosbag2 reading and writing with rosbags, friction_msgs types registered.
 
 MCAP files are read through the tolerant record walk of :mod:`friction_io.mcap_scan` (cut files,
-bad chunks; README "Power cuts"), sqlite3 bags through rosbags.
+bad chunks; docs/bags.md, "Power cuts"), sqlite3 bags through rosbags.
 
 Topic names and types the whole system uses are defined here once (``TOPICS``).
 """

@@ -1,5 +1,5 @@
 """rosbag2 sqlite3 files: their topics and counts, a write-ahead log a recording left unmerged,
-and a view of an unclosed recording that rosbags can open (README "Power cuts").
+and a view of an unclosed recording that rosbags can open (docs/bags.md, "Power cuts").
 
 ``ros2 bag record`` writes ``metadata.yaml`` only when it stops, and in WAL mode its last
 transactions may sit in ``FILE.db3-wal``; rosbags opens a file immutable, so it would read

@@ -70,7 +70,7 @@ SETTINGS = {
                              "each particle's predictive likelihood of the new measurement, "
                              'then draw: fully adapted)', choices=('previous', 'adapted')),
     'fixed_lag': Spec(20, 'lag L of the on-line fixed-lag classification [steps]', 0, 100_000),
-    # road types born on line (births.py, README "Road types born on line"); 0: off
+    # road types born on line (births.py, road_classifier README "Road types born on line"); 0: off
     'birth_probability': Spec(0.0, 'prior probability p_b that a measurement starts a new road '
                               'type (0: no births)', 0.0, 0.5),
     'birth_max_types': Spec(4, 'born types (slots) each particle can hold', 1, 64),
