@@ -34,7 +34,7 @@ SETTINGS = {
     'clutter_probability': Spec(0.02, 'prior probability p_c of a clutter measurement', 0.0, 0.999),
     # fixed+scale by default: a sensor is never as clean as on its calibration drive; one
     # sensor-wide factor learnt from every type follows it at no loss when it matches
-    # (road_classifier/README.md, "A sensor that differs from its calibration")
+    # (docs/design.md, "The road model")
     'noise_model': Spec('fixed+scale', 'measurement-region covariance: fixed | vb-diag | vb-full | '
                         'fixed+scale | vb-full+scale (+scale: a sensor-wide noise factor)',
                         choices=('fixed', 'vb-diag', 'vb-full', 'fixed+scale', 'vb-full+scale')),

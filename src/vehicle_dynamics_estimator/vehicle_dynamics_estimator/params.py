@@ -1,7 +1,7 @@
 """Parameters of the estimator: one table for defaults, units, ranges and descriptions.
 
 The same table feeds ``VehicleDynamicsEstimator.from_params``, the node's parameter declarations
-and the README, so a parameter file means the same thing offline and on the car.
+and docs/parameters.md, so a parameter file means the same thing offline and on the car.
 """
 from __future__ import annotations
 
@@ -112,11 +112,11 @@ PARAMETERS: dict[str, Parameter] = {
                                      'mu is valid only when its fit standard deviation is under this fraction of mu'),
     'mu_model_error_relative': Parameter(0.05, '-', 0.0, 1.0,
                                          'relative std of tyre-model and vehicle-parameter error added to every valid '
-                                         'mu\'s variance, (this * mu)^2 (measured: README, model error)'),
+                                         'mu\'s variance, (this * mu)^2 (measured: tools/bench/model_error.py)'),
     'mu_model_error_absolute': Parameter(0.025, '-', 0.0, 1.0,
                                          'std of tyre-model error that does not scale with mu (a low-friction tyre '
                                          'whose curve the brush model misreads), added to every valid mu\'s variance '
-                                         'as its square (measured: tools/model_error.py, README, model error)'),
+                                         'as its square (measured: tools/bench/model_error.py)'),
     'force_scale_error_relative': Parameter(0.05, '-', 0.0, 0.5,
                                             'relative error of F_norm from torque map, mass and radius: an episode\'s '
                                             'lower bound is its peak utilisation less this fraction'),
