@@ -390,9 +390,9 @@ def test_default_yaml_is_the_parameter_table(tmp_path):
         load_params_file(bad)
 
 
-def test_readme_documents_every_parameter():
-    readme = (PKG / 'README.md').read_text()
-    missing = [n for n in PARAMETERS if not re.search(rf'`{re.escape(n)}`', readme)]
+def test_parameters_doc_lists_every_parameter():
+    doc = (ROOT / 'docs' / 'parameters.md').read_text()
+    missing = [n for n in PARAMETERS if not re.search(rf'^\| `{re.escape(n)}` \|', doc, re.MULTILINE)]
     assert not missing
 
 
