@@ -44,7 +44,7 @@ def full_calibration():
 
 
 def test_cut_at_seeded_offsets_reads_a_growing_prefix(tmp_path, full_calibration, capsys):
-    from friction_fusion.bag_info import main as bag_info
+    from friction_fusion.bags.bag_info import main as bag_info
     from friction_io.cli import run_cli
     size = next(CALIBRATION.glob('*.mcap')).stat().st_size
     rng = np.random.default_rng(12)

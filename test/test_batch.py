@@ -69,8 +69,8 @@ def estimates(bag):
 
 
 def test_outputs_equal_offline_and_the_broken_bag_is_one_failed_row(fleet, first_run, tmp_path):
-    from friction_fusion.evaluation import evaluate
-    from friction_fusion.offline import run_offline
+    from friction_fusion.evaluation.metrics import evaluate
+    from friction_fusion.offline.pipeline import run_offline
     _, drives, broken = fleet
     out, proc = first_run
     assert proc.returncode == 1, proc.stderr[-2000:]
@@ -171,7 +171,7 @@ def test_sweep_over_particles_a_row_per_point_with_a_worker_killed_mid_task(flee
     twenty = [row['eval.classification_filtered.misclassified'] for row in rows if row['sweep.particles'] == 20]
     assert ten != twenty                      # the swept parameter reached the classifier
 
-    from friction_fusion.plot_sweep import main
+    from friction_fusion.batch.plot_sweep import main
     from friction_io.cli import run_cli
     assert run_cli(main, [str(out / 'summary.csv'), '-o', str(base / 'plots')]) == 0
     names = {line.rsplit('/', 1)[-1] for line in capsys.readouterr().out.split()}

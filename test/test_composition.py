@@ -383,7 +383,7 @@ def test_the_wait_set_loop_runs_idle_work_when_nothing_is_ready_and_sleeps_witho
 
 def test_bench_graph_reads_the_machines_steal_time():
     """bench_graph's ``machine`` figures: the hypervisor's steal from /proc/stat, never negative."""
-    from friction_fusion.bench_graph import _machine, machine_steal_s
+    from friction_fusion.bench.graph import _machine, machine_steal_s
     first = machine_steal_s()
     assert first >= 0.0
     assert machine_steal_s() >= first
@@ -396,7 +396,7 @@ def test_bench_graph_answers_carry_each_road_measurements_publication_time():
     latency CSV keeps (to put a trace of the graph beside it); a stamp answered twice counts once."""
     from types import SimpleNamespace
 
-    from friction_fusion.bench_graph import _answer
+    from friction_fusion.bench.graph import _answer
     sent_at, latency, answered = {5_000_000_001: time.monotonic() - 0.004}, [], []
     msg = SimpleNamespace(header=SimpleNamespace(stamp=SimpleNamespace(sec=5, nanosec=1)))
     sent = sent_at[5_000_000_001]

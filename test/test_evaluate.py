@@ -61,7 +61,7 @@ def _bags(tmp_path):
 
 
 def test_evaluate_figures(tmp_path):
-    from friction_fusion.evaluation import evaluate
+    from friction_fusion.evaluation.metrics import evaluate
     result = evaluate(*_bags(tmp_path))
     assert result['classification_filtered'] == {'steps': 9, 'classified': 9, 'misclassified': 2, 'missing': 0}
     assert result['classification_smoothed']['misclassified'] == 0

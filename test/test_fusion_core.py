@@ -604,7 +604,7 @@ def test_the_default_parameter_file_section_builds_the_core_parameters():
     import yaml
 
     from friction_fusion.fusion.params import node_section
-    from friction_fusion.offline import package_config
+    from friction_fusion.offline.pipeline import package_config
     document = yaml.safe_load(package_config('friction_fusion', 'fusion.yaml').read_text())
     params = FusionParameters.from_dict(node_section(document, 'fusion_node'))   # queue_depth ignored
     assert params == FusionParameters()

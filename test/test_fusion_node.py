@@ -21,7 +21,7 @@ PATIENT = 2.0
 def patient_fusion_node(context):
     from rclpy.parameter import Parameter
 
-    from friction_fusion.fusion_node import FusionNode
+    from friction_fusion.fusion.node import FusionNode
     return FusionNode(context=context, parameter_overrides=[Parameter('tyre_wait_timeout', value=PATIENT)])
 
 

@@ -30,7 +30,7 @@ def read_topics(path, topics):
 @pytest.fixture(scope='module')
 def paper_out(tmp_path_factory):
     """offline on bags/paper as README's example runs it (seed 0, 100 particles): its bag and summary."""
-    from friction_fusion.offline import run_offline
+    from friction_fusion.offline.pipeline import run_offline
     out = tmp_path_factory.mktemp('offline') / 'paper_out'
     return out, run_offline(PAPER, out, seed=0, particles=100, show_progress=False)
 
@@ -47,8 +47,8 @@ def paper_run(paper_out):
 def test_readme_example_is_what_the_code_gives(paper_out):
     """README's example block (tools/readme_example.py writes it) equals evaluate on this run, line for line."""
     import importlib.util
-    from friction_fusion.evaluate import format_table
-    from friction_fusion.evaluation import evaluate
+    from friction_fusion.evaluation.evaluate import format_table
+    from friction_fusion.evaluation.metrics import evaluate
     spec = importlib.util.spec_from_file_location('readme_example', ROOT / 'tools' / 'readme_example.py')
     example = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(example)
@@ -121,7 +121,7 @@ def test_fusion_node_reproduces_the_offline_estimates(fusion_context, tmp_path):
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    from friction_fusion.offline import run_offline
+    from friction_fusion.offline.pipeline import run_offline
     out = tmp_path / 'calib_out'
     run_offline(CALIBRATION, out, seed=3, particles=20, show_progress=False)
     topics = read_topics(out, ['/friction/tyre', '/road/particles', '/friction/estimate'])
@@ -228,7 +228,7 @@ def test_paper_experiment_simulated_mu_measurements(paper_run):
 def test_bags_without_truth_or_without_an_input(tmp_path):
     from friction_io.bag import BagWriter, read_bag
 
-    from friction_fusion.offline import run_offline
+    from friction_fusion.offline.pipeline import run_offline
     from friction_io.cli import UserError
     no_truth, chassis_only = tmp_path / 'no_truth', tmp_path / 'chassis_only'
     messages = [m for m in read_bag(CALIBRATION, ['/vehicle/chassis', '/road/surface'])][:600]

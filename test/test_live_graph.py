@@ -116,7 +116,7 @@ def test_live_graph_equals_offline(live_and_offline, topic):
 
 def test_live_graph_is_evaluated_like_offline(live_and_offline, short_drive):
     offline, live, _, _ = live_and_offline
-    from friction_fusion.evaluation import evaluate
+    from friction_fusion.evaluation.metrics import evaluate
     a, b = evaluate(short_drive, offline), evaluate(short_drive, live)
     assert a['classification_filtered'] == b['classification_filtered']
     assert a['friction']['coverage'] == b['friction']['coverage'] == 1.0

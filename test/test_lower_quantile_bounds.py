@@ -81,7 +81,7 @@ def test_worn_tyre_drive_lower_quantile_stays_below_the_truth(tmp_path):
     its type, 0.72/0.38/0.15/0.05, bundled parameters): measured 23.9 % of road measurements with
     the lower quantile above the truth when truncated (wet 0.407 for 0.38 after a bound at 0.346,
     ice 0.053 for 0.05 after one at 0.043), 0.05 % censored (one clutter measurement on snow read as dry)."""
-    from friction_fusion.evaluation import evaluate
+    from friction_fusion.evaluation.metrics import evaluate
     from friction_fusion.sim import load_scenario, simulate_drive, write_bag
     drive = simulate_drive(load_scenario(ROOT / 'test' / 'scenarios' / 'worn_lowmu_braking.yaml'), seed=0)
     write_bag(drive, tmp_path / 'in', storage='mcap')

@@ -57,7 +57,7 @@ def test_trained_classifier_file_configures_offline_without_clashing(tmp_path):
     document['fusion_node']['ros__parameters']['quantile_level'] = 0.1
     whole = tmp_path / 'graph.yaml'
     whole.write_text(yaml.safe_dump(document))
-    from friction_fusion.offline import build_cores
+    from friction_fusion.offline.pipeline import build_cores
     _, classifier, pipeline, ignored, _ = build_cores(whole, seed=None, particles=10)
     assert pipeline.params.quantile_level == 0.1
     assert classifier.type_names == ['dry_tarmac', 'wet_tarmac', 'snow', 'ice']
@@ -86,7 +86,7 @@ def test_each_live_node_reads_its_own_section_of_one_graph_file(tmp_path, packag
 def test_wildcard_section_reaches_every_offline_core(tmp_path):
     """`/**` keys reach each core that declares them, as they reach each live node."""
     import yaml
-    from friction_fusion.offline import build_cores
+    from friction_fusion.offline.pipeline import build_cores
     path = tmp_path / 'graph.yaml'
     path.write_text(yaml.safe_dump({'/**': {'ros__parameters': {
         'particles': 50, 'vehicle': {'mass': 1400.0}, 'quantile_level': 0.1}}}))

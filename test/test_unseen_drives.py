@@ -41,7 +41,7 @@ PRIOR_MU = {'dry_tarmac': 1.0, 'wet_tarmac': 0.7, 'snow': 0.3, 'ice': 0.1}   # c
 
 @pytest.fixture(scope='module')
 def unseen_run(tmp_path_factory):
-    from friction_fusion.evaluation import evaluate
+    from friction_fusion.evaluation.metrics import evaluate
     from friction_fusion.sim import load_scenario, simulate_drive, write_bag
     base = tmp_path_factory.mktemp('unseen')
     scenario = load_scenario(SCENARIO)

@@ -21,7 +21,7 @@ NODES = (
      'src/vehicle_dynamics_estimator/vehicle_dynamics_estimator/params.py'),
     ('road_classifier', 'classifier_node', 'road_classifier.node', 'ClassifierNode',
      'src/road_classifier/road_classifier/params.py (defaults of the road model: config/default.yaml)'),
-    ('friction_fusion', 'fusion_node', 'friction_fusion.fusion_node', 'FusionNode',
+    ('friction_fusion', 'fusion_node', 'friction_fusion.fusion.node', 'FusionNode',
      'src/friction_fusion/friction_fusion/fusion/params.py'),
 )
 SKIPPED = {'use_sim_time'}   # rclpy's own, on every node

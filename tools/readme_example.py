@@ -41,9 +41,9 @@ def block(table: str) -> str:
 
 def run_table(out_dir: Path) -> str:
     """offline + evaluate on bags/paper, the table evaluate prints."""
-    from friction_fusion.evaluate import format_table
-    from friction_fusion.evaluation import evaluate
-    from friction_fusion.offline import run_offline
+    from friction_fusion.evaluation.evaluate import format_table
+    from friction_fusion.evaluation.metrics import evaluate
+    from friction_fusion.offline.pipeline import run_offline
     run_offline(DRIVE, out_dir, seed=SEED, particles=PARTICLES, show_progress=False)
     return format_table(evaluate(DRIVE, out_dir))
 

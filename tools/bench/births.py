@@ -42,7 +42,7 @@ def visits(mask: np.ndarray) -> list[np.ndarray]:
 
 
 def slush_run(seed: int, births: dict, tmp: Path) -> dict:
-    from friction_fusion.offline import run_offline
+    from friction_fusion.offline.pipeline import run_offline
     from friction_fusion.sim import load_scenario, simulate_drive, write_bag
     from friction_io.bag import read_bag
     from friction_io.convert import message_to_fields

@@ -48,7 +48,7 @@ def _recorder(original, sink, source):
 
 
 def _chassis_of_bag(path: Path):
-    from friction_fusion.offline import CHASSIS, load_inputs
+    from friction_fusion.offline.pipeline import CHASSIS, load_inputs
     return [fields for _, _, topic, fields, _ in load_inputs(path) if topic == CHASSIS]
 
 

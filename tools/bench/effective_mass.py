@@ -41,7 +41,7 @@ def run(*args) -> dict:
 
 
 def tyre_figures(in_bag: Path, out_bag: Path, true_mass: float) -> dict:
-    from friction_fusion.evaluation import read_truth
+    from friction_fusion.evaluation.metrics import read_truth
     from friction_io.bag import read_bag
     from vehicle_dynamics_estimator.truth import mu_errors
     truth = read_truth(in_bag)

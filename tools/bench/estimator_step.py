@@ -40,7 +40,7 @@ from revisions import relative_difference   # tools/bench/revisions.py
 
 
 def load_samples(bag: str) -> list[dict]:
-    from friction_fusion.replay import load_messages
+    from friction_fusion.bags.replay import load_messages
     from friction_io.cdr import decoder
     from friction_io.convert import message_class
     messages = load_messages(bag, ('/vehicle/chassis',))

@@ -40,7 +40,7 @@ ROOT = Path(__file__).resolve().parents[2]
 def streams(bag: str, params: str | None, seed: int | None, particles: int | None) -> tuple:
     """(the fusion's parameters, [(kind 'tyre' or 'particles', fields)] in the order the fusion
     receives them): the offline chain's estimator and classifier over ``bag``."""
-    from friction_fusion.offline import CHASSIS, ROAD, build_cores, load_inputs
+    from friction_fusion.offline.pipeline import CHASSIS, ROAD, build_cores, load_inputs
     from friction_io.convert import carried_fields
     from friction_msgs.msg import ParticleSet, TyreFrictionMeasurement
     from road_classifier.intake import Intake

@@ -48,8 +48,8 @@ TOPICS = ('/vehicle/chassis', '/road/surface')
 def one_pass(messages: list, due: np.ndarray | None = None) -> tuple[np.ndarray, int]:
     """(CPU seconds of each message's callback, estimates published) over one drive, fresh nodes;
     with ``due`` (seconds from the first message, per message) each callback waits for its time."""
-    from friction_fusion.graph import HANDED_OVER, make_nodes
-    from friction_fusion.fusion_node import FusionNode
+    from friction_fusion.fusion.graph import HANDED_OVER, make_nodes
+    from friction_fusion.fusion.node import FusionNode
     from friction_io.handover import Handover
     nodes = make_nodes(Handover(HANDED_OVER))
     try:
@@ -99,7 +99,7 @@ def main(argv=None) -> int:
         print('error: --repeat and --particles must be positive', file=sys.stderr)
         return 2
     import rclpy
-    from friction_fusion.replay import load_messages
+    from friction_fusion.bags.replay import load_messages
     loaded = list(load_messages(args.bag, TOPICS))
     messages = [(topic, bytes(raw)) for topic, _type, _log, _stamp, raw in loaded]
     if not messages:

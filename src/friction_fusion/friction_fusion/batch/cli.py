@@ -59,7 +59,7 @@ def parse_args(argv):
 
 def plan_run(args):
     """(tasks, parameter documents, OUT) from the command line; UserError before anything runs."""
-    from ..offline import read_yaml
+    from ..offline.pipeline import read_yaml
     base_document = read_yaml(args.params) if args.params else {}
     try:
         sweeps = [parse_sweep(text) for text in args.sweep]

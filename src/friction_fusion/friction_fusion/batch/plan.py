@@ -74,7 +74,7 @@ def check_cores(document: dict, seed, particles, what: str) -> None:
     """Build the cores as a task will, so a bad value is refused before anything starts."""
     import yaml
 
-    from ..offline import build_cores
+    from ..offline.pipeline import build_cores
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / 'params.yaml'
         path.write_text(yaml.safe_dump(document, sort_keys=False))

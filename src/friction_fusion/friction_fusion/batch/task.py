@@ -91,8 +91,8 @@ def read_marker(output: Path) -> dict | None:
 
 def run_task(task: Task) -> dict:
     """Run one drive at one sweep point into ``task.output``; returns its summary row."""
-    from ..evaluation import evaluate
-    from ..offline import run_offline
+    from ..evaluation.metrics import evaluate
+    from ..offline.pipeline import run_offline
 
     started = time.perf_counter()
     output = Path(task.output)

@@ -1,7 +1,7 @@
 """Measure the estimator's model error: valid mu against truth on tyres and vehicle
 parameters the estimator does not assume. Not a test; prints one JSON row per case and a summary.
 
-usage: tools/model_error.py [--seeds 0,1,2] [--floor 0.0] [--relative 0.05]
+usage: tools/bench/model_error.py [--seeds 0,1,2] [--floor 0.0] [--relative 0.05]
 
 Cases: the Magic-Formula-with-curves scenario (test/scenarios/magic_formula_curves.yaml) and the
 brush-tyre `paper` scenario, each with the estimator's vehicle mass right, 5 % low and 5 % high.
@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import brentq
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def run_case(scenario_name, seed, mass_factor, floor):

@@ -25,7 +25,8 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .fusion import FusionParameters, FusionPipeline
+from .fusion import FusionPipeline
+from .params import FusionParameters
 
 SILENT_AFTER_S = 2.0
 _RANGES = {

@@ -35,7 +35,7 @@ def make_nodes(handover):
     from road_classifier.node import ClassifierNode
     from vehicle_dynamics_estimator.node import EstimatorNode
 
-    from .fusion_node import FusionNode, ParameterError
+    from .node import FusionNode, ParameterError
     nodes = []
     try:
         for name, cls in (('estimator_node', EstimatorNode), ('classifier_node', ClassifierNode),
@@ -59,7 +59,7 @@ def configure_loop(executor, nodes) -> None:
     in its idle time (module doc); other executors as they are."""
     from friction_io.waitset import WaitSetExecutor
 
-    from .fusion_node import FusionNode
+    from .node import FusionNode
     from vehicle_dynamics_estimator.node import EstimatorNode
     estimator = next(node for node in nodes if isinstance(node, EstimatorNode))
     fusion = next(node for node in nodes if isinstance(node, FusionNode))

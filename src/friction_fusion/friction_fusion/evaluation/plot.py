@@ -24,7 +24,7 @@ import numpy as np
 from friction_io.bag import read_bag
 from friction_io.cli import UserError, run_cli
 
-from .evaluation import read_outputs, read_truth, road_under_car
+from .metrics import read_outputs, read_truth, road_under_car
 from .friction_figure import draw_friction_figure
 
 TYPE_COLOURS = ['0.5', 'black', 'red', 'blue', 'magenta', 'green', 'orange', 'cyan']  # clutter, then types (paper's colours)
@@ -188,9 +188,9 @@ def particle_history(out_bag, params_path, type_name):
     """
     from friction_io.convert import message_to_fields
     from friction_io.params import read_parameter_document
-    from .fusion import FusionPipeline
-    from .fusion.params import node_section
-    from .offline import fusion_parameters
+    from ..fusion import FusionPipeline
+    from ..fusion.params import node_section
+    from ..offline.pipeline import fusion_parameters
     try:
         params = fusion_parameters(node_section(read_parameter_document(params_path), 'fusion_node')
                                    if params_path else {})

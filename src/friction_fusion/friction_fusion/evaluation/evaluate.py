@@ -10,7 +10,7 @@ import sys
 
 from friction_io.cli import print_json_line, run_cli
 
-from .evaluation import evaluate
+from .metrics import evaluate
 
 
 def format_table(result: dict) -> str:

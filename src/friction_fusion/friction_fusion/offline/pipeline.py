@@ -34,8 +34,8 @@ from friction_io.cli import UserError, print_json_line, progress, run_cli
 from friction_io.convert import message_to_fields
 from friction_io.params import read_parameter_document
 
-from .fusion import FusionParameters, FusionPipeline
-from .fusion.params import node_section
+from ..fusion import FusionParameters, FusionPipeline
+from ..fusion.params import node_section
 
 CHASSIS, ROAD, TRUTH = '/vehicle/chassis', '/road/surface', '/ground_truth/road'
 
@@ -49,7 +49,7 @@ def package_config(package: str, name: str) -> Path:
             return path
     except Exception:  # noqa: BLE001 - not installed
         pass
-    return Path(__file__).resolve().parents[2] / package / 'config' / name
+    return Path(__file__).resolve().parents[3] / package / 'config' / name
 
 
 def read_yaml(path: Path) -> dict:

@@ -3,9 +3,9 @@ drive reached against the true mu, the valid mu and lower bounds the estimator p
 and what the fusion can make of a visit without a valid mu (its prior truncated at the best bound).
 Not a test; prints one JSON row per visit and writes a figure.
 
-usage: tools/identifiability.py [--seeds 0,1,2,3,4] [--drives paper,calibration,...] [--figure PNG]
+usage: tools/bench/identifiability.py [--seeds 0,1,2,3,4] [--drives paper,calibration,...] [--figure PNG]
 
-Drives as in tools/bench_friction.py: `paper` and `calibration` are the bundled bags' own drives
+Drives as in tools/bench/bench_friction.py: `paper` and `calibration` are the bundled bags' own drives
 (scenario and seed of bags/README.md: the same bytes), the rest the scenario files of
 test/scenarios with the drive seed = the seed (noisy with its estimator parameters). The estimator
 runs on the simulated CAN signals in memory; the utilisation is the hidden truth's
@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / 'test' / 'scenarios'
 BUNDLED = {'paper': 1, 'calibration': 2}          # bags/README.md: --scenario NAME --seed S
 DRIVES = ('paper', 'calibration', 'shifted', 'noisy', 'long_changes', 'five_surfaces', 'magic_formula_curves')
@@ -87,6 +87,7 @@ def figure(rows: list[dict], path: Path) -> None:
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+    path.parent.mkdir(parents=True, exist_ok=True)
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.4))
     valid = np.array([r['valid'] > 0 for r in rows])
     mu = np.array([r['mu'] for r in rows])
@@ -121,7 +122,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seeds', default='0,1,2,3,4')
     parser.add_argument('--drives', default=','.join(DRIVES))
-    parser.add_argument('--figure', default=str(ROOT / 'docs' / 'figures' / 'identifiability.png'))
+    parser.add_argument('--figure', default=str(ROOT / 'out' / 'identifiability.png'))
     args = parser.parse_args(argv)
     rows = []
     for name in args.drives.split(','):

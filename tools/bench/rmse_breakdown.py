@@ -1,8 +1,8 @@
 """Where the RMSE of mu (road under the car) comes from: a decomposition of its squared
 error over a drive, by true surface visit and by cause, and two floors. Not a test.
 
-usage: tools/rmse_breakdown.py IN_BAG OUT_BAG [--params FILE] [--steps FILE]
-       tools/rmse_breakdown.py --work DIR RUN [RUN ...]     (RUN = drive:seed, tools/bench_friction.py's layout)
+usage: tools/bench/rmse_breakdown.py IN_BAG OUT_BAG [--params FILE] [--steps FILE]
+       tools/bench/rmse_breakdown.py --work DIR RUN [RUN ...]     (RUN = drive:seed, tools/bench/bench_friction.py's layout)
 
 One JSON line per run: rmse, parts (each cause's share of the squared error), misclassified (share
 of steps whose published road type is not the true one), oracle_rmse, ident_rmse and per visit the
@@ -45,14 +45,14 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 PARTS = ('a', 'd', 'b', 'c')
 NS = 1_000_000_000
 
 
 def fusion_params(params_path):
     from friction_fusion.fusion.params import node_section
-    from friction_fusion.offline import fusion_parameters, read_yaml
+    from friction_fusion.offline.pipeline import fusion_parameters, read_yaml
     return fusion_parameters(node_section(read_yaml(Path(params_path)), 'fusion_node') if params_path else {})
 
 
@@ -227,7 +227,7 @@ def visits_of(types, clutter):
 
 
 def breakdown(in_bag, out_bag, params_path=None, steps_out: list | None = None) -> dict:
-    from friction_fusion.evaluation import read_truth
+    from friction_fusion.evaluation.metrics import read_truth
     params = fusion_params(params_path)
     truth_obj = read_truth(in_bag)
     truth = {'stamp': truth_obj.stamp_ns, 'type': truth_obj.road_type, 'mu': truth_obj.mu}
@@ -355,7 +355,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('bags', nargs='*', help='IN_BAG OUT_BAG, or drive:seed runs with --work')
     parser.add_argument('--params', help='the parameter file the run used (its fusion_node section)')
-    parser.add_argument('--work', help="tools/bench_friction.py's work directory: arguments are drive:seed")
+    parser.add_argument('--work', help="tools/bench/bench_friction.py's work directory: arguments are drive:seed")
     parser.add_argument('--steps', help='also write every road step\'s parts, one JSON line each, to this file')
     args = parser.parse_args(argv)
     if args.work:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from friction_io.cli import UserError, run_cli
 
-from .batch.summary import read_summary
+from .summary import read_summary
 
 RUN_METRICS = ('wall_s', 'clutter_alarm_steps')
 # columns that describe the drive, not the run: the same at every sweep point

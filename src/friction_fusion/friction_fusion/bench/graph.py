@@ -41,7 +41,7 @@ from friction_io.cli import UserError, print_json_line, progress, run_cli
 from friction_io.convert import NS_PER_S, message_class
 from friction_io.spin import EXECUTOR_VARIABLE, EXECUTORS
 
-from .replay import ROAD_TOPIC, load_messages, reliable_qos, wait_for_graph
+from ..bags.replay import ROAD_TOPIC, load_messages, reliable_qos, wait_for_graph
 
 NODES = (('vehicle_dynamics_estimator', 'estimator_node'), ('road_classifier', 'classifier_node'),
          ('friction_fusion', 'fusion_node'))

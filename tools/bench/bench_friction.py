@@ -1,7 +1,7 @@
 """Honest-friction benchmark: figures of the friction output over the bundled drives,
 the unseen-drive scenarios and the Magic-Formula-with-curves drive, per seed. Not a test.
 
-usage: tools/bench_friction.py [--seeds 0,1,2,3,4] [--drives paper,calibration,...]
+usage: tools/bench/bench_friction.py [--seeds 0,1,2,3,4] [--drives paper,calibration,...]
        [--run PATH/run] [--sim-run PATH/run] [--work DIR]
 
 Per drive and seed: simulate (scenario drives; the drive's seed = the seed, a calibration drive
@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / 'test' / 'scenarios'
 DRIVES = ('paper', 'calibration', 'shifted', 'noisy', 'long_changes', 'five_surfaces', 'magic_formula_curves')
 FIVE_NAMES = 'dry_tarmac,wet_tarmac,snow,ice,gravel'
@@ -66,7 +66,7 @@ def prepare(drive, seed, work, sim_run):
 
 
 def figures(in_bag, out_bag):
-    from friction_fusion.evaluation import read_outputs, read_truth, vehicle_dynamics_figures
+    from friction_fusion.evaluation.metrics import read_outputs, read_truth, vehicle_dynamics_figures
     from friction_io.bag import read_bag
     from vehicle_dynamics_estimator.truth import mu_errors
     truth = read_truth(in_bag)

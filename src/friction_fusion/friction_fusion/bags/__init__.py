@@ -1,0 +1,1 @@
+"""Bag tools of the graph: ``replay``, ``record``, ``reindex`` and ``bag_info``."""

@@ -1,0 +1,1 @@
+"""Benchmarks of the live graph that ship as executables: ``bench_graph``."""

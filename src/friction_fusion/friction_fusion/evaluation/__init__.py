@@ -1,0 +1,1 @@
+"""Evaluation of a run against ground truth and its figures: ``evaluate``, ``plot``."""
