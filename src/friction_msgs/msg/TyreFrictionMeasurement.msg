@@ -44,3 +44,5 @@ bool mu_lower_bound_valid       # true on the one output that closes an excitati
 # --- the car as it is today: effective mass M = m / g_T learnt on line (vehicle_dynamics_estimator README) ---
 float64 effective_mass          # [kg] vehicle mass over the torque signal's gain; F_z (eq. 3) and F_norm use it
 float64 effective_mass_std      # [kg] its standard deviation (the prior's, vehicle.mass x effective_mass_prior_std, at start)
+# --- how far the lower bound may be trusted (read by the fusion's soft censored update) ---
+float64 mu_lower_bound_variance # variance of mu_lower_bound: its noise and the consistency checks' residuals over the sustained stretch; NaN unless mu_lower_bound_valid

@@ -32,6 +32,7 @@ from . import condition as cond
 from .brush_fit import FIT_REJECTIONS, BrushFit, fit_brush_steps
 from .combined_slip import curve_geometry_slip, lateral_gate, lateral_utilisation
 from .condition import ConditionClassifier
+from .consistency import CONSISTENCY_REASONS, SampleConsistency
 from .effective_mass import effective_mass_filter, mu_variance_with_mass
 from .identification import LoadTransfer, RadiusRatioFilter, SpeedAccelerationFilter, front_slip, normalized_force
 from .lateral import LateralEstimator
@@ -46,7 +47,7 @@ SOURCE_LONGITUDINAL = 0
 SOURCE_LATERAL = 1
 NAN = math.nan
 _CONDITION_COUNTERS = {c: f'condition_{name}' for c, name in cond.CONDITION_NAMES.items()}
-_REJECTION_COUNTERS = {r: f'rejected_{r}' for r in REJECTION_REASONS}
+_REJECTION_COUNTERS = {r: f'rejected_{r}' for r in REJECTION_REASONS + CONSISTENCY_REASONS}
 
 
 class VehicleDynamicsEstimator:
@@ -55,6 +56,7 @@ class VehicleDynamicsEstimator:
         self.vehicle = vehicle_parameters(p)
         self.loads = LoadTransfer(self.vehicle)
         self.validator = SignalValidator(p['max_wheel_acceleration'], p['spike_reset_samples'])
+        self.consistency = SampleConsistency(p, self.vehicle.wheel_radius)
         self.speed_filter = SpeedAccelerationFilter(
             p['vehicle.wheel_radius'] * p['wheel_speed_noise'] / math.sqrt(2.0), p['jerk_noise'])
         self.ratio = RadiusRatioFilter(p['radius_ratio_initial'], p['radius_ratio_initial_std'],
@@ -71,13 +73,14 @@ class VehicleDynamicsEstimator:
         self.force_noise_variance = p['force_noise'] ** 2      # the floor of F_norm's noise
         self.last_valid_fit_t = -math.inf
         self.counters = {'samples': 0, 'accepted': 0, 'rejected': 0,
-                         **{f'rejected_{r}': 0 for r in REJECTION_REASONS},
+                         **{f'rejected_{r}': 0 for r in REJECTION_REASONS + CONSISTENCY_REASONS},
                          'acceleration_from_wheels': 0, 'filter_restarts': 0,
                          **{f'condition_{n}': 0 for n in cond.CONDITION_NAMES.values()},
-                         'fits': 0, 'fits_valid': 0,
+                         'fits': 0, 'fits_valid': 0, 'fits_rejected_signals_disagree': 0,
                          **{f'fits_rejected_{r}': 0 for r in FIT_REJECTIONS},
                          'lateral_outputs': 0, 'lateral_mu_valid': 0, 'low_friction_samples': 0,
-                         'lower_bounds': 0, 'lower_bounds_superseded': 0,
+                         'lower_bounds': 0, 'lower_bounds_superseded': 0, 'bounds_not_sustained': 0,
+                         'bound_runs_cut_by_gap': 0,
                          'fit_samples_curve': 0, 'fit_samples_lateral_gated': 0}
         self.effective_mass = effective_mass_filter(self.vehicle, p, self.counters)   # M = m / g_T on line
         self.last_t: float | None = None
@@ -98,6 +101,7 @@ class VehicleDynamicsEstimator:
         self.fits_computed_when_due = 0            # delayed fits the idle time had not finished
         self.fitted_this_step = False
         self.excitation_ns = (0, 0)           # span of the data behind the last valid mu
+        self.sample_residual = (NAN, NAN, NAN)    # this sample's torque residual, its noise and systematic std
         self._apply_noise_scales()
 
     def _apply_noise_scales(self) -> None:
@@ -124,13 +128,22 @@ class VehicleDynamicsEstimator:
         counters['samples'] += 1
         self.fitted_this_step = False
         reason, signals = self.validator.check(sample)
+        if reason is None and not self.consistency.wheels(signals[1], signals[4], self.wheel_noise):
+            reason = 'wheel_disagreement'
         if reason is not None:
-            counters['rejected'] += 1
-            counters[_REJECTION_COUNTERS[reason]] += 1
-            counters['condition_invalid_input'] += 1
-            return [self._invalid(_stamp(sample))]
+            return [self._reject(reason, _stamp(sample))]
         counters['accepted'] += 1
         return self._estimate(signals, sample)
+
+    def _reject(self, reason: str, stamp_ns: int) -> dict:
+        """A sample refused (``reason``, a REJECTION_REASONS or CONSISTENCY_REASONS entry): counted,
+        published as invalid input; no sustained utilisation runs through it."""
+        counters = self.counters
+        counters['rejected'] += 1
+        counters[_REJECTION_COUNTERS[reason]] += 1
+        counters['condition_invalid_input'] += 1
+        self.bound.cut()
+        return self._invalid(stamp_ns)
 
     def _estimate(self, signals: tuple, sample: dict) -> list[dict]:
         """One accepted sample; ``signals`` as SignalValidator.check converted them."""
@@ -143,6 +156,9 @@ class VehicleDynamicsEstimator:
                 counters['filter_restarts'] += 1
             self._restart()
             dt = 0.0
+        elif dt > p['can_gap_time'] and self.bound.run:
+            self.bound.cut()            # a CAN gap: no sustained utilisation spans it
+            counters['bound_runs_cut_by_gap'] += 1
         self.last_t = t
         front_sum = wheels[0] + wheels[1]
         rear_sum = wheels[2] + wheels[3]
@@ -189,6 +205,12 @@ class VehicleDynamicsEstimator:
         condition = self.classifier.classify(t, dt, ground_speed, torque, brake, steer,
                                              yaw_rate, lateral_acc if math.isfinite(lateral_acc) else 0.0,
                                              slip, self.front_acc, acc)
+        checked = condition == cond.TRACTION or (condition == cond.CORNERING and torque > p['free_rolling_torque'])
+        if checked and not self._torque_agrees(torque, r_front, load_front, acc, acc_sensor, ground_speed):
+            return [self._reject('torque_acceleration', stamp_ns)]
+        consistency = self.consistency
+        self.sample_residual = ((consistency.last_residual, consistency.last_noise, consistency.last_systematic)
+                                if checked else (NAN, NAN, NAN))
         counters[_CONDITION_COUNTERS[condition]] += 1
         torque_model_std = math.hypot(p['torque_noise_relative'] * torque, p['torque_noise_absolute'])   # configured
         self._monitor_noise(dt, condition, braking, wheels, torque, torque_model_std, acc_sensor)
@@ -227,12 +249,14 @@ class VehicleDynamicsEstimator:
         self._learn_mass(t, condition, torque, torque_model_std, r_front, acc_sensor, ground_speed)   # after: F_norm used M so far
         excitation_start_ns, excitation_end_ns = self.excitation_ns if mu_valid else (0, 0)
         self._route_bound(self._episode_bound(t, dt, stamp_ns, condition, torque, force, lateral_acc,
-                                              load_front, force_noise))
+                                              load_front, force_noise,
+                                              self.consistency.last_residual if checked else 0.0))
         bound_valid = bool(self.ready_bounds) and not mu_valid
+        bound_variance = NAN
         if bound_valid:
             episode = self.ready_bounds.popleft()
             self.counters['lower_bounds'] += 1
-            lower_bound = episode.bound
+            lower_bound, bound_variance = episode.bound, episode.variance
             excitation_start_ns, excitation_end_ns = episode.start_ns, episode.end_ns
 
         nominal = self.lateral.nominal_yaw_rate(ground_speed, steer) if moving else NAN
@@ -244,6 +268,7 @@ class VehicleDynamicsEstimator:
             'driving_condition': condition,
             'utilization': abs(force) / self.mu if self.mu == self.mu else NAN,
             'mu_lower_bound': lower_bound, 'mu_lower_bound_valid': bound_valid,
+            'mu_lower_bound_variance': bound_variance,
             'low_friction_detected': low_friction,
             'ground_speed': ground_speed, 'longitudinal_acceleration_used': acc,
             'front_axle_load': load_front, 'longitudinal_force': torque / r_front,
@@ -324,7 +349,8 @@ class VehicleDynamicsEstimator:
         mu_valid = self.pending is not None and self.pending.due(stamp_ns) and self._apply_fit()
         if lateral_share == lateral_share and slip == slip and speed >= p['fit_min_speed']:
             window.append(((slip + 1.0) / self.ratio.rho, force, slip_noise, force_noise, stamp_ns,
-                           self.effective_mass.mass, lateral_share, condition == cond.CORNERING))
+                           self.effective_mass.mass, lateral_share, condition == cond.CORNERING,
+                           *self.sample_residual))
             if abs(force) > self.window_peak:
                 self.window_peak = abs(force)
             if abs(force) >= p['episode_end_ratio'] * self.window_peak:
@@ -367,8 +393,12 @@ class VehicleDynamicsEstimator:
         # ratio's variance. So the fit need not wait for the ratio (a waiting window blocked every
         # later episode and was fitted after the fusion's attribution horizon); it is only wider.
         offset_std = math.hypot(p['slip_offset_prior_std'], math.sqrt(self.ratio.P) / self.ratio.rho)
-        speed_ratio, force, slip_noise, force_noise, stamps, mass, lateral, curve = (
+        speed_ratio, force, slip_noise, force_noise, stamps, mass, lateral, curve, residual, noise, systematic = (
             np.array(c) for c in zip(*self.window))
+        if not self.consistency.window_agrees(residual, noise, systematic):
+            self.counters['fits_rejected_signals_disagree'] += 1     # an offset on the torque or the acceleration
+            self._clear_window()
+            return
         slip = self.ratio.rho * speed_ratio - 1.0
         # combined slip: only samples whose lateral share the friction circle explains (combined_slip.py)
         kept = lateral_gate(force, lateral, p['combined_slip_lateral_share_max'])
@@ -437,8 +467,21 @@ class VehicleDynamicsEstimator:
         self.window.clear()
         self.window_peak = 0.0
 
+    def _torque_agrees(self, torque: float, r_front: float, load_front: float, acc: float, acc_sensor: float,
+                       speed: float) -> bool:
+        """The driveshaft force against the motion it should cause (consistency.py), with the
+        effective-mass filter's M, F_0 and D; the accelerometer's noise, or the wheel-derived
+        acceleration's (its Kalman variance), in the allowance."""
+        em = self.effective_mass
+        mass, rolling, drag = em.mass, em.rolling_force, em.drag
+        acc_variance = self.acceleration_variance if math.isfinite(acc_sensor) else self.speed_filter.p11
+        torque_std = math.hypot(self.torque_relative * torque, self.torque_absolute) / r_front
+        force_std = math.sqrt(torque_std * torque_std + mass * mass * acc_variance)
+        return self.consistency.torque(torque / r_front, mass * acc + rolling + drag * speed * speed,
+                                       load_front, force_std, em.std * abs(acc))
+
     def _episode_bound(self, t: float, dt: float, stamp_ns: int, condition: int, torque: float, force: float,
-                       lateral_acc: float, load_front: float, force_noise: float):
+                       lateral_acc: float, load_front: float, force_noise: float, residual: float):
         """Feed the episode tracker (lower_bound.py) with the filtered utilisation of usable samples
         (traction, and cornering under engine torque: not wheel spin or a torque transient, whose
         driveshaft torque also accelerates the wheels); return the episode that ended, if one did."""
@@ -457,10 +500,12 @@ class VehicleDynamicsEstimator:
             else:
                 self.bound_f += beta * (utilisation - self.bound_f)
             std = math.hypot(force_noise, self.lateral_noise) * math.sqrt(beta / (2.0 - beta))
-            self.bound.add(t, stamp_ns, self.bound_f, std)
+            self.bound.add(t, stamp_ns, self.bound_f, std, residual)
         else:
             self.bound_f = NAN
-        return self.bound.poll(t)
+        episode = self.bound.poll(t)
+        self.counters['bounds_not_sustained'] = self.bound.not_sustained
+        return episode
 
     def _route_bound(self, episode) -> None:
         """An ended episode's bound is superseded by a valid mu fitted from a window that closed
@@ -521,7 +566,7 @@ class VehicleDynamicsEstimator:
             'mu_valid': False, 'mu': self.mu, 'mu_variance': self.mu_variance,
             'excitation_start_ns': 0, 'excitation_end_ns': 0,
             'driving_condition': cond.INVALID_INPUT, 'utilization': NAN, 'mu_lower_bound': NAN,
-            'mu_lower_bound_valid': False,
+            'mu_lower_bound_valid': False, 'mu_lower_bound_variance': NAN,
             'low_friction_detected': False, 'ground_speed': NAN, 'longitudinal_acceleration_used': NAN,
             'front_axle_load': NAN, 'longitudinal_force': NAN,
             'rolling_radius_ratio': self.ratio.rho, 'rolling_radius_ratio_variance': self.ratio.P,

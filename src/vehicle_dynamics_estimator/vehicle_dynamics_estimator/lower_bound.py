@@ -8,66 +8,117 @@ f_x is the filtered F_norm of eq. 2; f_y the front axle's lateral share m a_y l_
 
 An episode starts at the first usable sample whose utilisation reaches ``bound_force_min``; it
 is over when for ``episode_gap`` seconds no usable sample came within ``episode_end_ratio`` of its
-peak. Its bound is the peak utilisation less its noise margin,
+highest utilisation. Its bound is the utilisation the tyre *sustained*, not one sample's peak: the
+highest level the filtered utilisation stayed at or above for ``bound_hold_time`` seconds of
+consecutive samples that passed the consistency checks (consistency.py) with no CAN gap among
+them (a sliding minimum over the hold time, maximised over the episode), less its noise margin,
 
-    u_lower = u_peak (1 - force_scale_error_relative) - bound_noise_sigmas * sigma_u,
+    u_lower = (u_held - max(r_mean, 0)) (1 - force_scale_error_relative) - bound_noise_sigmas * sigma_u,
 
-where ``force_scale_error_relative`` covers the multiplicative errors of F_norm (torque map, mass,
-rolling radius) and sigma_u the white noise left in the filtered utilisation at the peak. Its span
-is the filter's memory before the peak (3 time constants): the road the bound belongs to.
+where r_mean is the mean torque-acceleration residual of the run (consistency.py: a torque that
+reads more than the motion explains is not believed), ``force_scale_error_relative`` covers the multiplicative errors of F_norm (torque map, mass,
+rolling radius) and sigma_u the white noise left in the filtered utilisation. A spike, however
+high, lasts one sample and moves a sliding minimum not at all; a sample that fails a check or a
+CAN gap ends the run of consecutive samples (:meth:`ExcitationBound.cut`), so no sustained level
+spans one. The bound's variance is sigma_u^2 plus the mean square of the torque-acceleration
+residuals over the run (how well the signals agreed while it was sustained). Its span is the hold
+time and the filter's memory (3 time constants) before the end of the held stretch: the road the
+bound belongs to. An episode that never sustained a level gives no bound.
 """
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 
 @dataclass
 class EpisodeBound:
     bound: float            # mu_max >= bound
-    peak: float             # highest utilisation reached (before the margin)
-    start_ns: int           # span of the data behind the peak
+    peak: float             # highest sustained utilisation (before the margin)
+    start_ns: int           # span of the data behind the sustained level
     end_ns: int
     episode_start_t: float  # [s] when the episode began (a valid mu fitted after it supersedes it)
+    variance: float = 0.0   # of the bound: noise and the checks' residuals
 
 
 class ExcitationBound:
-    """Tracks the current excitation episode's peak utilisation; :meth:`poll` closes it."""
+    """Tracks the current excitation episode's sustained utilisation; :meth:`poll` closes it."""
 
     def __init__(self, p: dict):
         self.p = p
         self.bound_force_min = p['bound_force_min']      # taken once: add and poll run per sample
         self.episode_end_ratio = p['episode_end_ratio']
         self.episode_gap = p['episode_gap']
+        self.hold = p['bound_hold_time']
+        self.not_sustained = 0          # episodes that ended without a sustained level
         self.reset()
 
     def reset(self) -> None:
-        self.peak = 0.0
+        self.active = False
+        self.top = 0.0                  # highest filtered utilisation (the end rule's reference)
+        self.peak = 0.0                 # highest sustained level
         self.peak_std = 0.0
+        self.peak_residual_variance = 0.0
+        self.peak_residual_mean = 0.0
         self.peak_ns = 0
         self.start_t = math.nan
         self.last_excited_t = -math.inf
+        self.cut()
 
-    def add(self, t: float, stamp_ns: int, utilisation: float, std: float) -> None:
-        """One usable sample's filtered utilisation and the std of its white noise."""
-        if not math.isfinite(utilisation) or (utilisation < self.bound_force_min and self.peak <= 0.0):
+    def cut(self) -> None:
+        """The run of consecutive checked samples ends (a rejected sample, a CAN gap)."""
+        self.run: deque = deque()       # (t, utilisation): increasing utilisations, the sliding minimum's
+        self.run_start_t = math.nan
+        self.residual_sum = 0.0          # of torque-acceleration residuals over the run
+        self.residual_square_sum = 0.0
+        self.residual_count = 0
+
+    def add(self, t: float, stamp_ns: int, utilisation: float, std: float, residual: float = 0.0) -> None:
+        """One usable, checked sample's filtered utilisation, the std of its white noise and its
+        torque-acceleration residual (utilisation units; 0 where unchecked)."""
+        if not math.isfinite(utilisation):
             return
-        if self.peak <= 0.0:
+        run = self.run
+        if not run and self.run_start_t != self.run_start_t:
+            self.run_start_t = t
+        while run and run[-1][1] >= utilisation:
+            run.pop()
+        run.append((t, utilisation))
+        while run[0][0] < t - self.hold:
+            run.popleft()
+        self.residual_sum += residual
+        self.residual_square_sum += residual * residual
+        self.residual_count += 1
+        if not self.active:
+            if utilisation < self.bound_force_min:
+                return
+            self.active = True
             self.start_t = t
-        if utilisation > self.peak:
-            self.peak, self.peak_std, self.peak_ns = utilisation, std, int(stamp_ns)
-        if utilisation >= self.episode_end_ratio * self.peak:
+        if t - self.run_start_t >= self.hold and run[0][1] > self.peak:
+            self.peak, self.peak_std, self.peak_ns = run[0][1], std, int(stamp_ns)
+            self.peak_residual_mean = self.residual_sum / self.residual_count
+            self.peak_residual_variance = self.residual_square_sum / self.residual_count
+        if utilisation > self.top:
+            self.top = utilisation
+        if utilisation >= self.episode_end_ratio * self.top:
             self.last_excited_t = t
 
     def poll(self, t: float) -> EpisodeBound | None:
         """The bound of the episode that ended by ``t`` (once), else None."""
-        if self.peak <= 0.0 or t - self.last_excited_t <= self.episode_gap:
+        if not self.active or t - self.last_excited_t <= self.episode_gap:
+            return None
+        if self.peak <= 0.0:
+            self.not_sustained += 1
+            self.reset()
             return None
         p = self.p
-        bound = (self.peak * (1.0 - p['force_scale_error_relative'])
+        # a torque reading above what the motion explains (positive mean residual) is not trusted
+        sustained = self.peak - max(self.peak_residual_mean, 0.0)
+        bound = (sustained * (1.0 - p['force_scale_error_relative'])
                  - p['bound_noise_sigmas'] * self.peak_std)
-        memory_ns = int(3.0 * p['force_filter_time'] * 1e9)
+        memory_ns = int((3.0 * p['force_filter_time'] + self.hold) * 1e9)
         out = EpisodeBound(max(bound, 0.0), self.peak, max(self.peak_ns - memory_ns, 1), self.peak_ns,
-                           self.start_t)
+                           self.start_t, self.peak_std ** 2 + self.peak_residual_variance)
         self.reset()
         return out

@@ -123,6 +123,25 @@ PARAMETERS: dict[str, Parameter] = {
     'bound_force_min': Parameter(0.03, '-', 0.0, 2.0, 'utilisation from which a usable sample starts an excitation episode'),
     'bound_noise_sigmas': Parameter(2.0, '-', 0.0, 10.0,
                                     'noise margin of an episode\'s lower bound, in std of the filtered utilisation'),
+    'bound_hold_time': Parameter(0.3, 's', 0.0, 10.0,
+                                 'an episode\'s lower bound is the highest filtered utilisation held this long by '
+                                 'consecutive checked samples (a sliding minimum), not one sample\'s peak'),
+    'can_gap_time': Parameter(0.05, 's', 0.0, 60.0,
+                              'a sample arriving this long after the previous one follows a CAN gap: no sustained '
+                              'utilisation spans it'),
+    'consistency_track_width': Parameter(1.55, 'm', 0.5, 5.0,
+                                         'track width: the left/right wheel-speed difference a yaw rate explains'),
+    'consistency_wheel_relative': Parameter(0.08, '-', 0.0, 1.0,
+                                            'left/right wheel speeds of an axle may differ by this fraction of their '
+                                            'mean beyond what the yaw rate and the noise explain'),
+    'consistency_force_tolerance': Parameter(0.08, '-', 0.0, 2.0,
+                                             'largest residual (T/r - M a_x - F_0 - D v^2) / F_z of a traction sample '
+                                             'beyond its noise: more is a torque or acceleration signal in error'),
+    'consistency_bias_tolerance': Parameter(0.02, '-', 0.0, 2.0,
+                                            'largest mean residual (T/r - M a_x - F_0 - D v^2) / F_z of a fit window '
+                                            'beyond its noise: more is a torque or acceleration offset, the fit refused'),
+    'consistency_sigmas': Parameter(4.0, '-', 0.0, 100.0,
+                                    'noise allowance of the consistency checks, in standard deviations'),
     'lower_bound_window': Parameter(2.0, 's', 0.05, 60.0, 'window of the utilised-friction lower bound'),
     'force_filter_time': Parameter(0.1, 's', 0.0, 5.0, 'low-pass time constant of F_norm for the lower bound'),
     'low_friction_force_max': Parameter(0.4, '-', 0.01, 2.0, 'largest F_norm still counted as moderate force'),

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .can_faults import inject_faults
 from .car import run_car
 from .driver import plan_driver
 from .road_sensor import clutter_box, measure
@@ -43,6 +44,10 @@ class Drive:
     ``true_surface`` (n,) surface id; ``true_wheel_speed`` (n, 4);
     ``traction_control_active``, ``abs_active`` (n,) bool; ``driver_mode`` (n,) (driver.MODE_NAMES).
 
+    CAN faults (``can_faults`` of the scenario, :mod:`.can_faults`): ``chassis_present`` (n,) bool,
+    False where a gap left no frame (the bag has no /vehicle/chassis message there);
+    ``faults``, the list of :class:`~.can_faults.Fault` injected (empty without).
+
     ``radius_ratio``: true static front/rear dynamic-radius ratio (the unknown mismatch).
     ``effective_mass`` (property): vehicle mass x ``car.torque_signal_gain`` [kg].
     Surfaces table: ``surface_names``, ``surface_ids``, ``surface_mu``, ``surface_slip_stiffness``
@@ -72,6 +77,8 @@ class Drive:
     clutter_low: np.ndarray
     clutter_high: np.ndarray
     truth: dict = field(repr=False)   # every true_* array by name, also as attributes
+    chassis_present: np.ndarray | None = None
+    faults: list = field(default_factory=list)
 
     def __getattr__(self, name):
         truth = self.__dict__.get('truth', {})
@@ -106,8 +113,9 @@ def _segment_schedule(scenario: Scenario, rng: np.random.Generator) -> list[tupl
 
 def simulate_drive(scenario: Scenario, seed: int = 0) -> Drive:
     """Simulate ``scenario`` deterministically for ``seed`` (numpy default_rng streams only)."""
-    streams = [np.random.default_rng(s) for s in np.random.SeedSequence(int(seed)).spawn(4)]
-    rng_segments, rng_driver, rng_noise, rng_road = streams
+    # a stream per purpose; the faults' is the fifth child, so drives without faults are unchanged
+    streams = [np.random.default_rng(s) for s in np.random.SeedSequence(int(seed)).spawn(5)]
+    rng_segments, rng_driver, rng_noise, rng_road, rng_faults = streams
     dt = CHASSIS_PERIOD_NS * 1e-9
     segments = _segment_schedule(scenario, rng_segments)
     ends_s = np.cumsum([d for _, d in segments])
@@ -131,6 +139,16 @@ def simulate_drive(scenario: Scenario, seed: int = 0) -> Drive:
     ax = car['acceleration'] + noise.longitudinal_acceleration * normal[:, 6]
     if not noise.longitudinal_acceleration_available:
         ax = np.full(n, np.nan)
+
+    steering = car['steering_angle'] + noise.steering_angle * normal[:, 7]
+    yaw_rate = car['yaw_rate'] + noise.yaw_rate * normal[:, 8]
+    lateral = car['lateral_acceleration'] + noise.lateral_acceleration * normal[:, 9]
+    present = np.ones(n, dtype=bool)
+    signals = {'wheel_speed': wheel_speed, 'driveshaft_torque': measured_torque, 'steering_angle': steering,
+               'yaw_rate': yaw_rate, 'longitudinal_acceleration': ax, 'lateral_acceleration': lateral}
+    faults = inject_faults(scenario.can_faults, signals, present, surface_index,
+                           [s.name for s in scenario.surfaces], car['front_normalized_force'], car['mu'],
+                           dt, rng_faults)
 
     road_rows = np.arange(0, n, ROAD_DECIMATION)
     road = measure(scenario, surface_index[road_rows], ROAD_PERIOD_NS * 1e-9, rng_road)
@@ -159,17 +177,15 @@ def simulate_drive(scenario: Scenario, seed: int = 0) -> Drive:
     return Drive(
         scenario=scenario, seed=int(seed), chassis_stamp_ns=stamps, wheel_speed=wheel_speed,
         driveshaft_torque=measured_torque,
-        steering_angle=car['steering_angle'] + noise.steering_angle * normal[:, 7],
-        yaw_rate=car['yaw_rate'] + noise.yaw_rate * normal[:, 8],
-        longitudinal_acceleration=ax,
-        lateral_acceleration=car['lateral_acceleration'] + noise.lateral_acceleration * normal[:, 9],
+        steering_angle=steering, yaw_rate=yaw_rate, longitudinal_acceleration=ax,
+        lateral_acceleration=lateral,
         brake_active=car['brake_active'], road_stamp_ns=stamps[road_rows], road_values=road.values,
         truth_road_type=ids[surface_index[road_rows]], truth_mu=mus[surface_index[road_rows]],
         truth_clutter=road.clutter, truth_region_mean=road.region_mean,
         radius_ratio=1.0 + scenario.car.radius_mismatch,
         surface_names=[s.name for s in scenario.surfaces], surface_ids=ids, surface_mu=mus,
         surface_slip_stiffness=np.array([s.slip_stiffness for s in scenario.surfaces]),
-        clutter_low=low, clutter_high=high, truth=truth)
+        clutter_low=low, clutter_high=high, truth=truth, chassis_present=present, faults=faults)
 
 
 def chassis_fields(drive: Drive, k: int) -> dict:
@@ -185,12 +201,16 @@ def write_bag(drive: Drive, path: str | os.PathLike, storage: str = 'mcap') -> d
     """Write /vehicle/chassis, /road/surface, /ground_truth/road; returns message counts.
 
     Messages are in stamp order, log time = header stamp; at equal stamps chassis comes first.
+    A CAN gap (``chassis_present`` False) leaves out its chassis messages.
     """
+    present = drive.chassis_present if drive.chassis_present is not None else np.ones(
+        drive.chassis_stamp_ns.size, dtype=bool)
     from friction_io.bag import BagWriter
     road_at = {int(s): j for j, s in enumerate(drive.road_stamp_ns)}
     with BagWriter(path, storage=storage) as writer:
-        for k, stamp in enumerate(drive.chassis_stamp_ns.tolist()):
-            writer.write('/vehicle/chassis', chassis_fields(drive, k), stamp)
+        for k, (stamp, here) in enumerate(zip(drive.chassis_stamp_ns.tolist(), present.tolist())):
+            if here:
+                writer.write('/vehicle/chassis', chassis_fields(drive, k), stamp)
             j = road_at.get(stamp)
             if j is not None:
                 writer.write('/road/surface', {'values': drive.road_values[j]}, stamp)

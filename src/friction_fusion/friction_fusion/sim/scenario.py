@@ -18,6 +18,7 @@ import yaml
 from friction_io.cli import UserError
 from vehicle_dynamics_estimator.vehicle import VehicleParameters
 
+from .can_faults import parse_faults
 from .tyre import MAGIC_FORMULA, TYRE_MODELS, TyreModel
 
 SCENARIO_DIR = Path(__file__).resolve().parent / 'scenarios'
@@ -135,6 +136,7 @@ class Scenario:
     noise: NoiseParameters
     road_sensor: RoadSensorParameters
     config: dict              # the merged configuration as loaded (for provenance)
+    can_faults: tuple = ()    # of can_faults.FaultSpec: CAN faults injected into the chassis signals
 
     @property
     def dimension(self) -> int:
@@ -201,8 +203,9 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
 
 def _build(name: str, source: str, config: dict) -> Scenario:
     check = _Checker(source)
-    known = {'description', 'vehicle', 'car', 'surfaces', 'segments', 'driver', 'noise', 'road_sensor'}
-    check.keys(config, known, '')
+    known = {'description', 'vehicle', 'car', 'surfaces', 'segments', 'driver', 'noise', 'road_sensor',
+             'can_faults'}
+    check.keys(config, known, '', required=known - {'can_faults'})
     try:
         vehicle = VehicleParameters(**check.mapping(config['vehicle'], 'vehicle'))
         vehicle.validate()
@@ -228,10 +231,11 @@ def _build(name: str, source: str, config: dict) -> Scenario:
         raise ScenarioError(f'scenario {source}: road_sensor.clutter_rate must be below 1')
     surfaces = _surfaces(check, config['surfaces'])
     segments, random_segments = _segments(check, config['segments'], {s.name for s in surfaces})
+    faults = parse_faults(check, config.get('can_faults'), {s.name for s in surfaces})
     return Scenario(name=name, description=str(config.get('description') or ''), source=source,
                     vehicle=vehicle, car=car, surfaces=surfaces, segments=segments,
                     random_segments=random_segments, driver=driver, noise=noise,
-                    road_sensor=sensor, config=config)
+                    road_sensor=sensor, config=config, can_faults=faults)
 
 
 def _surfaces(check: '_Checker', table) -> tuple:
