@@ -52,7 +52,7 @@ def _bags(tmp_path):
                     front_axle_load=9000.0, longitudinal_force=2700.0, rolling_radius_ratio=1.0,
                     rolling_radius_ratio_variance=0.0, slip_offset=0.0, yaw_rate_nominal=0.0, yaw_rate_error=0.0,
                     excitation_start_ns=0, excitation_end_ns=0, mu_lower_bound_valid=False,
-                    effective_mass=1500.0, effective_mass_std=15.0)
+                    effective_mass=1500.0, effective_mass_std=15.0, mu_lower_bound_variance=math.nan)
         # valid mu at 25 ms (dry: truth 1.25) -> 1.30, at 425 ms (wet) -> 1.0 (overestimate 0.25), one invalid
         w.write('/friction/tyre', {**tyre, 'mu_valid': True, 'mu': 1.30}, T0 + 25_000_000)
         w.write('/friction/tyre', {**tyre, 'mu_valid': False, 'mu': math.nan}, T0 + 30_000_000)

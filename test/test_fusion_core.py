@@ -12,7 +12,11 @@ from friction_fusion.fusion.mixture import (censored_mixture_quantile, mixture_c
 
 MS = 1_000_000
 # no innovation gate: the random drives below jump mu across 0.1-1.2 to test the filter itself
-PARAMS = FusionParameters(process_noise=(1e-3, 2e-3, 3e-3, 4e-3), innovation_gate=0.0)
+# evidence that cannot be wrong (no outlier, no changed surface, certain bounds): the plain Kalman
+# filter and hard floors the references here compute; the robust update has tests of its own
+# (test_evidence.py)
+EXACT = dict(mu_outlier_probability=0.0, surface_change_probability=0.0, bound_outlier_probability=0.0)
+PARAMS = FusionParameters(**EXACT, process_noise=(1e-3, 2e-3, 3e-3, 4e-3), innovation_gate=0.0)
 # the hand-computed Kalman figures below start from one prior variance for every type (the
 # defaults scale the prior std with mu, config/fusion.yaml); the filter's arithmetic is the same
 FLAT_PRIOR = (0.1,) * 4
@@ -193,7 +197,7 @@ def test_attribution_by_span_and_gate_match_a_per_particle_loop(horizon, gate):
     gate equal a plain loop over each particle's own list of road types; horizon 0 = stamp rule."""
     rng = np.random.default_rng(12)
     steps, tyres = random_drive(rng, 200, 20, resample=True, spans=True)
-    params = FusionParameters(process_noise=(1e-3, 2e-3, 3e-3, 4e-3), attribution_horizon=horizon,
+    params = FusionParameters(**EXACT, process_noise=(1e-3, 2e-3, 3e-3, 4e-3), attribution_horizon=horizon,
                               innovation_gate=gate)
     pipeline = FusionPipeline(params)
     estimates = run_in_stamp_order(pipeline, steps, tyres)
@@ -231,7 +235,7 @@ def three_particle_drive():
 
 
 def test_mu_goes_to_the_road_type_of_its_excitation_span():
-    params = FusionParameters(prior_mu_variance=FLAT_PRIOR, process_noise=(0.0,) * 4, innovation_gate=0.0)
+    params = FusionParameters(**EXACT, prior_mu_variance=FLAT_PRIOR, process_noise=(0.0,) * 4, innovation_gate=0.0)
     pipeline = FusionPipeline(params)
     tyres = [tyre(10 * MS * j) for j in range(200)]
     tyres += [tyre(1200 * MS, 0.9, 0.01, True, (200 * MS, 700 * MS)),    # across dry -> wet (step 10)
@@ -279,7 +283,7 @@ def test_mixed_span_update_has_the_moments_of_its_model_and_is_kalman_for_one_ty
     shares = np.array([[0.25, 0.7, 0.05, 0.0]])
     y, r = 0.66, 0.003
     m, P = m0.copy(), P0.copy()
-    columns, gated = kalman.update_mixed_span(m, P, shares, y, r)
+    columns, gated, _, _ = kalman.update_mixed_span(m, P, shares, y, r)
     assert columns.tolist() == [1] and gated == 0
     rng = np.random.default_rng(3)
     n = 2_000_000
@@ -323,7 +327,7 @@ def test_span_shares_are_the_time_on_each_type():
 
 
 def test_spans_before_the_history_or_the_horizon_are_dropped():
-    params = FusionParameters(prior_mu_variance=FLAT_PRIOR, process_noise=(0.0,) * 4, attribution_horizon=1.0)
+    params = FusionParameters(**EXACT, prior_mu_variance=FLAT_PRIOR, process_noise=(0.0,) * 4, attribution_horizon=1.0)
     pipeline = FusionPipeline(params)
     steps = [particle_set(100 * MS + 50 * MS * k, k, [2]) for k in range(60)]
     tyres = [tyre(10 * MS * j) for j in range(320)]
@@ -338,7 +342,7 @@ def test_spans_before_the_history_or_the_horizon_are_dropped():
 
 
 def test_the_history_grows_to_the_horizon_and_survives_a_resync():
-    params = FusionParameters(prior_mu_variance=FLAT_PRIOR, process_noise=(0.0,) * 4)                # 20 s horizon
+    params = FusionParameters(**EXACT, prior_mu_variance=FLAT_PRIOR, process_noise=(0.0,) * 4)                # 20 s horizon
     pipeline = FusionPipeline(params)
     steps = [particle_set(50 * MS * k, k, [1 if k < 100 else 4]) for k in range(500)]   # ice from 5 s
     tyres = [tyre(10 * MS * j) for j in range(2500)]
@@ -356,7 +360,7 @@ def test_the_history_grows_to_the_horizon_and_survives_a_resync():
 
 def test_innovation_gate_stops_an_outlier_but_not_the_first_measurement():
     def final_dry(gate, values):
-        pipeline = FusionPipeline(FusionParameters(prior_mu_variance=FLAT_PRIOR, process_noise=(0.0,) * 4, innovation_gate=gate))
+        pipeline = FusionPipeline(FusionParameters(**EXACT, prior_mu_variance=FLAT_PRIOR, process_noise=(0.0,) * 4, innovation_gate=gate))
         steps = [particle_set(50 * MS * k, k, [1]) for k in range(10)]
         tyres = [tyre(10 * MS * j) for j in range(50)]
         tyres += [tyre((100 + 50 * i) * MS, value, 0.001, True) for i, value in enumerate(values)]
@@ -420,7 +424,7 @@ def test_estimate_fields_and_quantiles_are_consistent():
 
 
 def test_zero_order_hold_and_clutter_keep_the_last_road_type():
-    params = FusionParameters(prior_mu_variance=FLAT_PRIOR, process_noise=(0.0,) * 4)
+    params = FusionParameters(**EXACT, prior_mu_variance=FLAT_PRIOR, process_noise=(0.0,) * 4)
     pipeline = FusionPipeline(params)
     # before any road step: dropped
     assert pipeline.add_tyre(tyre(0, 0.5, 0.01, True)) == []
@@ -443,7 +447,7 @@ def test_zero_order_hold_and_clutter_keep_the_last_road_type():
 
 def test_road_sensor_delay_shifts_the_association():
     def final_wet_and_ice(delay):
-        pipeline = FusionPipeline(FusionParameters(prior_mu_variance=FLAT_PRIOR, road_sensor_delay=delay, process_noise=(0.0,) * 4))
+        pipeline = FusionPipeline(FusionParameters(**EXACT, prior_mu_variance=FLAT_PRIOR, road_sensor_delay=delay, process_noise=(0.0,) * 4))
         steps = [particle_set(0, 0, [2]), particle_set(50 * MS, 1, [4]), particle_set(100 * MS, 2, [4])]
         tyres = [tyre(10 * MS * j) for j in range(20)] + [tyre(60 * MS, 0.3, 0.01, True)]
         run_in_stamp_order(pipeline, steps, tyres)
@@ -615,7 +619,7 @@ def test_a_road_only_clutter_explains_becomes_unknown_and_teaches_no_type():
     particle 1 sees wet throughout. After unknown_road_after (1 s) of clutter particle 0's road is
     unknown: as best particle it reports road_type 0 with the most conservative type's figures,
     and a valid μ excited on that road goes to no type of particle 0 (particle 1 takes it)."""
-    params = FusionParameters(prior_mu_variance=FLAT_PRIOR, process_noise=(0.0,) * 4)
+    params = FusionParameters(**EXACT, prior_mu_variance=FLAT_PRIOR, process_noise=(0.0,) * 4)
     assert params.unknown_road_after == 1.0
     pipeline = FusionPipeline(params)
     steps, tyres = [], []
@@ -651,14 +655,14 @@ def test_a_road_only_clutter_explains_becomes_unknown_and_teaches_no_type():
     for value in (0.40, 0.35):                                       # particle 1: wet took both
         wet, P = wet + P / (P + 0.01) * (value - wet), P * 0.01 / (P + 0.01)
     assert m[1, 1] == pytest.approx(wet, abs=1e-12)
-    off = FusionPipeline(FusionParameters(prior_mu_variance=FLAT_PRIOR, process_noise=(0.0,) * 4, unknown_road_after=0.0))
+    off = FusionPipeline(FusionParameters(**EXACT, prior_mu_variance=FLAT_PRIOR, process_noise=(0.0,) * 4, unknown_road_after=0.0))
     assert all(e['road_type'] == 2 for e in run_in_stamp_order(off, steps, tyres))
 
 
 def test_unknown_road_with_a_sensor_delay_and_without_spans():
     """road_sensor_delay 2 s, no history (attribution at the message stamp): a μ goes to the road
     type of the latest step, the same one the estimate reports, isolated clutter included."""
-    params = FusionParameters(prior_mu_variance=FLAT_PRIOR, process_noise=(0.0,) * 4, road_sensor_delay=2.0, attribution_horizon=0.0)
+    params = FusionParameters(**EXACT, prior_mu_variance=FLAT_PRIOR, process_noise=(0.0,) * 4, road_sensor_delay=2.0, attribution_horizon=0.0)
     pipeline = FusionPipeline(params)
     steps = [particle_set(50 * MS * k, k, [0 if k == 20 else 3]) for k in range(60)]
     tyres = [tyre(10 * MS * j) for j in range(300)]
@@ -697,7 +701,7 @@ def test_truncated_mixture_quantile_and_moments_equal_numerical_integration():
 def test_road_type_is_the_marginal_argmax_not_the_best_particle(form):
     """One heavy particle on ice, many light ones on wet (together 0.7): the road is wet, and its
     mu mixes the wet particles' own wet filters with the ice particle's ice filter."""
-    pipeline = FusionPipeline(FusionParameters(prior_mu_variance=FLAT_PRIOR, lower_quantile=form))
+    pipeline = FusionPipeline(FusionParameters(**EXACT, prior_mu_variance=FLAT_PRIOR, lower_quantile=form))
     weights = np.array([0.3] + [0.1] * 7)
     pipeline.add_particles(particle_set(0, 0, [4] + [2] * 7, weights=weights))
     (estimate,) = pipeline.flush()
@@ -733,7 +737,7 @@ def test_a_lower_bound_message_is_fused_for_the_type_under_the_car():
     """An episode's bound (mu_valid false, mu_lower_bound_valid true) truncates, in every particle,
     the type it holds over the span; NaN or missing bounds are no information; the same bound again
     changes nothing (the truncated Gaussian already stands for it)."""
-    pipeline = FusionPipeline(FusionParameters(prior_mu_variance=FLAT_PRIOR))
+    pipeline = FusionPipeline(FusionParameters(**EXACT, prior_mu_variance=FLAT_PRIOR))
     pipeline.add_particles(particle_set(10 * MS, 0, [1, 1, 2]))
     pipeline.add_tyre(tyre(10 * MS))
     bound = {**tyre(20 * MS, span=(10 * MS, 15 * MS)), 'mu_lower_bound': 1.1, 'mu_lower_bound_valid': True}
@@ -788,7 +792,7 @@ def test_estimate_from_component_labels_equals_the_dense_mixtures(form):
     for t in tyres:
         if not t['mu_valid'] and rng.random() < 0.2:
             t.update(mu_lower_bound_valid=True, mu_lower_bound=rng.uniform(0.05, 1.0))
-    params = FusionParameters(process_noise=(1e-3, 2e-3, 3e-3, 4e-3), attribution_horizon=5.0,
+    params = FusionParameters(**EXACT, process_noise=(1e-3, 2e-3, 3e-3, 4e-3), attribution_horizon=5.0,
                               innovation_gate=3.0, lower_quantile=form)
     quantile_of = QUANTILE[form]
     pipeline = FusionPipeline(params)
@@ -850,7 +854,7 @@ def test_estimate_from_a_kept_component_partition_equals_the_dense_mixtures(form
         t['mu_valid'] = bool(rng.random() < 0.04)
         if not t['mu_valid'] and rng.random() < 0.02:
             t.update(mu_lower_bound_valid=True, mu_lower_bound=rng.uniform(0.05, 1.0))
-    params = FusionParameters(process_noise=(1e-3, 2e-3, 3e-3, 4e-3), attribution_horizon=5.0,
+    params = FusionParameters(**EXACT, process_noise=(1e-3, 2e-3, 3e-3, 4e-3), attribution_horizon=5.0,
                               lower_quantile=form)
     quantile_of = QUANTILE[form]
     pipeline = FusionPipeline(params)

@@ -48,7 +48,7 @@ def tyre_fields(stamp_ns, rng):
             'longitudinal_acceleration_used': 0.0, 'front_axle_load': 8000.0, 'longitudinal_force': 0.0,
             'rolling_radius_ratio': 1.0, 'rolling_radius_ratio_variance': 0.0, 'slip_offset': 0.0,
             'yaw_rate_nominal': 0.0, 'yaw_rate_error': 0.0, 'excitation_start_ns': 0, 'excitation_end_ns': 0,
-            'mu_lower_bound_valid': False,
+            'mu_lower_bound_valid': False, 'mu_lower_bound_variance': float('nan'),
             'effective_mass': 1500.0, 'effective_mass_std': 150.0}
 
 

@@ -170,12 +170,15 @@ def test_command_line_summary_and_user_errors(tmp_path):
 def test_paper_experiment_simulated_mu_measurements(paper_run):
     """The paper's own Fig. 7-8 set-up: the classifier's particles over the paper-like drive, and mu
     measurements simulated from each surface's fixed value (one per road step, std 0.05) instead
-    of the vehicle dynamics. Checks the fusion alone, whatever the estimator excites."""
+    of the vehicle dynamics. Checks the fusion alone, whatever the estimator excites, as the paper
+    has it: every mu a measurement of its type (no outlier or changed-surface hypothesis: a
+    measurement per road step from whatever type the classifier says is the paper's experiment,
+    not a drive; test_evidence.py tests the robust update)."""
     from friction_fusion.fusion import FusionParameters, FusionPipeline
     _, topics = paper_run
     truth, steps = topics['/ground_truth/road'], topics['/road/particles']
     rng = np.random.default_rng(8)
-    pipeline = FusionPipeline(FusionParameters())
+    pipeline = FusionPipeline(FusionParameters(mu_outlier_probability=0.0, surface_change_probability=0.0))
     estimates = []
     for step, true in zip(steps, truth):
         estimates += pipeline.add_particles(step)

@@ -25,7 +25,9 @@ def _wet_with_one_bound(form, bound):
     from friction_fusion.fusion import FusionParameters
     bound_at_1s = {'mu_lower_bound_valid': True, 'mu_lower_bound': bound,
                    'excitation_start_ns': 700 * MS, 'excitation_end_ns': 1000 * MS}
-    return one_type_drive(FusionParameters(lower_quantile=form), 2, 2.0, {100: bound_at_1s})
+    # a bound that cannot be wrong: the two quantile forms of a hard floor (soft bounds: test_evidence.py)
+    return one_type_drive(FusionParameters(lower_quantile=form, bound_outlier_probability=0.0), 2, 2.0,
+                          {100: bound_at_1s})
 
 
 def test_a_bound_near_a_truth_in_the_priors_tail_does_not_lift_the_quantile_above_it():

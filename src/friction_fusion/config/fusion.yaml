@@ -34,11 +34,17 @@ fusion_node:
     # its estimate (stops single cross-surface outliers; can lock in a wrong first value, and
     # measured no benefit with the attribution above). 0: off.
     innovation_gate: 0.0
-    # A valid mu this many of its own standard deviations below the floor (highest lower bound) of
-    # the road type it updates drops that floor in the particle: the two cannot both hold for one
-    # surface, and the valid mu identifies mu where the bound only shows it was exceeded
-    # (README, "A bound a valid mu contradicts"). 0: a floor is never dropped.
-    bound_conflict_sigma: 3.0
+    # Evidence that may be wrong (docs/evidence.md). A lower bound is wrong with this probability
+    # (soft censored likelihood): measured as the share of bounds above the truth on seeded CAN-fault
+    # drives (tools/bench/evidence_faults.py), rounded up to a 95 % upper confidence limit.
+    bound_outlier_probability: 0.02
+    bound_variance_default: 0.0004   # [-^2] for a bound message without mu_lower_bound_variance
+    # A valid mu is explained as this type's mu, as a wrong fit (uniform on [0, mu_outlier_range]) or
+    # as a changed surface (the type's mu with surface_change_variance added), weighted by evidence.
+    mu_outlier_probability: 0.02
+    mu_outlier_range: 2.0
+    surface_change_probability: 0.01
+    surface_change_variance: 0.09    # [-^2]
     # A particle that has associated every road measurement with clutter for this long holds an
     # unknown road (no trained type explains it): valid mu are not attributed to any type for it,
     # and while it is the best particle the estimate is the type with the lowest lower quantile,

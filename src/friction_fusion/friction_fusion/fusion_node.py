@@ -220,6 +220,9 @@ class FusionNode(Node):
         elif silent:
             status.level = DiagnosticStatus.WARN
             status.message = f'input silent > {SILENT_AFTER_S:.0f} s: {", ".join(silent)}'
+        elif counters['types_in_conflict']:
+            status.level = DiagnosticStatus.WARN
+            status.message = f'valid mu in conflict with road type(s) {counters["types_in_conflict"]}'
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()

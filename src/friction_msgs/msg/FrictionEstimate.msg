@@ -13,3 +13,4 @@ float64[] type_mu_lower_quantile
 string[] type_names             # names of the road types, type 1 first
 uint32 mu_measurements_fused    # valid vehicle-dynamics mu measurements fused since start
 bool synchronized               # false while re-synchronising with the classifier
+bool evidence_conflict          # the road type under the car: its last valid mu contradicted it (a changed surface or a wrong fit), held until a later one agrees

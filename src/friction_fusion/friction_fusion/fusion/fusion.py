@@ -16,9 +16,10 @@ import numpy as np
 from . import kalman
 from .alignment import StampAligner
 from .components import ComponentLabels
+from .evidence import robust_mu_update, soft_bound_update
 from .history import RoadTypeHistory
-from .mixture import (censored_component_quantiles, component_moments, component_quantiles, mixture_moments,
-                      truncated_gaussians)
+from .mixture import (believed_gaussians, believed_mixtures, censored_component_quantiles, component_moments,
+                      component_quantiles, mixture_moments)
 from .params import FusionParameters
 
 NS_PER_S = 1_000_000_000
@@ -62,6 +63,13 @@ class FrictionFusion:
         self.m: np.ndarray | None = None
         self.P: np.ndarray | None = None
         self.floor: np.ndarray | None = None   # (N, T) each Gaussian is truncated at this (0, or a bound)
+        self.belief: np.ndarray | None = None  # (N, T) probability that the floor holds (evidence.py)
+        # (N, T) each cell's changed-surface alternative filter and its weight (0: none; evidence.py)
+        self.alt_m: np.ndarray | None = None
+        self.alt_P: np.ndarray | None = None
+        self.alt_w: np.ndarray | None = None
+        self.conflict: np.ndarray | None = None   # (N, T) bool: the type's last valid mu contradicted it
+        self.mu_log_likelihood: np.ndarray | None = None   # (N,) of the last valid mu under each particle
         # which cells of m, P, floor are copies of each other (resampling): the estimate's components
         self.labels: ComponentLabels | None = None
         # 0..N-1: the particles' row indices, and the ancestors of a step that resamples nothing
@@ -94,8 +102,9 @@ class FrictionFusion:
         self.resyncs = 0
         self.unknown_road_steps = 0    # steps whose most probable road was an unknown one
         self.bounds_fused = 0          # lower bounds mu >= u fused into at least one particle
-        self.floors_dropped = 0        # valid mu that dropped a contradicted floor in at least one particle
-        self.particle_floors_dropped = 0
+        self.mu_conflicts = 0          # valid mu that most of the weight found in conflict with its type
+        self.mu_outliers = 0           # ... explained most probably as a wrong fit
+        self.mu_surface_changes = 0    # ... explained most probably as a changed surface
 
     @property
     def n_particles(self) -> int:
@@ -130,27 +139,59 @@ class FrictionFusion:
                 return self._fuse_over_span(mu, variance, excitation_start_ns, excitation_end_ns)
             columns, no_type = self._attributed_columns(0, 0)
             self._mark_measured(columns)
+            prior_m, prior_P = self.m.copy(), self.P.copy()
             updated, gated = kalman.update(self.m, self.P, columns, float(mu), float(variance),
                                            self.params.innovation_gate, updated_columns=columns)
-            self._drop_conflicting_floors(columns, mu, variance)
+            rows = np.flatnonzero(columns >= 0)
+            cols = columns[rows]
+            self._robust(rows, cols, prior_m, prior_P, prior_m[rows, cols], prior_P[rows, cols] + variance,
+                         mu, variance)
         return self._count_fused(updated, gated, no_type)
 
-    def _drop_conflicting_floors(self, columns: np.ndarray, mu: float, variance: float) -> None:
-        """The floors the valid mu just fused into ``columns`` contradicts (:func:`kalman.drop_conflicting_floors`)."""
-        dropped = kalman.drop_conflicting_floors(self.floor, columns, float(mu), float(variance),
-                                                 self.params.bound_conflict_sigma)
-        self.particle_floors_dropped += dropped
-        self.floors_dropped += int(dropped > 0)
+    def _robust(self, rows, cols, prior_m, prior_P, mean, variance, mu: float, r: float) -> None:
+        """The plain update just applied to cells (rows, cols) becomes the update under the three
+        explanations of a valid mu (:func:`.evidence.robust_mu_update`); conflicts flagged and counted."""
+        self.mu_log_likelihood = np.zeros(self.n_particles)
+        if rows.size == 0:
+            return
+        p = self.params
+        hypotheses = robust_mu_update(self, rows, cols, prior_m[rows, cols], prior_P[rows, cols], mean, variance,
+                                      float(mu), float(r), p.mu_outlier_probability,
+                                      p.surface_change_probability, p.surface_change_variance,
+                                      p.mu_outlier_range)
+        self.mu_log_likelihood[rows] = hypotheses.log_likelihood
+        self.conflict[rows, cols] = hypotheses.same < 0.5
+        # a floor whose belief is gone is no floor (one component fewer to carry)
+        gone = self.belief[rows, cols] < 1e-9
+        if gone.any():
+            self.floor[rows[gone], cols[gone]] = 0.0
+            self.belief[rows[gone], cols[gone]] = 1.0
+        weights = self.weights[rows]
+        total = float(weights.sum())
+        if total > 0.0 and float(weights @ hypotheses.same) < 0.5 * total:
+            self.mu_conflicts += 1
+            if float(weights @ hypotheses.outlier) >= float(weights @ hypotheses.alternative):
+                self.mu_outliers += 1
+            else:
+                self.mu_surface_changes += 1
 
     @contextmanager
     def _relabelling_updates(self):
         """The cells of m, P, floor the block changes get new component labels (:mod:`.components`:
         equal labels must mean equal filters)."""
-        m, P, floor = self.m.copy(), self.P.copy(), self.floor.copy()
+        before = [a.copy() for a in self._filters()]
         try:
             yield
         finally:
-            self.labels.relabel((self.m != m) | (self.P != P) | (self.floor != floor), self.m, self.P, self.floor)
+            after = self._filters()
+            changed = np.zeros(self.m.shape, dtype=bool)
+            for old, new in zip(before, after):
+                changed |= old != new
+            self.labels.relabel(changed, *after)
+
+    def _filters(self) -> tuple:
+        """The (N, T) arrays that make a cell's filter: what equal component labels mean equal."""
+        return self.m, self.P, self.floor, self.belief, self.alt_m, self.alt_P, self.alt_w
 
     def _count_fused(self, updated: int, gated: int, no_type: np.ndarray) -> int:
         self.particle_gated += gated
@@ -180,30 +221,36 @@ class FrictionFusion:
         self.particle_skips_type_change += skipped
         self.skipped_type_change += int(skipped > 0)
         typed = np.where((shares[:, 0] > 0.0)[:, None], 0.0, shares[:, 1:])
-        columns, gated = kalman.update_mixed_span(self.m, self.P, typed, float(mu), float(variance),
-                                                  self.params.innovation_gate)
+        prior_m, prior_P = self.m.copy(), self.P.copy()
+        columns, gated, mean, predictive = kalman.update_mixed_span(self.m, self.P, typed, float(mu), float(variance),
+                                                                    self.params.innovation_gate)
+        rows = np.flatnonzero(columns >= 0)
+        self._robust(rows, columns[rows], prior_m, prior_P, mean, predictive, mu, variance)
         fused_mixed = int(np.count_nonzero(mixed & (columns >= 0)))
         self.particle_mixed_span += fused_mixed
         self.mixed_span += int(fused_mixed > 0)
         self._mark_measured(columns)
-        self._drop_conflicting_floors(columns, mu, variance)
         return self._count_fused(int(np.count_nonzero(columns >= 0)), gated, no_type)
 
     def fuse_lower_bound(self, stamp_ns: int, bound: float, excitation_start_ns: int = 0,
-                         excitation_end_ns: int = 0) -> int:
-        """Censored update mu >= ``bound`` of each particle's road type over the excitation span
-        (the type it held over the span; a particle whose type changed inside the span skips it,
-        since a bound reached on a mix of surfaces need not hold for the one held longest; no
-        innovation gate: a bound below the mean changes nothing). Returns the number of
-        particles updated."""
+                         excitation_end_ns: int = 0, bound_variance: float = math.nan) -> int:
+        """Soft censored update mu >= ``bound`` (variance ``bound_variance``; NaN: the parameter
+        ``bound_variance_default``) of each particle's road type over the excitation span, with
+        the odds ``bound_outlier_probability`` of the bound being wrong (:mod:`.evidence`). The
+        type is the one the particle held over the span; a particle whose type changed inside the
+        span skips it, since a bound reached on a mix of surfaces need not hold for the one held
+        longest. Returns the number of particles whose floor rose."""
         if self.m is None:
             return 0
         self._predict_to(stamp_ns)
         attributed = self._attributed_columns(excitation_start_ns, excitation_end_ns)
         if attributed is None:
             return 0
+        variance = bound_variance if math.isfinite(bound_variance) and bound_variance >= 0.0 \
+            else self.params.bound_variance_default
         with self._relabelling_updates():
-            updated = kalman.update_lower_bound(self.floor, attributed[0], float(bound))
+            updated = soft_bound_update(self.m, self.P, self.floor, self.belief, attributed[0], float(bound),
+                                        float(variance), self.params.bound_outlier_probability)
         self.bounds_fused += int(updated > 0)
         return updated
 
@@ -243,9 +290,14 @@ class FrictionFusion:
         # every type starts from the mixture's Gaussian moments, truncated at the lowest floor
         # all particles agreed on (0 at the start: friction is not negative)
         floor = np.zeros(self.n_types) if self.floor is None else self.floor.min(axis=0)
+        belief = np.ones(self.n_types) if self.belief is None else self.belief.min(axis=0)
         self.m = np.tile(mean, (n_particles, 1))
         self.P = np.tile(variance, (n_particles, 1))
         self.floor = np.tile(floor, (n_particles, 1))
+        self.belief = np.tile(np.where(floor > 0.0, belief, 1.0), (n_particles, 1))
+        self.alt_m, self.alt_P, self.alt_w = (np.zeros((n_particles, self.n_types)) for _ in range(3))
+        self.conflict = np.zeros((n_particles, self.n_types), dtype=bool)
+        self.mu_log_likelihood = np.zeros(n_particles)
         self.labels = ComponentLabels(n_particles, self.n_types)
         self._particles = np.arange(n_particles)
         measured = np.arange(self.n_types) < len(self.params.type_names)
@@ -282,6 +334,10 @@ class FrictionFusion:
             self.P = np.hstack([self.P[:, :keep],
                                 np.full((n, born), self.params.born_prior_mu_variance)])
             self.floor = np.hstack([self.floor[:, :keep], np.zeros((n, born))])
+            self.belief = np.hstack([self.belief[:, :keep], np.ones((n, born))])
+            self.alt_m, self.alt_P, self.alt_w = (np.hstack([a[:, :keep], np.zeros((n, born))])
+                                                  for a in (self.alt_m, self.alt_P, self.alt_w))
+            self.conflict = np.hstack([self.conflict[:, :keep], np.zeros((n, born), dtype=bool)])
             self.measured = np.hstack([self.measured[:, :keep], np.zeros((n, born), dtype=bool)])
             self.labels.add_columns(keep, born)
 
@@ -336,6 +392,10 @@ class FrictionFusion:
         self.m = self.m[ancestors]
         self.P = self.P[ancestors]
         self.floor = self.floor[ancestors]
+        self.belief = self.belief[ancestors]
+        self.alt_m, self.alt_P, self.alt_w = self.alt_m[ancestors], self.alt_P[ancestors], self.alt_w[ancestors]
+        self.conflict = self.conflict[ancestors]
+        self.mu_log_likelihood = self.mu_log_likelihood[ancestors]
         self.measured = self.measured[ancestors]
         self.road_type = self.road_type[ancestors]
         self.clutter_since = self.clutter_since[ancestors]
@@ -351,6 +411,12 @@ class FrictionFusion:
         if self.unknown_ns <= 0:
             return np.zeros(self.road_type.size, dtype=bool)
         return (self.clutter_since >= 0) & (int(stamp_ns) - self.clutter_since >= self.unknown_ns)
+
+    def types_in_conflict(self) -> list[str]:
+        """Names of the road types most of whose weight holds a valid mu in conflict (evidence.py)."""
+        if self.conflict is None:
+            return []
+        return [name for name, flag in zip(self.type_names, (self.weights @ self.conflict > 0.5).tolist()) if flag]
 
     def road_type_posterior(self) -> np.ndarray:
         """(T + 1,) marginal posterior of the road type under the car from the particle weights and
@@ -377,9 +443,8 @@ class FrictionFusion:
         rows = self._particles
         # each distinct filter once (components.py), its truncated moments for every mixture
         components = self.labels.components(self.weights)
-        gaussians = truncated_gaussians(components.at(self.m), components.at(self.P),
-                                        components.at(self.floor))
-        mean_t, variance_t = gaussians.mean, gaussians.variance
+        believed = believed_gaussians(*(components.at(a) for a in self._filters()))
+        gaussians, mean_t, variance_t = believed.gaussians, believed.mean, believed.variance
         type_mu, type_variance = component_moments(components.weights, mean_t, variance_t, components.bounds)
         type_mixtures = components.type_mixtures()
         own_type = self.known - 1
@@ -391,9 +456,9 @@ class FrictionFusion:
             columns = own_type
             own_weights = components.mixture_weights(columns, self.weights)
             *type_quantile, own_quantile = quantiles(
-                level, gaussians, type_mixtures + [components.mixture(own_weights)])
+                level, gaussians, believed_mixtures(believed, type_mixtures + [components.mixture(own_weights)]))
         else:
-            type_quantile = quantiles(level, gaussians, type_mixtures)
+            type_quantile = quantiles(level, gaussians, believed_mixtures(believed, type_mixtures))
         type_quantile = np.array(type_quantile)
         # the lowest lower quantile among the types some particle has measured (configured types
         # by their prior; a born type no valid mu has reached is what falls back, not a fallback:
@@ -418,12 +483,15 @@ class FrictionFusion:
         else:
             if not typed:
                 own_weights = components.mixture_weights(columns, self.weights)
-                (own_quantile,) = quantiles(level, gaussians, [components.mixture(own_weights)])
+                (own_quantile,) = quantiles(level, gaussians,
+                                            believed_mixtures(believed, [components.mixture(own_weights)]))
             whole = np.array([0, own_weights.size])
             (mu,), (variance,) = component_moments(own_weights, mean_t, variance_t, whole)
             quantile = own_quantile
         best = int(self.weights.argmax())
         best_mu = mean_t[components.of(best, columns[best])]
+        # the road under the car has evidence in conflict: most of the weight's own-type cell does
+        conflict = bool(road_type > 0 and float(self.weights @ self.conflict[rows, columns]) > 0.5)
         return {
             'stamp_ns': int(stamp_ns),
             'road_type': road_type,
@@ -439,6 +507,8 @@ class FrictionFusion:
             'mu_measurements_fused': int(self.fused),
             'synchronized': bool(self.synchronized),
             'road_type_probability': float(posterior[road_type]),
+            'evidence_conflict': conflict,
+            'type_evidence_conflict': self.weights @ self.conflict > 0.5,
         }
 
 
@@ -501,7 +571,7 @@ def check_tyre(fields: Mapping):
 
 
 def check_lower_bound(fields: Mapping):
-    """(bound, excitation_start_ns, excitation_end_ns) of a TyreFrictionMeasurement that closes an
+    """(bound, excitation_start_ns, excitation_end_ns, variance) of a TyreFrictionMeasurement that closes an
     excitation episode (``mu_lower_bound_valid``), or None. A missing or unusable bound (NaN, <= 0)
     is None: it carries no information; a span that is not an interval before the stamp is (0, 0)."""
     if not fields.get('mu_lower_bound_valid', False) or fields.get('mu_valid', False):
@@ -514,7 +584,8 @@ def check_lower_bound(fields: Mapping):
     end_ns = int(fields.get('excitation_end_ns', 0))
     if not (start_ns > 0 and start_ns <= end_ns <= stamp_ns):
         start_ns = end_ns = 0
-    return bound, start_ns, end_ns
+    variance = float(fields.get('mu_lower_bound_variance', math.nan))    # NaN: older messages
+    return bound, start_ns, end_ns, variance
 
 
 class FusionPipeline:
@@ -607,7 +678,9 @@ class FusionPipeline:
             'particle_skips_type_change': fusion.particle_skips_type_change,
             'mu_mixed_span': fusion.mixed_span, 'particle_mixed_span': fusion.particle_mixed_span,
             'mu_gated': fusion.gated, 'particle_gated': fusion.particle_gated,
-            'floors_dropped': fusion.floors_dropped, 'particle_floors_dropped': fusion.particle_floors_dropped,
+            'mu_conflicts': fusion.mu_conflicts, 'mu_outliers': fusion.mu_outliers,
+            'mu_surface_changes': fusion.mu_surface_changes,
+            'types_in_conflict': ','.join(fusion.types_in_conflict()),
             'resyncs': fusion.resyncs, 'unknown_road_steps': fusion.unknown_road_steps,
             'synchronized': fusion.synchronized, 'late_tyres': aligner.late_tyres,
             'overflow_tyres': aligner.overflow_tyres, 'forced_steps': aligner.forced_steps,

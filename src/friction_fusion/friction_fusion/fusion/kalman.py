@@ -54,7 +54,7 @@ def update(m: np.ndarray, P: np.ndarray, columns: np.ndarray, y: float, r: float
 
 
 def update_mixed_span(m: np.ndarray, P: np.ndarray, shares: np.ndarray, y: float, r: float,
-                      gate: float = 0.0) -> tuple[np.ndarray, int]:
+                      gate: float = 0.0) -> tuple:
     """Update of one mu ``y`` (variance ``r``) whose excitation span each particle spent partly on
     different road types, in place; ``shares`` (N, T): particle i's share of the span on each type
     (rows summing to 1; a row of zeros skips the particle).
@@ -74,12 +74,13 @@ def update_mixed_span(m: np.ndarray, P: np.ndarray, shares: np.ndarray, y: float
     left alone (updating them too would need the cross-covariance the update creates; leaving
     them is the conservative side). The largest share is the first on a tie. ``gate`` as in
     :func:`update`, on y - E[y] against sqrt(Var[y]).
-    Returns (columns (N,) updated, -1 where skipped or gated; particles gated).
+    Returns (columns (N,) updated, -1 where skipped or gated; particles gated; E[y] and Var[y]
+    of the rows updated, in row order).
     """
     columns = np.where(shares.max(axis=1) > 0.0, np.argmax(shares, axis=1), -1)
     rows = np.flatnonzero(columns >= 0)
     if rows.size == 0:
-        return columns, 0
+        return columns, 0, np.zeros(0), np.zeros(0)
     cols = columns[rows]
     s = shares[rows]
     mean = np.einsum('ij,ij->i', s, m[rows])
@@ -102,12 +103,13 @@ def update_mixed_span(m: np.ndarray, P: np.ndarray, shares: np.ndarray, y: float
     m[rows, cols] += gain * innovation
     # Var[y] - s_c^2 P_c = r + s_c (1 - s_c) P_c + rest: positive by construction, r for one type
     P[rows, cols] = prior_P * (r + share * (1.0 - share) * prior_P + rest) / variance
-    return columns, gated
+    return columns, gated, y - innovation, variance
 
 
 
 def update_lower_bound(floor: np.ndarray, columns: np.ndarray, bound: float) -> int:
-    """Censored update with the one-sided information mu >= ``bound``, in place on the floors.
+    """Hard censored update with the one-sided information mu >= ``bound``, in place on the floors
+    (the limit of :func:`.evidence.soft_bound_update` for a bound that cannot be wrong).
 
     Each particle's type is a Gaussian N(m, P) truncated to [floor, inf) (floor 0 at the start:
     friction is not negative). The likelihood of a bound is the indicator 1[mu >= bound], so the
@@ -126,26 +128,3 @@ def update_lower_bound(floor: np.ndarray, columns: np.ndarray, bound: float) -> 
     floor[rows[rising], cols[rising]] = bound
     return int(np.count_nonzero(rising))
 
-
-def drop_conflicting_floors(floor: np.ndarray, columns: np.ndarray, y: float, r: float,
-                            sigma: float) -> int:
-    """Floors that a valid mu ``y`` (variance ``r``) contradicts, dropped to 0 in place: particle i
-    updated its type ``columns[i]`` (-1: it did not) with y, and y + ``sigma`` sqrt(r) lies below
-    that type's floor (a lower bound fused earlier).
-
-    Under the fusion's model both are evidence on one surface's mu, and a mu measured that far
-    below a proven bound means they are not: the bound was reached on another surface the
-    particle took for this type, or the road's friction changed. The valid mu identifies mu, the
-    bound only shows it was exceeded, so the bound goes; keeping it would hold the type's
-    estimate and its lower quantile at the bound, above the mu just measured. Dropping a floor
-    only lowers the type's estimate: the conservative side. Returns the number of floors dropped.
-    """
-    if sigma <= 0.0:
-        return 0
-    rows = np.flatnonzero(columns >= 0)
-    if rows.size == 0:
-        return 0
-    cols = columns[rows]
-    conflict = y + sigma * np.sqrt(r) < floor[rows, cols]
-    floor[rows[conflict], cols[conflict]] = 0.0
-    return int(np.count_nonzero(conflict))

@@ -118,6 +118,69 @@ def truncated_gaussians(means, variances, floors) -> TruncatedGaussians:
     return TruncatedGaussians(means, variances, floors, std, log_mass, means + std * lam, variances * factor)
 
 
+class BelievedComponents(NamedTuple):
+    """Components whose evidence may be wrong (:mod:`.evidence`): component c is the mixture of its
+    parts, (1 - a_c) belief_c N(m, P) on [floor_c, inf) + (1 - a_c)(1 - belief_c) N(m, P) on
+    [0, inf) + a_c N(m_alt, P_alt) on [0, inf), a_c the weight of its changed-surface alternative.
+    ``gaussians``: the C first parts, then every further part (the unfloored part of each
+    component with a floor above 0 and a belief below 1, the alternative of each with a_c > 0);
+    ``share`` (C,) the first parts' share of their component, ``sources`` and ``shares`` the
+    further parts' component and share; ``mean``, ``variance`` (C,): each component's moments,
+    all parts together."""
+    gaussians: TruncatedGaussians
+    mean: np.ndarray
+    variance: np.ndarray
+    share: np.ndarray
+    sources: np.ndarray
+    shares: np.ndarray
+
+
+def believed_gaussians(means, variances, floors, beliefs, alt_means=None, alt_variances=None,
+                       alt_weights=None) -> BelievedComponents:
+    """The components of :class:`BelievedComponents` from their (C,) parameters."""
+    first = truncated_gaussians(means, variances, floors)
+    doubled = np.flatnonzero((floors > 0.0) & (beliefs < 1.0))
+    alternative = np.zeros(0, dtype=np.int64) if alt_weights is None else np.flatnonzero(alt_weights > 0.0)
+    if doubled.size == 0 and alternative.size == 0:
+        return BelievedComponents(first, first.mean, first.variance, np.ones(means.size),
+                                  np.zeros(0, dtype=np.int64), np.zeros(0))
+    kept = np.ones(means.size) if alt_weights is None else 1.0 - alt_weights
+    share = kept * np.where((floors > 0.0) & (beliefs < 1.0), beliefs, 1.0)
+    free = truncated_gaussians(means[doubled], variances[doubled], np.zeros(doubled.size))
+    alt = truncated_gaussians(alt_means[alternative], alt_variances[alternative], np.zeros(alternative.size)) \
+        if alternative.size else free._make(np.zeros(0) for _ in free)
+    sources = np.concatenate([doubled, alternative])
+    shares = np.concatenate([kept[doubled] * (1.0 - beliefs[doubled]), alt_weights[alternative]
+                             if alternative.size else np.zeros(0)])
+    parts = TruncatedGaussians(*(np.concatenate([a, b, c]) for a, b, c in zip(first, free, alt)))
+    mean = share * first.mean + np.bincount(sources, weights=shares * parts.mean[means.size:], minlength=means.size)
+    second = (share * (first.variance + first.mean ** 2)
+              + np.bincount(sources, weights=shares * (parts.variance[means.size:] + parts.mean[means.size:] ** 2),
+                            minlength=means.size))
+    return BelievedComponents(parts, mean, np.maximum(second - mean ** 2, 0.0), share, sources, shares)
+
+
+def believed_mixtures(believed: BelievedComponents, mixtures) -> list:
+    """``mixtures`` ((components, weights) over the C components, as :func:`component_quantiles`
+    takes them) over the parts of ``believed``: each component's weight split among its parts."""
+    if believed.sources.size == 0:
+        return mixtures
+    n = believed.mean.size
+    share = believed.share.tolist()
+    sources, shares = believed.sources.tolist(), believed.shares.tolist()
+    split = {}
+    out = []
+    for components, weights in mixtures:
+        key = id(weights)
+        if key not in split:
+            parts = [w * b for w, b in zip(weights, share)]
+            parts.extend(weights[c] * f for c, f in zip(sources, shares))
+            split[key] = parts
+        held = list(components) + [n + j for j, c in enumerate(sources) if c in components]
+        out.append((held, split[key]))
+    return out
+
+
 def truncated_moments(means, variances, floors):
     """Mean and variance of N(m, P) truncated to [floor, inf), elementwise (:func:`truncated_gaussians`)."""
     gaussians = truncated_gaussians(means, variances, floors)

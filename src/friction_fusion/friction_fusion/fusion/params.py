@@ -29,7 +29,12 @@ class FusionParameters:
     max_buffered_tyre: int = 2000                         # valid mu kept waiting for the next road step
     attribution_horizon: float = 20.0                     # [s] road-type history for excitation spans (0: off)
     innovation_gate: float = 0.0                          # |mu - m| > gate sqrt(P + R) skips a particle (0: off)
-    bound_conflict_sigma: float = 3.0                     # a valid mu this many sigma below a floor drops it (0: never)
+    bound_outlier_probability: float = 0.02               # odds of a lower bound being wrong (evidence.py)
+    bound_variance_default: float = 0.0004                # [-^2] variance of a bound whose message has none
+    mu_outlier_probability: float = 0.02                  # odds of a valid mu being a wrong fit
+    mu_outlier_range: float = 2.0                         # a wrong fit's mu is uniform on [0, this]
+    surface_change_probability: float = 0.01              # odds that a valid mu finds its type's surface changed
+    surface_change_variance: float = 0.09                 # [-^2] prior variance added to mu when it changed
     unknown_road_after: float = 1.0                       # [s] of clutter in a row: road unknown (0: never)
     born_prior_mu: float = 0.65                           # prior mean of mu of a road type born on line
     born_prior_mu_variance: float = 0.16                  # its prior variance (std 0.4: train's unnamed surface)
@@ -53,11 +58,18 @@ class FusionParameters:
                                 'of the latest road step (0: to the road type at its stamp)'),
         'innovation_gate': ('a particle skips a valid mu whose innovation exceeds this many standard '
                             'deviations, |mu - m| > gate sqrt(P + R) (0: no gate)'),
-        'bound_conflict_sigma': ('a valid mu whose value plus this many of its standard deviations lies '
-                                 'below the floor (highest lower bound) of the road type it updates drops '
-                                 'that floor to 0 in the particle: the two cannot both hold for one surface, '
-                                 'and the valid mu identifies mu where the bound only says it was exceeded '
-                                 '(0: a floor is never dropped)'),
+        'bound_outlier_probability': ('probability that a lower bound is wrong (a CAN fault no check caught, '
+                                      'a bound reached on another surface): P(u | mu) = (1 - this) Phi((mu - u) / '
+                                      'sigma_u) + this; measured on seeded CAN-fault drives (0: bounds are certain)'),
+        'bound_variance_default': ('variance [-^2] of a lower bound whose message carries none '
+                                   '(mu_lower_bound_variance NaN)'),
+        'mu_outlier_probability': ('prior probability that a valid mu is a wrong fit: its likelihood is uniform '
+                                   'on [0, mu_outlier_range] and it leaves the type\'s mu alone (0: never)'),
+        'mu_outlier_range': 'upper end of the uniform likelihood of a wrong fit\'s mu [-]',
+        'surface_change_probability': ('prior probability that a valid mu finds the surface of its road type '
+                                       'changed (a wet road freezing): mu is then updated from its prior with '
+                                       'surface_change_variance added, and the type\'s floor no longer holds (0: never)'),
+        'surface_change_variance': 'variance [-^2] added to a type\'s mu under the changed-surface hypothesis',
         'unknown_road_after': ('time [s] a particle must have associated every road measurement with '
                                'clutter before the road under it counts as unknown: no valid mu is '
                                'attributed to it and, for the best particle, the estimate falls back to '
@@ -123,10 +135,21 @@ class FusionParameters:
                 and math.isfinite(self.born_prior_mu_variance) and self.born_prior_mu_variance > 0.0):
             raise ValueError(f'born_prior_mu_variance must be > 0, got {self.born_prior_mu_variance!r}')
         for name, upper in (('attribution_horizon', 3600.0), ('innovation_gate', 100.0),
-                            ('bound_conflict_sigma', 100.0), ('unknown_road_after', 3600.0)):
+                            ('unknown_road_after', 3600.0), ('bound_variance_default', 1.0),
+                            ('surface_change_variance', 10.0)):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and 0.0 <= value <= upper):
                 raise ValueError(f'{name} must be in [0, {upper:g}], got {value!r}')
+
+        for name in ('bound_outlier_probability', 'mu_outlier_probability', 'surface_change_probability'):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and 0.0 <= value < 0.5):
+                raise ValueError(f'{name} must be in [0, 0.5), got {value!r}')
+        if self.mu_outlier_probability + self.surface_change_probability >= 1.0:
+            raise ValueError('mu_outlier_probability + surface_change_probability must be below 1')
+        if not (isinstance(self.mu_outlier_range, (int, float)) and math.isfinite(self.mu_outlier_range)
+                and self.mu_outlier_range > 0.0):
+            raise ValueError(f'mu_outlier_range must be > 0, got {self.mu_outlier_range!r}')
 
     def as_dict(self) -> dict:
         return {f.name: (list(getattr(self, f.name)) if isinstance(getattr(self, f.name), tuple)
