@@ -87,14 +87,33 @@ def _summary(rows: list) -> str:
         mine = [r for r in rows if r['scenario'] == name]
         excess = [r['max_excess_after_first_valid'] for r in mine if r['max_excess_after_first_valid'] is not None]
         gaps = [r['median_gap_after_first_valid'] for r in mine if r['median_gap_after_first_valid'] is not None]
-        errors = [r['valid_median_abs_error'] for r in mine if r['valid_median_abs_error'] is not None]
+        errors = [e for r in mine for e in r['valid_abs_errors']]
         over = [r['valid_max_over'] for r in mine if r['valid_max_over'] is not None]
         bounds = sum(r['bounds'] for r in mine)
         above_bounds = sum(r['bounds_above_truth'] for r in mine)
         out.append(f"{name:<26} above max {100 * max(r['above_fraction'] for r in mine):5.2f} %, "
                    f"max excess {_fmt(max(excess) if excess else None)}, median gap {_fmt(np.median(gaps) if gaps else None)}, "
-                   f"valid |err| max median {_fmt(max(errors) if errors else None)}, max over {_fmt(max(over) if over else None)}, "
+                   f"valid |err| median {_fmt(np.median(errors) if errors else None)} (all seeds), max over {_fmt(max(over) if over else None)}, "
                    f"bounds above truth {above_bounds}/{bounds}")
+    out.append('')
+    out.append('what the faults cost: median gap below the truth after a surface\'s first valid mu, fault drive minus '
+               'the same drive and seed without its faults, per surface measured in both (goal <= 0.02)')
+    for name in dict.fromkeys(r['scenario'] for r in rows):
+        if name.endswith('_none'):
+            continue
+        reference = {r['seed']: r for r in rows if r['scenario'] == f'{name}_none'}
+        costs = []
+        for r in rows:
+            if r['scenario'] != name or r['seed'] not in reference:
+                continue
+            for surface, figures in r['per_surface'].items():
+                other = reference[r['seed']]['per_surface'].get(surface, {})
+                if figures['median_gap_after_first_valid'] is not None and \
+                        other.get('median_gap_after_first_valid') is not None:
+                    costs.append(figures['median_gap_after_first_valid'] - other['median_gap_after_first_valid'])
+        if costs:
+            out.append(f"{name:<26} median {np.median(costs):+.3f}, largest {max(costs):+.3f} over {len(costs)} "
+                       f"(seed, surface) pairs")
     return '\n'.join(out)
 
 

@@ -82,6 +82,7 @@ def honesty_figures(run: dict, tolerance: float = 1e-9) -> dict:
         'per_surface': per_surface,
         'valid_mu': int(error.size),
         'valid_median_abs_error': float(np.median(np.abs(error))) if error.size else None,
+        'valid_abs_errors': np.abs(error).tolist(),
         'valid_max_over': float(error.max()) if error.size else None,
         'bounds': int(run['bound'].size),
         'bounds_above_truth': int(np.count_nonzero(run['bound'] > bound_truth + tolerance)),
