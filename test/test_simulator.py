@@ -359,12 +359,75 @@ def test_bag_content_matches_drive_sqlite3(tmp_path):
     np.testing.assert_array_equal([t.msg.mu_max for t in truth], drive.truth_mu)
 
 
+# numpy picks its exp/log/pow code by CPU (AVX-512 or not), so a drive remade on another x86-64
+# CPU may differ from the bundled one in the last bits of a float (measured: 2.8e-14 rad/s at
+# most, on wheel speeds of ~30 rad/s). Stamps, counts and every integer are exact.
+FLOAT_RTOL = 1e-12
+FLOAT_ATOL = 1e-12    # the floor for values near zero (a yaw rate or torque of ~0)
+
+
+def _decoded_bag(path: Path) -> dict:
+    """topic -> (log times, header stamps, {field: values}) of every message of a bag."""
+    from friction_io.bag import read_bag
+    from friction_io.convert import message_to_fields
+    out: dict = {}
+    for m in read_bag(path):
+        log_times, stamps, fields = out.setdefault(m.topic, ([], [], {}))
+        log_times.append(m.log_time_ns)
+        stamps.append(m.stamp_ns)
+        for key, value in message_to_fields(m.msg).items():
+            if key != 'stamp_ns':
+                fields.setdefault(key, []).append(value)
+    return out
+
+
+def _assert_same_drive(remade: Path, bundled: Path) -> None:
+    """The two bags hold the same messages: topics, counts, stamps and non-float fields exactly,
+    floats within FLOAT_RTOL (FLOAT_ATOL near zero)."""
+    got, want = _decoded_bag(remade), _decoded_bag(bundled)
+    assert sorted(got) == sorted(want)
+    for topic, (log_times, stamps, fields) in want.items():
+        got_log_times, got_stamps, got_fields = got[topic]
+        assert got_log_times == log_times, topic
+        assert got_stamps == stamps, topic
+        assert sorted(got_fields) == sorted(fields), topic
+        for key, values in fields.items():
+            a, b = np.asarray(got_fields[key]), np.asarray(values)
+            assert a.shape == b.shape and a.dtype == b.dtype, (topic, key)
+            if a.dtype.kind == 'f':
+                np.testing.assert_allclose(a, b, rtol=FLOAT_RTOL, atol=FLOAT_ATOL, err_msg=f'{topic} {key}')
+            else:
+                np.testing.assert_array_equal(a, b, err_msg=f'{topic} {key}')
+
+
 @pytest.mark.parametrize('name, seed', [('paper', 1), ('calibration', 2)])
 def test_bundled_bags_are_reproducible(tmp_path, name, seed):
-    """bags/README.md's commands remake the bundled bags byte for byte."""
+    """bags/README.md's commands remake the bundled bags: the same messages, floats to 1e-12."""
     bundled = ROOT / 'bags' / name
     write_bag(simulate_drive(load_scenario(name), seed=seed), tmp_path / name)
-    assert _bag_bytes(tmp_path / name) == _bag_bytes(bundled)
+    assert sorted(p.name for p in (tmp_path / name).iterdir()) == sorted(p.name for p in bundled.iterdir())
+    _assert_same_drive(tmp_path / name, bundled)
+
+
+def test_the_reproducibility_check_sees_a_difference_above_its_tolerance(tmp_path):
+    """A wheel speed off by 1e-10 relative (above FLOAT_RTOL) or a stamp off by 1 ns fails it."""
+    from friction_io.bag import BagWriter, read_bag
+    from friction_io.convert import message_to_fields
+    source = ROOT / 'bags' / 'calibration'
+    messages = [m for _, m in zip(range(300), read_bag(source))]
+    for case, (scale, shift) in {'same': (1 + 1e-14, 0), 'float': (1 + 1e-10, 0), 'stamp': (1.0, 1)}.items():
+        for path, (s, d) in ((tmp_path / f'{case}_a', (1.0, 0)), (tmp_path / f'{case}_b', (scale, shift))):
+            with BagWriter(path) as writer:
+                for m in messages:
+                    fields = message_to_fields(m.msg)
+                    if m.topic == '/vehicle/chassis':
+                        fields['wheel_speed'] = fields['wheel_speed'] * s
+                    writer.write(m.topic, fields, fields.pop('stamp_ns') + d, msgtype=m.msgtype)
+        if case == 'same':
+            _assert_same_drive(tmp_path / 'same_a', tmp_path / 'same_b')
+        else:
+            with pytest.raises(AssertionError):
+                _assert_same_drive(tmp_path / f'{case}_a', tmp_path / f'{case}_b')
 
 
 def test_scenario_errors(tmp_path):
