@@ -18,7 +18,8 @@ from conftest import run_exe, spin_until, start_exe, stop_process, wait_for_line
 
 NODES = {'estimator_node': 'vehicle_dynamics_estimator', 'classifier_node': 'road_classifier',
          'fusion_node': 'friction_fusion'}
-OUTPUTS = ['/friction/tyre', '/road/classification', '/road/particles', '/friction/estimate']
+OUTPUTS = ['/friction/tyre', '/road/classification', '/road/classification_smoothed', '/road/particles',
+           '/friction/estimate']
 SEED, PARTICLES = 11, 40
 
 
@@ -112,6 +113,16 @@ def test_live_graph_equals_offline(live_and_offline, topic):
     assert all(alive.values()), alive
     assert replay['answered'] == replay['published']['/road/surface']   # no road measurement lost
     _assert_same(_decoded(offline, topic), _decoded(live, topic), topic)
+
+
+def test_the_recorder_gets_a_smoothed_output_for_every_road_measurement(live_and_offline):
+    """The last fixed_lag outputs come at the end of the drive, while the recorder (stopping
+    after 4 s idle) still listens, not at the classifier's shutdown."""
+    _, live, replay, _ = live_and_offline
+    smoothed = _decoded(live, '/road/classification_smoothed')
+    road = replay['published']['/road/surface']
+    assert road == 1200 and len(smoothed) == road
+    assert len({m['stamp_ns'] for m in smoothed}) == road
 
 
 def test_live_graph_is_evaluated_like_offline(live_and_offline, short_drive):

@@ -14,8 +14,7 @@ LAG = 4
 N = 20
 
 
-@pytest.fixture
-def graph(ros_context):
+def _graph(ros_context, end_of_drive_s):
     from diagnostic_msgs.msg import DiagnosticArray
     from friction_msgs.msg import ParticleSet, RoadClassification, RoadSurfaceMeasurement
     from rclpy.node import Node
@@ -26,7 +25,7 @@ def graph(ros_context):
     context, executor = ros_context
     node = ClassifierNode(context=context, parameter_overrides=[
         Parameter('particles', value=N), Parameter('fixed_lag', value=LAG),
-        Parameter('seed', value=5)])
+        Parameter('seed', value=5), Parameter('end_of_drive_s', value=end_of_drive_s)])
     probe = Node('classifier_probe', context=context)
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     got = {'classification': [], 'smoothed': [], 'particles': [], 'diagnostics': []}
@@ -40,8 +39,15 @@ def graph(ros_context):
     executor.add_node(node)
     executor.add_node(probe)
     assert spin_until(executor, lambda: pub.get_subscription_count() > 0
-                      and node.pub_class.get_subscription_count() > 0)
+                      and node.pub_class.get_subscription_count() > 0
+                      and node.pub_smooth.get_subscription_count() > 0)
     return executor, node, pub, got
+
+
+@pytest.fixture
+def graph(ros_context):
+    """The node with the end-of-drive flush off: the last fixed-lag outputs only at shutdown."""
+    return _graph(ros_context, 0.0)
 
 
 def surface(stamp_ns, values):
@@ -105,6 +111,31 @@ def test_node_matches_the_core_and_survives_bad_input(graph):
     last = {kv.key: kv.value for kv in got['diagnostics'][-1].status[0].values}
     assert last['rejected_invalid_values'] == '2' and last['rejected_stamp_backwards'] == '1'
     assert float(last['effective_sample_size']) > 0
+
+
+def test_the_end_of_a_drive_gives_every_measurement_its_smoothed_output(ros_context):
+    """/road/surface silent for end_of_drive_s: the last LAG measurements get their fixed-lag
+    output while the subscriber listens, no shutdown needed; a drive that goes on after the pause
+    continues, each measurement smoothed exactly once."""
+    from friction_io.convert import stamp_to_ns
+    executor, node, pub, got = _graph(ros_context, 0.3)
+    params = load_params(default_params_path())
+    rng = np.random.default_rng(4)
+    truth = np.repeat([1, 3, 2], [6, 6, 4])
+    ys = params['region_means'][truth - 1] + rng.normal(0, 0.03, (len(truth), 3))
+    stamps = [3_000_000_000 + k * 50_000_000 for k in range(len(ys))]
+    for stamp, y in zip(stamps[:10], ys[:10]):
+        pub.publish(surface(stamp, y))
+    assert spin_until(executor, lambda: len(got['smoothed']) == 10, timeout=10)
+    assert len(got['classification']) == 10
+    assert node.publish_final_fixed_lag() == 0          # nothing left for shutdown
+    for stamp, y in zip(stamps[10:], ys[10:]):
+        pub.publish(surface(stamp, y))
+    assert spin_until(executor, lambda: len(got['smoothed']) == len(ys), timeout=10)
+    executor.spin_once(timeout_sec=0.5)                # nothing more arrives
+    assert [stamp_to_ns(m.header.stamp) for m in got['smoothed']] == stamps
+    assert all(m.smoothed for m in got['smoothed'])
+    assert sum(m.road_type == t for m, t in zip(got['smoothed'], truth)) >= len(ys) - 2
 
 
 def test_node_warns_when_the_input_falls_silent(graph):

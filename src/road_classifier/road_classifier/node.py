@@ -3,11 +3,14 @@
 Subscribes /road/surface (RoadSurfaceMeasurement); for every accepted measurement publishes
 /road/classification (the association marginal) and /road/particles, and, `fixed_lag` steps
 later, the fixed-lag marginal on /road/classification_smoothed stamped like the measurement it
-classifies; when the node shuts down (SIGINT), the last `fixed_lag` measurements get theirs from
-the final posterior (:meth:`ClassifierNode.publish_final_fixed_lag`). Diagnostics on
-/diagnostics once per second. Parameters: every key of params.ALL_KEYS (defaults from the
-bundled config/default.yaml) plus `qos_depth`; `--params FILE` is short for
-`--ros-args --params-file FILE`.
+classifies. When /road/surface has been silent for `end_of_drive_s` (the drive ended, or the
+sensor stopped), the last `fixed_lag` measurements get theirs from the latest posterior, while
+every subscriber (a recorder too) is still listening; so they do, for what is left, when the
+node shuts down (SIGINT) (:meth:`ClassifierNode.publish_final_fixed_lag`). Each measurement gets
+exactly one smoothed output: a drive that goes on after a pause continues from the next step.
+Diagnostics on /diagnostics once per second. Parameters: every key of params.ALL_KEYS (defaults
+from the bundled config/default.yaml) plus `qos_depth`, `save_model` and `end_of_drive_s`;
+`--params FILE` is short for `--ros-args --params-file FILE`.
 """
 from __future__ import annotations
 
@@ -42,6 +45,7 @@ from .model_file import write_model
 from .rbmcda import RBMCDAFilter
 
 SILENCE_WARN_S = 2.0
+END_OF_DRIVE_CHECK_S = 0.1   # how often the silence of /road/surface is looked at
 
 
 def _descriptor(name: str, spec, default) -> tuple[ParameterDescriptor, object]:
@@ -113,6 +117,15 @@ class ClassifierNode(Node):
             raise UserError(f'invalid parameter save_model: {exc}') from None
         self.create_service(Trigger, '~/save_model', self.on_save_model)
         try:
+            self.end_of_drive_s = self.declare_parameter('end_of_drive_s', 1.0, ParameterDescriptor(
+                description='seconds without /road/surface after which the last fixed_lag measurements '
+                'get their /road/classification_smoothed from the latest posterior (0: only at shutdown); '
+                'keep it below the idle time of any recorder',
+                read_only=True,
+                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0, step=0.0)])).value
+        except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
+            raise UserError(f'invalid parameter end_of_drive_s: {exc}') from None
+        try:
             params = validate_params(values)
             self.filter = RBMCDAFilter.from_params(params, keep_history=False)
         except ValueError as exc:
@@ -130,12 +143,14 @@ class ClassifierNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         create_subscription(self, RoadSurfaceMeasurement, '/road/surface', self.on_surface, qos)
         steady_timer(self, 1.0, self.publish_diagnostics)
+        if self.end_of_drive_s > 0:
+            steady_timer(self, min(END_OF_DRIVE_CHECK_S, self.end_of_drive_s), self._check_end_of_drive)
         self.inputs = self.outputs = 0
         self.intake = Intake(self.filter)
         self.last_input_time = None
         self.step_times: list[float] = []
         self.last_result = None
-        self._final_published = False
+        self._smoothed_from = 0      # steps before this have had their smoothed output
         self._period_start = time.monotonic()
         self._period_counts = (0, 0)
         self._last_warning = 0.0
@@ -176,7 +191,7 @@ class ClassifierNode(Node):
         self.pub_particles.publish_fields(particle_set_fields(result, self.run_id, names), stamp, frame)
         self.pub_class.publish_fields(classification_fields(result, names), stamp, frame)
         self.outputs += 1
-        if result.smoothed is not None:
+        if result.smoothed is not None and result.smoothed[0] >= self._smoothed_from:
             self._publish_smoothed(result, result.smoothed)
         self.last_result = result
 
@@ -186,17 +201,26 @@ class ClassifierNode(Node):
                                        int(self.lag_stamps[old]), self.lag_frames[old])
 
     def publish_final_fixed_lag(self) -> int:
-        """The fixed-lag marginals not yet published (the last `fixed_lag` measurements), from
-        the final posterior; once, at shutdown. Returns how many were published."""
-        if self.last_result is None or self._final_published:
+        """The fixed-lag marginals not yet published (up to the last `fixed_lag` measurements),
+        from the latest posterior: at the end of a drive and at shutdown. Returns how many were
+        published."""
+        if self.last_result is None:
             return 0
-        self._final_published = True
-        remaining = self.filter.fixed_lag()
+        remaining = [lagged for lagged in self.filter.fixed_lag() if lagged[0] >= self._smoothed_from]
+        self._smoothed_from = self.filter.k
         for lagged in remaining:
             self._publish_smoothed(self.last_result, lagged)
-        if remaining:   # reliable: let the subscribers acknowledge before the node goes
+        if remaining:   # reliable: let the subscribers acknowledge before going on (or away)
             self.pub_smooth.wait_for_all_acked(Duration(seconds=2.0))
         return len(remaining)
+
+    def _check_end_of_drive(self) -> None:
+        if self.last_input_time is None or time.monotonic() - self.last_input_time < self.end_of_drive_s:
+            return
+        published = self.publish_final_fixed_lag()
+        if published:
+            self.get_logger().info(f'no /road/surface for {self.end_of_drive_s:g} s: published the '
+                                   f'fixed-lag classification of the last {published} measurements')
 
     def save_model(self) -> str:
         """Write the current road model to ``save_model`` (model_file); the path written."""
