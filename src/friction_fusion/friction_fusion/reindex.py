@@ -6,7 +6,8 @@ that fails its CRC into a complete MCAP (summary, indexes, footer) holding every
 intact record, in log-time order. A complete, intact file is left as it is. The rewritten file
 replaces the old one in one step. For sqlite3 (every schema rosbag2 has written, Foxy's to
 Jazzy's) it merges a write-ahead log the recorder left unmerged (WAL mode, a power cut) into its
-file, keeping every committed message. A split bag's files are each handled so, and
+file, keeping every committed message, and leaves no -shm or -wal file beside it; metadata.yaml
+takes each topic's serialization format, QoS and type hash from the file's own table. A split bag's files are each handled so, and
 ``metadata.yaml`` lists them all. Prints one JSON line: what was kept (messages per topic, time
 span) and, per file, where it was cut, which chunks were dropped, whether a log was merged.
 """
@@ -79,12 +80,13 @@ def reindex_sqlite(bag_dir: Path, file: Path) -> dict:
     import sqlite3
     try:
         merged = merge_wal(file)
-        tally = sqlite_tally(file)
+        # read-write: a file in WAL mode then leaves no -shm/-wal files beside it once closed
+        tally = sqlite_tally(file, writable=True)
     except sqlite3.Error as exc:
         raise UserError(f'cannot read {file}: {exc}') from None
     return {'file': file.name, 'bytes': file.stat().st_size, 'complete_before': not merged, 'cut_at_byte': None,
             'cut_reason': None, 'chunks_kept': None, 'chunks_dropped': [], 'rewritten': False,
-            'wal_merged': merged, 'tally': tally}
+            'wal_merged': merged, 'orphans': tally.orphans, 'tally': tally}
 
 
 def reindex(bag: str | os.PathLike) -> dict:
@@ -120,6 +122,9 @@ def main(argv=None) -> int:
             print(f"reindex: {file['file']} was cut at byte {file['cut_at_byte']} of {file['bytes']} "
                   f"({file['cut_reason']}); the bag keeps {summary['messages']} messages, {summary['duration_s']:.3f} s",
                   file=sys.stderr)
+        if file.get('orphans'):
+            print(f"reindex: {file['file']}: {file['orphans']} messages name a topic id its topics table "
+                  "lacks; metadata.yaml does not count them", file=sys.stderr)
         if file.get('wal_merged'):
             print(f"reindex: {file['file']}: merged the write-ahead log its recorder left "
                   f"(every committed message; the bag keeps {summary['messages']} messages)", file=sys.stderr)

@@ -1,7 +1,8 @@
 """rosbag2 reading and writing with rosbags, friction_msgs types registered.
 
 MCAP files are read through the tolerant record walk of :mod:`friction_io.mcap_scan` (cut files,
-bad chunks; README "Power cuts"), sqlite3 bags through rosbags.
+bad chunks; README "Power cuts"), sqlite3 files from their own tables (:mod:`friction_io.sqlite_bags`:
+every schema rosbag2 has written, WAL or not, closed or not).
 
 Topic names and types the whole system uses are defined here once (``TOPICS``).
 """
@@ -14,7 +15,7 @@ from typing import Iterable, Iterator, Mapping
 
 from .bag_metadata import missing_files, read_metadata
 from .cli import UserError, one_line
-from .sqlite_bags import unclosed_view
+from . import sqlite_bags
 from .convert import stamp_to_ns, to_rosbags
 
 MSG_PACKAGE = 'friction_msgs'
@@ -148,19 +149,61 @@ def read_bag(path: str | os.PathLike, topics: Iterable[str] | None = None,
     on stderr each, and recorded in ``report``: an MCAP file cut by a power loss is read up to
     its last complete record, a chunk that fails its CRC is skipped, files metadata.yaml names
     but that are missing are left out, a sqlite3 recording that was not closed (no metadata.yaml,
-    a write-ahead log not merged) is read with every committed message, and messages that do not
-    decode are skipped and counted (unless more than 1 % of a topic's, and 10: then it is an error).
+    a write-ahead log not merged, a bare .db3) is read with every committed message, sqlite3
+    messages that name no topic are counted, and messages that do not decode are skipped and
+    counted (unless more than 1 % of a topic's, and 10: then it is an error).
     """
     path = check_input_bag(path)
     report = report if report is not None else BagReport()
-    files = mcap_files(path)
-    if path.is_dir() and not files and not (path / 'metadata.yaml').exists() \
-            and not any(p.is_file() for p in path.glob('*.db3')):
-        raise UserError(f'bag {path} holds no bag file (.mcap, .db3) and no metadata.yaml')
+    files, databases = mcap_files(path), sqlite_bags.sqlite_files(path)
     if files:
         yield from _read_mcap(path, files, topics, required, report, decode)
+    elif databases:
+        yield from _read_sqlite(path, databases, topics, required, report, decode)
+    elif path.is_dir() and _file_compressed(path):
+        yield from _read_file_compressed(path, topics, required, report, decode)
+    elif path.is_dir() and (path / 'metadata.yaml').exists():
+        named = missing_files(path)
+        raise UserError(f'bag {path} holds no bag file (.mcap, .db3)'
+                        + (f'; metadata.yaml names {", ".join(named)}, not there' if named else ''))
+    elif path.is_dir():
+        raise UserError(f'bag {path} holds no bag file (.mcap, .db3) and no metadata.yaml')
     else:
-        yield from _read_rosbags(path, topics, required, report, decode)
+        raise UserError(f'cannot open bag {path}: not a .mcap or .db3 file, nor a bag directory')
+
+
+def _file_compressed(path: Path) -> bool:
+    return str(read_metadata(path).get('compression_mode') or '').lower() == 'file'
+
+
+def _read_file_compressed(path, topics, required, report, decode):
+    """A bag recorded with ``--compression-mode file`` (each file zstd compressed whole): its
+    files decompressed into a temporary directory, then read as any bag."""
+    import tempfile
+    import zstandard
+    info = read_metadata(path)
+    if info.get('compression_format') != 'zstd':
+        raise UserError(f'bag {path}: compression format {info.get("compression_format")!r} '
+                        'is not supported (zstd is)')
+    with tempfile.TemporaryDirectory(prefix='friction_bag_') as tmp:
+        names = [Path(str(n)).name for n in info.get('relative_file_paths') or []]
+        for name in names:
+            if not (path / name).exists():
+                continue
+            target = Path(tmp) / (name[:-len('.zstd')] if name.endswith('.zstd') else name)
+            try:
+                with open(path / name, 'rb') as source, open(target, 'wb') as out:
+                    zstandard.ZstdDecompressor().copy_stream(source, out)
+            except zstandard.ZstdError as exc:
+                raise UserError(f'cannot open bag {path}: {name} does not decompress: {one_line(exc)}') from None
+        _missing_files(path, report)
+        files, databases = mcap_files(Path(tmp)), sqlite_bags.sqlite_files(Path(tmp))
+        if files:
+            yield from _read_mcap(path, files, topics, required, report, decode)
+        elif databases:
+            yield from _read_sqlite(path, databases, topics, required, report, decode, closed=True)
+        else:
+            raise UserError(f'bag {path} holds no bag file its metadata.yaml names')
 
 
 def _check_connections(path, connections, topics, required, check_types=True, note=''):
@@ -288,7 +331,8 @@ def _read_mcap(path, files, topics, required, report, decode):
                 raise UserError(f'bag {path}: topic {conn.topic} is encoded as {conn.encoding!r}, not CDR')
     store = None
     if decode:
-        store = _bag_typestore(path, scans, {c.msgtype for c in conns})
+        store = _bag_typestore(path, [(schema.name, schema.encoding, bytes(schema.data)) for file_scan in scans
+                                      for schema in file_scan.schemas.values()], {c.msgtype for c in conns})
         _check_definitions(path, store, conns)
     compressed = _message_compression(path)
     wanted = [{cid for (i, cid), c in connections.items() if i == index and c in conns}
@@ -325,15 +369,15 @@ _BAG_STORES: dict = {}
 _BAG_STORES_MAX = 16
 
 
-def _bag_typestore(path, scans, needed=frozenset()):
-    """A typestore with the bag's own definitions (as rosbags' AnyReader builds it), ours (and
-    ROS 2 Jazzy's) for the types the bag defines with an empty definition or not at all.
+def _bag_typestore(path, definitions, needed=frozenset()):
+    """A typestore with the bag's own ``definitions`` ((type, encoding, text) each: MCAP schemas,
+    sqlite3's message_definitions table), as rosbags' AnyReader builds it, ours (and ROS 2
+    Jazzy's) for the types the bag defines with an empty definition or not at all.
 
     A definition that does not parse (another tool's topic, a broken recorder) matters only if
     one of the ``needed`` types is defined by it: then it is one error line.
     """
-    key = tuple(sorted({(schema.name, schema.encoding, bytes(schema.data))
-                        for file_scan in scans for schema in file_scan.schemas.values()}))
+    key = tuple(sorted(set(definitions)))
     built = _BAG_STORES.get(key)
     if built is None:
         built = _build_bag_typestore(path, key)
@@ -401,48 +445,96 @@ def _build_bag_typestore(path, schemas):
     return store, failed
 
 
-def _read_rosbags(path, topics, required, report, decode):
+def _read_sqlite(path, databases, topics, required, report, decode, closed=False):
+    """The messages of sqlite3 files ``databases`` of bag ``path`` (``closed``: no recording left
+    unfinished, as a decompressed copy of a closed bag)."""
+    import sqlite3
     import tempfile
-    from rosbags.highlevel import AnyReader
     with tempfile.TemporaryDirectory(prefix='friction_bag_') as tmp:
-        source, problem = unclosed_view(path, Path(tmp))
+        opened, merged = [], []
         try:
-            reader = AnyReader([source], default_typestore=typestore())
-            reader.open()
-        except Exception as exc:  # noqa: BLE001 - rosbags raises several types for unreadable bags
-            message = one_line(exc).replace(str(source), str(path))
-            raise UserError(f'cannot open bag {path}: {message}') from None
-        if problem:
-            _warn_once((str(path), 'unclosed'), f'bag {path}: {problem}: read from its files, every '
-                       'committed message (friction_fusion reindex completes the bag)')
-            report.unclosed = problem
-        try:
-            conns = _check_connections(path, reader.connections, topics, required, decode)
-            if not conns:
-                return
-            if decode:
-                _check_definitions(path, reader.typestore, conns)
             try:
-                for conn, log_time, raw in reader.messages(connections=conns):
-                    message = _decoded(path, conn, int(log_time), raw,
-                                       reader.deserialize if decode else None, report)
+                for file in databases:
+                    conn, was_merged = sqlite_bags.open_for_reading(file, Path(tmp))
+                    opened.append(conn)
+                    if was_merged:
+                        merged.append(file.name)
+                tables = [(sqlite_bags.file_topics(c), sqlite_bags.file_definitions(c)) for c in opened]
+                orphans = sum(sqlite_bags.orphan_count(c) for c in opened)
+            except sqlite3.Error as exc:
+                raise UserError(f'cannot open bag {path}: {file.name}: {one_line(exc)}') from None
+            _missing_files(path, report)
+            _warn_unclosed(path, report, merged, closed)
+            if orphans:
+                _warn_once((str(path), 'orphans'), f'bag {path}: {orphans} messages name a topic id that '
+                           'no topics table holds; skipped')
+            connections = {(index, t.id): _Connection(t.name, t.msgtype, t.serialization_format or 'cdr')
+                           for index, (file_topics, _) in enumerate(tables) for t in file_topics}
+            conns = _check_connections(path, list(connections.values()), topics, required, decode)
+            store = None
+            if decode:
+                for conn in conns:
+                    if conn.encoding != 'cdr':
+                        raise UserError(f'bag {path}: topic {conn.topic} is serialized as {conn.encoding!r}, '
+                                        'not CDR')
+                store = _bag_typestore(path, [d for _, definitions in tables for d in definitions],
+                                       {c.msgtype for c in conns})
+                _check_definitions(path, store, conns)
+            compressed = _message_compression(path)
+            wanted = [{tid for (i, tid), c in connections.items() if i == index and c in conns}
+                      for index in range(len(opened))]
+            tried = 0
+            try:
+                for index, topic_id, log_time, raw in sqlite_bags.messages(opened, wanted):
+                    tried += 1
+                    if compressed is not None:
+                        raw = compressed(raw)
+                    message = _decoded(path, connections[index, topic_id], log_time, raw,
+                                       store.deserialize_cdr if decode else None, report)
                     if message is not None:
                         yield message
-            except UserError:
-                raise
-            except Exception as exc:  # noqa: BLE001 - corrupt storage
-                raise UserError(f'bag {path} is corrupt: {one_line(exc).replace(str(source), str(path))}') from None
+                held = sum(c.execute('SELECT COUNT(*) FROM messages').fetchone()[0] for c in opened)
+            except sqlite3.Error as exc:
+                raise UserError(f'bag {path} is corrupt: {one_line(exc)}') from None
             _warn_malformed(path, report)
+            if topics is None and tried + orphans != held:
+                # the tables changed under the reader (a recording still going on): said, not hidden
+                _warn_once((str(path), 'held'), f'bag {path}: its files hold {held} messages, '
+                           f'{tried + orphans} were found while reading')
         finally:
-            reader.close()
+            for conn in opened:
+                conn.close()
+
+
+def _warn_unclosed(path, report, merged, closed) -> None:
+    """One line for a sqlite3 recording that was not closed: no metadata.yaml, a bare .db3 file,
+    a write-ahead log not merged. The bag itself is left as it is."""
+    problems = []
+    if not closed and path.is_dir() and not (path / 'metadata.yaml').exists():
+        problems.append('no metadata.yaml')
+    elif not closed and path.is_file():
+        problems.append('a bare .db3 file')
+    if merged:
+        problems.append(f'the write-ahead log of {", ".join(merged)} not merged')
+    if problems:
+        report.unclosed = ', '.join(problems)
+        _warn_once((str(path), 'unclosed'), f'bag {path}: {report.unclosed}: read from its files, every '
+                   'committed message (friction_fusion reindex completes the bag)')
 
 
 def bag_message_count(path: str | os.PathLike, topics: Iterable[str] | None = None) -> int:
     """Number of messages on ``topics`` (for progress bars)."""
     from rosbags.highlevel import AnyReader
+    wanted = None if topics is None else set(topics)
+    databases = sqlite_bags.sqlite_files(Path(path))
+    if databases and not mcap_files(Path(path)):
+        try:
+            return sum(t.count for file in databases for t in sqlite_bags.sqlite_tally(file).topics.values()
+                       if wanted is None or t.name in wanted)
+        except Exception:  # noqa: BLE001 - counting is only for display
+            return 0
     try:
         with AnyReader([Path(path)], default_typestore=typestore()) as reader:
-            wanted = None if topics is None else set(topics)
             return sum(c.msgcount for c in reader.connections if wanted is None or c.topic in wanted)
     except Exception:  # noqa: BLE001 - counting is only for display
         return 0

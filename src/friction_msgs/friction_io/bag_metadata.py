@@ -15,11 +15,14 @@ import yaml
 
 @dataclass
 class TopicTally:
-    """One topic of a bag: type, serialisation, definition hash and how much was written."""
+    """One topic of a bag: type, definition hash, how much was written, serialisation and the
+    QoS it was recorded with (as the storage holds them, so that metadata.yaml agrees with it)."""
     name: str
     msgtype: str
     type_hash: str = ''
     count: int = 0
+    serialization_format: str = 'cdr'
+    offered_qos_profiles: str = ''
 
 
 @dataclass
@@ -28,6 +31,7 @@ class BagTally:
     topics: dict = field(default_factory=dict)   # name -> TopicTally
     first_ns: int | None = None
     last_ns: int | None = None
+    orphans: int = 0    # messages of no topic the file names (sqlite3: a topic id not in its table)
 
     def add(self, topic: str, log_time_ns: int) -> None:
         self.topics[topic].count += 1
@@ -46,7 +50,9 @@ def merged_tally(tallies) -> BagTally:
     whole = BagTally()
     for tally in tallies:
         for t in tally.topics.values():
-            whole.topics.setdefault(t.name, TopicTally(t.name, t.msgtype, t.type_hash)).count += t.count
+            whole.topics.setdefault(t.name, TopicTally(t.name, t.msgtype, t.type_hash, 0, t.serialization_format,
+                                                       t.offered_qos_profiles)).count += t.count
+        whole.orphans += tally.orphans
         if tally.first_ns is not None:
             whole.first_ns = tally.first_ns if whole.first_ns is None else min(whole.first_ns, tally.first_ns)
             whole.last_ns = tally.last_ns if whole.last_ns is None else max(whole.last_ns, tally.last_ns)
@@ -87,8 +93,9 @@ def write_metadata_files(bag_dir: Path, storage: str, parts) -> None:
         'starting_time': {'nanoseconds_since_epoch': start},
         'message_count': whole.count,
         'topics_with_message_count': [
-            {'topic_metadata': {'name': t.name, 'type': t.msgtype, 'serialization_format': 'cdr',
-                                'offered_qos_profiles': [], 'type_description_hash': t.type_hash},
+            {'topic_metadata': {'name': t.name, 'type': t.msgtype, 'serialization_format': t.serialization_format,
+                                'offered_qos_profiles': t.offered_qos_profiles or [],
+                                'type_description_hash': t.type_hash},
              'message_count': t.count}
             for t in topics.values()],
         'compression_format': '',
