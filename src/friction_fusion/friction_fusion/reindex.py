@@ -36,7 +36,12 @@ def reindex_mcap(bag_dir: Path, file: Path) -> dict:
     for channel in scan.channels.values():
         schema = scan.schemas.get(channel.schema_id)
         msgtype = schema.name if schema is not None else ''
-        tally.topics[channel.topic] = TopicTally(channel.topic, msgtype, _hash_of(msgtype))
+        # the channel's own QoS and hash, so that metadata.yaml agrees with the file (a reader
+        # matching the two, as rosbags does, would otherwise drop the topic)
+        metadata = channel.metadata or {}
+        tally.topics[channel.topic] = TopicTally(
+            channel.topic, msgtype, metadata.get('topic_type_hash') or _hash_of(msgtype), 0,
+            channel.message_encoding or 'cdr', metadata.get('offered_qos_profiles', ''))
     # Every chunk is decoded (and its CRC checked) before deciding whether to rewrite.
     records = list(mcap_scan.messages([scan], [wanted], on_bad_chunk=lambda *_: None))
     rewrite = not scan.complete or bool(scan.bad_chunks)

@@ -224,10 +224,16 @@ def _check_connections(path, connections, topics, required, check_types=True, no
 
 def _check_definitions(path, store, conns) -> None:
     """A bag recorded with another version of our messages decodes with its own definitions; the
-    tools then need every field of ours. One missing is said here, not as an AttributeError later."""
+    tools then need every field of ours. One missing is said here, not as an AttributeError later.
+    A type the bag defines without one (recorded before message definitions were stored, a
+    package not installed here) cannot be decoded: one line too. Other packages' types (another
+    ROS distribution's rcl_interfaces) decode with the bag's own definitions, whatever they hold."""
     ours = typestore()
     for conn in conns:
-        if conn.msgtype not in ours.fielddefs or conn.msgtype not in store.fielddefs:
+        if conn.msgtype not in store.fielddefs:
+            raise UserError(f'bag {path}: topic {conn.topic} has type {conn.msgtype}, which neither the '
+                            'bag nor this installation defines; it cannot be decoded')
+        if conn.msgtype not in ours.fielddefs or not conn.msgtype.startswith(f'{MSG_PACKAGE}/'):
             continue
         theirs = {name for name, _ in store.fielddefs[conn.msgtype][1]}
         lacking = [name for name, _ in ours.fielddefs[conn.msgtype][1] if name not in theirs]
@@ -468,7 +474,9 @@ def _read_sqlite(path, databases, topics, required, report, decode, closed=False
             if orphans:
                 _warn_once((str(path), 'orphans'), f'bag {path}: {orphans} messages name a topic id that '
                            'no topics table holds; skipped')
-            connections = {(index, t.id): _Connection(t.name, t.msgtype, t.serialization_format or 'cdr')
+            declared = _declared_formats(path)
+            connections = {(index, t.id): _Connection(t.name, t.msgtype,
+                                                      declared.get(t.name) or t.serialization_format or 'cdr')
                            for index, (file_topics, _) in enumerate(tables) for t in file_topics}
             conns = _check_connections(path, list(connections.values()), topics, required, decode)
             store = None
@@ -504,6 +512,21 @@ def _read_sqlite(path, databases, topics, required, report, decode, closed=False
         finally:
             for conn in opened:
                 conn.close()
+
+
+def _declared_formats(path) -> dict:
+    """topic -> serialization format metadata.yaml declares, where it is not CDR: a recorder
+    writing another middleware's format may leave 'cdr' in the file's table."""
+    info = read_metadata(path) if path.is_dir() else {}
+    out = {}
+    for entry in info.get('topics_with_message_count') or []:
+        try:
+            topic = entry['topic_metadata']
+            if topic.get('serialization_format', 'cdr') != 'cdr':
+                out[str(topic['name'])] = str(topic['serialization_format'])
+        except (TypeError, KeyError):
+            continue   # a half-written or foreign entry: the table says enough
+    return out
 
 
 def _warn_unclosed(path, report, merged, closed) -> None:
