@@ -73,10 +73,13 @@ def _mcap(path: Path, messages, definitions=None, name=None):
     return file
 
 
-def _sqlite(file: Path, schema: int, messages, journal: str = 'DELETE'):
+def _sqlite(file: Path, schema: int, messages, journal: str = 'DELETE', qos: str = '', hash_of=None):
     """A rosbag2 sqlite3 file of ``schema`` (1: Foxy's topics table; 2: + QoS; 3: + schema
-    table; 4: + definitions and hashes, Iron/Jazzy), as ``ros2 bag record`` of that release."""
+    table; 4: + definitions and hashes, Iron/Jazzy), as ``ros2 bag record`` of that release;
+    ``qos``: each topic's offered_qos_profiles in the table, ``hash_of``: type -> the hash the
+    file records (default: the true RIHS01 hash)."""
     from friction_io.bag_metadata import type_hash
+    hash_of = hash_of or type_hash
     conn = sqlite3.connect(file)
     conn.execute(f'PRAGMA journal_mode={journal}')
     columns = 'id INTEGER PRIMARY KEY, name TEXT NOT NULL, type TEXT NOT NULL, serialization_format TEXT NOT NULL'
@@ -98,10 +101,10 @@ def _sqlite(file: Path, schema: int, messages, journal: str = 'DELETE'):
         for msgtype in sorted(set(topics.values())):
             conn.execute('INSERT INTO message_definitions(topic_type, encoding, encoded_message_definition, '
                          'type_description_hash) VALUES (?, ?, ?, ?)',
-                         (msgtype, 'ros2msg', _msgdef(msgtype), type_hash(msgtype)))
+                         (msgtype, 'ros2msg', _msgdef(msgtype), hash_of(msgtype)))
     ids = {}
     for i, (topic, msgtype) in enumerate(topics.items(), 1):
-        row = [i, topic, msgtype, 'cdr'] + ([''] if schema >= 2 else []) + ([type_hash(msgtype)] if schema >= 4 else [])
+        row = [i, topic, msgtype, 'cdr'] + ([qos] if schema >= 2 else []) + ([hash_of(msgtype)] if schema >= 4 else [])
         conn.execute(f'INSERT INTO topics VALUES ({", ".join("?" * len(row))})', row)
         ids[topic] = i
     conn.commit()
@@ -114,18 +117,20 @@ def _insert(conn, ids, messages):
     conn.commit()
 
 
-def _metadata(bag: Path, version: int, files, messages):
-    """metadata.yaml as rosbag2 of that version writes it (v4 Foxy ... v9 Jazzy)."""
+def _metadata(bag: Path, version: int, files, messages, qos='', serialization_format='cdr', compression=''):
+    """metadata.yaml as rosbag2 of that version writes it (v4 Foxy ... v9 Jazzy); ``qos``: each
+    topic's offered_qos_profiles, ``compression``: '' or 'file' (zstd)."""
     topics = {}
     for topic, msgtype, _, _ in messages:
         topics.setdefault(topic, msgtype)
     start, end = messages[0][2], messages[-1][2]
     info = {'version': version, 'storage_identifier': 'sqlite3', 'relative_file_paths': files,
             'duration': {'nanoseconds': end - start}, 'starting_time': {'nanoseconds_since_epoch': start},
-            'message_count': len(messages), 'compression_format': '', 'compression_mode': '',
+            'message_count': len(messages), 'compression_format': 'zstd' if compression else '',
+            'compression_mode': compression,
             'topics_with_message_count': [
-                {'topic_metadata': {'name': t, 'type': mt, 'serialization_format': 'cdr',
-                                    'offered_qos_profiles': ''},
+                {'topic_metadata': {'name': t, 'type': mt, 'serialization_format': serialization_format,
+                                    'offered_qos_profiles': qos},
                  'message_count': sum(1 for m in messages if m[0] == t)} for t, mt in topics.items()]}
     if version >= 5:
         info['files'] = [{'path': f, 'starting_time': {'nanoseconds_since_epoch': start},
@@ -311,3 +316,129 @@ def test_an_empty_directory_or_file_is_said_so(tmp_path):
     assert proc.stderr.strip().splitlines() == [
         f'friction_fusion offline: error: bag {tmp_path / "zero"} lacks topic(s) /vehicle/chassis, '
         '/road/surface (it has: none; zero_0.mcap is empty (0 bytes))']
+
+
+# ---- the forms of rosbag2's own test bags (github.com/ros2/rosbag2), written here ----
+
+M = 300   # messages per bag: these tests are about forms, not volume
+# offered_qos_profiles as rosbag2 of Foxy to Humble serialises them (a YAML list in a string)
+QOS_RECORDED = ('- history: 3\n  depth: 0\n  reliability: 1\n  durability: 2\n  deadline:\n    sec: 2147483647\n'
+                '    nsec: 4294967295\n  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n  liveliness: 1\n'
+                '  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n'
+                '  avoid_ros_namespace_conventions: false')
+QOS_OFFERED_TWICE = QOS_RECORDED.replace('depth: 0', 'depth: 1') + '\n' + QOS_RECORDED.replace('depth: 0', 'depth: 2')
+
+
+def _form(bag: Path, form: str, messages) -> Path:
+    """One form of rosbag2's test bags; returns what a user would hand the tools."""
+    bag.mkdir()
+    if form == 'qos_differs':          # rosbag2_py sqlite3/convert_a: table QoS '', metadata's two profiles
+        conn, ids = _sqlite(bag / 'rewriter_a_0.db3', 2, messages)
+        _insert(conn, ids, messages)
+        conn.close()
+        _metadata(bag, 5, ['rewriter_a_0.db3'], messages, qos=QOS_OFFERED_TWICE)
+    elif form == 'foxy_wal':           # rosbag2_py sqlite3/talker: v4, WAL, no hashes, -shm left
+        conn, ids = _sqlite(bag / 'talker.db3', 4, messages, journal='WAL', qos=QOS_RECORDED,
+                            hash_of=lambda msgtype: '')
+        _insert(conn, ids, messages)
+        conn.execute('PRAGMA wal_checkpoint(TRUNCATE)')
+        shutil.copy(bag / 'talker.db3-shm', bag / 'kept.shm')   # as the closed recorder left them
+        conn.close()
+        (bag / 'kept.shm').rename(bag / 'talker.db3-shm')
+        (bag / 'talker.db3-wal').write_bytes(b'')
+        _metadata(bag, 4, ['talker.db3'], messages, qos=QOS_RECORDED.replace('durability: 2', 'durability: 1'))
+    elif form == 'bare':               # rosbag2_cpp bags/topics_and_services.db3: Jazzy schema, no directory
+        conn, ids = _sqlite(bag / 'topics_and_services.db3', 4, messages, qos=QOS_RECORDED)
+        _insert(conn, ids, messages)
+        conn.close()
+        return bag / 'topics_and_services.db3'
+    elif form == 'split_no_metadata':  # rosbag2_py sqlite3/reindex_test_bags/multiple_files
+        for k, part in enumerate((messages[:M // 3], messages[M // 3:2 * M // 3], messages[2 * M // 3:])):
+            conn, ids = _sqlite(bag / f'{bag.name}_{k}.db3', 2, part, qos=QOS_RECORDED)
+            _insert(conn, ids, part)
+            conn.close()
+    return bag
+
+
+@pytest.mark.parametrize('form', ['qos_differs', 'foxy_wal', 'bare', 'split_no_metadata'])
+def test_rosbag2s_own_sqlite3_forms_are_read_in_full_and_reindexed(tmp_path, source, form, capsys):
+    """Each form was read as 0 messages, exit 0, no warning (rosbags matches metadata.yaml's QoS
+    and hashes against the table's and drops what differs); now every message, and reindex
+    leaves a bag every reader reads, with no -shm/-wal beside it."""
+    from friction_fusion.bag_info import summarise
+    from friction_fusion.reindex import reindex
+    messages = source[:M]
+    bag = _form(tmp_path / 'bag', form, messages)
+    assert _read(bag) == messages
+    assert summarise(bag)['messages'] == M
+    directory = bag.parent if bag.is_file() else bag
+    if form in ('qos_differs', 'foxy_wal'):
+        assert _rosbags_read(bag) == []        # the form is the one that read as empty
+    assert reindex(directory)['messages'] == M
+    assert sorted(p.name for p in directory.iterdir() if p.name.endswith(('-shm', '-wal'))) == []
+    assert _read(directory) == messages and summarise(directory)['messages'] == M
+    assert sorted(_rosbags_read(directory)) == sorted(messages)   # rosbags orders ties its own way
+    err = capsys.readouterr().err
+    assert ('no metadata.yaml' in err) == (form == 'split_no_metadata'), err
+    assert ('a bare .db3 file' in err) == (form == 'bare'), err
+
+
+def test_a_declared_foreign_serialization_is_counted_and_refused_for_decoding(tmp_path, source):
+    """rosbag2_tests sqlite3/wrong_rmw_test: metadata.yaml says 'wrong_format', the table 'cdr'."""
+    from friction_fusion.bag_info import summarise
+    from friction_io.cli import UserError
+    messages = source[:M]
+    bag = tmp_path / 'wrong_rmw'
+    bag.mkdir()
+    conn, ids = _sqlite(bag / 'wrong_rmw_0.db3', 2, messages)
+    _insert(conn, ids, messages)
+    conn.close()
+    _metadata(bag, 4, ['wrong_rmw_0.db3'], messages, serialization_format='wrong_format')
+    assert summarise(bag)['messages'] == M
+    with pytest.raises(UserError, match=r"topic /\S+ is serialized as 'wrong_format', not CDR"):
+        _read(bag)
+
+
+def test_sqlite3_messages_that_read_as_nothing_are_never_silent(tmp_path, source, capsys):
+    """A file whose messages name topic ids its topics table lacks (damaged, hand-edited): one
+    warning line, and reindex says it too; a type nobody defines is one error line."""
+    from friction_fusion.reindex import reindex
+    from friction_io.cli import UserError
+    messages = source[:M]
+    bag = tmp_path / 'orphans'
+    bag.mkdir()
+    conn, ids = _sqlite(bag / 'orphans_0.db3', 2, messages)
+    _insert(conn, {topic: i + 100 for topic, i in ids.items()}, messages)
+    conn.close()
+    capsys.readouterr()
+    assert _read(bag) == []
+    err = capsys.readouterr().err.splitlines()
+    assert any(f'{M} messages name a topic id that no topics table holds' in line for line in err), err
+    assert reindex(bag)['messages'] == 0
+    # a type neither the bag (schema 2: no definitions) nor this installation defines
+    widget = [('/acme/widget', 'acme_msgs/msg/Widget', t, raw) for _, _, t, raw in messages[:20]]
+    foreign = tmp_path / 'foreign'
+    foreign.mkdir()
+    conn, ids = _sqlite(foreign / 'foreign_0.db3', 2, messages + widget)
+    _insert(conn, ids, sorted(messages + widget, key=lambda m: m[2]))
+    conn.close()
+    inputs = ['/vehicle/chassis', '/road/surface']
+    assert _read(foreign, inputs) == [m for m in messages if m[0] in inputs]
+    with pytest.raises(UserError, match='acme_msgs/msg/Widget, which neither the bag nor this installation '
+                                        'defines') as error:
+        _read(foreign)
+    assert '\n' not in str(error.value)
+
+
+def test_a_file_compressed_sqlite3_bag_is_read_in_full(tmp_path, source):
+    """`ros2 bag record --compression-mode file`: each .db3 zstd-compressed whole (.db3.zstd)."""
+    import zstandard
+    messages = source[:M]
+    bag = tmp_path / 'compressed'
+    bag.mkdir()
+    conn, ids = _sqlite(tmp_path / 'c_0.db3', 4, messages, qos=QOS_RECORDED)
+    _insert(conn, ids, messages)
+    conn.close()
+    (bag / 'c_0.db3.zstd').write_bytes(zstandard.ZstdCompressor().compress((tmp_path / 'c_0.db3').read_bytes()))
+    _metadata(bag, 5, ['c_0.db3.zstd'], messages, compression='file')
+    assert _read(bag) == messages
