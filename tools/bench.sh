@@ -27,6 +27,8 @@
 #   tools/bench.sh births       road types born on line (issue 14): slush visited twice, births
 #                               off/on, seeds 0-4; no birth on the drives without a new surface;
 #                               classifier step cost births on / off at N = 100 (tools/bench/births.py)
+#   tools/bench.sh rosbag2 DIR  every bag tool over the test bags of a rosbag2 checkout DIR: messages
+#                               read against messages held, per bag (tools/bench/rosbag2_bags.py)
 # Run on a quiet machine; each prints JSON lines.
 set -euo pipefail
 source "$(dirname "$0")/local_graph.sh" 61
@@ -34,6 +36,10 @@ work="${BENCH_OUT:-/tmp/friction_bench}"
 mkdir -p "$work"
 what="${1:-all}"
 
+if [[ $what == rosbag2 ]]; then   # not part of 'all': needs a rosbag2 checkout
+  shift
+  exec python tools/bench/rosbag2_bags.py "$@"
+fi
 if [[ $what == mass ]]; then   # not part of 'all': about a minute per drive
   shift
   exec python tools/bench/effective_mass.py "$@"

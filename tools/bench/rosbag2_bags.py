@@ -78,9 +78,9 @@ def expected_count(bag: Path) -> tuple[str, int]:
     return storage, total
 
 
-def run_tool(executable: str, bag: Path) -> tuple[int | None, str]:
+def run_tool(executable: str, bag: Path, root: Path = ROOT) -> tuple[int | None, str]:
     """(messages, '') from a friction_fusion tool's JSON line, or (None, its error line)."""
-    args = [str(ROOT / 'run'), 'friction_fusion', executable, str(bag)] + (['--json'] if executable == 'bag_info' else [])
+    args = [str(root / 'run'), 'friction_fusion', executable, str(bag)] + (['--json'] if executable == 'bag_info' else [])
     proc = subprocess.run(args, capture_output=True, text=True, timeout=300)
     if proc.returncode != 0:
         lines = [line for line in proc.stderr.splitlines() if line.strip()]
@@ -110,6 +110,9 @@ def rosbags_count(bag: Path) -> int | str:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('checkout', type=Path, help='a rosbag2 source tree')
+    parser.add_argument('--root', type=Path, default=ROOT, help='the project tree whose ./run runs the '
+                        'tools (another checkout, to compare; the readers are those of the Python '
+                        'environment this runs in)')
     args = parser.parse_args()
     bags = find_bags(args.checkout)
     if not bags:
@@ -123,7 +126,7 @@ def main() -> int:
         for k, bag in enumerate(bags):
             name = str(bag.relative_to(args.checkout))
             storage, expected = expected_count(bag)
-            info, info_error = run_tool('bag_info', bag)
+            info, info_error = run_tool('bag_info', bag, args.root)
             read, _ = read_count(bag, decode=False)
             decoded, decode_error = read_count(bag, decode=True)
             copy = Path(tmp) / f'{k}' / (bag.stem if bag.is_file() else bag.name)
@@ -133,8 +136,8 @@ def main() -> int:
                 shutil.copy(bag, copy / bag.name)
             else:
                 shutil.copytree(bag, copy)
-            reindexed, reindex_error = run_tool('reindex', copy)
-            after, _ = run_tool('bag_info', copy)
+            reindexed, reindex_error = run_tool('reindex', copy, args.root)
+            after, _ = run_tool('bag_info', copy, args.root)
             stray = sorted(p.name for p in copy.iterdir() if p.name.endswith(('-shm', '-wal', '.reindex', '.tmp')))
             other = rosbags_count(copy)
 
