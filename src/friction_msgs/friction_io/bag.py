@@ -164,8 +164,10 @@ def read_bag(path: str | os.PathLike, topics: Iterable[str] | None = None,
         yield from _read_file_compressed(path, topics, required, report, decode)
     elif path.is_dir() and (path / 'metadata.yaml').exists():
         named = missing_files(path)
-        raise UserError(f'bag {path} holds no bag file (.mcap, .db3)'
-                        + (f'; metadata.yaml names {", ".join(named)}, not there' if named else ''))
+        raise UserError(f'cannot open bag {path}: it holds no bag file (.mcap, .db3); '
+                        + (f'metadata.yaml names {", ".join(named)}, not there' if named else
+                           'its metadata.yaml names none' if read_metadata(path) else
+                           'its metadata.yaml is not rosbag2 metadata'))
     elif path.is_dir():
         raise UserError(f'bag {path} holds no bag file (.mcap, .db3) and no metadata.yaml')
     else:
@@ -457,18 +459,18 @@ def _read_sqlite(path, databases, topics, required, report, decode, closed=False
     import sqlite3
     import tempfile
     with tempfile.TemporaryDirectory(prefix='friction_bag_') as tmp:
-        opened, merged = [], []
+        opened, merged, tables, orphans = [], [], [], 0
         try:
-            try:
-                for file in databases:
+            for file in databases:
+                try:
                     conn, was_merged = sqlite_bags.open_for_reading(file, Path(tmp))
                     opened.append(conn)
-                    if was_merged:
-                        merged.append(file.name)
-                tables = [(sqlite_bags.file_topics(c), sqlite_bags.file_definitions(c)) for c in opened]
-                orphans = sum(sqlite_bags.orphan_count(c) for c in opened)
-            except sqlite3.Error as exc:
-                raise UserError(f'cannot open bag {path}: {file.name}: {one_line(exc)}') from None
+                    tables.append((sqlite_bags.file_topics(conn), sqlite_bags.file_definitions(conn)))
+                    orphans += sqlite_bags.orphan_count(conn)
+                except sqlite3.Error as exc:
+                    raise UserError(f'cannot open bag {path}: {file.name}: {one_line(exc)}') from None
+                if was_merged:
+                    merged.append(file.name)
             _missing_files(path, report)
             _warn_unclosed(path, report, merged, closed)
             if orphans:
