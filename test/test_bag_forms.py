@@ -362,9 +362,9 @@ def _form(bag: Path, form: str, messages) -> Path:
 
 @pytest.mark.parametrize('form', ['qos_differs', 'foxy_wal', 'bare', 'split_no_metadata'])
 def test_rosbag2s_own_sqlite3_forms_are_read_in_full_and_reindexed(tmp_path, source, form, capsys):
-    """Each form was read as 0 messages, exit 0, no warning (rosbags matches metadata.yaml's QoS
-    and hashes against the table's and drops what differs); now every message, and reindex
-    leaves a bag every reader reads, with no -shm/-wal beside it."""
+    """rosbags, matching metadata.yaml's QoS and hashes against the table's, drops what differs
+    without a word; every message is read here, and reindex leaves a bag every reader reads,
+    with no -shm/-wal beside it."""
     from friction_fusion.bag_info import summarise
     from friction_fusion.reindex import reindex
     messages = source[:M]
