@@ -365,8 +365,8 @@ def test_rosbag2s_own_sqlite3_forms_are_read_in_full_and_reindexed(tmp_path, sou
     """rosbags, matching metadata.yaml's QoS and hashes against the table's, drops what differs
     without a word; every message is read here, and reindex leaves a bag every reader reads,
     with no -shm/-wal beside it."""
-    from friction_fusion.bag_info import summarise
-    from friction_fusion.reindex import reindex
+    from friction_fusion.bags.bag_info import summarise
+    from friction_fusion.bags.reindex import reindex
     messages = source[:M]
     bag = _form(tmp_path / 'bag', form, messages)
     assert _read(bag) == messages
@@ -385,7 +385,7 @@ def test_rosbag2s_own_sqlite3_forms_are_read_in_full_and_reindexed(tmp_path, sou
 
 def test_a_declared_foreign_serialization_is_counted_and_refused_for_decoding(tmp_path, source):
     """rosbag2_tests sqlite3/wrong_rmw_test: metadata.yaml says 'wrong_format', the table 'cdr'."""
-    from friction_fusion.bag_info import summarise
+    from friction_fusion.bags.bag_info import summarise
     from friction_io.cli import UserError
     messages = source[:M]
     bag = tmp_path / 'wrong_rmw'
@@ -402,7 +402,7 @@ def test_a_declared_foreign_serialization_is_counted_and_refused_for_decoding(tm
 def test_sqlite3_messages_that_read_as_nothing_are_never_silent(tmp_path, source, capsys):
     """A file whose messages name topic ids its topics table lacks (damaged, hand-edited): one
     warning line, and reindex says it too; a type nobody defines is one error line."""
-    from friction_fusion.reindex import reindex
+    from friction_fusion.bags.reindex import reindex
     from friction_io.cli import UserError
     messages = source[:M]
     bag = tmp_path / 'orphans'
