@@ -49,7 +49,7 @@ def test_checks_reject_the_faulted_samples_with_their_reasons():
     assert c['rejected_wheel_disagreement'] >= 0.75 * stuck     # (not at crawling speed, where nothing is checked)
     # spikes on samples in traction; the rest fall in a torque transient or braking, unused as well
     assert c['rejected_torque_acceleration'] >= 2
-    assert c['bound_runs_cut_by_gap'] >= 1
+    assert c['filter_restarts'] >= 1             # gaps over max_sample_gap restart the filters (and the bound)
     assert bounds and all(b <= mu for b, mu, _ in bounds)
     assert all(v > 0.0 for _, _, v in bounds)
 
