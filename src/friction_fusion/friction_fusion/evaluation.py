@@ -180,8 +180,45 @@ def vehicle_dynamics_figures(truth: Truth, out: Outputs) -> dict:
 
 
 def evaluate(in_bag, out_bag) -> dict:
-    truth = read_truth(in_bag)
-    out = read_outputs(out_bag)
+    return figures(read_truth(in_bag), read_outputs(out_bag))
+
+
+def evaluate_run(truths, results, classifications, smoothed: dict, retrospective, estimates, tyres) -> dict:
+    """:func:`evaluate`'s figures from a run in memory (``offline``'s lists: truth (stamp, fields),
+    road steps (stamp, result), their classification fields, step -> fixed-lag type, the final
+    best history, estimate fields, tyre output fields), with no output bag to read back."""
+    rows = [(stamp, f['road_type'], f['mu_max'], f['clutter']) for stamp, f in truths]
+    stamp, road_type, mu, clutter = (np.array(c) for c in zip(*rows))
+    order = np.argsort(stamp, kind='stable')
+    truth = Truth(stamp[order].astype(np.int64), road_type[order].astype(int), mu[order].astype(float),
+                  clutter[order].astype(bool))
+    out = Outputs()
+    steps = [s for s, _ in results]
+    out.classification = {s: int(c['road_type']) for s, c in zip(steps, classifications)}
+    out.smoothed = {steps[k]: int(t) for k, t in smoothed.items()}
+    out.retrospective = {s: int(t) for s, t in zip(steps, retrospective)}
+    for e in estimates:
+        out.estimate_stamp.append(e['stamp_ns'])
+        out.estimate_mu.append(e['mu'])
+        out.estimate_var.append(e['mu_variance'])
+        out.estimate_q.append(e['mu_lower_quantile'])
+        out.estimate_type_mu.append(np.asarray(e['type_mu'], dtype=float))
+        out.estimate_type_var.append(np.asarray(e['type_mu_variance'], dtype=float))
+        out.type_names = list(e['type_names'])
+    for t in tyres:
+        out.tyre_stamp.append(t['stamp_ns'])
+        out.tyre_valid.append(bool(t['mu_valid']))
+        out.tyre_mu.append(t['mu'])
+        out.tyre_source.append(int(t['source']))
+        out.tyre_slip.append(t['slip'])
+        out.tyre_force.append(t['normalized_force'])
+        out.tyre_condition.append(int(t['driving_condition']))
+        out.tyre_span.append((int(t['excitation_start_ns']), int(t['excitation_end_ns'])))
+    return figures(truth, out)
+
+
+def figures(truth: Truth, out: Outputs) -> dict:
+    """Every figure of merit of one run's outputs against its truth."""
     return {
         'road_measurements': int(len(truth.stamp_ns)),
         'clutter_measurements': int(truth.clutter.sum()),

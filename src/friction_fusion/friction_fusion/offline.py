@@ -1,5 +1,6 @@
-"""``friction_fusion offline IN_BAG -o OUT_BAG [--params FILE] [--seed S] [--particles N]
-[--storage mcap|sqlite3]``: the three cores chained over a bag, as the live graph runs them.
+"""``friction_fusion offline IN_BAG -o OUT [--outputs tables|bag|bag:TOPIC,...] [--params FILE]
+[--seed S] [--particles N] [--storage mcap|sqlite3]``: the three cores chained over a bag, as the
+live graph runs them.
 
 The input's /vehicle/chassis and /road/surface are processed in stamp order: the estimator core
 turns each chassis sample into TyreFrictionMeasurements, the classifier core each road sample
@@ -9,7 +10,9 @@ FrictionEstimates. Written: /friction/tyre, /road/classification (association ma
 /road/particles, /friction/estimate, /road/classification_smoothed (the fixed-lag marginal, as
 the classifier node publishes it; the last `fixed_lag` measurements from the final posterior),
 /road/classification_retrospective (the final best particle's history, the paper's figure) and a
-copy of /ground_truth/road. One JSON line on stdout summarises counts, timings, the classifier's
+copy of /ground_truth/road (``--outputs bag``, the default; ``bag:TOPIC,...`` writes those topics
+only), and with ``--outputs tables`` the Parquet tables of :mod:`.tables` under OUT/tables/
+(docs/tables.md). What is written changes nothing the cores compute. One JSON line on stdout summarises counts, timings, the classifier's
 log evidence and, where the bag has truth, classification and friction errors.
 
 ``--params FILE`` may hold a section per node, in the ROS 2 parameter-file layout::
@@ -36,6 +39,8 @@ from friction_io.params import read_parameter_document
 
 from .fusion import FusionParameters, FusionPipeline
 from .fusion.params import node_section
+from .outputs import BAG_TOPICS, NoBag, OutputSpec, TopicFilter, parse_outputs
+from .tables import DriveTables, partition
 
 CHASSIS, ROAD, TRUTH = '/vehicle/chassis', '/road/surface', '/ground_truth/road'
 
@@ -133,15 +138,38 @@ def load_inputs(path):
     return events
 
 
+def open_outputs(out, outputs: OutputSpec, storage: str):
+    """The bag writer of a run (a stand-in without a bag, one dropping unwanted topics)."""
+    if not outputs.bag:
+        return NoBag()
+    writer = BagWriter(out, storage=storage)
+    return writer if outputs.bag_topics == frozenset(BAG_TOPICS) else TopicFilter(writer, outputs.bag_topics)
+
+
 def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, particles: int | None = None,
-                storage: str = 'mcap', show_progress: bool | None = None, save_model=None) -> dict:
-    """Run the chained cores over ``in_bag`` into ``out_bag``; returns the summary dict."""
+                storage: str = 'mcap', show_progress: bool | None = None, save_model=None,
+                outputs: OutputSpec | None = None, tables_at: tuple | None = None,
+                evaluation: bool = False) -> dict:
+    """Run the chained cores over ``in_bag``; returns the summary dict.
+
+    ``outputs`` (default: the whole bag) says what is written: the bag is ``out_bag``; the tables
+    go under ``out_bag/tables`` (partition ``drive=NAME`` of the input's directory name) unless
+    ``tables_at`` = (tables root, partition) says where. Without a bag, ``out_bag`` is created
+    for the tables and must not exist. ``evaluation``: the summary gets ``evaluation``, the
+    figures ``evaluate`` would read from the bag, computed from the run itself."""
     started = time.perf_counter()
     from road_classifier.intake import Intake
     from road_classifier.messages import (classification_fields, particle_set_fields,
                                           retrospective_fields, smoothed_fields)
+    outputs = outputs or OutputSpec(bag_topics=frozenset(BAG_TOPICS))
     estimator, classifier, pipeline, ignored, seed = build_cores(params_path, seed, particles)
     type_names = list(pipeline.params.type_names)
+    tables_root, part = tables_at or (Path(out_bag) / 'tables', partition(Path(in_bag).resolve().name))
+    if outputs.tables and not outputs.bag and tables_at is None:
+        if Path(out_bag).exists():
+            raise UserError(f'output {out_bag} exists; remove it or choose another name')
+        if not Path(out_bag).resolve().parent.exists():
+            raise UserError(f'output directory {Path(out_bag).parent} does not exist')
     events = load_inputs(in_bag)
     loaded = time.perf_counter()
     seconds = {'estimator': 0.0, 'classifier': 0.0, 'fusion': 0.0}
@@ -150,13 +178,17 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
     run_id = f'offline-seed{seed}'
     results, classifications, estimates, truths, valid_mu_stamps = [], [], [], [], []
     smoothed = {}                                  # classifier step -> fixed-lag road type
+    tables = DriveTables(events[0][0] if events else None) if outputs.tables else None
+    tyres = [] if evaluation else None             # every tyre output, for the in-memory evaluation
+    write_smoothed_topic = outputs.writes('/road/classification_smoothed')
 
     def write_smoothed(writer, result, lagged):
-        fields = smoothed_fields(result, classifier.type_names, lagged)
-        smoothed[lagged[0]] = fields['road_type']
-        writer.write('/road/classification_smoothed', fields, results[lagged[0]][0])
+        if write_smoothed_topic:
+            fields = smoothed_fields(result, classifier.type_names, lagged)
+            writer.write('/road/classification_smoothed', fields, results[lagged[0]][0])
+        smoothed[lagged[0]] = int(np.asarray(lagged[1]).argmax())
 
-    with BagWriter(out_bag, storage=storage) as writer:
+    with open_outputs(out_bag, outputs, storage) as writer:
         def fuse(call, fields):
             tick = time.perf_counter()
             ready = call(fields)
@@ -171,16 +203,20 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
                 counts['chassis'] += 1
                 tick = time.perf_counter()
                 try:
-                    outputs = estimator.process(fields)
+                    outputs_of_sample = estimator.process(fields)
                 except ValueError:
                     counts['chassis_rejected'] += 1
                     continue
                 finally:
                     seconds['estimator'] += time.perf_counter() - tick
-                for output in outputs:
+                for output in outputs_of_sample:
                     writer.write('/friction/tyre', output, output['stamp_ns'])
                     if output.get('mu_valid'):
                         valid_mu_stamps.append(output['stamp_ns'])
+                    if tables is not None:
+                        tables.add_tyre(output)
+                    if tyres is not None:
+                        tyres.append(output)
                     fuse(pipeline.add_tyre, output)
             elif topic == ROAD:
                 counts['road'] += 1
@@ -196,6 +232,8 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
                 writer.write('/road/particles', particles, stamp_ns)
                 results.append((stamp_ns, result))
                 classifications.append(classification)
+                if tables is not None:
+                    tables.add_step(stamp_ns, classification)
                 if result.smoothed is not None:
                     write_smoothed(writer, result, result.smoothed)
                 fuse(pipeline.add_particles, {**particles, 'stamp_ns': stamp_ns})
@@ -212,13 +250,14 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
         for lagged in (classifier.fixed_lag() if results else []):     # the final posterior
             write_smoothed(writer, last, lagged)
         retrospective = classifier.best_history() if results else []
-        for (stamp_ns, _), road_type in zip(results, retrospective):
-            writer.write('/road/classification_retrospective',
-                         retrospective_fields(last, classifier.type_names, road_type), stamp_ns)
+        if outputs.writes('/road/classification_retrospective'):
+            for (stamp_ns, _), road_type in zip(results, retrospective):
+                writer.write('/road/classification_retrospective',
+                             retrospective_fields(last, classifier.type_names, road_type), stamp_ns)
         written = dict(writer.counts)
 
     summary = {
-        'input': str(in_bag), 'output': str(out_bag), 'seed': seed,
+        'input': str(in_bag), 'output': str(out_bag), 'seed': seed, 'outputs': outputs.text,
         'particles': int(classifier.n), 'counts': counts, 'written': written,
         'fusion': pipeline.counters(),
         # road measurements classified while far more of them were clutter than the model expects
@@ -232,10 +271,18 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
         'log_evidence': classifier.log_evidence,
         # road types the classifier gave birth to (road_classifier/births.py; [] with births off)
         'born_types': list(classifier.births.names) if classifier.births is not None else [],
-        'seconds': {**{k: round(v, 3) for k, v in seconds.items()},
-                    'read': round(loaded - started, 3), 'total': round(time.perf_counter() - started, 3)},
-        'fusion_us_per_road_step': round(1e6 * seconds['fusion'] / max(len(results), 1), 1),
     }
+    if tables is not None:
+        tables.estimates, tables.retrospective = estimates, [int(t) for t in retrospective]
+        tables.smoothed, tables.truth = smoothed, {stamp: fields for stamp, fields in truths}
+        tables.type_names = list(classifier.type_names)
+        metadata = {'drive': Path(in_bag).resolve().name, 'input': str(in_bag), 'seed': seed,
+                    'particles': int(classifier.n)}
+        rows = tables.write(tables_root, part, metadata)
+        summary['tables'] = {'path': str(tables_root), 'partition': str(part), 'rows': rows}
+    summary['seconds'] = {**{k: round(v, 3) for k, v in seconds.items()},
+                          'read': round(loaded - started, 3), 'total': round(time.perf_counter() - started, 3)}
+    summary['fusion_us_per_road_step'] = round(1e6 * seconds['fusion'] / max(len(results), 1), 1)
     if ignored:
         summary['ignored_parameters'] = ignored
     if save_model and last is not None:     # road types born on line kept, with the fusion's mu
@@ -252,6 +299,10 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
         summary['truth'] = truth_metrics(truths, results, classifications,
                                          [smoothed[k] for k in range(len(results))], retrospective,
                                          estimates, valid_mu_stamps, type_names)
+    if evaluation and truths:
+        from .evaluation import evaluate_run
+        summary['evaluation'] = evaluate_run(truths, results, classifications, smoothed, retrospective,
+                                             estimates, tyres)
     return summary
 
 
@@ -303,7 +354,12 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog='friction_fusion offline', description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('bag', help='input rosbag2 with /vehicle/chassis and /road/surface')
-    parser.add_argument('-o', '--output', required=True, help='output rosbag2 (must not exist)')
+    parser.add_argument('-o', '--output', required=True,
+                        help='output rosbag2, or with tables only a directory (must not exist); '
+                             'tables go to OUTPUT/tables/')
+    parser.add_argument('--outputs', action='append', metavar='SPEC',
+                        help='what to write: tables, bag, bag:TOPIC,... (comma-separated, repeatable; '
+                             'default bag); see docs/tables.md')
     parser.add_argument('--params', help='parameter file with estimator_node / classifier_node / fusion_node sections')
     parser.add_argument('--seed', type=int, default=None,
                         help="seed of the classifier (default: its `seed` parameter, 0, as the node)")
@@ -318,8 +374,12 @@ def main(argv=None) -> int:
         raise UserError('--particles must be at least 1')
     if args.seed is not None and args.seed < 0:
         raise UserError('--seed must be >= 0')
+    try:
+        outputs = parse_outputs(args.outputs or ['bag'])
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
     print_json_line(run_offline(args.bag, args.output, args.params, args.seed, args.particles, args.storage,
-                                save_model=args.save_model))
+                                save_model=args.save_model, outputs=outputs))
     return 0
 
 

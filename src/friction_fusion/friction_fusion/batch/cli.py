@@ -1,13 +1,16 @@
-"""``friction_fusion batch DRIVE... -o OUT [--params P] [--seed S] [--particles N]
+"""``friction_fusion batch DRIVE... -o OUT [--outputs SPEC] [--params P] [--seed S] [--particles N]
 [--workers N | --scheduler ADDRESS] [--sweep KEY=V1,V2,...]... [--resume]``
 
 Runs ``friction_fusion offline`` over every drive (x every sweep point) as one Dask task each:
 on a LocalCluster of N worker processes on this machine (N = cores by default), or on the
 cluster of an existing scheduler (``--scheduler tcp://HOST:8786``; the drives and OUT must be at
-the same paths on every worker). Each output bag gives the same figures as ``offline`` with the
-same drive, parameters and seed. Writes OUT/NAME/ (NAME the drive directory's name; sweep
-points in OUT/NAME/KEY=V/), OUT/params/ (the parameter file of each point) and OUT/summary.csv
-(one row per task: status, error, wall time, counts and, with ground truth, evaluate's figures).
+the same paths on every worker). Each task gives the same outputs and figures as ``offline``
+with the same drive, parameters and seed. ``--outputs`` (default ``tables``) says what a task
+writes: the Parquet datasets OUT/tables/road/ and OUT/tables/events/ (partitioned by drive and
+sweep point, docs/tables.md) and/or an output bag in OUT/NAME/ (NAME the drive directory's name;
+sweep points in OUT/NAME/KEY=V/). Also OUT/params/ (the parameter file of each point),
+OUT/summary.csv and OUT/summary.parquet (one row per task: status, error, wall time, counts and,
+with ground truth, evaluate's figures).
 One JSON line on stdout; each failed task one line on stderr; exit 1 if any task failed.
 
 Sweep keys: ``particles``, ``seed``, or ``NODE.PARAMETER`` with NODE estimator_node,
@@ -25,7 +28,7 @@ from pathlib import Path
 from friction_io.cli import UserError, print_json_line, run_cli
 
 from .plan import make_plan
-from .summary import write_summary
+from .summary import write_summary, write_summary_parquet
 from .sweep import grid, parse_sweep
 from .task import one_line, read_marker, run_task, task_row
 
@@ -45,6 +48,9 @@ def parse_args(argv):
                        help='an existing Dask scheduler, e.g. tcp://host:8786, instead of a local cluster')
     parser.add_argument('--sweep', action='append', default=[], metavar='KEY=V1,V2,...',
                         help='a parameter and its values (repeatable: the grid of all combinations)')
+    parser.add_argument('--outputs', action='append', metavar='SPEC',
+                        help='what each task writes: tables, bag, bag:TOPIC,... (comma-separated, '
+                             'repeatable; default tables); see docs/tables.md')
     parser.add_argument('--resume', action='store_true',
                         help='skip tasks whose output is complete; rerun failed and interrupted ones')
     args = parser.parse_args(argv)
@@ -54,6 +60,11 @@ def parse_args(argv):
         raise UserError('--seed must be >= 0')
     if args.workers is not None and args.workers < 1:
         raise UserError('--workers must be at least 1')
+    from ..outputs import parse_outputs
+    try:
+        args.outputs = parse_outputs(args.outputs or ['tables']).text
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
     return args
 
 
@@ -70,7 +81,8 @@ def plan_run(args):
         if value is not None and any(s.key == option for s in sweeps):
             raise UserError(f'--{option} and --sweep {option}=... both given')
     out = Path(args.output)
-    tasks, documents = make_plan(args.drives, out, base_document, points, args.seed, args.particles)
+    tasks, documents = make_plan(args.drives, out, base_document, points, args.seed, args.particles,
+                                 args.outputs)
     return tasks, documents, out
 
 
@@ -131,9 +143,10 @@ def main(argv=None) -> int:
             bar.close()
     ordered = [rows[task] for task in tasks]
     write_summary(out / 'summary.csv', ordered)
+    write_summary_parquet(out / 'summary.parquet', ordered)
     failed = sum(row['status'] != 'ok' for row in ordered)
     print_json_line({'tasks': len(tasks), 'ok': len(tasks) - failed, 'failed': failed, 'resumed': resumed,
-                     'ran': len(to_run), 'summary': str(out / 'summary.csv'),
+                     'ran': len(to_run), 'summary': str(out / 'summary.csv'), 'outputs': args.outputs,
                      'wall_s': round(time.perf_counter() - started, 3)})
     return 1 if failed else 0
 

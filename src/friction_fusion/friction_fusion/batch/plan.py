@@ -2,14 +2,18 @@
 
 Layout of OUT::
 
-    OUT/NAME/                  output bag of drive NAME (the drive directory's name), no sweep
-    OUT/NAME/KEY=V/[KEY=V/]    output bag of one sweep point (one level per --sweep)
+    OUT/NAME/                  output of drive NAME (the drive directory's name), no sweep: its
+                               bag with ``--outputs bag``, and its completion marker
+    OUT/NAME/KEY=V/[KEY=V/]    output of one sweep point (one level per --sweep)
+    OUT/tables/road/drive=NAME/[KEY=V/]part-0.parquet     the road-step table of a task
+    OUT/tables/events/drive=NAME/[KEY=V/]part-0.parquet   its vehicle-dynamics events
+                               (``--outputs tables``, the default; friction_fusion.tables)
     OUT/params/LABEL.yaml      the parameter file each task ran with (--params with the point's
                                node parameters set), so `offline DRIVE --params` reproduces a row
-    OUT/summary.csv            one row per task
+    OUT/summary.csv            one row per task, and the same in OUT/summary.parquet
 
-Every finished output bag holds ``batch.json`` (:mod:`.task`), written last and atomically: an
-output with it is complete, one without it is the remains of an interrupted task.
+Every finished output holds ``batch.json`` (:mod:`.task`), written last and atomically: an
+output with it is complete (bag and tables), one without it is the remains of an interrupted task.
 """
 from __future__ import annotations
 
@@ -23,7 +27,7 @@ from friction_io.cli import UserError
 
 from .sweep import apply_point, point_label
 
-RESERVED_NAMES = ('params', 'summary.csv')
+RESERVED_NAMES = ('params', 'summary.csv', 'summary.parquet', 'tables')
 
 
 @dataclass(frozen=True)
@@ -37,6 +41,14 @@ class Task:
     seed: int | None
     particles: int | None
     config: str             # digest of what the output depends on (resume checks it)
+    outputs: str = 'tables'  # friction_fusion.outputs spec
+    tables: str = ''        # tables root (OUT/tables)
+
+    @property
+    def partition(self):
+        """The task's partition of the tables: drive=NAME[/KEY=V...]."""
+        from ..tables import partition
+        return partition(self.name, tuple((s.key, s.text) for s in self.point))
 
     @property
     def label(self) -> str:
@@ -64,9 +76,9 @@ def parameter_file_label(point: tuple) -> str:
     return point_label(node_settings) or 'default'
 
 
-def config_digest(drive: str, document: dict, seed, particles) -> str:
-    text = json.dumps({'drive': drive, 'params': document, 'seed': seed, 'particles': particles},
-                      sort_keys=True, default=str)
+def config_digest(drive: str, document: dict, seed, particles, outputs: str) -> str:
+    text = json.dumps({'drive': drive, 'params': document, 'seed': seed, 'particles': particles,
+                       'outputs': outputs}, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -85,7 +97,8 @@ def check_cores(document: dict, seed, particles, what: str) -> None:
 
 
 def make_plan(drives: list[str], out: Path, base_document: dict, points: list[tuple],
-              seed: int | None, particles: int | None) -> tuple[list[Task], dict[Path, dict]]:
+              seed: int | None, particles: int | None,
+              outputs: str = 'tables') -> tuple[list[Task], dict[Path, dict]]:
     """(tasks, parameter documents to write by path); UserError for a bad point or name."""
     names = drive_names(drives)
     documents: dict[Path, dict] = {}
@@ -107,5 +120,6 @@ def make_plan(drives: list[str], out: Path, base_document: dict, points: list[tu
             for setting in point:
                 output = output / setting.label
             tasks.append(Task(drive, name, point, str(output), str(path), point_seed, point_particles,
-                              config_digest(drive, document, point_seed, point_particles)))
+                              config_digest(drive, document, point_seed, point_particles, outputs),
+                              outputs, str(out / 'tables')))
     return tasks, documents

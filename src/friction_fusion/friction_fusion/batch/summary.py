@@ -1,4 +1,5 @@
-"""``OUT/summary.csv``: one row per drive x sweep point, written by ``batch``, read by ``plot-sweep``.
+"""``OUT/summary.csv``: one row per drive x sweep point, written by ``batch``, read by ``plot-sweep``;
+``OUT/summary.parquet`` beside it holds the same table, typed.
 
 Columns: ``drive``, ``name``, ``point`` (the sweep label, ``KEY=V,...``), ``sweep.KEY`` (the swept
 values), ``seed``, ``particles``, ``params`` (the parameter file the task ran with), ``status``
@@ -50,6 +51,12 @@ def write_summary(path: Path, rows: list[dict]) -> None:
         for row in rows:
             writer.writerow([_cell(row.get(name)) for name in names])
     os.replace(tmp, path)
+
+
+def write_summary_parquet(path: Path, rows: list[dict]) -> None:
+    """The same rows and columns as Parquet (numbers typed, empty cells null), atomically."""
+    from ..tables import summary_table, write_parquet
+    write_parquet(summary_table(rows, columns(rows)), Path(path))
 
 
 def _value(text: str):

@@ -1,14 +1,17 @@
-"""One task of a batch run, executed on a Dask worker: a drive through ``offline`` into its output
-bag, ``evaluate`` where the drive has ground truth, a completion marker, a small row returned.
+"""One task of a batch run, executed on a Dask worker: a drive through ``offline`` into its outputs
+(tables, bag), ``evaluate``'s figures where the drive has ground truth, a completion marker, a
+small row returned.
 
 The worker writes the output itself; only the row (a few dozen numbers) travels back. A user
-error (a bag that cannot be read, bad parameters) is a ``failed`` row at once: running it again
-would fail the same way. Any other exception is raised after the partial output is removed, so
+error (a bag that cannot be read, bad parameters) is a ``failed`` row at once, its partial bag and
+tables removed: running it again would fail the same way. Any other exception is raised after the
+partial output is removed, so
 Dask's ``retries`` try the task again; a worker that dies mid-task makes the scheduler run the
 task on another worker, which first removes the remains (an output without its marker).
 """
 from __future__ import annotations
 
+import contextlib
 import gc
 import json
 import os
@@ -58,6 +61,7 @@ def summary_columns(summary: dict, figures: dict | None) -> dict:
     columns['seed'] = summary['seed']
     columns['clutter_alarm_steps'] = summary['clutter_alarm_steps']
     columns.update({f'fusion.{k}': v for k, v in summary['fusion'].items() if not isinstance(v, (dict, list))})
+    columns.update({f'tables.{k}_rows': v for k, v in summary.get('tables', {}).get('rows', {}).items()})
     if figures is not None:
         columns.update(flatten(figures, 'eval.'))
     return columns
@@ -91,26 +95,37 @@ def read_marker(output: Path) -> dict | None:
 
 def run_task(task: Task) -> dict:
     """Run one drive at one sweep point into ``task.output``; returns its summary row."""
-    from ..evaluation import evaluate
     from ..offline import run_offline
+    from ..outputs import parse_outputs
+    from ..tables import remove_partition
 
     started = time.perf_counter()
     output = Path(task.output)
     row = task_row(task)
+    outputs = parse_outputs(task.outputs)
+
+    def remove_remains():
+        shutil.rmtree(output, ignore_errors=True)
+        for parent in list(output.parents)[:len(task.point)]:   # the sweep levels above, if empty
+            with contextlib.suppress(OSError):
+                parent.rmdir()
+        if outputs.tables:
+            remove_partition(task.tables, task.partition)
     try:
-        if output.exists():      # remains of an attempt on a worker that died
-            shutil.rmtree(output)
+        remove_remains()         # of an attempt on a worker that died
         output.parent.mkdir(parents=True, exist_ok=True)
+        # the figures evaluate reads from an output bag, from the run itself (with or without a bag)
         summary = run_offline(task.drive, output, task.params_file, task.seed, task.particles,
-                              show_progress=False)
-        figures = evaluate(task.drive, output) if summary['counts']['truth'] else None
-        row.update(summary_columns(summary, figures))
+                              show_progress=False, outputs=outputs, tables_at=(task.tables, task.partition),
+                              evaluation=True)
+        output.mkdir(exist_ok=True)       # holds the marker when no bag was written
+        row.update(summary_columns(summary, summary.get('evaluation')))
         row['status'] = 'ok'
     except UserError as exc:
-        shutil.rmtree(output, ignore_errors=True)
+        remove_remains()
         row['error'] = one_line(exc)
     except BaseException:
-        shutil.rmtree(output, ignore_errors=True)
+        remove_remains()
         raise
     row['wall_s'] = round(time.perf_counter() - started, 3)
     row['finished_unix'] = round(time.time(), 3)      # orders a worker's rows (the summary is in plan order)

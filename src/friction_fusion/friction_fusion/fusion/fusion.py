@@ -404,10 +404,12 @@ class FrictionFusion:
         conservative = int(candidates[order[0]])
         posterior = self.road_type_posterior()
         road_type = int(posterior.argmax())
+        unknown_road = False
         if road_type == 0:
             # an unknown road (not merely none yet) holds most of the "no type" weight
             none_yet = float(self.weights[(self.known == 0) & ~self.unknown].sum())
-            self.unknown_road_steps += int(float(self.weights[self.unknown].sum()) > none_yet)
+            unknown_road = float(self.weights[self.unknown].sum()) > none_yet
+            self.unknown_road_steps += int(unknown_road)
         if not typed:
             columns = np.where(self.known > 0, own_type, conservative)
             # a born type no mu has reached yet is as unknown as an unknown road: the conservative type
@@ -439,6 +441,7 @@ class FrictionFusion:
             'mu_measurements_fused': int(self.fused),
             'synchronized': bool(self.synchronized),
             'road_type_probability': float(posterior[road_type]),
+            'unknown_road': unknown_road,
         }
 
 
