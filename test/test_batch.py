@@ -1,5 +1,5 @@
-"""friction_fusion batch on a LocalCluster of 2 workers and plot-sweep: outputs equal offline's,
-a broken bag is one failed row, --resume reruns nothing complete, a sweep gives a row per point,
+"""friction_fusion batch on a LocalCluster of 2 workers and plot-sweep: outputs (bags, tables)
+equal offline's, a broken bag is one failed row, --resume reruns nothing complete, a sweep gives a row per point,
 a worker killed mid-task is replaced and the run completes, bad sweep keys are refused."""
 from __future__ import annotations
 
@@ -58,7 +58,7 @@ def first_run(fleet):
     base, drives, broken = fleet
     out = base / 'out'
     proc = run_exe('friction_fusion', 'batch', *drives, broken, '-o', out, '--workers', 2,
-                   '--particles', PARTICLES, timeout=300)
+                   '--particles', PARTICLES, '--outputs', 'tables,bag', timeout=300)
     return out, proc
 
 
@@ -96,6 +96,15 @@ def test_outputs_equal_offline_and_the_broken_bag_is_one_failed_row(fleet, first
         assert row['count.road'] == summary['counts']['road'] == 200
         assert row['fusion.mu_fused'] == summary['fusion']['mu_fused']
         assert row['particles'] == PARTICLES and row['seed'] == 0 and row['wall_s'] > 0
+    import pandas as pd
+    road = pd.read_parquet(out / 'tables' / 'road')
+    assert sorted(set(road['drive'].astype(str))) == ['drive1', 'drive2', 'drive3', 'drive4']
+    first = road[road['drive'] == 'drive1']
+    assert first['mu'].tolist() == [e[1] for e in estimates(out / 'drive1')]
+    assert first['mu_lower_quantile'].tolist() == [e[3] for e in estimates(out / 'drive1')]
+    summary = pd.read_parquet(out / 'summary.parquet')
+    assert summary['status'].tolist() == [row['status'] for row in rows]
+    assert summary['eval.friction.rmse'].tolist()[:4] == [row['eval.friction.rmse'] for row in rows[:4]]
 
 
 def test_resume_reruns_nothing_complete(fleet, first_run):
@@ -104,7 +113,7 @@ def test_resume_reruns_nothing_complete(fleet, first_run):
     markers = {d.name: (out / d.name / 'batch.json').stat().st_mtime_ns for d in drives}
     before = read_rows(out / 'summary.csv')
     proc = run_exe('friction_fusion', 'batch', *drives, broken, '-o', out, '--workers', 2,
-                   '--particles', PARTICLES, '--resume', timeout=300)
+                   '--particles', PARTICLES, '--outputs', 'tables,bag', '--resume', timeout=300)
     assert proc.returncode == 1, proc.stderr[-2000:]
     result = last_json(proc.stdout)
     assert (result['resumed'], result['ran'], result['failed']) == (4, 1, 1)   # only the failed drive again
@@ -149,7 +158,7 @@ def test_sweep_over_particles_a_row_per_point_with_a_worker_killed_mid_task(flee
     base, drives, _ = fleet
     out = base / 'sweep'
     proc = start_exe('friction_fusion', 'batch', *drives, '-o', out, '--workers', 2,
-                     '--sweep', f'particles=10,{PARTICLES}')
+                     '--sweep', f'particles=10,{PARTICLES}', '--outputs', 'bag')
     killed = kill_a_worker_writing_under(proc, out)
     stdout, stderr = proc.communicate(timeout=300)
     assert killed is not None, 'no worker was seen writing an output'
