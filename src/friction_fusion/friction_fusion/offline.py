@@ -34,7 +34,6 @@ from pathlib import Path
 import numpy as np
 from friction_io.bag import BagWriter, read_bag
 from friction_io.cli import UserError, print_json_line, progress, run_cli
-from friction_io.convert import message_to_fields
 from friction_io.params import read_parameter_document
 
 from .fusion import FusionParameters, FusionPipeline
@@ -130,10 +129,10 @@ def build_cores(params_path, seed: int | None, particles: int | None):
 def load_inputs(path):
     """Chassis, road and truth messages as (stamp_ns, bag order, topic, fields, message) in stamp order."""
     events = []
-    for order, message in enumerate(read_bag(path, (CHASSIS, ROAD, TRUTH), required=(CHASSIS, ROAD))):
+    for order, message in enumerate(read_bag(path, (CHASSIS, ROAD, TRUTH), required=(CHASSIS, ROAD), fields=True)):
         if message.stamp_ns is None:
             continue
-        events.append((message.stamp_ns, order, message.topic, message_to_fields(message.msg), message))
+        events.append((message.stamp_ns, order, message.topic, message.msg, message))
     events.sort(key=lambda e: (e[0], e[1]))
     return events
 
@@ -181,6 +180,7 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
     tables = DriveTables(events[0][0] if events else None) if outputs.tables else None
     tyres = [] if evaluation else None             # every tyre output, for the in-memory evaluation
     write_smoothed_topic = outputs.writes('/road/classification_smoothed')
+    write_classification = outputs.writes('/road/classification')
 
     def write_smoothed(writer, result, lagged):
         if write_smoothed_topic:
@@ -226,8 +226,11 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
                 if result is None:
                     counts['road_rejected'] += 1
                     continue
-                classification = classification_fields(result, classifier.type_names)
-                writer.write('/road/classification', classification, stamp_ns)
+                if write_classification:
+                    classification = classification_fields(result, classifier.type_names)
+                    writer.write('/road/classification', classification, stamp_ns)
+                else:       # what the tables and the summary read of it
+                    classification = {'road_type': int(result.road_type), 'probabilities': result.probabilities}
                 particles = particle_set_fields(result, run_id, classifier.type_names)
                 writer.write('/road/particles', particles, stamp_ns)
                 results.append((stamp_ns, result))

@@ -197,7 +197,30 @@ def _table(spec, columns: dict, metadata: dict, pa):
     fields = [pa.field(name, getattr(pa, kind)(), metadata={'unit': unit, 'description': text})
               for name, kind, unit, text in spec]
     schema = pa.schema(fields, metadata={k: str(v) for k, v in metadata.items()})
-    return pa.table([pa.array(columns[f.name], type=f.type) for f in fields], schema=schema)
+    return pa.Table.from_arrays([_arrow_array(pa, f.type, columns[f.name]) for f in fields], schema=schema)
+
+
+def _arrow_array(pa, arrow_type, values):
+    """An Arrow array of ``values`` (None: null) built from its buffers. (``pa.array`` would do,
+    but its first call imports pandas, a second or more of an offline run that never uses it.)"""
+    values = values.tolist() if isinstance(values, np.ndarray) else list(values)
+    n = len(values)
+    valid = np.fromiter((v is not None for v in values), dtype=bool, count=n)
+    validity = None if valid.all() else pa.py_buffer(np.packbits(valid, bitorder='little'))
+    nulls = n - int(np.count_nonzero(valid))
+    if pa.types.is_string(arrow_type):
+        encoded = [b'' if v is None else str(v).encode() for v in values]
+        offsets = np.zeros(n + 1, dtype=np.int32)
+        np.cumsum([len(b) for b in encoded], out=offsets[1:])
+        buffers = [validity, pa.py_buffer(offsets), pa.py_buffer(b''.join(encoded))]
+    elif pa.types.is_boolean(arrow_type):
+        bits = np.fromiter((bool(v) for v in values), dtype=bool, count=n)
+        buffers = [validity, pa.py_buffer(np.packbits(bits, bitorder='little'))]
+    else:
+        dtype = np.dtype(str(arrow_type))          # int64, uint8, uint32, double
+        data = np.array([0 if v is None else v for v in values], dtype=dtype)
+        buffers = [validity, pa.py_buffer(data)]
+    return pa.Array.from_buffers(arrow_type, n, buffers, null_count=nulls)
 
 
 def write_parquet(table, path: Path) -> None:

@@ -137,9 +137,10 @@ def mcap_files(path: Path) -> list[Path]:
 
 def read_bag(path: str | os.PathLike, topics: Iterable[str] | None = None,
              required: Iterable[str] = (), report: BagReport | None = None,
-             decode: bool = True) -> Iterator[BagMessage]:
+             decode: bool = True, fields: bool = False) -> Iterator[BagMessage]:
     """Yield the messages of ``topics`` (all when None) in bag-time order, decoded (with
-    ``decode=False``: ``msg`` and ``stamp_ns`` None, for tools that only count).
+    ``decode=False``: ``msg`` and ``stamp_ns`` None, for tools that only count; with
+    ``fields``: ``msg`` is the dict :func:`~friction_io.convert.message_to_fields` gives).
 
     Raises :class:`UserError` (one clear line) for a missing or unreadable bag, one lacking a
     ``required`` topic, one whose topic has another type or an older definition of ours. Reads
@@ -158,9 +159,28 @@ def read_bag(path: str | os.PathLike, topics: Iterable[str] | None = None,
             and not any(p.is_file() for p in path.glob('*.db3')):
         raise UserError(f'bag {path} holds no bag file (.mcap, .db3) and no metadata.yaml')
     if files:
-        yield from _read_mcap(path, files, topics, required, report, decode)
+        yield from _read_mcap(path, files, topics, required, report, decode, fields)
     else:
-        yield from _read_rosbags(path, topics, required, report, decode)
+        yield from _read_rosbags(path, topics, required, report, decode, fields)
+
+
+def _field_decoder(store, conns):
+    """``deserialize(raw, msgtype) -> fields``: straight from the bytes by friction_io.cdr's plan
+    for a type the bag defines as this friction_msgs does (the CDR layout is then ours; no message
+    object is built), through ``store`` and message_to_fields for the others."""
+    from .cdr import decoder
+    from .convert import message_class, message_to_fields
+    ours = typestore().fielddefs
+    direct = {}
+    for conn in conns:
+        name = conn.msgtype
+        if name.startswith(f'{MSG_PACKAGE}/') and store.fielddefs.get(name) == ours.get(name):
+            direct[name] = decoder(message_class(name))
+
+    def deserialize(raw, msgtype):
+        decode = direct.get(msgtype)
+        return decode(raw) if decode is not None else message_to_fields(store.deserialize_cdr(raw, msgtype))
+    return deserialize
 
 
 def _check_connections(path, connections, topics, required, check_types=True, note=''):
@@ -207,8 +227,11 @@ def _decoded(path, conn, log_time, raw, deserialize, report) -> BagMessage | Non
         tried = report._attempts[conn.topic] = report._attempts.get(conn.topic, 0) + 1
         try:
             msg = deserialize(raw, conn.msgtype)
-            header = getattr(msg, 'header', None)
-            stamp = stamp_to_ns(header.stamp) if header is not None else None
+            if isinstance(msg, dict):          # fields (read_bag's ``fields``)
+                stamp = msg.get('stamp_ns')
+            else:
+                header = getattr(msg, 'header', None)
+                stamp = stamp_to_ns(header.stamp) if header is not None else None
         except Exception as exc:  # noqa: BLE001 - cut short, garbage: rosbags raises several types
             entry = report.malformed.setdefault(conn.topic, [0, int(log_time), f'{type(exc).__name__}: {one_line(exc)}'])
             entry[0] += 1
@@ -260,7 +283,7 @@ def _missing_files(path: Path, report) -> None:
                    f'not there; read without {"it" if len(missing) == 1 else "them"}')
 
 
-def _read_mcap(path, files, topics, required, report, decode):
+def _read_mcap(path, files, topics, required, report, decode, fields=False):
     from . import mcap_scan
     _missing_files(path, report)
     scans = []
@@ -299,11 +322,11 @@ def _read_mcap(path, files, topics, required, report, decode):
         _warn_once((str(file_scan.path), offset),
                    f'bag {path}: chunk at byte {offset} of {file_scan.path.name} skipped ({reason})')
 
+    deserialize = None if not decode else _field_decoder(store, conns) if fields else store.deserialize_cdr
     for index, channel_id, log_time, raw in mcap_scan.messages(scans, wanted, on_bad_chunk):
         if compressed is not None:
             raw = compressed(raw)
-        message = _decoded(path, connections[index, channel_id], log_time, raw,
-                           store.deserialize_cdr if decode else None, report)
+        message = _decoded(path, connections[index, channel_id], log_time, raw, deserialize, report)
         if message is not None:
             yield message
     _warn_malformed(path, report)
@@ -401,7 +424,7 @@ def _build_bag_typestore(path, schemas):
     return store, failed
 
 
-def _read_rosbags(path, topics, required, report, decode):
+def _read_rosbags(path, topics, required, report, decode, fields=False):
     import tempfile
     from rosbags.highlevel import AnyReader
     with tempfile.TemporaryDirectory(prefix='friction_bag_') as tmp:
@@ -423,9 +446,10 @@ def _read_rosbags(path, topics, required, report, decode):
             if decode:
                 _check_definitions(path, reader.typestore, conns)
             try:
+                deserialize = None if not decode else _field_decoder(reader.typestore, conns) if fields \
+                    else reader.deserialize
                 for conn, log_time, raw in reader.messages(connections=conns):
-                    message = _decoded(path, conn, int(log_time), raw,
-                                       reader.deserialize if decode else None, report)
+                    message = _decoded(path, conn, int(log_time), raw, deserialize, report)
                     if message is not None:
                         yield message
             except UserError:

@@ -182,6 +182,42 @@ def _chunk_records(chunk: ChunkRef) -> list:
     return breakup_chunk(record, validate_crc=True)
 
 
+def _chunk_messages(chunk: ChunkRef, wanted: set, index: int) -> list:
+    """(log time, file index, chunk offset, record number, channel id, data) of the chunk's
+    Message records on ``wanted`` channels, in file order: the chunk decompressed and its CRC
+    checked by the mcap package, its records walked here (the package builds a record object
+    and reads each field through a stream, which costs more than the rest of reading a bag)."""
+    from mcap.records import Chunk
+    from mcap.stream_reader import get_chunk_data_stream
+    if chunk.partial:
+        data = bytes(chunk.data[:_complete_prefix(chunk.data)])
+    else:
+        record = Chunk(compression=chunk.compression, data=bytes(chunk.data),
+                       message_start_time=chunk.start_ns, message_end_time=chunk.end_ns,
+                       uncompressed_crc=chunk.crc, uncompressed_size=chunk.uncompressed_size)
+        stream, _ = get_chunk_data_stream(record, validate_crc=True)
+        data = stream.read(-1)
+    found, pos, number, size = [], 0, 0, len(data)
+    record_head, message_head = _RECORD, _MESSAGE_HEAD
+    while pos < size:
+        if pos + record_head.size > size:
+            raise ValueError(f'chunk record at byte {pos} is cut')
+        opcode, length = record_head.unpack_from(data, pos)
+        start = pos + record_head.size
+        pos = start + length
+        if pos > size:
+            raise ValueError(f'chunk record at byte {start - record_head.size} overruns the chunk')
+        if opcode == OP_MESSAGE:
+            if length < message_head.size:
+                raise ValueError(f'message record at byte {start - record_head.size} is too short')
+            channel_id, _, log_time, _ = message_head.unpack_from(data, start)
+            if channel_id in wanted:
+                found.append((log_time, index, chunk.offset, number, channel_id,
+                              data[start + message_head.size:pos]))
+        number += 1
+    return found
+
+
 def messages(scans: Sequence[McapScan], channel_ids: Sequence[set],
              on_bad_chunk: Callable[[McapScan, int, str], None]) -> Iterator[tuple[int, int, int, bytes]]:
     """Yield ``(file index, channel id, log time, data)`` of the wanted channels, log-time order.
@@ -190,19 +226,18 @@ def messages(scans: Sequence[McapScan], channel_ids: Sequence[set],
     the merge reaches their start time; a chunk that fails its CRC (or does not decode) is passed
     to ``on_bad_chunk`` once and skipped.
     """
-    from mcap.records import Message
     sources = []
     for index, (file_scan, wanted) in enumerate(zip(scans, channel_ids)):
         loose = sorted((m for m in file_scan.loose if m[3] in wanted), key=lambda m: m[0])
         sources.append(((t, index, off, i, cid, d) for t, off, i, cid, d in loose))
         for chunk in file_scan.chunks:
-            sources.append(_chunk_source(file_scan, index, chunk, wanted, on_bad_chunk, Message))
+            sources.append(_chunk_source(file_scan, index, chunk, wanted, on_bad_chunk))
     for log_time, index, _, seq, channel_id, data in heapq.merge(*sources):
         if seq >= 0:   # seq -1: a chunk's start-time marker
             yield index, channel_id, log_time, data
 
 
-def _chunk_source(file_scan, index, chunk, wanted, on_bad_chunk, message_type):
+def _chunk_source(file_scan, index, chunk, wanted, on_bad_chunk):
     # The marker sorts before every message of the chunk, so the chunk is decoded only when the
     # merge gets there (one chunk in memory at a time for time-ordered files).
     yield (chunk.start_ns, index, chunk.offset, -1, 0, b'')
@@ -210,12 +245,10 @@ def _chunk_source(file_scan, index, chunk, wanted, on_bad_chunk, message_type):
         on_bad_chunk(file_scan, chunk.offset, file_scan.bad_chunks[chunk.offset])
         return
     try:
-        records = _chunk_records(chunk)
+        found = _chunk_messages(chunk, wanted, index)
     except Exception as exc:  # noqa: BLE001 - CRC, decompression or layout
         file_scan.bad_chunks[chunk.offset] = str(exc)
         on_bad_chunk(file_scan, chunk.offset, str(exc))
         return
-    found = [(r.log_time, index, chunk.offset, seq, r.channel_id, r.data)
-             for seq, r in enumerate(records) if isinstance(r, message_type) and r.channel_id in wanted]
     found.sort(key=lambda m: m[0])   # stable: ties stay in file order
     yield from found

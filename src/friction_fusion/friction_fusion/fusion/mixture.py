@@ -262,13 +262,18 @@ def _censored_quantile_of_one(level: float, w, m, s, f, tolerance: float, max_it
     x >= f_i and 0 below. The mixture CDF jumps at each floor and is continuous between floors:
     the quantile is the first floor at which the CDF reaches ``level``, or lies in the open
     stretch before it (solved there by bisection with safeguarded Newton steps)."""
+    # per component the factors each evaluation multiplies by, as the expressions
+    # wi * 0.5 * erfc(..) and wi * exp(..) / (sqrt(2 pi) si) compute them (the same floats)
+    terms = [(wi * 0.5, wi, mi, si, _SQRT2PI * si, fi) for wi, mi, si, fi in zip(w, m, s, f)]
+    erfc, exp = math.erfc, math.exp
+
     def cdf_and_density(x):
         cdf = density = 0.0
-        for wi, mi, si, fi in zip(w, m, s, f):
+        for half_w, wi, mi, si, scale, fi in terms:
             if x >= fi:
                 z = (x - mi) / si
-                cdf += wi * 0.5 * math.erfc(-z / _SQRT2)
-                density += wi * math.exp(-0.5 * z * z) / (_SQRT2PI * si)
+                cdf += half_w * erfc(-z / _SQRT2)
+                density += wi * exp(-0.5 * z * z) / scale
         return cdf, density
 
     low = -math.inf
