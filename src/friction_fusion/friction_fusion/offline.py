@@ -12,8 +12,9 @@ the classifier node publishes it; the last `fixed_lag` measurements from the fin
 /road/classification_retrospective (the final best particle's history, the paper's figure) and a
 copy of /ground_truth/road (``--outputs bag``, the default; ``bag:TOPIC,...`` writes those topics
 only), and with ``--outputs tables`` the Parquet tables of :mod:`.tables` under OUT/tables/
-(docs/tables.md). What is written changes nothing the cores compute. One JSON line on stdout summarises counts, timings, the classifier's
-log evidence and, where the bag has truth, classification and friction errors.
+(docs/tables.md). What is written changes nothing the cores compute. One JSON line on stdout
+summarises counts, timings, the classifier's log evidence and, where the bag has truth,
+classification and friction errors.
 
 ``--params FILE`` may hold a section per node, in the ROS 2 parameter-file layout::
 
@@ -129,7 +130,8 @@ def build_cores(params_path, seed: int | None, particles: int | None):
 def load_inputs(path):
     """Chassis, road and truth messages as (stamp_ns, bag order, topic, fields, message) in stamp order."""
     events = []
-    for order, message in enumerate(read_bag(path, (CHASSIS, ROAD, TRUTH), required=(CHASSIS, ROAD), fields=True)):
+    for order, message in enumerate(read_bag(path, (CHASSIS, ROAD, TRUTH), required=(CHASSIS, ROAD),
+                                             fields=True)):
         if message.stamp_ns is None:
             continue
         events.append((message.stamp_ns, order, message.topic, message.msg, message))
