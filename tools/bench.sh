@@ -16,6 +16,10 @@
 #   tools/bench.sh batch        batch --workers 2 against offline one drive after another (20 drives),
 #                               then batch --workers 1 over them: its memory after drives 1, 5, 10, 20
 #                               and the slope over the last 10 (tools/bench/batch.py; ~20 min)
+#   tools/bench.sh outputs      offline --outputs bag against --outputs tables (bags/paper, alternately,
+#                               wall and CPU; OUTPUTS_REFERENCE=WORKTREE adds that tree's offline), then
+#                               batch --workers 2 over 10 drives against a loop of offline
+#                               (tools/bench/offline_outputs.py, docs/benchmarks.md "Tables and outputs")
 #   tools/bench.sh composed     the graph in one process against three, at 1x, 4x and --max-rate
 #                               (bags/calibration, trained parameters, 100 particles; CPU, latency)
 #   tools/bench.sh executors    the same at 4x on each executor rclpy offers and our wait-set loop
@@ -60,6 +64,10 @@ if [[ $what == offline || $what == all ]]; then
   rm -rf "$work/offline"
   /usr/bin/time -f '{"offline_wall_s": %e, "offline_max_rss_kb": %M}' \
     ./run friction_fusion offline bags/paper -o "$work/offline" --particles 100 2>&1 >/dev/null | tail -n 1
+fi
+if [[ $what == outputs ]]; then   # not part of 'all': ~10 min; OUTPUTS_REFERENCE: a built worktree of another revision
+  (set +u; source tools/env.sh; python tools/bench/offline_outputs.py --runs 3 \
+    ${OUTPUTS_REFERENCE:+--reference-root "$OUTPUTS_REFERENCE"} --fleet 10 --fleet-drive bags/calibration)
 fi
 if [[ $what == graph || $what == all ]]; then
   ./run friction_fusion bench_graph bags/paper --max-rate --particles 100
