@@ -144,12 +144,14 @@ def test_bad_outputs_are_one_line(drive, tmp_path, capsys, spec, message):
 
 def test_a_batch_task_of_a_broken_drive_is_a_failed_row_without_tables(drive, tmp_path):
     """The task of batch on a worker, in this process: tables written for a good drive, none
-    (and no empty partition directories) for one whose bag cannot be read."""
+    for one whose bag cannot be read (and, once pruned as batch does at its end, no empty
+    partition directory)."""
     import pandas as pd
     from friction_fusion.batch.plan import make_plan
     from friction_fusion.batch.summary import write_summary_parquet
     from friction_fusion.batch.sweep import parse_sweep
     from friction_fusion.batch.task import run_task
+    from friction_fusion.tables import prune_empty
     _, path = drive
     broken = tmp_path / 'broken'
     shutil.copytree(path, broken)
@@ -170,8 +172,11 @@ def test_a_batch_task_of_a_broken_drive_is_a_failed_row_without_tables(drive, tm
     assert rows[0]['tables.road_rows'] > 100 and rows[0]['eval.friction.coverage'] == 1.0
     road = pd.read_parquet(out / 'tables' / 'road')
     assert set(road['drive'].astype(str)) == {'short'} and set(road['particles']) == {PARTICLES}
-    assert not (out / 'tables' / 'road' / 'drive=broken').exists()
-    assert not (out / 'tables' / 'events' / 'drive=broken').exists() and not (out / 'broken').exists()
+    assert not (out / 'tables' / 'road' / 'drive=broken' / f'particles={PARTICLES}').exists()
+    assert not (out / 'tables' / 'events' / 'drive=broken' / f'particles={PARTICLES}').exists()
+    assert not (out / 'broken' / f'particles={PARTICLES}').exists()
+    prune_empty(out / 'tables')                 # as batch does once its tasks are done
+    assert sorted(p.name for p in (out / 'tables' / 'road').iterdir()) == ['drive=short']
     assert (out / 'short' / f'particles={PARTICLES}' / 'batch.json').exists()
     write_summary_parquet(out / 'summary.parquet', rows)
     summary = pd.read_parquet(out / 'summary.parquet')

@@ -78,18 +78,22 @@ def partition(drive: str, point: tuple = ()) -> Path:
 
 
 def remove_partition(root, part: Path) -> None:
-    """Drop a drive's (partial) tables, and the directories left empty above them."""
-    root = Path(root)
+    """Drop a drive's (partial) tables. The directories above it stay (another task may be writing
+    into them): :func:`prune_empty` removes those left empty once no task runs."""
     for kind in KINDS:
-        directory = root / kind / part
-        shutil.rmtree(directory, ignore_errors=True)
-        for parent in directory.parents:
-            if parent == root or root not in parent.parents:
-                break
-            try:
-                parent.rmdir()
-            except OSError:
-                break
+        shutil.rmtree(Path(root) / kind / part, ignore_errors=True)
+
+
+def prune_empty(root) -> None:
+    """Remove the directories under ``root`` (a tables root) that hold no file, deepest first."""
+    root = Path(root)
+    if not root.is_dir():
+        return
+    for directory in sorted((p for p in root.rglob('*') if p.is_dir()), key=lambda p: len(p.parts), reverse=True):
+        try:
+            directory.rmdir()
+        except OSError:
+            pass                 # not empty
 
 
 def _optional(value):

@@ -28,6 +28,7 @@ from pathlib import Path
 from friction_io.cli import UserError, print_json_line, run_cli
 
 from .plan import make_plan
+from ..tables import prune_empty
 from .summary import write_summary, write_summary_parquet
 from .sweep import grid, parse_sweep
 from .task import one_line, read_marker, run_task, task_row
@@ -141,6 +142,7 @@ def main(argv=None) -> int:
                 run_tasks(client, to_run, run_task, failed_row, on_row)
         finally:
             bar.close()
+    prune_empty(out / 'tables')          # the sweep levels of drives whose every task failed
     ordered = [rows[task] for task in tasks]
     write_summary(out / 'summary.csv', ordered)
     write_summary_parquet(out / 'summary.parquet', ordered)

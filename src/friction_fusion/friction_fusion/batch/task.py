@@ -11,7 +11,6 @@ task on another worker, which first removes the remains (an output without its m
 """
 from __future__ import annotations
 
-import contextlib
 import gc
 import json
 import os
@@ -106,9 +105,6 @@ def run_task(task: Task) -> dict:
 
     def remove_remains():
         shutil.rmtree(output, ignore_errors=True)
-        for parent in list(output.parents)[:len(task.point)]:   # the sweep levels above, if empty
-            with contextlib.suppress(OSError):
-                parent.rmdir()
         if outputs.tables:
             remove_partition(task.tables, task.partition)
     try:
