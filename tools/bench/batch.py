@@ -55,7 +55,8 @@ def run_batch(drives: list[Path], out: Path, workers: int, particles: int) -> tu
     from friction_fusion.batch.summary import read_summary
     shutil.rmtree(out, ignore_errors=True)
     started = time.perf_counter()
-    proc = run('friction_fusion', 'batch', *drives, '-o', out, '--workers', workers, '--particles', particles)
+    proc = run('friction_fusion', 'batch', *drives, '-o', out, '--workers', workers, '--particles', particles,
+               '--outputs', 'bag')       # like for like with the offline loop, which writes bags
     wall = time.perf_counter() - started
     if proc.returncode:
         raise SystemExit(f'batch failed: {proc.stderr.strip()[-2000:]}')

@@ -3,10 +3,12 @@
 Inputs are arrays read from two bags: the input drive (``/ground_truth/road``) and the outputs
 (``/road/classification``, ``/road/classification_smoothed`` (the fixed-lag marginal),
 ``/road/classification_retrospective`` (the final best particle's history, offline tools only),
-``/friction/estimate``, ``/friction/tyre``). Outputs are matched to truth by header stamp, exactly (every output carries
-the stamp of the measurement it belongs to); a tyre measurement is compared with the truth of the
-most recent road measurement at or before its stamp (the road under the car); a valid μ with
-an excitation span is judged on the road of its excitation (vehicle_dynamics_estimator.truth).
+``/friction/estimate``, ``/friction/tyre``), or the same from a run in memory
+(:func:`evaluate_run`, what ``batch`` uses: it may write no bag). Outputs are matched to truth by
+header stamp, exactly (every output carries the stamp of the measurement it belongs to); a tyre
+measurement is compared with the truth of the most recent road measurement at or before its stamp
+(the road under the car); a valid μ with an excitation span is judged on the road of its
+excitation (vehicle_dynamics_estimator.truth).
 """
 from __future__ import annotations
 
