@@ -138,9 +138,10 @@ def mcap_files(path: Path) -> list[Path]:
 
 def read_bag(path: str | os.PathLike, topics: Iterable[str] | None = None,
              required: Iterable[str] = (), report: BagReport | None = None,
-             decode: bool = True) -> Iterator[BagMessage]:
+             decode: bool = True, fields: bool = False) -> Iterator[BagMessage]:
     """Yield the messages of ``topics`` (all when None) in bag-time order, decoded (with
-    ``decode=False``: ``msg`` and ``stamp_ns`` None, for tools that only count).
+    ``decode=False``: ``msg`` and ``stamp_ns`` None, for tools that only count; with
+    ``fields``: ``msg`` is the dict :func:`~friction_io.convert.message_to_fields` gives).
 
     Raises :class:`UserError` (one clear line) for a missing or unreadable bag, one lacking a
     ``required`` topic, one whose topic has another type or an older definition of ours. Reads
@@ -157,11 +158,11 @@ def read_bag(path: str | os.PathLike, topics: Iterable[str] | None = None,
     report = report if report is not None else BagReport()
     files, databases = mcap_files(path), sqlite_bags.sqlite_files(path)
     if files:
-        yield from _read_mcap(path, files, topics, required, report, decode)
+        yield from _read_mcap(path, files, topics, required, report, decode, fields)
     elif databases:
-        yield from _read_sqlite(path, databases, topics, required, report, decode)
+        yield from _read_sqlite(path, databases, topics, required, report, decode, fields=fields)
     elif path.is_dir() and _file_compressed(path):
-        yield from _read_file_compressed(path, topics, required, report, decode)
+        yield from _read_file_compressed(path, topics, required, report, decode, fields)
     elif path.is_dir() and (path / 'metadata.yaml').exists():
         named = missing_files(path)
         raise UserError(f'cannot open bag {path}: it holds no bag file (.mcap, .db3); '
@@ -178,7 +179,7 @@ def _file_compressed(path: Path) -> bool:
     return str(read_metadata(path).get('compression_mode') or '').lower() == 'file'
 
 
-def _read_file_compressed(path, topics, required, report, decode):
+def _read_file_compressed(path, topics, required, report, decode, fields=False):
     """A bag recorded with ``--compression-mode file`` (each file zstd compressed whole): its
     files decompressed into a temporary directory, then read as any bag."""
     import tempfile
@@ -201,9 +202,9 @@ def _read_file_compressed(path, topics, required, report, decode):
         _missing_files(path, report)
         files, databases = mcap_files(Path(tmp)), sqlite_bags.sqlite_files(Path(tmp))
         if files:
-            yield from _read_mcap(path, files, topics, required, report, decode)
+            yield from _read_mcap(path, files, topics, required, report, decode, fields)
         elif databases:
-            yield from _read_sqlite(path, databases, topics, required, report, decode, closed=True)
+            yield from _read_sqlite(path, databases, topics, required, report, decode, closed=True, fields=fields)
         else:
             raise UserError(f'bag {path} holds no bag file its metadata.yaml names')
 
@@ -258,8 +259,11 @@ def _decoded(path, conn, log_time, raw, deserialize, report) -> BagMessage | Non
         tried = report._attempts[conn.topic] = report._attempts.get(conn.topic, 0) + 1
         try:
             msg = deserialize(raw, conn.msgtype)
-            header = getattr(msg, 'header', None)
-            stamp = stamp_to_ns(header.stamp) if header is not None else None
+            if isinstance(msg, dict):          # fields (read_bag's ``fields``)
+                stamp = msg.get('stamp_ns')
+            else:
+                header = getattr(msg, 'header', None)
+                stamp = stamp_to_ns(header.stamp) if header is not None else None
         except Exception as exc:  # noqa: BLE001 - cut short, garbage: rosbags raises several types
             entry = report.malformed.setdefault(conn.topic, [0, int(log_time), f'{type(exc).__name__}: {one_line(exc)}'])
             entry[0] += 1
@@ -311,7 +315,7 @@ def _missing_files(path: Path, report) -> None:
                    f'not there; read without {"it" if len(missing) == 1 else "them"}')
 
 
-def _read_mcap(path, files, topics, required, report, decode):
+def _read_mcap(path, files, topics, required, report, decode, fields=False):
     from . import mcap_scan
     _missing_files(path, report)
     scans = []
@@ -351,11 +355,11 @@ def _read_mcap(path, files, topics, required, report, decode):
         _warn_once((str(file_scan.path), offset),
                    f'bag {path}: chunk at byte {offset} of {file_scan.path.name} skipped ({reason})')
 
+    deserialize = None if not decode else _field_decoder(store, conns) if fields else store.deserialize_cdr
     for index, channel_id, log_time, raw in mcap_scan.messages(scans, wanted, on_bad_chunk):
         if compressed is not None:
             raw = compressed(raw)
-        message = _decoded(path, connections[index, channel_id], log_time, raw,
-                           store.deserialize_cdr if decode else None, report)
+        message = _decoded(path, connections[index, channel_id], log_time, raw, deserialize, report)
         if message is not None:
             yield message
     _warn_malformed(path, report)
@@ -453,7 +457,27 @@ def _build_bag_typestore(path, schemas):
     return store, failed
 
 
-def _read_sqlite(path, databases, topics, required, report, decode, closed=False):
+def _field_decoder(store, conns):
+    """``deserialize(raw, msgtype) -> fields``: straight from the bytes by friction_io.cdr's plan
+    for a type the bag defines as this friction_msgs does (the CDR layout is then ours; no message
+    object is built), through ``store`` and message_to_fields for the others."""
+    from .cdr import decoder
+    from .convert import message_class, message_to_fields
+    ours = typestore().fielddefs
+    direct = {}
+    for conn in conns:
+        name = conn.msgtype
+        if name.startswith(f'{MSG_PACKAGE}/') and store.fielddefs.get(name) == ours.get(name):
+            direct[name] = decoder(message_class(name))
+
+    def deserialize(raw, msgtype):
+        decode = direct.get(msgtype)
+        return decode(raw) if decode is not None else message_to_fields(store.deserialize_cdr(raw, msgtype))
+    return deserialize
+
+
+
+def _read_sqlite(path, databases, topics, required, report, decode, closed=False, fields=False):
     """The messages of sqlite3 files ``databases`` of bag ``path`` (``closed``: no recording left
     unfinished, as a decompressed copy of a closed bag)."""
     import sqlite3
@@ -494,13 +518,13 @@ def _read_sqlite(path, databases, topics, required, report, decode, closed=False
             wanted = [{tid for (i, tid), c in connections.items() if i == index and c in conns}
                       for index in range(len(opened))]
             tried = 0
+            deserialize = None if not decode else _field_decoder(store, conns) if fields else store.deserialize_cdr
             try:
                 for index, topic_id, log_time, raw in sqlite_bags.messages(opened, wanted):
                     tried += 1
                     if compressed is not None:
                         raw = compressed(raw)
-                    message = _decoded(path, connections[index, topic_id], log_time, raw,
-                                       store.deserialize_cdr if decode else None, report)
+                    message = _decoded(path, connections[index, topic_id], log_time, raw, deserialize, report)
                     if message is not None:
                         yield message
                 held = sum(c.execute('SELECT COUNT(*) FROM messages').fetchone()[0] for c in opened)
