@@ -11,7 +11,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.dbc')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -24,6 +24,8 @@ setup(
             # ENTRY POINTS
             'estimator_node = vehicle_dynamics_estimator.node:entry_point',
             'estimate = vehicle_dynamics_estimator.estimate:entry_point',
+            'can_bridge = vehicle_dynamics_estimator.can_bridge:entry_point',
+            'import_can = vehicle_dynamics_estimator.can_import:entry_point',
         ],
     },
 )
