@@ -26,6 +26,7 @@ setup(
             'estimate = vehicle_dynamics_estimator.estimate:entry_point',
             'can_bridge = vehicle_dynamics_estimator.can_bridge:entry_point',
             'import_can = vehicle_dynamics_estimator.can_import:entry_point',
+            'can_mapping = vehicle_dynamics_estimator.can_check:entry_point',
         ],
     },
 )

@@ -154,13 +154,16 @@ def _quantised(slot: Slot, physical: float) -> float:
 
 
 def load_dbc(path: str | Path):
-    """A cantools database of a DBC file; ValueError with one line when it cannot be read or parsed."""
+    """A cantools database of a DBC file; ValueError with one line when it cannot be read or parsed.
+
+    Not strict: production DBCs (opendbc's vw_mqb.dbc among them) define overlapping signals in
+    messages a mapping may not even read, which cantools' strict check refuses."""
     import cantools
     path = Path(path)
     if not path.is_file():
         raise ValueError(f'DBC file not found: {path}')
     try:
-        return cantools.database.load_file(str(path), database_format='dbc', strict=True)
+        return cantools.database.load_file(str(path), database_format='dbc', strict=False)
     except Exception as exc:  # noqa: BLE001 - cantools raises many kinds for a bad file
         text = ' '.join(str(exc).split())[:200]
         raise ValueError(f'cannot parse DBC {path}: {type(exc).__name__}: {text}') from None
