@@ -158,7 +158,7 @@ def test_bus_reader_counts_a_lost_bus_and_reconnects():
         return Flaky(channel=channel)
 
     got, logs = [], []
-    reader = BusReader(open_bus, got.append, reconnect_period=0.05, log=lambda level, text: logs.append(text))
+    reader = BusReader(open_bus, got.extend, reconnect_period=0.05, log=lambda level, text: logs.append(text))
     reader.start()
     sender = can.Bus(interface='virtual', channel=channel)
     try:

@@ -2,8 +2,8 @@
 
 A thin shell: a python-can bus read in a thread (can_reader, reopened when it goes away) feeds
 each frame, with its receive time, to the decoder core (can_decoder: DBC decoding, latest-value
-table, staleness); a timer publishes a ChassisSignals at ``publish_rate`` from the latest values,
-stamped with the sampling time. /diagnostics once per second carries every count: frames, unknown
+table, staleness); the same thread's tick publishes a ChassisSignals at ``publish_rate`` from the
+latest values, stamped with the sampling time. /diagnostics once per second carries every count: frames, unknown
 IDs, wrong lengths, out-of-range values, stale samples (and the field that made them stale), bus
 losses and reconnections. A corrupt frame is a counted rejection, never a stop.
 """
@@ -33,6 +33,7 @@ from .can_params import PARAMETERS
 from .can_reader import BusReader
 
 CHASSIS = '/vehicle/chassis'
+CLOCK_TOLERANCE_NS = 1_000_000_000     # a frame's own timestamp within 1 s before now: this host's clock
 
 
 def _descriptor(spec) -> ParameterDescriptor:
@@ -75,8 +76,9 @@ class CanBridgeNode(Node):
         def log(level, text):
             getattr(logger, level)(text)
 
-        self.reader = BusReader(bus_factory or self._open_bus, self.on_frame, p['reconnect_period'], log)
-        self.sample_timer = steady_timer(self, 1.0 / p['publish_rate'], self.publish_sample)
+        # sampled and published from the reader's thread (can_reader: cheaper than a ROS timer)
+        self.reader = BusReader(bus_factory or self._open_bus, self.on_frames, p['reconnect_period'], log,
+                                p['batch_period'], self.publish_sample, 1.0 / p['publish_rate'])
         self.diagnostics_timer = steady_timer(self, 1.0, self.publish_diagnostics)
         self.reader.start()
 
@@ -88,13 +90,19 @@ class CanBridgeNode(Node):
             kwargs['bitrate'] = p['bitrate']
         return can.Bus(**kwargs)
 
-    def on_frame(self, msg) -> None:
-        """One frame from the reader thread, at its receive time on this host's clock (interfaces
-        differ in the clock of their own timestamps)."""
-        t_ns = time.time_ns()
+    def on_frames(self, batch) -> None:
+        """Frames from the reader thread, each at its receive time: the interface's timestamp
+        (socketcan: the kernel's) when it is on this host's clock, else the time the reader got it
+        (some adapters count from their own start)."""
+        now = time.time_ns()
+        feed = self.decoder.feed
         with self.lock:
-            self.decoder.feed(msg.arbitration_id, msg.data, t_ns, msg.is_extended_id,
-                              msg.is_error_frame, msg.is_remote_frame)
+            for msg in batch:
+                t_ns = int(msg.timestamp * 1e9)
+                if not now - CLOCK_TOLERANCE_NS <= t_ns <= now:
+                    t_ns = now
+                feed(msg.arbitration_id, msg.data, t_ns, msg.is_extended_id, msg.is_error_frame,
+                     msg.is_remote_frame)
 
     def publish_sample(self) -> None:
         t_ns = time.time_ns()

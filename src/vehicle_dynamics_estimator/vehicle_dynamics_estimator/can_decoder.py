@@ -14,8 +14,6 @@ outside the DBC range (not stored), stale samples and the field that made each s
 """
 from __future__ import annotations
 
-import math
-
 from .can_mapping import FIELDS, CanMapping
 
 NAN = float('nan')
@@ -38,6 +36,7 @@ class ChassisDecoder:
                                    for s in plan.slots))
                        for key, plan in mapping.messages.items()}
         self._field_plans = [(name, plan) for name, plan in mapping.fields.items()]
+        self._fresh = _compile_fresh(mapping)
 
     def feed(self, arbitration_id: int, data, t_ns: int, is_extended: bool = False,
              is_error: bool = False, is_remote: bool = False) -> bool:
@@ -92,6 +91,11 @@ class ChassisDecoder:
         """The ChassisSignals fields (with ``stamp_ns``) from the latest values at ``t_ns``; None
         when every signal is stale (a silent bus)."""
         deadline = self.deadline_ns
+        if min(deadline) >= t_ns:              # nothing stale: 100 times a second, kept short
+            self.counters['samples'] += 1
+            out = self._fresh(self.values)
+            out['stamp_ns'] = int(t_ns)
+            return out
         stale = [d < t_ns for d in deadline]
         if all(stale):
             self.counters['silent_samples'] += 1
@@ -149,6 +153,39 @@ def _value(plan, values, stale) -> tuple[float, bool]:
     return value, False
 
 
+def _compile_fresh(mapping: CanMapping):
+    """``values -> fields`` for a sample with nothing stale: one generated function, the per-field
+    work of :func:`_value` unrolled (the bridge's timer calls it 100 times a second)."""
+    constants = {'NAN': NAN}
+
+    def expression(plan) -> str:
+        key = f'k{len(constants)}'
+        constants[key] = plan.factor
+        text = f'v[{plan.value.index}] * {key}'
+        if plan.sign_slot is not None:
+            text = f'(-({text}) if v[{plan.sign_slot.index}] >= 0.5 else {text})'
+        if plan.ratio_slot is not None:
+            text = f'({text}) * v[{plan.ratio_slot.index}]'
+        return text
+
+    items = []
+    for name, plan in mapping.fields.items():
+        if name == 'wheel_speed':
+            items.append(f"'wheel_speed': [{', '.join(expression(p) for p in plan)}]")
+        elif name == 'brake_active':
+            key = f'k{len(constants)}'
+            constants[key] = plan.active_above
+            items.append(f"'brake_active': v[{plan.value.index}] > {key}")
+        else:
+            items.append(f"'{name}': {expression(plan)}")
+    for name in ('longitudinal_acceleration', 'lateral_acceleration'):
+        if name not in mapping.fields:
+            items.append(f"'{name}': NAN")
+    source = 'def fresh(v):\n    return {' + ', '.join(items) + '}\n'
+    exec(compile(source, '<can_decoder.fresh>', 'exec'), constants)    # noqa: S102 - our own source
+    return constants['fresh']
+
+
 def _field_names(mapping: CanMapping) -> list:
     names = []
     for name in FIELDS:
@@ -159,6 +196,3 @@ def _field_names(mapping: CanMapping) -> list:
             names.append(name)
     return names
 
-
-def is_finite_sample(fields: dict) -> bool:
-    return all(math.isfinite(w) for w in fields['wheel_speed'])

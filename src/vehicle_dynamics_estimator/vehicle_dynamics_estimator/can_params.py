@@ -31,6 +31,10 @@ PARAMETERS: dict[str, BridgeParameter] = {
                                     'value of every signal, stamped with the sampling time', 1.0, 1000.0),
     'reconnect_period': BridgeParameter(1.0, 's', 'wait between attempts to reopen a bus that went away',
                                         0.05, 60.0),
+    'batch_period': BridgeParameter(0.01, 's', 'the bus reader takes the queued frames at most this long '
+                                    'apart and always just before each sample, so it wakes once per sample, '
+                                    'not per frame (CPU at a full bus; receive times are the frames\' own); '
+                                    '0: it wakes for every frame', 0.0, 0.1),
     'frame_id': BridgeParameter('base_link', '-', 'header frame_id of /vehicle/chassis'),
     'queue_depth': BridgeParameter(100, 'messages', 'depth of the reliable /vehicle/chassis publisher queue',
                                    1, 100000),
