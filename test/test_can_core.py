@@ -83,13 +83,14 @@ def test_wheel_order_sign_and_not_available():
 def test_stale_signals_invalidate_the_sample_and_a_silent_bus_publishes_nothing():
     plan = mapping()
     decoder = fed_decoder(plan, FIELDS, t_ns=0)
-    wheels = [(f, d) for f, d in frames_of(plan, FIELDS) if f == 176][0]
     assert math.isfinite(decoder.sample(25_000_000)['wheel_speed'][0])     # within 3 x 10 ms
-    decoder.feed(*wheels, t_ns=40_000_000)
+    for frame_id, data in frames_of(plan, FIELDS):
+        if frame_id in (176, 320):                  # wheel speeds and brake again, the rest not
+            decoder.feed(frame_id, data, t_ns=40_000_000)
     sample = decoder.sample(45_000_000)             # steering, torque 45 ms old: stale
     assert all(math.isnan(w) for w in sample['wheel_speed'])
     assert math.isnan(sample['steering_angle']) and math.isnan(sample['driveshaft_torque'])
-    assert sample['brake_active'] is True           # 20 ms message: 60 ms timeout
+    assert sample['brake_active'] is True           # fresh, reported; the sample is invalid all the same
     assert decoder.counters['stale_samples'] == 1
     assert decoder.stale_by_field['steering_angle'] == 1 and decoder.stale_by_field['brake_active'] == 0
     summary = decoder.summary()
@@ -190,7 +191,7 @@ def test_several_logs_of_several_formats_are_read_in_time_order(tiny_drive, tmp_
     from friction_io.bag import read_bag
     from vehicle_dynamics_estimator.can_import import import_can
     whole = tmp_path / 'drive.blf'
-    assert write_can_log(tiny_drive, whole) == 4 * 1200 + 600      # 100 Hz x 4, 50 Hz brake
+    assert write_can_log(tiny_drive, whole) == 5 * 1200      # five messages at 100 Hz
     frames = list(can.LogReader(str(whole)))
     half = len(frames) // 2
     for name, part in (('a.asc', frames[:half]), ('b.log', frames[half:])):

@@ -114,9 +114,30 @@ def test_live_bridge_on_a_virtual_bus_gives_the_bag_routes_valid_mu(ros_context,
         return {}
 
     # /diagnostics once per second: one from after the last frame
-    assert spin_until(executor, lambda: int(bridge_values().get('mapped_frames', 0)) == 5400, 3.0)
+    assert spin_until(executor, lambda: int(bridge_values().get('mapped_frames', 0)) == 6000, 3.0)
     values = bridge_values()
     assert int(values['wrong_length']) == 1 and int(values['unknown_id']) == 1 and values['connected'] == 'True'
     assert int(values['published']) >= 1150
     assert len(valid()) == len(bag_route)
     assert valid() == pytest.approx(bag_route, abs=0.01)
+
+
+def test_bridge_parameters_carry_ranges_and_a_bad_mapping_is_one_line(ros_context, tmp_path):
+    from friction_io.cli import UserError
+    from rclpy.parameter import Parameter
+    from vehicle_dynamics_estimator.can_bridge import CanBridgeNode
+    context, _ = ros_context
+    config = ROOT / 'src' / 'vehicle_dynamics_estimator' / 'config'
+    lacking = tmp_path / 'lacking.yaml'
+    lacking.write_text((config / 'friction_sim_can.yaml').read_text().replace('WHEEL_SPEED_RR', 'WHEEL_SPEED_RR2'))
+    with pytest.raises(UserError, match="no signal 'WHEEL_SPEED_RR2' in message WHEEL_SPEEDS"):
+        CanBridgeNode(context=context, bus_factory=lambda: None, parameter_overrides=[
+            Parameter('dbc_file', value=str(config / 'friction_sim.dbc')), Parameter('mapping_file', value=str(lacking))])
+    node = CanBridgeNode(context=context, bus_factory=lambda: (_ for _ in ()).throw(OSError('no device')))
+    try:
+        rate = node.describe_parameter('publish_rate')
+        assert (rate.floating_point_range[0].from_value, rate.floating_point_range[0].to_value) == (1.0, 1000.0)
+        assert 'Hz' in rate.description and node.describe_parameter('queue_depth').integer_range[0].to_value == 100000
+        assert node.get_parameter('interface').value == 'socketcan'
+    finally:
+        node.destroy_node()

@@ -244,7 +244,16 @@ def part_live(work: Path) -> dict:
     while time.monotonic() < end:
         executor.spin_once(timeout_sec=0.05)
     live_mu = [m.mu for m in tyre if m.mu_valid and m.source == TyreFrictionMeasurement.SOURCE_LONGITUDINAL]
+    import numpy as np
+    stamps = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in tyre
+                       if m.source == TyreFrictionMeasurement.SOURCE_LONGITUDINAL], dtype=np.int64)
+    gaps = np.diff(stamps) * 1e-6 if len(stamps) > 1 else np.array([0.0])
+    conditions = np.bincount([m.driving_condition for m in tyre], minlength=8).tolist()
     out = {'part': 'live', 'drive': 'test/scenarios/can_tiny.yaml seed 1', 'published': bridge.published,
+           'ticks_dropped': bridge.reader.counters['ticks_dropped'], 'stale_samples': bridge.decoder.counters['stale_samples'],
+           'sample_gap_ms': {'p1': round(float(np.percentile(gaps, 1)), 2), 'median': round(float(np.median(gaps)), 2),
+                             'p99': round(float(np.percentile(gaps, 99)), 2), 'max': round(float(gaps.max()), 2)},
+           'driving_conditions': conditions,
            'bag_route_mu': [round(v, 4) for v in bag_mu], 'live_mu': [round(v, 4) for v in live_mu],
            'max_difference': max((abs(a - b) for a, b in zip(bag_mu, live_mu)), default=None)}
     for node in (bridge, estimator, probe):

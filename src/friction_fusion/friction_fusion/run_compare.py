@@ -51,6 +51,8 @@ def compare_runs(truth_bag, out_a, out_b) -> dict:
         'max_start_difference_s': max((d for _, _, d in pairs), default=None),
         'estimates_compared': len(common),
         'max_lower_quantile_difference': float(np.max(quantile_diff)),
+        'share_lower_quantile_within_0_01': float(np.mean(quantile_diff <= 0.01)),
+        'final_lower_quantile_difference': float(quantile_diff[-1]),
         'mean_lower_quantile_difference': float(np.mean(quantile_diff)),
         'misclassified_a': wrong['a'], 'misclassified_b': wrong['b'],
     }

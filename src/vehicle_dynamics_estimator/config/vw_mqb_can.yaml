@@ -1,6 +1,6 @@
 # ChassisSignals from the powertrain CAN of a Volkswagen MQB car (front-wheel drive, DQ/DSG gearbox),
-# for the public DBC vw_mqb.dbc of commaai/opendbc, which the user brings (docs/can.md: how to check
-# this mapping against it, and the entries to set for a given car).
+# for the public DBC opendbc/dbc/vw_mqb.dbc of commaai/opendbc (as of commit 7343a66d4, 2026-08-22), which the
+# user brings (docs/can.md: how to check this mapping against it, and the entries to set for a car).
 description: Volkswagen MQB (opendbc vw_mqb.dbc), front-wheel drive with a DQ gearbox
 wheel_radius: 0.316           # [m] SET FOR THE CAR: radius the ESC turns wheel rotation into km/h with
 timeout: 0.1                  # [s]: the public DBC gives no cycle times
