@@ -8,6 +8,7 @@ imported bag.
 from __future__ import annotations
 
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -89,13 +90,16 @@ def test_live_bridge_on_a_virtual_bus_gives_the_bag_routes_valid_mu(ros_context,
     done = threading.Event()
 
     def play():
-        bus = can.Bus(interface='virtual', channel=channel)
+        from vehicle_dynamics_estimator.can_player import play as play_log
+        bus = can.Bus(interface='virtual', channel=channel, preserve_timestamps=True)
+
+        def corrupt(k):           # corrupt frames mid-drive: a short wheel-speed frame, an unknown ID
+            if k == 1000:
+                now = time.time()
+                bus.send(can.Message(timestamp=now, arbitration_id=176, data=b'\x01\x02', is_extended_id=False))
+                bus.send(can.Message(timestamp=now, arbitration_id=0x555, data=b'\x00' * 8, is_extended_id=False))
         try:
-            for k, msg in enumerate(can.MessageSync(can.LogReader(str(tmp_path / 'drive.blf')))):
-                bus.send(msg)
-                if k == 1000:        # corrupt frames mid-drive: a short wheel-speed frame, an unknown ID
-                    bus.send(can.Message(arbitration_id=176, data=b'\x01\x02', is_extended_id=False))
-                    bus.send(can.Message(arbitration_id=0x555, data=b'\x00' * 8, is_extended_id=False))
+            play_log(can.LogReader(str(tmp_path / 'drive.blf')), bus, after_send=corrupt)
         finally:
             bus.shutdown()
             done.set()

@@ -10,8 +10,9 @@ sample). The bridge's CPU is this process's CPU time less the player thread's ow
 import_can --with the drive's bag -> offline, against offline on the drive's bag
 (friction_fusion.run_compare): valid mu episodes, lower quantile, misclassification.
 
-``--part live``: the CAN tests' 12 s drive played at its recorded timing into can_bridge on a
-virtual bus with the estimator node after it, against the estimator over the imported bag.
+``--part live``: the CAN tests' 12 s drive played at its recorded timing (can_player) into
+can_bridge on a virtual bus with the estimator node after it, against the estimator over the
+imported bag.
 
 Each part prints one JSON line. DDS: localhost only, ROS_DOMAIN_ID from the environment.
 """
@@ -19,6 +20,7 @@ import argparse
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -150,7 +152,7 @@ def part_cpu(work: Path, seconds: float, frames_per_s: float, receive_filter: bo
     bridge.destroy_node()
     executor.shutdown()
     rclpy.try_shutdown(context=context)
-    consumer.terminate()
+    os.killpg(consumer.pid, signal.SIGTERM)       # ./run and the node it started
     consumer.wait(timeout=10)
     bridge_cpu = cpu - player_cpu['s']
     frames = counters['frames'] - frames0
@@ -231,9 +233,9 @@ def part_live(work: Path) -> dict:
     done = threading.Event()
 
     def play():
-        bus = can.Bus(interface='virtual', channel=channel)
-        for msg in can.MessageSync(can.LogReader(str(work / 'drive.blf'))):
-            bus.send(msg)
+        from vehicle_dynamics_estimator.can_player import play as play_log
+        bus = can.Bus(interface='virtual', channel=channel, preserve_timestamps=True)
+        play_log(can.LogReader(str(work / 'drive.blf')), bus)
         bus.shutdown()
         done.set()
 

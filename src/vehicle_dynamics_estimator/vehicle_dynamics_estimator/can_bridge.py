@@ -2,8 +2,10 @@
 
 A thin shell: a python-can bus read in a thread (can_reader, reopened when it goes away) feeds
 each frame, with its receive time, to the decoder core (can_decoder: DBC decoding, latest-value
-table, staleness); the same thread's tick publishes a ChassisSignals at ``publish_rate`` from the
-latest values, stamped with the sampling time. /diagnostics once per second carries every count: frames, unknown
+table, staleness) through the grid sampler (can_sampling, as ``import_can``): a ChassisSignals
+at every whole ``1 / publish_rate`` of the receive clock from the latest values, stamped with that
+instant, published from the reader's thread as soon as a later frame or the reader's tick shows
+the instant has passed. /diagnostics once per second carries every count: frames, unknown
 IDs, wrong lengths, out-of-range values, stale samples (and the field that made them stale), bus
 losses and reconnections. A corrupt frame is a counted rejection, never a stop.
 """
@@ -31,9 +33,11 @@ from .can_decoder import ChassisDecoder
 from .can_mapping import default_paths, load_mapping
 from .can_params import PARAMETERS
 from .can_reader import BusReader
+from .can_sampling import GridSampler
 
 CHASSIS = '/vehicle/chassis'
 CLOCK_TOLERANCE_NS = 1_000_000_000     # a frame's own timestamp within 1 s before now: this host's clock
+SAMPLE_MARGIN_NS = 5_000_000           # a quiet bus: a grid instant is sampled 5 ms after it
 
 
 def _descriptor(spec) -> ParameterDescriptor:
@@ -63,6 +67,7 @@ class CanBridgeNode(Node):
         except ValueError as exc:
             raise UserError(str(exc)) from None
         self.decoder = ChassisDecoder(self.mapping)
+        self.grid = GridSampler(self.decoder, p['publish_rate'])
         self.lock = threading.Lock()
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=p['queue_depth'],
                          reliability=ReliabilityPolicy.RELIABLE)
@@ -93,27 +98,32 @@ class CanBridgeNode(Node):
     def on_frames(self, batch) -> None:
         """Frames from the reader thread, each at its receive time: the interface's timestamp
         (socketcan: the kernel's) when it is on this host's clock, else the time the reader got it
-        (some adapters count from their own start)."""
+        (some adapters count from their own start). Samples that fall due are published."""
         now = time.time_ns()
-        feed = self.decoder.feed
+        frame = self.grid.frame
+        due = []
         with self.lock:
             for msg in batch:
                 t_ns = int(msg.timestamp * 1e9)
                 if not now - CLOCK_TOLERANCE_NS <= t_ns <= now:
                     t_ns = now
-                feed(msg.arbitration_id, msg.data, t_ns, msg.is_extended_id, msg.is_error_frame,
-                     msg.is_remote_frame)
+                due += frame(t_ns, msg.arbitration_id, msg.data, msg.is_extended_id, msg.is_error_frame,
+                             msg.is_remote_frame)
+        self._publish(due)
 
     def publish_sample(self) -> None:
-        t_ns = time.time_ns()
+        """The reader's tick: the samples of the grid instants already past (a margin for frames
+        still on their way into the queue), also when no frame came."""
         with self.lock:
-            fields = self.decoder.sample(t_ns)
-        if fields is None:
-            return
-        stamp = fields.pop('stamp_ns')
-        self.publisher.publish_fields(fields, stamp, self.params['frame_id'])
-        self.published += 1
-        self.window_published += 1
+            due = self.grid.until(time.time_ns() - SAMPLE_MARGIN_NS)
+        self._publish(due)
+
+    def _publish(self, samples) -> None:
+        for fields in samples:
+            stamp = fields.pop('stamp_ns')
+            self.publisher.publish_fields(fields, stamp, self.params['frame_id'])
+            self.published += 1
+            self.window_published += 1
 
     def publish_diagnostics(self) -> None:
         now = time.monotonic()

@@ -27,8 +27,9 @@ PARAMETERS: dict[str, BridgeParameter] = {
     'channel': BridgeParameter('can0', '-', 'python-can channel (socketcan: the network device)'),
     'bitrate': BridgeParameter(0, 'bit/s', 'bus bitrate for interfaces that set it; 0: leave it as configured '
                                '(socketcan: `ip link`)', 0, 8_000_000),
-    'publish_rate': BridgeParameter(100.0, 'Hz', '/vehicle/chassis messages per second, each from the latest '
-                                    'value of every signal, stamped with the sampling time', 1.0, 1000.0),
+    'publish_rate': BridgeParameter(100.0, 'Hz', '/vehicle/chassis messages per second, one at every whole '
+                                    '1/rate of the frames\' receive clock from the latest value of every signal, '
+                                    'stamped with that instant', 1.0, 1000.0),
     'reconnect_period': BridgeParameter(1.0, 's', 'wait between attempts to reopen a bus that went away',
                                         0.05, 60.0),
     'batch_period': BridgeParameter(0.01, 's', 'the bus reader takes the queued frames at most this long '
