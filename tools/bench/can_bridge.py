@@ -114,13 +114,16 @@ def part_cpu(work: Path, seconds: float, frames_per_s: float, receive_filter: bo
     done = threading.Event()
 
     def play():
-        bus = can.Bus(interface='virtual', channel=channel)
+        # frames carry their scheduled times (an ECU on time, a kernel stamping them); sent in
+        # the 1 ms slices they fall in, so the player thread wakes 1000 times a second at most
+        bus = can.Bus(interface='virtual', channel=channel, preserve_timestamps=True)
         cpu0 = time.thread_time()
-        start = time.monotonic()
+        start, start_wall = time.monotonic(), time.time()
         for t, msg in schedule:
             delay = start + t - time.monotonic()
-            if delay > 0:
+            if delay > 0.0005:
                 time.sleep(delay)
+            msg.timestamp = start_wall + t
             bus.send(msg)
         player_cpu['s'] = time.thread_time() - cpu0
         player_cpu['wall'] = time.monotonic() - start
