@@ -10,6 +10,8 @@ sample). The bridge's CPU is this process's CPU time less the player thread's ow
 import_can --with the drive's bag -> offline, against offline on the drive's bag
 (friction_fusion.run_compare): valid mu episodes, lower quantile, misclassification.
 
+``--part idle``: can_bridge on a silent virtual bus, its wake-ups alone.
+
 ``--part live``: the CAN tests' 12 s drive played at its recorded timing (can_player) into
 can_bridge on a virtual bus with the estimator node after it, against the estimator over the
 imported bag.
@@ -199,6 +201,33 @@ def processing_cpu(bridge, schedule, seconds: float) -> float:
     return cpu
 
 
+def part_idle(seconds: float) -> dict:
+    """can_bridge on a silent virtual bus: its wake-ups alone (nothing to publish)."""
+    import can
+    import rclpy
+    from friction_io.spin import make_executor
+    from vehicle_dynamics_estimator.can_bridge import CanBridgeNode
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    executor = make_executor('waitset', context)
+    bridge = CanBridgeNode(bus_factory=lambda: can.Bus(interface='virtual', channel=f'idle_{os.getpid()}'),
+                           context=context)
+    executor.add_node(bridge)
+    time.sleep(1.0)       # past the reader's first log line
+    reader0, cpu0, wall0 = bridge.reader.cpu_s, time.process_time(), time.monotonic()
+    while time.monotonic() < wall0 + seconds:
+        executor.spin_once(timeout_sec=0.05)
+    bridge.reader.stop()
+    cpu, wall = time.process_time() - cpu0, time.monotonic() - wall0
+    out = {'part': 'idle', 'seconds': round(wall, 2), 'process_cpu_core': round(cpu / wall, 4),
+           'reader_thread_core': round((bridge.reader.cpu_s - reader0) / wall, 4)}
+    executor.remove_node(bridge)
+    bridge.destroy_node()
+    executor.shutdown()
+    rclpy.try_shutdown(context=context)
+    return out
+
+
 def part_live(work: Path) -> dict:
     sys.path.insert(0, str(ROOT / 'test'))
     import can
@@ -271,19 +300,21 @@ def part_live(work: Path) -> dict:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('--part', choices=('cpu', 'round-trip', 'live', 'all'), default='all')
+    parser.add_argument('--part', choices=('cpu', 'idle', 'round-trip', 'live', 'all'), default='all')
     parser.add_argument('--seconds', type=float, default=30.0, help='cpu: seconds of CAN traffic (default 30)')
     parser.add_argument('--frames-per-s', type=float, default=2000.0, help='cpu: total bus load (default 2000)')
     parser.add_argument('--batch-period', type=float, default=0.01, help='cpu: the bridge\'s batch_period')
     parser.add_argument('--receive-filter', action='store_true',
                         help='cpu: only the mapped IDs reach the bridge, as with socketcan\'s kernel filter')
     args = parser.parse_args()
-    parts = ('cpu', 'live', 'round-trip') if args.part == 'all' else (args.part,)
+    parts = ('cpu', 'idle', 'live', 'round-trip') if args.part == 'all' else (args.part,)
     for part in parts:
         work = Path(tempfile.mkdtemp(prefix='bench_can_'))
         try:
             if part == 'cpu':
                 result = part_cpu(work, args.seconds, args.frames_per_s, args.receive_filter, args.batch_period)
+            elif part == 'idle':
+                result = part_idle(args.seconds)
             elif part == 'live':
                 result = part_live(work)
             else:
