@@ -23,8 +23,8 @@ KMH = 1.0 / 3.6
 MPH = 0.44704
 G = 9.80665
 
-# unit -> factor to SI of a field's quantity; for wheel speeds a linear unit is divided by the
-# radius the ECU assumes (``wheel_radius``), marked by a factor of None here and resolved there
+# unit -> factor to SI of a field's quantity; a linear wheel speed ('linear', factor to m/s) is
+# divided by the radius the ECU assumes (the mapping's ``wheel_radius``)
 UNITS = {
     'wheel_speed': {'rad/s': 1.0, 'rpm': 2.0 * math.pi / 60.0, 'km/h': ('linear', KMH),
                     'm/s': ('linear', 1.0), 'mph': ('linear', MPH)},
