@@ -275,3 +275,19 @@ def test_can_mapping_tool_compares_a_dbc(tmp_path):
     altered = tmp_path / 'altered.dbc'
     altered.write_text(VW_DBC.read_text().replace('ESP_Gierrate : 40|14@1+ (0.01,0)', 'ESP_Gierrate : 40|14@1+ (0.02,0)'))
     assert differences(plan, load_dbc(altered)) == ['ESP_02.ESP_Gierrate: scale 0.01 here, 0.02 there']
+
+
+def test_simulate_refuses_a_bad_can_log_before_simulating(tmp_path, capsys):
+    from friction_fusion.sim.cli import main
+    from friction_io.cli import run_cli
+    lacking = tmp_path / 'lacking.yaml'
+    lacking.write_text(SIM_MAPPING.read_text().replace('signal: BRAKE_PRESSED', 'signal: BRAKE_ON'))
+    cases = [(['--can-log', str(tmp_path / 'drive.xyz')], 'python-can writes'),
+             (['--can-log', str(tmp_path / 'drive.blf'), '--dbc', str(SIM_DBC), '--mapping', str(lacking)],
+              "no signal 'BRAKE_ON'")]
+    for i, (args, expected) in enumerate(cases):
+        code = run_cli(main, ['--scenario', str(ROOT / 'test' / 'scenarios' / 'can_tiny.yaml'),
+                              '-o', str(tmp_path / f'bag{i}'), *args], prog='simulate')
+        err = capsys.readouterr().err
+        assert code == 2 and expected in err and len(err.strip().splitlines()) == 1, err
+        assert not (tmp_path / f'bag{i}').exists()

@@ -57,6 +57,21 @@ def can_frames(drive: Drive, mapping, extra=None):
             yield (stamp + delay) * 1e-9, message.frame_id, message.is_extended_frame, data
 
 
+def check_can_log_path(path: str | os.PathLike) -> Path:
+    """The CAN log's path, checked before a drive is simulated: a format python-can writes, a new
+    file in an existing directory; UserError (one line) otherwise."""
+    from can.io.logger import MESSAGE_WRITERS
+    path = Path(path)
+    suffixes = [s.lower() for s in path.suffixes if s.lower() != '.gz']
+    if not suffixes or suffixes[-1] not in MESSAGE_WRITERS:
+        raise UserError(f'--can-log {path}: python-can writes {", ".join(sorted(MESSAGE_WRITERS))} (optionally .gz)')
+    if path.exists():
+        raise UserError(f'CAN log {path} exists; remove it or choose another name')
+    if not path.parent.is_dir():
+        raise UserError(f'directory of the CAN log {path} does not exist')
+    return path
+
+
 def write_can_log(drive: Drive, path: str | os.PathLike, dbc=None, mapping_path=None, extra=None) -> int:
     """Write the drive's CAN frames to ``path``; returns the number of frames. UserError (one line)
     for a format python-can cannot write or a bad DBC/mapping."""
@@ -67,11 +82,7 @@ def write_can_log(drive: Drive, path: str | os.PathLike, dbc=None, mapping_path=
         mapping = load_mapping(mapping_path or default_mapping, dbc or default_dbc)
     except ValueError as exc:
         raise UserError(str(exc)) from None
-    path = Path(path)
-    if path.exists():
-        raise UserError(f'CAN log {path} exists; remove it or choose another name')
-    if not path.parent.is_dir():
-        raise UserError(f'directory of the CAN log {path} does not exist')
+    path = check_can_log_path(path)
     try:
         writer = can.Logger(str(path))
     except (ValueError, ImportError, OSError) as exc:

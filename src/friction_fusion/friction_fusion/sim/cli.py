@@ -40,6 +40,14 @@ def main(argv=None) -> int:
         raise UserError('--dbc and --mapping need --can-log')
     if args.seed < 0:
         raise UserError(f'--seed must be non-negative, got {args.seed}')
+    if args.can_log:                 # the user's mistakes before the drive is simulated
+        from vehicle_dynamics_estimator.can_mapping import default_paths, load_mapping
+        from .can_log import check_can_log_path
+        check_can_log_path(args.can_log)
+        try:
+            load_mapping(args.mapping or default_paths()[1], args.dbc or default_paths()[0])
+        except ValueError as exc:
+            raise UserError(str(exc)) from None
     scenario = load_scenario(args.scenario)
     start = time.perf_counter()
     drive = simulate_drive(scenario, seed=args.seed)
