@@ -31,7 +31,7 @@ def drive_with_log(tmp_path, scenario: str, seed: int):
 
 def test_offline_through_the_can_log_matches_offline_on_the_bag(tmp_path):
     from friction_fusion.offline.pipeline import run_offline
-    from friction_fusion.run_compare import compare_runs
+    from friction_fusion.evaluation.compare import compare_runs
     from vehicle_dynamics_estimator.can_import import import_can
     _, frames = drive_with_log(tmp_path, 'can_round_trip.yaml', seed=3)
     imported = import_can([tmp_path / 'drive.blf'], tmp_path / 'can', with_bag=tmp_path / 'drive')

@@ -103,7 +103,7 @@ def test_events_hold_every_valid_mu_and_bound_and_dask_reads_both(both):
 
 
 def test_evaluation_from_the_run_equals_evaluate_on_its_bag(drive, both):
-    from friction_fusion.evaluation import evaluate
+    from friction_fusion.evaluation.metrics import evaluate
     _, path = drive
     out, summary = both
     assert summary['evaluation'] == evaluate(path, out)

@@ -8,7 +8,7 @@ sample). The bridge's CPU is this process's CPU time less the player thread's ow
 
 ``--part round-trip``: the bundled paper drive (seed 0) -> CAN log (.blf) through our DBC ->
 import_can --with the drive's bag -> offline, against offline on the drive's bag
-(friction_fusion.run_compare): valid mu episodes, lower quantile, misclassification.
+(friction_fusion.evaluation.compare): valid mu episodes, lower quantile, misclassification.
 
 ``--part idle``: can_bridge on a silent virtual bus, its wake-ups alone.
 
@@ -46,7 +46,7 @@ def simulate(work: Path, scenario: str, seed: int):
 
 def part_round_trip(work: Path) -> dict:
     from friction_fusion.offline.pipeline import run_offline
-    from friction_fusion.run_compare import compare_runs
+    from friction_fusion.evaluation.compare import compare_runs
     from vehicle_dynamics_estimator.can_import import import_can
     start = time.perf_counter()
     _, frames = simulate(work, 'paper', 0)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .evaluation import misclassified, read_outputs, read_truth
+from .metrics import misclassified, read_outputs, read_truth
 
 
 def valid_mu(out) -> list[tuple[int, float]]:
