@@ -25,9 +25,9 @@ def test_soft_bound_belief_is_the_posterior_odds_of_the_bound():
         floor, belief = np.zeros((1, 1)), np.ones((1, 1))
         assert soft_bound_update(m, P, floor, belief, np.array([0]), bound, variance, 0.02) == 1
         z = norm.sf((bound - 0.1) / np.sqrt(0.0016 + variance)) / norm.cdf(0.1 / 0.04)
-        assert floor[0, 0] == bound
+        assert floor[0, 0] == pytest.approx(max(bound - norm.ppf(0.95) * np.sqrt(variance), 0.0))
         assert belief[0, 0] == pytest.approx(0.98 * z / (0.98 * z + 0.02), rel=1e-9)
-        assert soft_bound_update(m, P, floor, belief, np.array([0]), bound - 0.01, variance, 0.02) == 0
+        assert soft_bound_update(m, P, floor, belief, np.array([0]), floor[0, 0] - 0.01, 0.0, 0.02) == 0
     assert belief[0, 0] > 0.97                 # a plausible bound keeps nearly all its strength
     m, P, floor, belief = np.array([[0.1]]), np.array([[0.0016]]), np.zeros((1, 1)), np.ones((1, 1))
     soft_bound_update(m, P, floor, belief, np.array([0]), 0.377, 0.0, 0.02)

@@ -38,7 +38,7 @@ fusion_node:
     # (soft censored likelihood): measured as the share of bounds above the truth on seeded CAN-fault
     # drives (tools/bench/evidence_faults.py), rounded up to a 95 % upper confidence limit.
     bound_outlier_probability: 0.02
-    bound_variance_default: 0.0004   # [-^2] for a bound message without mu_lower_bound_variance
+    bound_variance_default: 0.0      # [-^2] for a bound message without mu_lower_bound_variance (older estimators)
     # A valid mu is explained as this type's mu, as a wrong fit (uniform on [0, mu_outlier_range]) or
     # as a changed surface (the type's mu with surface_change_variance added), weighted by evidence.
     mu_outlier_probability: 0.02

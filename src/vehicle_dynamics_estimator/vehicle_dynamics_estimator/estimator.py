@@ -503,7 +503,8 @@ class VehicleDynamicsEstimator:
             self.bound.add(t, stamp_ns, self.bound_f, std, residual)
         else:
             self.bound_f = NAN
-        episode = self.bound.poll(t)
+        # F_norm scales with 1 / M: until the effective mass has converged its uncertainty is a scale error too
+        episode = self.bound.poll(t, 2.0 * math.sqrt(self.effective_mass.relative_variance))
         self.counters['bounds_not_sustained'] = self.bound.not_sustained
         return episode
 

@@ -13,9 +13,10 @@ highest level the filtered utilisation stayed at or above for ``bound_hold_time`
 consecutive samples that passed the consistency checks (consistency.py) with no CAN gap among
 them (a sliding minimum over the hold time, maximised over the episode), less its noise margin,
 
-    u_lower = (u_held - max(r_mean, 0)) (1 - force_scale_error_relative) - bound_noise_sigmas * sigma_u,
+    u_lower = (u_held - max(r_mean, 0)) (1 - max(force_scale_error_relative, 2 s_M)) - bound_noise_sigmas * sigma_u,
 
-where r_mean is the mean torque-acceleration residual of the run (consistency.py: a torque that
+where s_M is the effective mass's relative standard deviation (the prior's until it has converged:
+a car heavier than configured reads every utilisation high), r_mean the mean torque-acceleration residual of the run (consistency.py: a torque that
 reads more than the motion explains is not believed), ``force_scale_error_relative`` covers the multiplicative errors of F_norm (torque map, mass,
 rolling radius) and sigma_u the white noise left in the filtered utilisation. A spike, however
 high, lasts one sample and moves a sliding minimum not at all; a sample that fails a check or a
@@ -104,8 +105,11 @@ class ExcitationBound:
         if utilisation >= self.episode_end_ratio * self.top:
             self.last_excited_t = t
 
-    def poll(self, t: float) -> EpisodeBound | None:
-        """The bound of the episode that ended by ``t`` (once), else None."""
+    def poll(self, t: float, mass_scale_error: float = 0.0) -> EpisodeBound | None:
+        """The bound of the episode that ended by ``t`` (once), else None; ``mass_scale_error``:
+        the relative error of F_norm the effective mass's uncertainty allows (2 of its relative
+        standard deviations: the prior's until it has converged), taken where it exceeds
+        ``force_scale_error_relative``."""
         if not self.active or t - self.last_excited_t <= self.episode_gap:
             return None
         if self.peak <= 0.0:
@@ -115,7 +119,7 @@ class ExcitationBound:
         p = self.p
         # a torque reading above what the motion explains (positive mean residual) is not trusted
         sustained = self.peak - max(self.peak_residual_mean, 0.0)
-        bound = (sustained * (1.0 - p['force_scale_error_relative'])
+        bound = (sustained * (1.0 - max(p['force_scale_error_relative'], mass_scale_error))
                  - p['bound_noise_sigmas'] * self.peak_std)
         memory_ns = int((3.0 * p['force_filter_time'] + self.hold) * 1e9)
         out = EpisodeBound(max(bound, 0.0), self.peak, max(self.peak_ns - memory_ns, 1), self.peak_ns,

@@ -11,7 +11,10 @@ the likelihood P(u | mu) = (1 - eps) Phi((mu - u) / s_u) + eps (fusion parameter
     pi = (1 - eps) Z / ((1 - eps) Z + eps),   Z = P(mu >= u) = Phi((m - u) / sqrt(P + s_u^2)) / Phi((m - f) / sqrt(P)),
 
 the prior predictive probability of the bound. Each (particle, type) cell keeps one floor and its
-*belief* pi: the component is pi N(m, P) on [floor, inf) + (1 - pi) N(m, P) on [0, inf). A new
+*belief* pi: the component is pi N(m, P) on [floor, inf) + (1 - pi) N(m, P) on [0, inf). The floor
+that stands for the soft likelihood is the bound's own lower quantile at the published level,
+u - z s_u (z = Phi^-1(1 - quantile_level)): a bound known to +-0.026 proves mu above u - 0.043, not
+above u. A new
 bound above the floor replaces it (floor u, belief pi; the old floor's share goes to the
 unfloored part, the conservative side); one at or below it changes nothing. A bound the type's
 own prior finds unlikely (0.15 on an ice type whose mu is 0.10 +- 0.04: Z = 0.11) gets a low belief
@@ -57,22 +60,24 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from scipy.special import log_ndtr
+from scipy.special import log_ndtr, ndtri
 
 _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
 
 
 def soft_bound_update(m: np.ndarray, P: np.ndarray, floor: np.ndarray, belief: np.ndarray,
-                      columns: np.ndarray, bound: float, bound_variance: float, eps: float) -> int:
+                      columns: np.ndarray, bound: float, bound_variance: float, eps: float,
+                      level: float = 0.05) -> int:
     """Fuse the bound ``bound`` (variance ``bound_variance``) into each particle's type
-    ``columns[i]`` (-1: skip), in place on ``floor`` and ``belief`` (module doc). Returns the
-    number of cells whose floor rose."""
+    ``columns[i]`` (-1: skip), in place on ``floor`` and ``belief`` (module doc); the floor is
+    the bound's own ``level`` quantile, u - z s_u. Returns the number of cells whose floor rose."""
     rows = np.flatnonzero(columns >= 0)
     if rows.size == 0 or not math.isfinite(bound):
         return 0
     cols = columns[rows]
     f = floor[rows, cols]
-    rising = bound > f
+    held = max(bound - float(ndtri(1.0 - level)) * math.sqrt(max(bound_variance, 0.0)), 0.0)
+    rising = held > f
     rows, cols, f = rows[rising], cols[rising], f[rising]
     if rows.size == 0:
         return 0
@@ -85,7 +90,7 @@ def soft_bound_update(m: np.ndarray, P: np.ndarray, floor: np.ndarray, belief: n
     z_free = np.exp(np.minimum(log_above - log_ndtr(mean / std), 0.0))
     z = pi * z_floored + (1.0 - pi) * z_free
     right = (1.0 - eps) * z
-    floor[rows, cols] = bound
+    floor[rows, cols] = held
     belief[rows, cols] = right / (right + eps) if eps > 0.0 else 1.0
     return int(rows.size)
 

@@ -250,7 +250,8 @@ class FrictionFusion:
             else self.params.bound_variance_default
         with self._relabelling_updates():
             updated = soft_bound_update(self.m, self.P, self.floor, self.belief, attributed[0], float(bound),
-                                        float(variance), self.params.bound_outlier_probability)
+                                        float(variance), self.params.bound_outlier_probability,
+                                        self.params.quantile_level)
         self.bounds_fused += int(updated > 0)
         return updated
 

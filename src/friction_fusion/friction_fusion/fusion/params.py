@@ -30,7 +30,7 @@ class FusionParameters:
     attribution_horizon: float = 20.0                     # [s] road-type history for excitation spans (0: off)
     innovation_gate: float = 0.0                          # |mu - m| > gate sqrt(P + R) skips a particle (0: off)
     bound_outlier_probability: float = 0.02               # odds of a lower bound being wrong (evidence.py)
-    bound_variance_default: float = 0.0004                # [-^2] variance of a bound whose message has none
+    bound_variance_default: float = 0.0                   # [-^2] variance of a bound whose message has none
     mu_outlier_probability: float = 0.02                  # odds of a valid mu being a wrong fit
     mu_outlier_range: float = 2.0                         # a wrong fit's mu is uniform on [0, this]
     surface_change_probability: float = 0.01              # odds that a valid mu finds its type's surface changed
