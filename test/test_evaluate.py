@@ -45,7 +45,7 @@ def _bags(tmp_path):
                     'type_mu': [1.2, 0.8], 'type_mu_variance': [0.0004, 0.0009],
                     'mu_lower_quantile': lower[i], 'quantile_level': 0.05, 'mu_best_particle': est_mu[i],
                     'type_mu_lower_quantile': [1.1, 0.7], 'type_names': ['dry_tarmac', 'wet_tarmac'],
-                    'mu_measurements_fused': 0, 'synchronized': True}, stamp)
+                    'mu_measurements_fused': 0, 'synchronized': True, 'evidence_conflict': False}, stamp)
         tyre = dict(source=0, slip=0.01, normalized_force=0.3, slip_stiffness=25.0, slip_stiffness_variance=1.0,
                     mu_variance=0.001, driving_condition=3, utilization=0.3, mu_lower_bound=0.3,
                     low_friction_detected=False, ground_speed=20.0, longitudinal_acceleration_used=1.0,

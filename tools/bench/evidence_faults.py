@@ -40,7 +40,8 @@ def run(root: Path, *args) -> None:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seeds', type=int, nargs='+', default=[0, 1, 2, 3, 4])
-    parser.add_argument('--scenarios', nargs='+', default=list(SCENARIOS))
+    parser.add_argument('--scenarios', nargs='+', default=list(SCENARIOS),
+                        help='names of test/scenarios files or bundled scenarios (paper, calibration, winter)')
     parser.add_argument('--root', type=Path, default=ROOT, help='checkout whose offline runs the drives')
     parser.add_argument('--particles', type=int, default=100)
     parser.add_argument('--json', action='store_true', help='one JSON row per drive instead of the table')
@@ -52,7 +53,8 @@ def main(argv=None) -> int:
             for seed in args.seeds:
                 d = Path(work) / f'{name}_{seed}'
                 d.mkdir()
-                run(ROOT, 'friction_fusion', 'simulate', '--scenario', ROOT / 'test' / 'scenarios' / f'{name}.yaml',
+                scenario = ROOT / 'test' / 'scenarios' / f'{name}.yaml'
+                run(ROOT, 'friction_fusion', 'simulate', '--scenario', scenario if scenario.exists() else name,
                     '--seed', seed, '-o', d / 'in')
                 run(args.root, 'friction_fusion', 'offline', d / 'in', '-o', d / 'out', '--seed', seed,
                     '--particles', args.particles)
@@ -74,7 +76,7 @@ def _fmt(value, digits=3):
 
 def _line(row: dict) -> str:
     ice = row['per_surface'].get(4, {})
-    return (f"{row['scenario']:<26} seed {row['seed']}: above {100 * row['above_fraction']:5.2f} % "
+    return (f"{row['scenario']:<26} seed {row['seed']}: RMSE {_fmt(row['rmse'])}, above {100 * row['above_fraction']:5.2f} % "
             f"(ice {100 * ice.get('above_fraction', 0.0):5.1f} %), max excess {_fmt(row['max_excess_after_first_valid'])}, "
             f"median gap {_fmt(row['median_gap_after_first_valid'])}, valid mu {row['valid_mu']} "
             f"(median |err| {_fmt(row['valid_median_abs_error'])}, max over {_fmt(row['valid_max_over'])}), "

@@ -76,6 +76,7 @@ def honesty_figures(run: dict, tolerance: float = 1e-9) -> dict:
               if v['max_excess_after_first_valid'] is not None]
     return {
         'steps': int(rows.size),
+        'rmse': float(np.sqrt(np.mean((run['mu'][keep] - true_mu) ** 2))) if rows.size else None,
         'above_fraction': float(above.mean()) if rows.size else 0.0,
         'max_excess_after_first_valid': max(excess) if excess else None,
         'median_gap_after_first_valid': float(np.median(gaps)) if gaps else None,
