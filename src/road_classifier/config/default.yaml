@@ -23,6 +23,16 @@ classifier_node:
     resampling: systematic
     resampling_threshold: 0.5
     fixed_lag: 20
+    region_reversion_time: 2.5
+    region_motion_std: 0.01
+    common_mode: true
+    common_gain_std: 0.02
+    common_gain_drift: 0.001
+    birth_probability: 0.002
+    birth_max_types: 4
+    birth_confirm_count: 10
+    birth_confirm_window: 2.0
+    birth_share: 0.5
     type_names: [dry_tarmac, wet_tarmac, snow, ice]
     dimension: 3
     component_type: [1, 2, 3, 4]

@@ -40,6 +40,7 @@ import numpy as np
 
 from scipy.special import gammaincinv
 
+from .birth_gate import GroupGate
 from .model import RoadModel
 
 GATE_PROBABILITY = 0.999   # a measurement inside this ellipsoid of any active region starts no type
@@ -72,7 +73,9 @@ class Births:
         self.T, self.C, self.B = model.n_types, model.n_components, int(max_types)
         self.n, self.d = n, model.dimension
         self.M, self.window, self.share = int(confirm_count), int(window_steps), float(share)
-        self.log_birth = math.log(probability) - math.log(model.volume)
+        self.log_probability = math.log(probability)
+        self.log_birth = self.log_probability - math.log(model.volume)
+        self._log_birth_group = None
         # chi2_d quantile as scipy.stats.chi2.ppf gives it (2 P^-1(d/2, p)), without importing
         # scipy.stats (about a second of start-up in every node and tool)
         self.gate = float(2.0 * gammaincinv(self.d / 2.0, GATE_PROBABILITY))
@@ -81,10 +84,20 @@ class Births:
         log_peak = -0.5 * (np.linalg.slogdet(covariances)[1] + self.d * math.log(2 * math.pi))
         self._log_gate = (log_peak - 0.5 * self.gate)[:, None]          # (C+B, 1)
         self._known_R_inv = np.linalg.inv(model.covariances)
+        self._group_pending = (False, False, None)
+        self.rejected_births = 0        # births refused because their region went singular
         p_c = model.clutter_probability
         self.log_keep = math.log1p(-p_c - probability) - math.log1p(-p_c)
         self.born_R = model.covariances.mean(axis=0)
         self._born_R_inv = np.linalg.inv(self.born_R)
+        self.group = GroupGate(self.d, self.M, self.gate)     # birth_gate.py
+        # W_c with W_cᵀ W_c = R_c⁻¹ (the group test's whitening), trained then the born type's
+        whitening = np.linalg.cholesky(np.concatenate([self._known_R_inv,
+                                                       self._born_R_inv[None]])).transpose(0, 2, 1)
+        self._known_whitening = whitening[:self.C]
+        self._born_whitening = whitening[self.C]
+        self._whitening_stack = self._known_whitening.reshape(-1, self.d)
+        self._born_log_det_2pi = float(np.linalg.slogdet(2 * math.pi * self.born_R)[1])
         self.prior_variance = model.volume ** (2.0 / self.d) / 12.0
         self.indicator = None if np.array_equal(model.component_type, np.arange(1, self.T + 1)) \
             else model.type_indicator()
@@ -122,21 +135,51 @@ class Births:
         log_prior -= norm
         return log_prior
 
-    def birth_choices(self, comp: np.ndarray, log_lik: np.ndarray) -> None:
+    def group_test(self, y: np.ndarray, known_means: np.ndarray, scale: float) -> bool:
+        """The group test of birth_gate.py on y (calibration coordinates of the weighted common
+        mode) against the weighted trained regions ``known_means`` (C, d) and the born types,
+        covariances R times the weighted sensor scale; kept for :meth:`commit`."""
+        whitened = np.einsum('kij,kj->ki', self._known_whitening, known_means)
+        stack = self._whitening_stack
+        if self.names:
+            born = np.array([mean for mean, _ in self._last_regions]) @ self._born_whitening.T
+            whitened = np.concatenate([whitened, born])
+            stack = np.concatenate([stack, np.tile(self._born_whitening, (len(self.names), 1))])
+        opened, keep = self.group.test(y, whitened, stack, scale)
+        self._group_pending = (opened, keep, y)
+        self._log_birth_group = None
+        if opened:
+            # the birth's predictive density with its region prior N(centre, R_b / (W - 1)):
+            # N(y; centre, (1 + 1 / (W - 1)) s R_b)
+            residual = self._born_whitening @ (y - self.group.centre())
+            inflation = scale * (1.0 + 1.0 / (self.group.window - 1))
+            self._log_birth_group = self.log_probability - 0.5 * (
+                residual @ residual / inflation + self.d * math.log(inflation)
+                + self._born_log_det_2pi)
+        return opened
+
+    def birth_choices(self, comp: np.ndarray, log_lik: np.ndarray, group_open: bool = False) -> None:
         """In place on the (C+B, N) component rows: each particle's first free slot takes the
         birth hypothesis log(p_b / V), its other free slots -inf; active slots stay. The birth
-        gate: only where y lies outside the ``GATE_PROBABILITY`` ellipsoid of every active region
-        of the particle (``log_lik`` (C+B, N); the Mahalanobis distance read off the density
-        against the region's peak under its prior R)."""
+        gate: where y lies outside the ``GATE_PROBABILITY`` ellipsoid of every active region of
+        the particle (``log_lik`` (C+B, N); the Mahalanobis distance read off the density
+        against the region's peak under its prior R), or everywhere when ``group_open`` (the
+        recent measurements unexplained together, birth_gate.py; the birth then has the
+        density of :meth:`group_test`, its region prior centred on the group)."""
         free = (self.birth_step < 0).T                              # (B, N)
         slots = comp[self.C:]
         np.copyto(slots, -np.inf, where=free)
-        inside = np.greater_equal(log_lik, self._log_gate)          # (C+B, N)
-        inside[self.C:] &= ~free
-        may_birth = free.any(axis=0) & ~inside.any(axis=0)
+        if group_open:
+            may_birth = free.any(axis=0)
+            log_birth = self._log_birth_group
+        else:
+            log_birth = self.log_birth
+            inside = np.greater_equal(log_lik, self._log_gate)      # (C+B, N)
+            inside[self.C:] &= ~free
+            may_birth = free.any(axis=0) & ~inside.any(axis=0)
         if may_birth.any():
             particles = np.flatnonzero(may_birth)
-            slots[free[:, particles].argmax(axis=0), particles] = self.log_birth
+            slots[free[:, particles].argmax(axis=0), particles] = log_birth
 
     def marginal(self, weights: np.ndarray, choices: np.ndarray, ancestors) -> np.ndarray:
         """(T+1+G,) association marginal over the output types: known components summed into
@@ -163,12 +206,16 @@ class Births:
         """Record step k's associations ``types`` (filter ids: slot b is T+1+b), confirm, name
         and free slots, reset the freed slots' regions; returns the output ids of ``types``."""
         T = self.T
+        opened, keep, y = self._group_pending
+        if y is not None:
+            self.group.commit(y, keep, opened)
         rows = np.flatnonzero(types > T)
         slot = types[rows] - T - 1
         if rows.size:
             born = self.birth_step[rows, slot] < 0
             self.birth_step[rows[born], slot[born]] = k
             self.count[rows, slot] += 1
+            self._reject_singular(rows, slot, regions, noise, noise_state)
         # only births not yet named are confirmed or die: their slots have type_id 0
         pending = (self.birth_step >= 0) & (self.type_id == 0)
         if pending.any():
@@ -184,15 +231,31 @@ class Births:
             out[rows] = self.type_id[rows, slot]
         return out
 
+    def _reject_singular(self, rows, slot, regions, noise, noise_state: dict) -> None:
+        """A birth whose region filter this step's update made singular (a non-finite mean, a
+        variance that is not positive) is refused: its slots in ``rows`` are freed, counted in
+        ``rejected_births``; the trained regions and every other slot stay as they are."""
+        bad = regions.singular(regions.columns(rows, self.C + slot))
+        if bad.any():
+            rows, slot = rows[bad], slot[bad]
+            self.rejected_births += int(len(np.unique(self.birth_step[rows, slot])))
+            self.birth_step[rows, slot] = -1
+            self.count[rows, slot] = 0
+            self.confirmed[rows, slot] = False
+            self.type_id[rows, slot] = 0
+            self.reset_slots(rows, self.C + slot, regions, noise, noise_state)
+
     def _name(self, weights: np.ndarray, regions) -> None:
         """Confirmed slots without a name: an existing born type if close to it, else a new one
         when their birth holds ``share`` of the weight."""
         candidates = self.confirmed & (self.type_id == 0)
         m = regions.m
         means = m[:, self.C:]                                           # (N, B, d)
-        # distinct from every trained region of its particle (else a clone of a known type)
+        # distinct from every trained region of its particle (else a clone of a known type): the
+        # mean of `count` measurements of region c lies within gate / count of it (chi2_d)
         diff = means[:, :, None, :] - m[:, None, :self.C, :]             # (N, B, C, d)
-        clone = np.einsum('nbci,cij,nbcj->nbc', diff, self._known_R_inv, diff) < self.gate
+        clone = np.einsum('nbci,cij,nbcj->nbc', diff, self._known_R_inv, diff) \
+            * np.maximum(self.count, 1)[:, :, None] < self.gate
         candidates &= ~clone.any(axis=2)
         for j in range(len(self.names)):
             type_id = self.T + 1 + j

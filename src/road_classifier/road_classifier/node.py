@@ -139,6 +139,7 @@ class ClassifierNode(Node):
         self._period_start = time.monotonic()
         self._period_counts = (0, 0)
         self._last_warning = 0.0
+        self._rejected_births = 0
         self.get_logger().info(
             f'classifier_node: {self.filter.n} particles, {len(self.filter.type_names)} types '
             f'({", ".join(self.filter.type_names)}), prior {params["prior"]}, noise '
@@ -167,6 +168,12 @@ class ClassifierNode(Node):
             self._warn_rejected(reason, detail)
             return
         self.step_times.append(time.perf_counter() - started)
+        births = self.filter.births
+        if births is not None and births.rejected_births > self._rejected_births:
+            self._rejected_births = births.rejected_births
+            self.get_logger().warning(f'a born road type went singular (a non-finite region or '
+                                      f'a variance that is not positive): birth refused; '
+                                      f'refused so far: {births.rejected_births}')
         frame = fields['frame_id']
         slot = result.step % (self.lag + 1)
         self.lag_stamps[slot] = stamp
@@ -246,6 +253,9 @@ class ClassifierNode(Node):
                   'particles': self.filter.n, 'run_id': self.run_id, 'fixed_lag': self.lag}
         values.update({f'rejected_{k}': v for k, v in self.intake.rejected.items()})
         values['malformed_messages'] = malformed_count(self)
+        if self.filter.births is not None:
+            values.update({'confirmed_births': self.filter.births.confirmed_births,
+                           'rejected_births': self.filter.births.rejected_births})
         values.update({'clutter_fraction_recent': watch.fraction, 'clutter_alarm_threshold': watch.threshold,
                        'clutter_alarm_steps': watch.alarm_steps})
         values.update({'sensor_noise_ratio': noise.ratio, 'sensor_noise_ratio_high': noise.high,

@@ -70,8 +70,20 @@ SETTINGS = {
                              "each particle's predictive likelihood of the new measurement, "
                              'then draw: fully adapted)', choices=('previous', 'adapted')),
     'fixed_lag': Spec(20, 'lag L of the on-line fixed-lag classification [steps]', 0, 100_000),
+    # the regions' own motion and the sensor's common mode (docs/road-regions.md)
+    'region_reversion_time': Spec(2.5, "time constant tau [s at nominal_rate_hz] of each trained "
+                                  "region's mean reversion to its trained mean; 0: a random "
+                                  'walk with process_noise only', 0.0, 1e6),
+    'region_motion_std': Spec(0.01, "stationary standard deviation of each trained region's own "
+                              'motion about its trained mean [sensor units]', 0.0, 1e3),
+    'common_mode': Spec(True, "a sensor-wide gain moving every region together, learnt from "
+                        'every trained-type measurement (noise models fixed and fixed+scale; '
+                        'the VB models have none)'),
+    'common_gain_std': Spec(0.02, 'common mode: prior standard deviation of the gain', 1e-9, 10.0),
+    'common_gain_drift': Spec(0.001, 'common mode: random-walk standard deviation of the gain '
+                              '[per sqrt(s)]', 0.0, 10.0),
     # road types born on line (births.py, README "Road types born on line"); 0: off
-    'birth_probability': Spec(0.0, 'prior probability p_b that a measurement starts a new road '
+    'birth_probability': Spec(0.002, 'prior probability p_b that a measurement starts a new road '
                               'type (0: no births)', 0.0, 0.5),
     'birth_max_types': Spec(4, 'born types (slots) each particle can hold', 1, 64),
     'birth_confirm_count': Spec(10, 'associations M a born type needs within '

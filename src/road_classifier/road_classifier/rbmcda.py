@@ -32,16 +32,20 @@ from dataclasses import dataclass
 import numpy as np
 
 from .births import Births, extend_model
+from .common_mode import CommonMode
 from .model import RoadModel
 from .noise import NOISE_MODELS
 from .params import validate_params
 from .priors import make_prior
-from .regions import make_regions
+from .regions import Dynamics, make_regions
 from .resampling import RESAMPLERS, effective_sample_size
 from .sensor_scale import SCALED_NOISE_MODELS
 from .summaries import ancestral_line, association_marginal, fixed_lag_marginal
 
 ORDERS = ('previous', 'adapted')
+# the region representations the common mode runs in (regions.EigenRegions and its scaled form);
+# the VB models learn each region's covariance and follow a drift region by region
+COMMON_MODE_NOISE_MODELS = ('fixed', 'fixed+scale')
 
 
 class FilterError(RuntimeError):
@@ -83,7 +87,8 @@ class RBMCDAFilter:
                  rng: np.random.Generator, resampling: str = 'systematic',
                  resampling_threshold: float = 0.5, fixed_lag: int = 20,
                  keep_history: bool = True, resampling_order: str = 'previous',
-                 births: Births | None = None):
+                 births: Births | None = None, reversion_steps: float = 0.0,
+                 common_mode: dict | None = None, motion_variance: float = 0.0):
         if n_particles < 1:
             raise ValueError('n_particles must be at least 1')
         if model.n_types > 255:
@@ -103,7 +108,17 @@ class RBMCDAFilter:
         n, d = self.n, model.dimension
         C = model.n_components
         self._d, self._C = d, C
-        self.regions = make_regions(model, noise, n)
+        trained = C if births is None else births.C
+        self.regions = make_regions(model, noise, n,
+                                    Dynamics(model, trained, reversion_steps, motion_variance))
+        # the sensor's gain shared by every region (common_mode.py), None: off
+        self.common = None
+        if common_mode is not None:
+            if not hasattr(self.regions, 'innovation'):
+                raise ValueError(f'common_mode: not available with noise model '
+                                 f'{getattr(noise, "name", type(noise).__name__)!r} '
+                                 '(fixed and fixed+scale only)')
+            self.common = CommonMode(self.regions.rotated_means[:, :trained], n, **common_mode)
         self.births = births    # road types born on line (births.py), None: a fixed set
         self.q = model.process_noise
         self.logw = np.full(n, -math.log(n))
@@ -116,6 +131,7 @@ class RBMCDAFilter:
             rows, slots = np.divmod(np.arange(n * births.B), births.B)
             births.reset_slots(rows, births.C + slots, self.regions, noise, self.noise_state)
         self.k = 0
+        self._means = None        # (C, d) weighted region means of the last step (calibration)
         self.log_evidence = 0.0
         self.ring = np.zeros((self.lag + 1, n), dtype=np.uint8)   # last lag+1 associations
         self._ancestry: list[np.ndarray] = []      # per step (ancestors, associations), offline
@@ -173,9 +189,16 @@ class RBMCDAFilter:
             model.covariances, forgetting=params['vb_forgetting'],
             iterations=params['vb_iterations'], prior_strength=params['vb_prior_strength'],
             **({'scale_prior_strength': params['vb_scale_prior_strength']} if scaled else {}))
+        common = None
+        if params['common_mode'] and params['noise_model'] in COMMON_MODE_NOISE_MODELS:
+            common = {'gain_std': params['common_gain_std'],
+                      'gain_drift': params['common_gain_drift'],
+                      'step_seconds': 1.0 / params['nominal_rate_hz']}
         filt = cls(model, make_prior(params, model.n_types), noise, params['particles'], rng,
                    params['resampling'], params['resampling_threshold'], params['fixed_lag'],
-                   keep_history, params['resampling_order'], births)
+                   keep_history, params['resampling_order'], births,
+                   params['region_reversion_time'] * params['nominal_rate_hz'], common,
+                   params['region_motion_std'] ** 2)
         filt.params = params            # what it was built from (model_file.current_model)
         return filt
 
@@ -228,6 +251,33 @@ class RBMCDAFilter:
         (``tune``). Returns log p(y_k | y_1:k-1); the same errors as :meth:`step`."""
         return self._step(y, summaries=False)
 
+    def apply_log_factor(self, log_factor) -> float:
+        """Multiply each particle's weight by exp(log_factor[i]): a likelihood of other evidence
+        under that particle's own hypothesis (e.g. the fusion's valid μ under the particle's
+        type and μ filter). Applied to the log-weights now, so the next step's resampling
+        decision (ESS) and its draws see it; NaN counts as -inf. Returns log Σ w_i f_i, which is
+        added to ``log_evidence``. ValueError for a wrong shape or a factor that leaves no
+        particle with weight (the filter is then unchanged)."""
+        log_factor = np.asarray(log_factor, dtype=float)
+        if log_factor.shape != (self.n,):
+            raise ValueError(f'log factor has shape {log_factor.shape}, expected ({self.n},)')
+        if np.isposinf(log_factor).any():
+            raise ValueError('log factor has +inf values')
+        logw = np.add(self.logw, log_factor)
+        np.fmax(logw, -np.inf, out=logw)                                  # NaN -> -inf
+        top = logw.max()
+        if not math.isfinite(top):
+            raise ValueError('the log factor leaves no particle with weight')
+        weights = np.exp(logw - top)
+        total = weights.sum()
+        log_total = float(top + math.log(total))
+        logw -= log_total
+        weights /= total
+        self.logw, self._weights = logw, weights
+        self._ess = effective_sample_size(weights)
+        self.log_evidence += log_total
+        return log_total
+
     def _step(self, y, summaries: bool):
         y = self.check_measurement(y)
         # the VB update may fail after the draws: only then is the generator's state saved
@@ -248,7 +298,13 @@ class RBMCDAFilter:
         """Steps 1-2 on the committed particles: (choice probabilities (C+1, N), log Z (N,)),
         both in scratch arrays valid until the next step."""
         n, k = self.n, self.k
-        log_lik = self.regions.log_likelihood(y, self.noise_state)           # (C, N)
+        if self.common is None:
+            log_lik = self.regions.log_likelihood(y, self.noise_state)       # (C, N)
+        else:                            # in each particle's calibration coordinates
+            calibrated, log_jacobian = self.common.calibrated(y)
+            log_lik = self.regions.log_likelihood(calibrated, self.noise_state,
+                                                  self.common.spread())
+            log_lik += log_jacobian
         log_type_prior = self.prior.log_prior(self.prior_state, k, n)          # (N,T)
         if self.births is not None:
             log_type_prior = self.births.log_type_prior(log_type_prior)
@@ -258,8 +314,8 @@ class RBMCDAFilter:
         comp = self._comp_joint
         np.add(log_lik, log_type_prior.T, out=comp)
         np.add(comp, self._comp_weight_rows, out=comp)
-        if self.births is not None:
-            self.births.birth_choices(comp, log_lik)      # free slots: the birth hypothesis
+        if self.births is not None:                       # free slots: the birth hypothesis
+            self.births.birth_choices(comp, log_lik, self._group_open(y))
         top = np.maximum.reduce(log_joint, axis=0, out=self._top)   # log-sum-exp, exp kept
         joint = np.subtract(log_joint, top, out=self._joint)
         np.exp(joint, out=joint)
@@ -269,6 +325,20 @@ class RBMCDAFilter:
         log_norm = np.log(norm, out=self._log_norm)
         log_norm += top                                                       # (N,)
         return choice_prob, log_norm
+
+    def _group_open(self, y) -> bool:
+        """The births' group test (birth_gate.py) on y against the weighted trained regions,
+        all in the weighted common mode's calibration coordinates."""
+        weights, C = self._weights, self.births.C
+        if self.common is not None:
+            y = y / self.common.weighted(weights)
+        scale = 1.0
+        if 'scale_rate' in self.noise_state:
+            scale = float(weights.dot(self.noise_state['scale_rate'] /
+                                      self.noise_state['scale_shape']))
+        if self._means is None:
+            self._means = self.regions.weighted_means(weights)
+        return self.births.group_test(y, self._means[:C], scale)
 
     def _propose(self, y, summaries: bool = True) -> dict:
         """Everything of a step into new arrays; the filter's state is only read (the
@@ -334,6 +404,14 @@ class RBMCDAFilter:
             source = self.regions.columns(parents, component)
         else:
             parents, source = rows, target
+        common_update = None
+        if self.common is not None:        # only a trained type's measurement: see common_mode.py
+            trained = component < self.common.C
+            common_rows = rows[trained]
+            if common_rows.size:
+                residual, s = self.regions.innovation(source[trained])
+                common_update = (common_rows, self.common.propose(
+                    parents[trained], component[trained], residual, s))
         update = self.regions.propose(source, parents, component, y, self.noise_state)
         if not summaries:
             marginal = None
@@ -345,7 +423,7 @@ class RBMCDAFilter:
             marginal = self.births.marginal(marginal_weights, marginal_choices,
                                             ancestors if resampled and not self.adapted else None)
         return {'ancestors': ancestors, 'resampled': resampled, 'logw': logw, 'weights': weights,
-                'types': types, 'target': target, 'update': update,
+                'types': types, 'target': target, 'update': update, 'common': common_update,
                 'chosen': (rows, component),
                 'step_log_likelihood': step_log_likelihood, 'marginal': marginal}
 
@@ -356,6 +434,9 @@ class RBMCDAFilter:
         ancestors, types = p['ancestors'], p['types']
         target = p['target']
         self.regions.commit(ancestors if p['resampled'] else None, target, p['update'])
+        if self.common is not None:
+            rows, values = p['common'] or (None, None)
+            self.common.commit(ancestors if p['resampled'] else None, rows, values)
         if p['resampled']:
             self.ring = self.ring[:, ancestors]
             self.prior_state = {key: v[ancestors] for key, v in self.prior_state.items()}
@@ -385,20 +466,24 @@ class RBMCDAFilter:
         R = self.noise.covariance(self.noise_state) if summaries or self.births is not None else None
         if not summaries:
             if self.births is not None:              # births.outputs keeps the born regions
-                self.births.outputs(self.regions.weighted_means(weights), R, weights, self.regions)
+                self._means = self.regions.weighted_means(weights)
+                self.births.outputs(self._means, R, weights, self.regions)
             return p['step_log_likelihood']
+        # region means of the outputs in the sensor's coordinates (common_mode.py)
         best = int(weights.argmax())         # the first of equal weights, as the fusion takes it
         smoothed = None
         if k >= self.lag:
             smoothed = self._lagged_marginal(k - self.lag, best)
         marginal = p['marginal']
-        means = self.regions.weighted_means(weights)
+        means = self._means = self.regions.weighted_means(weights)
         if self.births is None:
             covariances = R if R.ndim == 3 else weights.dot(R.reshape(n, -1)).reshape(R.shape[1:])
             component_type = self.model.component_type.copy()
         else:
             means, covariances, component_type = self.births.outputs(means, R, weights,
                                                                      self.regions)
+        if self.common is not None:
+            means = means * self.common.weighted(weights)
         return StepResult(
             step=k, road_type=int(marginal.argmax()), best_particle_type=int(types[best]),
             probabilities=marginal, ess=ess, ancestors=ancestors, associations=types,

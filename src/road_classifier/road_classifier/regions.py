@@ -17,6 +17,15 @@ Three representations, one interface (``log_likelihood``, ``propose``, ``commit`
   full, S factored by a Cholesky over all columns (linalg.cholesky_columns), the update by the
   noise model.
 
+Every trained region's own motion is mean-reverting to its trained mean (docs/road-regions.md):
+x_k = μ_c + a (x_{k-1} - μ_c) + w, a = exp(-1 / τ), w ~ N(0, ((1 - a²) σ_m² + q) I), so its
+stationary variance is about σ_m² (``region_motion_std``) and it cannot wander off to another
+surface; a born slot (births.py) has no calibration and keeps
+the random walk (a = 1, q). With a scalar a the prediction keeps P = p I in R_c's eigenbasis.
+The measurement a region filter sees may differ per particle (``y`` (d, N): the sensor's
+calibration coordinates of each particle's common mode, common_mode.py), and the common mode's
+variance adds to each trained region's S (``spread``).
+
 A step reads the committed arrays only (``log_likelihood`` into scratch, ``propose`` into new
 arrays: the chosen columns gathered by one take and updated there); ``commit`` writes them back,
 so a failure in between leaves the regions as they were.
@@ -48,6 +57,20 @@ class _Rows:
         self.residual2 = _view(self.residual, (d * C, n))
 
 
+class Dynamics:
+    """Per-component prediction x = μ + a (x - μ) + w, w ~ N(0, c I) (see the module)."""
+
+    def __init__(self, model, trained: int, reversion_steps: float, motion_variance: float = 0.0):
+        C, q = model.n_components, model.process_noise
+        a = np.ones(C)
+        if reversion_steps > 0:
+            a[:trained] = np.exp(-1.0 / reversion_steps)
+        self.a = a
+        self.c = (1.0 - a * a) * motion_variance + q
+        self.target = (1.0 - a)[:, None] * model.means          # (C, d) (1 - a) μ
+        self.reverting = bool((a < 1.0).any())
+
+
 class EigenRegions:
     """Fixed R: the filters in the eigenbasis of each component's R (see the module). Columns
     are component-major (C, N), so every operation with a per-component constant runs along
@@ -56,15 +79,19 @@ class EigenRegions:
     may_fail_after_draw = False
     blocks = 4          # d-row blocks of a buffer (ScaledEigenRegions: 5)
 
-    def __init__(self, model, R: np.ndarray, n: int):
+    def __init__(self, model, R: np.ndarray, n: int, dynamics: Dynamics | None = None):
         d, C = model.dimension, model.n_components
         self.d, self.C, self.n = d, C, n
         self.q = model.process_noise
+        dynamics = dynamics or Dynamics(model, 0, 0.0)
+        self.dynamics = dynamics
+        self.reverting = dynamics.reverting
         r, U = np.linalg.eigh(R)                              # (C, d), (C, d, d)
         self.U = U
         self._r = np.ascontiguousarray(r.T.reshape(-1, 1))                # (d*C, 1), j-major
-        # r + q of every column: p + (r + q) is then one operation on contiguous rows
-        self._r_plus_q = np.repeat(self._r + self.q, n, axis=1).reshape(d, -1)
+        c_rows = np.tile(dynamics.c, d)[:, None]                          # (d*C, 1), j-major
+        # r + c of every column: p + (r + c) is then one operation on contiguous rows
+        self._r_plus_q = np.repeat(self._r + c_rows, n, axis=1).reshape(d, -1)
         # ỹ = U_cᵀ y of every component as one (d*C, d) matrix product, j-major as the rows
         self._Ut_rows = np.ascontiguousarray(U.transpose(2, 0, 1).reshape(d * C, d))
         # two buffers (blocks * d, C*N): the state, rotated means m̃ (d rows) and variances p
@@ -77,7 +104,17 @@ class EigenRegions:
         current = self._rows[0]
         rotated = np.einsum('cji,cj->ic', U, model.means)          # (d, C): U_cᵀ m_c
         current.m2[...] = rotated.reshape(-1, 1)
+        self._initial_rotated = rotated
         current.p[...] = model.initial_mean_variance
+        # the mean reversion: a and (1 - a) μ̃ per row, a² and c per column, (1 - a) μ̃ per column
+        a = dynamics.a
+        self._a_rows = np.tile(a, d)[:, None]
+        self._target_rows = ((1.0 - a)[None, :] * rotated).reshape(-1, 1)
+        self._a_columns = np.repeat(a, n)
+        self._a2_columns = np.repeat(a * a, n)
+        self._c_columns = np.repeat(dynamics.c, n)
+        self._target_columns = np.repeat((1.0 - a)[None, :] * rotated, n, axis=1)    # (d, C*N)
+        self._target_components = (1.0 - a)[None, :] * rotated                        # (d, C)
         # the constants of every step as 0-d arrays: a ufunc converts a Python float each call
         self._q = np.array(self.q)
         self._minus_half = np.array(-0.5)
@@ -89,17 +126,37 @@ class EigenRegions:
         """Column index of each (particle, component)."""
         return components * self.n + particles
 
-    def log_likelihood(self, y: np.ndarray, noise_state) -> np.ndarray:
-        """(C, N) log N(y; m_c, P_c + q I + R_c) of every (component, particle) (into scratch)."""
+    def log_likelihood(self, y: np.ndarray, noise_state, spread=None) -> np.ndarray:
+        """(C, N) log N(y; m⁻_c, P⁻_c + R_c (+ spread)) of every (component, particle) (into
+        scratch); y (d,) or (d, N) per particle, ``spread`` (C_t, N) added to the first C_t
+        components' S."""
         rows = self._rows[0]
-        np.add(rows.p, self._r_plus_q, out=rows.s)
+        if self.reverting:
+            np.multiply(rows.p, self._a2_columns, out=rows.s)
+            rows.s += self._r_plus_q
+        else:
+            np.add(rows.p, self._r_plus_q, out=rows.s)
+        self._add_spread(spread)
         return self._log_likelihood_from_scratch(y)
 
+    def _add_spread(self, spread) -> None:
+        if spread is not None:
+            s = self._rows[0].s
+            trained = spread.size
+            s[:, :trained] += spread.reshape(-1)
+
     def _log_likelihood_from_scratch(self, y: np.ndarray) -> np.ndarray:
-        """log N(y; m_c, S) with S = p + q + r already in the scratch rows (diagonal)."""
+        """log N(y; m⁻_c, S) with S already in the scratch rows (diagonal)."""
         rows = self._rows[0]
-        y_rot = self._Ut_rows.dot(y)                                      # (d*C,)
-        np.subtract(y_rot[:, None], rows.m2, out=rows.residual2)
+        y_rot = self._Ut_rows.dot(y)                                      # (d*C,) or (d*C, N)
+        if y_rot.ndim == 1:
+            y_rot = y_rot[:, None]
+        if self.reverting:                                # m⁻ = a m̃ + (1 - a) μ̃
+            np.multiply(rows.m2, self._a_rows, out=rows.residual2)
+            rows.residual2 += self._target_rows
+            np.subtract(y_rot, rows.residual2, out=rows.residual2)
+        else:
+            np.subtract(y_rot, rows.m2, out=rows.residual2)
         quad, total, log_lik = self._work             # preallocated: no page faults per step
         np.multiply(rows.residual, rows.residual, out=quad)
         np.divide(quad, rows.s, out=quad)
@@ -119,11 +176,33 @@ class EigenRegions:
         d = self.d
         block = self._buffers[0].take(source, axis=1)
         m, p, residual, s = block[:d], block[d:2 * d], block[2 * d:3 * d], block[-d:]
-        p += self._q                                                      # predicted
+        self._predict_chosen(m, p, components)
         gain = np.divide(p, s)
         m += gain * residual
         p -= gain * p
         return block[:2 * d], {}
+
+    def _predict_chosen(self, m: np.ndarray, p: np.ndarray, components: np.ndarray) -> None:
+        """In place: the prediction of gathered columns (m̃, p (d, n)) of ``components``."""
+        if self.reverting:
+            a = self.dynamics.a.take(components)
+            m *= a
+            m += self._target_components[:, components]
+            p *= a * a
+            p += self.dynamics.c.take(components)
+        else:
+            p += self._q
+
+    def innovation(self, source: np.ndarray):
+        """The rotated innovation ẽ and the diagonal S (d, n) of the columns ``source``, from
+        the scratch of ``log_likelihood`` (the common mode's update, common_mode.py)."""
+        rows = self._rows[0]
+        return rows.residual.take(source, axis=1), rows.s.take(source, axis=1)
+
+    @property
+    def rotated_means(self) -> np.ndarray:
+        """(d, C) U_cᵀ μ_c, the initial (trained) means in each component's eigenbasis."""
+        return self._initial_rotated
 
     def commit(self, ancestors, target: np.ndarray, proposal) -> None:
         """Resample (``ancestors`` or None), predict every column, write the updated ones."""
@@ -135,14 +214,28 @@ class EigenRegions:
             self._buffers.reverse()
             self._rows.reverse()
         rows = self._rows[0]
-        if self.q > 0:
+        if self.reverting:
+            rows.m *= self._a_columns
+            rows.m += self._target_columns
+            rows.p *= self._a2_columns
+            rows.p += self._c_columns
+        elif self.q > 0:
             np.add(rows.p, self._q, out=rows.p)
         rows.state[:, target] = proposal[0]
 
     def reset(self, columns: np.ndarray, variance: float) -> None:
-        """P = variance I in ``columns`` (a freed born-type slot, births.py); I commutes with
-        every R, so the eigenbasis holds."""
-        self._rows[0].p[:, columns] = variance
+        """The initial mean and P = variance I in ``columns`` (a freed born-type slot,
+        births.py); I commutes with every R, so the eigenbasis holds."""
+        rows = self._rows[0]
+        rows.m[:, columns] = self._initial_rotated[:, columns // self.n]
+        rows.p[:, columns] = variance
+
+    def singular(self, columns: np.ndarray) -> np.ndarray:
+        """Whether the filter of each of ``columns`` has a non-finite mean or a variance that is
+        not positive."""
+        state = self._rows[0].state.take(columns, axis=1)                # (2d, n)
+        p = state[self.d:]
+        return ~(np.isfinite(state).all(axis=0) & (p > 0).all(axis=0))
 
     def weighted_means(self, weights: np.ndarray) -> np.ndarray:
         """(C, d) Σ_i w_i m_ic."""
@@ -169,15 +262,19 @@ class FullRegions:
 
     may_fail_after_draw = True
 
-    def __init__(self, model, noise, n: int):
+    def __init__(self, model, noise, n: int, dynamics: Dynamics | None = None):
         d, C = model.dimension, model.n_components
         self.d, self.C, self.n = d, C, n
         self.q = model.process_noise
+        self.dynamics = dynamics = dynamics or Dynamics(model, 0, 0.0)
+        self.reverting = dynamics.reverting
+        self._c_cols = np.tile(dynamics.c, n)                   # (N*C,) particle-major columns
         self.noise = noise
         dd = d * d
         # state (d + d*d, N*C): m (d rows), P (d*d rows) entry-major, so that each matrix entry
         # is one contiguous batch (see linalg)
         self._state = np.zeros((d + dd, n * C))
+        self._initial_means = model.means.T.copy()                       # (d, C)
         self._state[:d] = np.broadcast_to(model.means.T[:, None, :], (d, n, C)).reshape(d, -1)
         self._state[d:] = np.broadcast_to(
             model.initial_mean_variance * np.eye(d)[:, :, None], (d, d, n * C)).reshape(dd, -1)
@@ -200,13 +297,25 @@ class FullRegions:
         d, n, C = self.d, self.n, self.C
         return _view(self._state[d:], (d, d, n, C))
 
-    def log_likelihood(self, y: np.ndarray, noise_state) -> np.ndarray:
-        d = self.d
-        np.add(self._P_entries(), self.noise.entries(noise_state), out=self._S4)   # S = P + R
-        if self.q > 0:
-            np.add(self._S_diag, self.q, out=self._S_diag)                          # + q I
+    def log_likelihood(self, y: np.ndarray, noise_state, spread=None) -> np.ndarray:
+        if y.ndim != 1 or spread is not None:
+            raise ValueError('the full-covariance regions take no common mode (common_mode.py)')
+        d, n, C = self.d, self.n, self.C
         negz = self._negz
-        np.subtract(self._state[:d], y[:, None], out=negz)                         # m - y
+        if self.reverting:                          # S = a² P + R + c I, m⁻ = a m + (1 - a) μ
+            dyn = self.dynamics
+            np.multiply(self._P_entries(), dyn.a * dyn.a, out=self._S4)
+            self._S4 += self.noise.entries(noise_state)
+            np.add(self._S_diag, self._c_cols, out=self._S_diag)
+            negz3 = _view(negz, (d, n, C))
+            np.multiply(_view(self._state[:d], (d, n, C)), dyn.a, out=negz3)
+            negz3 += dyn.target.T[:, None, :]
+            negz -= y[:, None]
+        else:
+            np.add(self._P_entries(), self.noise.entries(noise_state), out=self._S4)   # S = P + R
+            if self.q > 0:
+                np.add(self._S_diag, self.q, out=self._S_diag)                      # + q I
+            np.subtract(self._state[:d], y[:, None], out=negz)                     # m - y
         log_det = cholesky_columns(self._K, self._diagL)
         square = negz * negz
         maha = square[0] if d == 1 else np.add(square[0], square[1])
@@ -222,7 +331,13 @@ class FullRegions:
         d = self.d
         m = self._state[:d].take(source, axis=1)
         P = self._state[d:].take(source, axis=1)
-        if self.q > 0:
+        if self.reverting:
+            a = self.dynamics.a.take(components)
+            m *= a
+            m += self.dynamics.target.T[:, components]
+            P *= a * a
+            P[::d + 1] += self.dynamics.c.take(components)
+        elif self.q > 0:
             P[::d + 1] += self.q                                              # predicted P
         m_new, P_new, changes = self.noise.update(noise_state, particles, components, m,
                                                   P.reshape(d, d, -1), y)
@@ -237,7 +352,16 @@ class FullRegions:
             np.take(self._state.reshape(-1, n, C), ancestors, axis=1,
                     out=self._spare.reshape(-1, n, C))
             self._state, self._spare = self._spare, self._state
-        if self.q > 0:
+        if self.reverting:
+            dyn = self.dynamics
+            m3 = _view(self._state[:d], (d, n, C))
+            m3 *= dyn.a
+            m3 += dyn.target.T[:, None, :]
+            P3 = _view(self._state[d:], (d * d, n, C))
+            P3 *= dyn.a * dyn.a
+            diag = self._state[d::d + 1]
+            diag += self._c_cols
+        elif self.q > 0:
             diag = self._state[d::d + 1]
             np.add(diag, self.q, out=diag)
         (m, P), _ = proposal
@@ -245,8 +369,17 @@ class FullRegions:
         self._state[d:, target] = P
 
     def reset(self, columns: np.ndarray, variance: float) -> None:
-        """P = variance I in ``columns`` (a freed born-type slot, births.py)."""
+        """The initial mean and P = variance I in ``columns`` (a freed born-type slot,
+        births.py)."""
+        self._state[:self.d, columns] = self._initial_means[:, columns % self.C]
         self._state[self.d:, columns] = (variance * np.eye(self.d)).reshape(-1, 1)
+
+    def singular(self, columns: np.ndarray) -> np.ndarray:
+        """Whether the filter of each of ``columns`` has a non-finite mean or covariance or a
+        diagonal entry that is not positive."""
+        d = self.d
+        state = self._state.take(columns, axis=1)
+        return ~(np.isfinite(state).all(axis=0) & (state[d::d + 1] > 0).all(axis=0))
 
     def weighted_means(self, weights: np.ndarray) -> np.ndarray:
         d, n, C = self.d, self.n, self.C
@@ -270,8 +403,8 @@ class ScaledEigenRegions(EigenRegions):
 
     blocks = 5          # and r of every column (rows 3d..4d, before s), for the update's take
 
-    def __init__(self, model, noise, n: int):
-        super().__init__(model, noise.shape.R, n)       # R_c's eigenbasis and eigenvalues _r
+    def __init__(self, model, noise, n: int, dynamics: Dynamics | None = None):
+        super().__init__(model, noise.shape.R, n, dynamics)   # R_c's eigenbasis, eigenvalues _r
         self.noise = noise
         d, C = self.d, self.C
         for buffer in self._buffers:
@@ -280,15 +413,21 @@ class ScaledEigenRegions(EigenRegions):
         self._scaled_r = np.empty((d, C * n))
         self._scaled_r2 = _view(self._scaled_r, (d * C, n))
 
-    def log_likelihood(self, y: np.ndarray, noise_state) -> np.ndarray:
+    def log_likelihood(self, y: np.ndarray, noise_state, spread=None) -> np.ndarray:
         if not self.noise.learn_scale:                     # s = 1: the fixed R's numbers
-            return super().log_likelihood(y, noise_state)
+            return super().log_likelihood(y, noise_state, spread)
         rows = self._rows[0]
         np.multiply(self._r_columns, self.noise.scale(noise_state), out=self._scaled_r2)  # s_i r
-        np.add(rows.p, self._scaled_r, out=rows.s)
-        if self.q > 0:
-            np.add(rows.s, self._q, out=rows.s)
-        # the rest as a fixed R, with S = p + q + s_i r in the scratch
+        if self.reverting:
+            np.multiply(rows.p, self._a2_columns, out=rows.s)
+            rows.s += self._scaled_r
+            rows.s += self._c_columns
+        else:
+            np.add(rows.p, self._scaled_r, out=rows.s)
+            if self.q > 0:
+                np.add(rows.s, self._q, out=rows.s)
+        self._add_spread(spread)
+        # the rest as a fixed R, with S = p⁻ + s_i r in the scratch
         return self._log_likelihood_from_scratch(y)
 
     def propose(self, source: np.ndarray, particles: np.ndarray, components: np.ndarray, y,
@@ -298,16 +437,16 @@ class ScaledEigenRegions(EigenRegions):
         d = self.d
         block = self._buffers[0][:4 * d].take(source, axis=1)
         m, p, residual, r = block[:d], block[d:2 * d], block[2 * d:3 * d], block[3 * d:]
-        p += self._q                                                      # predicted
+        self._predict_chosen(m, p, components)
         _, _, changes = self.noise.update_eigen(noise_state, particles, m, p, r, residual)
         return block[:2 * d], changes
 
 
-def make_regions(model, noise, n: int):
+def make_regions(model, noise, n: int, dynamics: Dynamics | None = None):
     """The representation for ``noise``: eigenbasis for a fixed R or a fixed R times a scale
     per particle, full otherwise."""
     if getattr(noise, 'fixed_covariance', False):
-        return EigenRegions(model, noise.R, n)
+        return EigenRegions(model, noise.R, n, dynamics)
     if getattr(noise, 'fixed_shape', False):
-        return ScaledEigenRegions(model, noise, n)
-    return FullRegions(model, noise, n)
+        return ScaledEigenRegions(model, noise, n, dynamics)
+    return FullRegions(model, noise, n, dynamics)

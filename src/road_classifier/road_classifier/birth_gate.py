@@ -1,0 +1,80 @@
+"""The group test that opens the birth gate: recent measurements that no region explains together.
+
+A surface whose region lies between two trained ones (a Mahalanobis distance of 3 from one of
+them, say) gives measurements that each lie inside that region's 99.9 % ellipsoid, so a gate on
+single measurements never lets it be born. Its measurements are still unexplained *as a group*:
+their mean lies far outside where the mean of that many measurements of the region would lie.
+
+The last ``window`` measurements that lie inside some region's 99.9 % ellipsoid (those outside
+every ellipsoid open the gate on their own, births.py) are split into two halves of h; the group
+is unexplained when for each half and each region c (trained, or a born type)
+
+    h (ȳ_half - m_c)ᵀ Σ_c⁻¹ (ȳ_half - m_c) > χ²_d(0.999),
+
+the mean of h draws from N(m_c, Σ_c) lying outside its own 99.9 % ellipsoid. Both halves must
+fail: at a change from one trained surface to another a window straddles the two, and one of
+its halves is then (mostly) one surface and is explained. m_c and Σ_c are the particles'
+weighted region means and covariances of the previous step, in the sensor's calibration
+coordinates of the weighted common mode (common_mode.py).
+
+When the gate opens this way, the birth hypothesis is evaluated with a region prior centred on
+the window's mean (births.py): the group is the evidence that a surface is there, and where.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+class GroupGate:
+    """A filter-wide window of in-ellipsoid measurements and its group test (see the module)."""
+
+    def __init__(self, d: int, window: int, gate: float):
+        if window < 2:
+            raise ValueError(f'birth group window {window}: at least 2 measurements')
+        self.window, self.half = int(window), int(window) // 2
+        self.gate = float(gate)
+        self.d = d
+        size = self.window - 1              # the window's measurements before the current one
+        self._ring = np.zeros((size, d))
+        self._filled, self._next = 0, 0
+        # chronological order of the ring for each write position: the oldest half, the newest
+        order = (np.arange(size)[None, :] + np.arange(size)[:, None]) % size
+        self._oldest = order[:, :self.half]
+        self._newest = order[:, size - (self.half - 1):]
+        self.opened = 0                    # steps on which the group test opened the gate
+
+    def test(self, y: np.ndarray, whitened_means: np.ndarray, whitening: np.ndarray,
+             scale: float):
+        """(open, keep): whether the window ending with y is unexplained, and whether y enters
+        the window (inside some region's ellipsoid). Region k's inverse covariance is
+        W_kᵀ W_k / scale, ``whitening`` the (K*d, d) stack of the W_k, ``whitened_means``
+        (K, d) the W_k m_k. Reads the window only."""
+        K, d = whitened_means.shape
+        limit = self.gate * scale
+        residual = whitening.dot(y).reshape(K, d)
+        residual -= whitened_means
+        residual *= residual
+        keep = bool(residual.sum(axis=1).min() <= limit)
+        if not keep or self._filled < self.window - 1:
+            return False, keep
+        ring, h = self._ring, self.half
+        halves = np.empty((d, 2))
+        halves[:, 0] = ring[self._oldest[self._next]].sum(axis=0)
+        halves[:, 1] = ring[self._newest[self._next]].sum(axis=0) + y
+        halves /= h
+        residual = whitening.dot(halves).reshape(K, d, 2)
+        residual -= whitened_means[:, :, None]
+        residual *= residual
+        distance = residual.sum(axis=1)                                   # (K, 2)
+        return bool(distance.min() * h > limit), keep
+
+    def centre(self) -> np.ndarray:
+        """(d,) the mean of the window's measurements before the current one."""
+        return self._ring.mean(axis=0)
+
+    def commit(self, y: np.ndarray, keep: bool, opened: bool) -> None:
+        if keep:
+            self._ring[self._next] = y
+            self._next = (self._next + 1) % len(self._ring)
+            self._filled = min(self._filled + 1, len(self._ring))
+        self.opened += opened
