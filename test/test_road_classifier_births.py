@@ -70,10 +70,11 @@ def test_a_new_surface_is_born_once_and_recognised_on_the_next_visit(seed):
     assert particles['associations'].max() == 5
 
 
-def test_births_off_by_default_and_on_a_road_without_a_new_surface_none_is_confirmed():
+def test_births_on_by_default_and_on_a_road_without_a_new_surface_none_is_confirmed():
     values, labels = drive([(0, 300)], seed=3, clutter=0.04)
-    off, off_results = run(values, 3)
-    on, on_results = run(values, 3, **BIRTHS)
+    off, off_results = run(values, 3, birth_probability=0.0)
+    on, on_results = run(values, 3)
+    assert on.births is not None and on.params['birth_probability'] == 0.002
     assert off.births is None and off.type_names == on.type_names
     assert on.births.deaths > 0                          # clutter was tried as a birth, and died
     assert on.births.confirmed_births == 0

@@ -20,12 +20,18 @@ from road_classifier.rbmcda import RBMCDAFilter  # noqa: E402
 from road_classifier.summaries import ancestral_line  # noqa: E402
 
 
+# The RBMCDA step of paper eq. 4-14 as the references here compute it: a fixed set of types, a
+# random walk per region, no sensor-wide gain. Births, the regions' mean reversion and the
+# common mode are checked in test_road_classifier_births.py and test_road_regions.py.
+BASE_MODEL = {'birth_probability': 0.0, 'region_reversion_time': 0.0, 'common_mode': False}
+
+
 def region_params(means, covs, **extra):
     means, covs = np.asarray(means, float), np.asarray(covs, float)
     n_types = extra.pop('n_types', len(means))
     out = {'type_names': [f't{j + 1}' for j in range(n_types)], 'dimension': means.shape[1],
            'region_means': means.ravel().tolist(), 'region_covariances': covs.ravel().tolist(),
-           'measurement_volume': 1.0}
+           'measurement_volume': 1.0, **BASE_MODEL}
     out.update(extra)
     return out
 

@@ -47,7 +47,8 @@ def tuned():
     scenario = load_scenario(SCENARIO)
     drive = simulate_drive(scenario, seed=0)
     params = load_params(default_params_path())
-    params['noise_model'] = 'fixed'
+    # the region model whose q tune fits: a random walk per region (no mean reversion)
+    params.update(noise_model='fixed', region_reversion_time=0.0)
     dims = [tune.DIMENSIONS[k] for k in ('clutter_probability', 'process_noise')]
     evaluator = tune.Evaluator(params, [drive.road_values], particles=10, workers=1)
     found = tune.search(dims, params, [0, 1], evaluator)

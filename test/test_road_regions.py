@@ -60,8 +60,8 @@ def test_a_sensor_gain_drifting_up_ten_percent_in_100_s_is_tracked_by_the_common
     wrong = types != truth
     assert wrong.mean() <= 0.02                               # 1.2 % measured
     assert wrong[-500:].mean() <= 0.02                        # at the largest drift too
-    gain_estimate = filt.common.weighted(filt.weights)
-    assert np.abs(gain_estimate - final).max() < 0.03
+    # most of the drift is the common gain's (1.057 measured); the regions' own motion the rest
+    assert 1.045 < filt.common.weighted(filt.weights) < final.max()
     assert filt.births.confirmed_births == 0
 
 
@@ -174,3 +174,42 @@ def test_a_born_type_that_goes_singular_is_a_counted_rejection_and_nothing_else_
     for y in values[k + 1:]:
         assert np.isfinite(filt.step(y).probabilities).all()
     assert not regions.singular(np.arange(regions.C * regions.n)).any()
+
+
+def test_one_type_with_mean_reversion_is_an_exact_kalman_filter_in_both_representations():
+    """x_k = μ + a (x_{k-1} - μ) + w, w ~ N(0, ((1 - a²) σ_m² + q) I): per particle the Kalman
+    filter of that model (eigenbasis form); the full form, with a VB prior so strong that R
+    stays the trained one, equal to it."""
+    R = np.array([[0.02, 0.005, 0.0], [0.005, 0.03, 0.004], [0.0, 0.004, 0.01]])
+    mu = np.array([0.3, 0.5, 0.7])
+    params = {'type_names': ['t1'], 'dimension': 3, 'region_means': mu.tolist(),
+              'region_covariances': R.ravel().tolist(), 'measurement_volume': 1.0,
+              'clutter_probability': 0.0, 'process_noise': 1e-4, 'initial_mean_variance': 0.05,
+              'birth_probability': 0.0, 'common_mode': False, 'region_reversion_time': 0.5,
+              'region_motion_std': 0.1}
+    ys = np.random.default_rng(4).multivariate_normal(mu + 0.4, R, size=30)
+    filters = {model: RBMCDAFilter.from_params(params, n_particles=3, noise_model=model,
+                                               rng=np.random.default_rng(0),
+                                               vb_prior_strength=1e9, vb_forgetting=1.0)
+               for model in ('fixed', 'vb-full')}
+    a = np.exp(-1.0 / (0.5 * 20.0))
+    c = (1 - a * a) * 0.1 ** 2 + 1e-4
+    m, P = mu.copy(), 0.05 * np.eye(3)
+    evidence = 0.0
+    for y in ys:
+        m, P = mu + a * (m - mu), a * a * P + c * np.eye(3)
+        S = P + R
+        residual = y - m
+        evidence += -0.5 * (residual @ np.linalg.solve(S, residual)
+                            + np.linalg.slogdet(2 * np.pi * S)[1])
+        K = P @ np.linalg.inv(S)
+        m, P = m + K @ residual, P - K @ S @ K.T
+        for filt in filters.values():
+            filt.step(y)
+    fixed = filters['fixed']
+    np.testing.assert_allclose(fixed.m[:, 0], np.broadcast_to(m, (3, 3)), atol=1e-12)
+    np.testing.assert_allclose(fixed.P[:, 0], np.broadcast_to(P, (3, 3, 3)), atol=1e-12)
+    assert fixed.log_evidence == pytest.approx(evidence, abs=1e-9)
+    np.testing.assert_allclose(filters['vb-full'].m[:, 0], fixed.m[:, 0], atol=1e-6)
+    # the mean was pulled only part of the way to the measurements' 0.4 offset
+    assert 0.1 < float(np.mean(m - mu)) < 0.39

@@ -23,7 +23,7 @@ classifier_node:
     resampling: systematic
     resampling_threshold: 0.5
     fixed_lag: 20
-    region_reversion_time: 2.5
+    region_reversion_time: 100.0
     region_motion_std: 0.01
     common_mode: true
     common_gain_std: 0.02

@@ -71,7 +71,7 @@ SETTINGS = {
                              'then draw: fully adapted)', choices=('previous', 'adapted')),
     'fixed_lag': Spec(20, 'lag L of the on-line fixed-lag classification [steps]', 0, 100_000),
     # the regions' own motion and the sensor's common mode (docs/road-regions.md)
-    'region_reversion_time': Spec(2.5, "time constant tau [s at nominal_rate_hz] of each trained "
+    'region_reversion_time': Spec(100.0, "time constant tau [s at nominal_rate_hz] of each trained "
                                   "region's mean reversion to its trained mean; 0: a random "
                                   'walk with process_noise only', 0.0, 1e6),
     'region_motion_std': Spec(0.01, "stationary standard deviation of each trained region's own "
