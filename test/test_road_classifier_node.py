@@ -141,7 +141,8 @@ def test_node_takes_a_parameter_file_with_params(tmp_path):
 
 def test_node_warns_when_the_road_is_unlike_the_trained_model(graph):
     """Measurements far from every trained region (another surface, a sensor out of calibration)
-    are clutter to the filter; once 200 in a row are mostly that, the node says so."""
+    are clutter to the filter, then a road type born on line; once 200 in a row are mostly
+    either, the node says so."""
     from diagnostic_msgs.msg import DiagnosticStatus
     executor, node, pub, got = graph
     rng = np.random.default_rng(4)
@@ -149,7 +150,8 @@ def test_node_warns_when_the_road_is_unlike_the_trained_model(graph):
     for k, y in enumerate(ys):
         pub.publish(surface(3_000_000_000 + k * 50_000_000, y))
     assert spin_until(executor, lambda: len(got['classification']) == len(ys), timeout=20)
-    assert sum(m.road_type == 0 for m in got['classification']) >= 200
+    assert sum(m.road_type == 0 or m.road_type > 4 for m in got['classification']) >= 200
+    assert list(got['classification'][-1].type_names)[-1] == 'new_1'
     watch = node.intake.clutter
     assert watch.alarm and watch.fraction > 0.9 and watch.alarm_steps >= 1
     got['diagnostics'].clear()

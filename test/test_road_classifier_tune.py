@@ -47,8 +47,9 @@ def tuned():
     scenario = load_scenario(SCENARIO)
     drive = simulate_drive(scenario, seed=0)
     params = load_params(default_params_path())
-    # the region model whose q tune fits: a random walk per region (no mean reversion)
-    params.update(noise_model='fixed', region_reversion_time=0.0)
+    # the model whose p_c and q tune fits: a random walk per region (no mean reversion) and no
+    # births (a birth that dies takes a share of the clutter's measurements: p_c 0.051 for 0.08)
+    params.update(noise_model='fixed', region_reversion_time=0.0, birth_probability=0.0)
     dims = [tune.DIMENSIONS[k] for k in ('clutter_probability', 'process_noise')]
     evaluator = tune.Evaluator(params, [drive.road_values], particles=10, workers=1)
     found = tune.search(dims, params, [0, 1], evaluator)
@@ -143,6 +144,9 @@ def test_tune_cli_writes_a_parameter_file_the_tools_accept(tmp_path):
     # the bundled file with the cheapest noise model, and a fusion_node section
     start = yaml.safe_load(default_params_path().read_text())
     start['classifier_node']['ros__parameters']['noise_model'] = 'fixed'
+    # without births: their draws make the evidence of 5 particles on 200 measurements noisier
+    # than the search's gain (tuned 946.2 against 947.6 at the start, seeds 0-1)
+    start['classifier_node']['ros__parameters']['birth_probability'] = 0.0
     start['fusion_node'] = {'ros__parameters': {'type_names': ['dry_tarmac', 'wet_tarmac',
                                                                'snow', 'ice']}}
     (tmp_path / 'start.yaml').write_text(yaml.safe_dump(start))

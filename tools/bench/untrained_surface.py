@@ -100,7 +100,7 @@ def classifier_figures(seed: int, files: dict, params: dict) -> dict:
                         first_visit_share_born=round(float(np.mean(types[first[~clutter[first]]]
                                                                    > len(TRAINED))), 4),
                         wet_region_shift_sigma=round(float(np.sqrt(shift @ R_wet_inv @ shift)), 3),
-                        rejected_births=filt.births.rejected_births)
+                        rejected_births=getattr(filt.births, 'rejected_births', None))
     line['ratio'] = round(wrong['with'] / max(wrong['without'], 1), 3)
     return line
 

@@ -28,7 +28,8 @@ CLUTTER_FLOOR = 0.15
 
 
 class ClutterWatch:
-    """Share of the last ``window`` measurements that the best particle explains as clutter.
+    """Share of the last ``window`` measurements that the best particle explains as clutter or
+    as a road type born on line (births.py): either way, not by the trained model.
 
     With the trained model right, that share is Binomial(window, p_c) / window plus a few
     misassociations; the alarm is raised above p_c + ``sigmas`` binomial standard deviations,
@@ -160,6 +161,7 @@ class Intake:
         self.last_stamp: int | None = None
         self.rejected = {reason: 0 for reason in REASONS}
         self.clutter = ClutterWatch(filt.trained_model.clutter_probability)
+        self._trained_types = filt.trained_model.n_types
         self.noise = NoiseWatch(filt.trained_model.covariances, filt.trained_model.component_type)
 
     def step(self, stamp_ns: int, values):
@@ -177,7 +179,9 @@ class Intake:
         except Exception as exc:  # noqa: BLE001 - numerical trouble must not stop a node or a tool
             return self._reject('filter_error', repr(exc))
         self.last_stamp = int(stamp_ns)
-        self.clutter.add(result.best_particle_type)
+        # a born type is a road the trained model does not know: the alarm counts it as clutter
+        best = result.best_particle_type
+        self.clutter.add(0 if best > self._trained_types else best)
         self.noise.add(result.road_type, result.means, values)
         return result, None, ''
 
