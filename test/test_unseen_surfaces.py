@@ -78,33 +78,37 @@ def test_the_bundled_model_on_this_road_raises_the_clutter_alarm(five_surfaces):
     untrained = run_exe('friction_fusion', 'offline', tmp / 'drive', '-o', tmp / 'untrained',
                         check=True, timeout=600)
     summary = json.loads(untrained.stdout)
-    # with the default fixed+scale the sensor-wide scale widens every region to take the other
-    # surfaces' measurements, so the clutter watch stays quiet (measured 0 steps; 85 with
-    # vb-full, 494 with fixed) and the noise watch says it (vb-full: 1526 of 4200 steps, ratio
-    # 1.52 at the end)
-    assert summary['clutter_alarm_steps'] == 0
+    # the surfaces the bundled model lacks are born as types of their own, which the clutter
+    # watch counts as unlike the trained model (measured 1524 of 4200 steps); the noise watch
+    # says the sensor differs too
+    assert summary['clutter_alarm_steps'] >= 1000
     assert summary['noise_alarm_steps'] >= 1000 and summary['sensor_noise_ratio'] > 1.35
 
 
 def test_an_untrained_surface_gets_the_conservative_friction(tmp_path):
     """test/scenarios/untrained_surface.yaml: dry, slush (μ 0.2, region far from every trained
-    one), wet, slush, with the bundled four-type model. The classifier calls slush clutter; after
-    `unknown_road_after` (1 s) of that the fusion reports the most conservative type (road_type 0)
-    instead of the last road seen (dry: lower quantile 0.48 on a μ 0.2 road).
-    Measured (seed 2): lower quantile above truth 0.83 % of road measurements, RMSE 0.19;
-    with the rule off 25 % and 0.48."""
+    one), wet, slush, with the bundled four-type model. By default slush is born as a type of
+    its own, whose friction is the conservative type's until a valid μ is attributed to it.
+    Without births the classifier calls slush clutter, and after `unknown_road_after` (1 s) of
+    that the fusion reports the most conservative type (road_type 0) instead of the last road
+    seen (dry: lower quantile 0.48 on a μ 0.2 road). Measured (seed 2): lower quantile above
+    truth 0.42 % of road measurements by default; without births 0.83 % with the rule and 25 %
+    without it."""
     run_exe('friction_fusion', 'simulate', '--scenario', SCENARIOS / 'untrained_surface.yaml', '--seed', 2,
             '-o', tmp_path / 'drive', check=True)
     figures = {}
-    for after in (1.0, 0.0):
-        params = tmp_path / f'fusion_{after}.yaml'
-        params.write_text(f'fusion_node:\n  ros__parameters:\n    unknown_road_after: {after}\n')
-        out = tmp_path / f'out_{after}'
+    for label, births, after in (('default', 0.002, 1.0), ('rule', 0.0, 1.0), ('neither', 0.0, 0.0)):
+        params = tmp_path / f'{label}.yaml'
+        params.write_text(f'fusion_node:\n  ros__parameters:\n    unknown_road_after: {after}\n'
+                          f'classifier_node:\n  ros__parameters:\n    birth_probability: {births}\n')
+        out = tmp_path / f'out_{label}'
         summary = run_exe('friction_fusion', 'offline', tmp_path / 'drive', '-o', out, '--params', params,
                           check=True, timeout=600)
         assert json.loads(summary.stdout)['clutter_alarm_steps'] >= 400        # the classifier notices
         ev = run_exe('friction_fusion', 'evaluate', tmp_path / 'drive', out, '--json', check=True)
-        figures[after] = json.loads(ev.stdout)['friction']
-    assert figures[1.0]['quantile_above_truth_fraction'] <= 0.02
-    assert figures[0.0]['quantile_above_truth_fraction'] >= 0.15               # the danger it removes
-    assert figures[1.0]['rmse'] < 0.5 * figures[0.0]['rmse']
+        figures[label] = json.loads(ev.stdout)['friction']
+    assert figures['default']['quantile_above_truth_fraction'] <= 0.02
+    assert figures['rule']['quantile_above_truth_fraction'] <= 0.02
+    assert figures['neither']['quantile_above_truth_fraction'] >= 0.15         # the danger removed
+    for label in ('default', 'rule'):
+        assert figures[label]['rmse'] < 0.5 * figures['neither']['rmse']

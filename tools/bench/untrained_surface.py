@@ -179,9 +179,10 @@ def main(argv=None) -> int:
     parser.add_argument('--only', nargs='+', default=['classifier', 'no_birth', 'quantile', 'step_cost'],
                         choices=('classifier', 'no_birth', 'quantile', 'step_cost'))
     parser.add_argument('--before', help='src/road_classifier of the code to compare the step with')
+    parser.add_argument('--params', help='classifier parameter file (default: the bundled one)')
     args = parser.parse_args(argv)
     from road_classifier.params import default_params_path, load_params
-    params = load_params(default_params_path())
+    params = load_params(args.params or default_params_path())
     with tempfile.TemporaryDirectory() as name:
         tmp = Path(name)
         if 'classifier' in args.only:

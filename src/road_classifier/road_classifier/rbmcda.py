@@ -406,12 +406,17 @@ class RBMCDAFilter:
             parents, source = rows, target
         common_update = None
         if self.common is not None:        # only a trained type's measurement: see common_mode.py
-            trained = component < self.common.C
-            common_rows = rows[trained]
+            if rows.size and component.max() < self.common.C:     # the usual step: no slot
+                common_rows, common_source, common_parents, common_component = \
+                    rows, source, parents, component
+            else:
+                trained = component < self.common.C
+                common_rows, common_source = rows[trained], source[trained]
+                common_parents, common_component = parents[trained], component[trained]
             if common_rows.size:
-                residual, s = self.regions.innovation(source[trained])
+                residual, s = self.regions.innovation(common_source)
                 common_update = (common_rows, self.common.propose(
-                    parents[trained], component[trained], residual, s))
+                    common_parents, common_component, residual, s))
         update = self.regions.propose(source, parents, component, y, self.noise_state)
         if not summaries:
             marginal = None
