@@ -158,7 +158,8 @@ class Births:
                 + self._born_log_det_2pi)
         return opened
 
-    def birth_choices(self, comp: np.ndarray, log_lik: np.ndarray, group_open: bool = False) -> None:
+    def birth_choices(self, comp: np.ndarray, log_lik: np.ndarray,
+                      group_open: bool = False) -> None:
         """In place on the (C+B, N) component rows: each particle's first free slot takes the
         birth hypothesis log(p_b / V), its other free slots -inf; active slots stay. The birth
         gate: where y lies outside the ``GATE_PROBABILITY`` ellipsoid of every active region of

@@ -106,7 +106,7 @@ class EigenRegions:
         current.m2[...] = rotated.reshape(-1, 1)
         self._initial_rotated = rotated
         current.p[...] = model.initial_mean_variance
-        # the mean reversion: a and (1 - a) μ̃ per row, a² and c per column, (1 - a) μ̃ per column
+        # the mean reversion: a and (1 - a) μ̃ per row; a, a², c and (1 - a) μ̃ per column
         a = dynamics.a
         self._a_rows = np.tile(a, d)[:, None]
         self._target_rows = ((1.0 - a)[None, :] * rotated).reshape(-1, 1)
