@@ -79,10 +79,11 @@ def test_the_bundled_model_on_this_road_raises_the_clutter_alarm(five_surfaces):
                         check=True, timeout=600)
     summary = json.loads(untrained.stdout)
     # the surfaces the bundled model lacks are born as types of their own, which the clutter
-    # watch counts as unlike the trained model (measured 1524 of 4200 steps); the noise watch
-    # says the sensor differs too
+    # watch counts as unlike the trained model (measured 1524 of 4200 steps); the born regions
+    # explain their measurements with the trained sensor noise, so the noise watch stays quiet
+    # (measured 0 steps; 1526 with births off, when the widened regions took them)
     assert summary['clutter_alarm_steps'] >= 1000
-    assert summary['noise_alarm_steps'] >= 1000 and summary['sensor_noise_ratio'] > 1.35
+    assert summary['noise_alarm_steps'] == 0
 
 
 def test_an_untrained_surface_gets_the_conservative_friction(tmp_path):
