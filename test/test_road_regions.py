@@ -213,3 +213,24 @@ def test_one_type_with_mean_reversion_is_an_exact_kalman_filter_in_both_represen
     np.testing.assert_allclose(filters['vb-full'].m[:, 0], fixed.m[:, 0], atol=1e-6)
     # the mean was pulled only part of the way to the measurements' 0.4 offset
     assert 0.1 < float(np.mean(m - mu)) < 0.39
+
+
+def test_the_step_that_skips_unused_slots_equals_the_full_step(monkeypatch):
+    """The likelihood of born-type slots no particle uses is not computed (births.py
+    ``components_in_use``); the filter's draws, weights, regions and evidence are those of the
+    full computation, bit for bit."""
+    from road_classifier.births import Births
+    far = np.array([0.15, 0.80, 0.95])
+    values, _ = sequence([(WET, 60), (BETWEEN, 200), (far, 60), (WET, 60)], seed=7)
+
+    def run():
+        filt = make(7, particles=30)
+        results = [filt.step(y) for y in values]
+        return filt, np.array([r.weights for r in results]), [r.road_type for r in results]
+    skipped = run()
+    monkeypatch.setattr(Births, 'components_in_use', lambda self: self.C + self.B)
+    full = run()
+    assert len(skipped[0].type_names) >= 5                      # births happened on the way
+    assert np.array_equal(skipped[1], full[1]) and skipped[2] == full[2]
+    assert np.array_equal(skipped[0].m, full[0].m)
+    assert skipped[0].log_evidence == full[0].log_evidence

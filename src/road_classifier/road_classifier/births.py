@@ -122,6 +122,14 @@ class Births:
     def type_names(self) -> list:
         return [*self.known.type_names, *self.names]
 
+    def components_in_use(self) -> int:
+        """Components whose likelihood a step needs: the trained ones, every slot up to the
+        last one active in any particle, and one more (each particle's first free slot lies
+        at most there)."""
+        active = np.flatnonzero((self.birth_step >= 0).any(axis=0))
+        last = int(active[-1]) if active.size else -1
+        return self.C + min(self.B, last + 2)
+
     def log_type_prior(self, log_prior: np.ndarray) -> np.ndarray:
         """(N, T+B) association prior renormalised over each particle's active types and scaled
         by (1 - p_c - p_b) / (1 - p_c) (the filter applies 1 - p_c); free slots -inf."""

@@ -298,13 +298,15 @@ class RBMCDAFilter:
         """Steps 1-2 on the committed particles: (choice probabilities (C+1, N), log Z (N,)),
         both in scratch arrays valid until the next step."""
         n, k = self.n, self.k
+        # born-type slots beyond every particle's active ones and first free one: not computed
+        components = None if self.births is None else self.births.components_in_use()
         if self.common is None:
-            log_lik = self.regions.log_likelihood(y, self.noise_state)       # (C, N)
+            log_lik = self.regions.log_likelihood(y, self.noise_state, None, components)
         else:                            # in each particle's calibration coordinates
             calibrated, log_jacobian = self.common.calibrated(y)
             log_lik = self.regions.log_likelihood(calibrated, self.noise_state,
-                                                  self.common.spread())
-            log_lik += log_jacobian
+                                                  self.common.spread(), components)
+            log_lik += log_jacobian                                           # (C, N)
         log_type_prior = self.prior.log_prior(self.prior_state, k, n)          # (N,T)
         if self.births is not None:
             log_type_prior = self.births.log_type_prior(log_type_prior)

@@ -112,6 +112,8 @@ class EigenRegions:
         self._target_rows = ((1.0 - a)[None, :] * rotated).reshape(-1, 1)
         self._a_columns = np.repeat(a, n)
         self._a2_columns = np.repeat(a * a, n)
+        self._a3 = self._a_rows.reshape(d, C, 1)
+        self._target3 = self._target_rows.reshape(d, C, 1)
         self._c_columns = np.repeat(dynamics.c, n)
         self._target_columns = np.repeat((1.0 - a)[None, :] * rotated, n, axis=1)    # (d, C*N)
         self._target_components = (1.0 - a)[None, :] * rotated                        # (d, C)
@@ -126,18 +128,23 @@ class EigenRegions:
         """Column index of each (particle, component)."""
         return components * self.n + particles
 
-    def log_likelihood(self, y: np.ndarray, noise_state, spread=None) -> np.ndarray:
+    def log_likelihood(self, y: np.ndarray, noise_state, spread=None,
+                       components: int | None = None) -> np.ndarray:
         """(C, N) log N(y; m⁻_c, P⁻_c + R_c (+ spread)) of every (component, particle) (into
         scratch); y (d,) or (d, N) per particle, ``spread`` (C_t, N) added to the first C_t
-        components' S."""
+        components' S. Only the first ``components`` are computed (the others -inf: born-type
+        slots no particle uses, births.py)."""
+        K = self.C if components is None else components
+        cols = K * self.n
         rows = self._rows[0]
+        s = rows.s[:, :cols]
         if self.reverting:
-            np.multiply(rows.p, self._a2_columns, out=rows.s)
-            rows.s += self._r_plus_q
+            np.multiply(rows.p[:, :cols], self._a2_columns[:cols], out=s)
+            s += self._r_plus_q[:, :cols]
         else:
-            np.add(rows.p, self._r_plus_q, out=rows.s)
+            np.add(rows.p[:, :cols], self._r_plus_q[:, :cols], out=s)
         self._add_spread(spread)
-        return self._log_likelihood_from_scratch(y)
+        return self._log_likelihood_from_scratch(y, K)
 
     def _add_spread(self, spread) -> None:
         if spread is not None:
@@ -145,28 +152,35 @@ class EigenRegions:
             trained = spread.size
             s[:, :trained] += spread.reshape(-1)
 
-    def _log_likelihood_from_scratch(self, y: np.ndarray) -> np.ndarray:
-        """log N(y; m⁻_c, S) with S already in the scratch rows (diagonal)."""
+    def _log_likelihood_from_scratch(self, y: np.ndarray, K: int) -> np.ndarray:
+        """log N(y; m⁻_c, S) of the first K components, S already in the scratch rows
+        (diagonal)."""
+        d, C, n = self.d, self.C, self.n
+        cols = K * n
         rows = self._rows[0]
-        y_rot = self._Ut_rows.dot(y)                                      # (d*C,) or (d*C, N)
-        if y_rot.ndim == 1:
-            y_rot = y_rot[:, None]
+        y_rot = self._Ut_rows.dot(y).reshape(d, C, -1)[:, :K]         # (d, K, 1) or (d, K, N)
+        m = _view(rows.m, (d, C, n))[:, :K]
+        residual = _view(rows.residual, (d, C, n))[:, :K]
         if self.reverting:                                # m⁻ = a m̃ + (1 - a) μ̃
-            np.multiply(rows.m2, self._a_rows, out=rows.residual2)
-            rows.residual2 += self._target_rows
-            np.subtract(y_rot, rows.residual2, out=rows.residual2)
+            np.multiply(m, self._a3[:, :K], out=residual)
+            residual += self._target3[:, :K]
+            np.subtract(y_rot, residual, out=residual)
         else:
-            np.subtract(y_rot, rows.m2, out=rows.residual2)
+            np.subtract(y_rot, m, out=residual)
         quad, total, log_lik = self._work             # preallocated: no page faults per step
-        np.multiply(rows.residual, rows.residual, out=quad)
-        np.divide(quad, rows.s, out=quad)
+        quad, total, log_lik = quad[:, :cols], total[:cols], log_lik[:cols]
+        residual, s = rows.residual[:, :cols], rows.s[:, :cols]
+        np.multiply(residual, residual, out=quad)
+        np.divide(quad, s, out=quad)
         # reductions over the leading axis run over its rows in order: (q_0 + q_1) + q_2 ...
         np.add.reduce(quad, axis=0, out=total)
-        np.multiply.reduce(rows.s, axis=0, out=log_lik)                   # det S, then its log
+        np.multiply.reduce(s, axis=0, out=log_lik)                        # det S, then its log
         np.log(log_lik, out=log_lik)
         log_lik += total
         log_lik *= self._minus_half
         log_lik -= self._half_d_log2pi
+        if K < C:
+            self._work[2][cols:] = -np.inf
         return self._log_lik                    # (C, N), valid until the next call
 
     def propose(self, source: np.ndarray, particles: np.ndarray, components: np.ndarray, y,
@@ -297,7 +311,9 @@ class FullRegions:
         d, n, C = self.d, self.n, self.C
         return _view(self._state[d:], (d, d, n, C))
 
-    def log_likelihood(self, y: np.ndarray, noise_state, spread=None) -> np.ndarray:
+    def log_likelihood(self, y: np.ndarray, noise_state, spread=None,
+                       components: int | None = None) -> np.ndarray:
+        """As EigenRegions.log_likelihood; every component is computed."""
         if y.ndim != 1 or spread is not None:
             raise ValueError('the full-covariance regions take no common mode (common_mode.py)')
         d, n, C = self.d, self.n, self.C
@@ -413,22 +429,29 @@ class ScaledEigenRegions(EigenRegions):
         self._scaled_r = np.empty((d, C * n))
         self._scaled_r2 = _view(self._scaled_r, (d * C, n))
 
-    def log_likelihood(self, y: np.ndarray, noise_state, spread=None) -> np.ndarray:
+    def log_likelihood(self, y: np.ndarray, noise_state, spread=None,
+                       components: int | None = None) -> np.ndarray:
         if not self.noise.learn_scale:                     # s = 1: the fixed R's numbers
-            return super().log_likelihood(y, noise_state, spread)
+            return super().log_likelihood(y, noise_state, spread, components)
+        d, C, n = self.d, self.C, self.n
+        K = C if components is None else components
+        cols = K * n
         rows = self._rows[0]
-        np.multiply(self._r_columns, self.noise.scale(noise_state), out=self._scaled_r2)  # s_i r
+        scaled_r = self._scaled_r[:, :cols]
+        np.multiply(_view(self._r_columns, (d, C, n))[:, :K], self.noise.scale(noise_state),
+                    out=_view(self._scaled_r, (d, C, n))[:, :K])                  # s_i r
+        s = rows.s[:, :cols]
         if self.reverting:
-            np.multiply(rows.p, self._a2_columns, out=rows.s)
-            rows.s += self._scaled_r
-            rows.s += self._c_columns
+            np.multiply(rows.p[:, :cols], self._a2_columns[:cols], out=s)
+            s += scaled_r
+            s += self._c_columns[:cols]
         else:
-            np.add(rows.p, self._scaled_r, out=rows.s)
+            np.add(rows.p[:, :cols], scaled_r, out=s)
             if self.q > 0:
-                np.add(rows.s, self._q, out=rows.s)
+                np.add(s, self._q, out=s)
         self._add_spread(spread)
         # the rest as a fixed R, with S = p⁻ + s_i r in the scratch
-        return self._log_likelihood_from_scratch(y)
+        return self._log_likelihood_from_scratch(y, K)
 
     def propose(self, source: np.ndarray, particles: np.ndarray, components: np.ndarray, y,
                 noise_state):
