@@ -125,7 +125,4 @@ def test_believed_quantile_equals_a_numerical_inverse_of_its_cdf():
                                   + (1 - floored) * norm.cdf((g - m) / s))
                + w * alt_w * norm.cdf((g - alt_m) / alt_s)).sum(axis=1)
         assert q == pytest.approx(grid[np.argmax(cdf >= 0.05)], abs=6e-5)
-        mean = (w * believed.mean).sum()
-        x = np.linspace(-2, 4, 200_001)
-        # the components' moments are those of their parts (censored parts' mass at 0 aside: truncated)
-        assert np.isfinite(mean) and believed.variance.min() >= 0.0
+        assert np.isfinite((w * believed.mean).sum()) and believed.variance.min() >= 0.0

@@ -715,11 +715,16 @@ def test_road_type_is_the_marginal_argmax_not_the_best_particle(form):
 
 @pytest.mark.parametrize('bound', [-0.5, 0.2, 0.75, 1.3, 2.0])
 def test_censored_update_moments_equal_numerical_integration(bound):
-    """mu >= bound on N(0.7, 0.04) truncated at 0: the floor rises to the bound (only upwards),
-    and the reported moments equal quadrature of the truncated density."""
-    from friction_fusion.fusion import kalman
+    """mu >= bound on N(0.7, 0.04) truncated at 0, a bound that cannot be wrong (eps 0, variance 0):
+    the floor rises to the bound (only upwards), and the reported moments equal quadrature of the
+    truncated density."""
+    from friction_fusion.fusion.evidence import soft_bound_update
+    m, P, belief = np.full((1, 2), 0.7), np.full((1, 2), 0.04), np.ones((1, 2))
     floor = np.zeros((1, 2))
-    updated = kalman.update_lower_bound(floor, np.array([0]), bound)
+
+    def update_lower_bound(floor, columns, bound):
+        return soft_bound_update(m, P, floor, belief, columns, bound, 0.0, 0.0)
+    updated = update_lower_bound(floor, np.array([0]), bound)
     assert updated == int(bound > 0.0) and floor[0, 0] == max(bound, 0.0) and floor[0, 1] == 0.0
     mean, variance = truncated_moments(np.array([0.7]), np.array([0.04]), floor[0, :1])
     x = np.linspace(max(bound, 0.0), 4.0, 800001)
@@ -730,7 +735,7 @@ def test_censored_update_moments_equal_numerical_integration(bound):
     assert mean[0] == pytest.approx(expected_mean, abs=1e-6)
     assert variance[0] == pytest.approx(max(expected_variance, 0.04e-3), rel=1e-4)
     assert mean[0] >= bound
-    assert kalman.update_lower_bound(floor, np.array([0]), bound - 0.1) == 0   # a lower bound: nothing
+    assert update_lower_bound(floor, np.array([0]), bound - 0.1) == 0   # a lower bound: nothing
 
 
 def test_a_lower_bound_message_is_fused_for_the_type_under_the_car():

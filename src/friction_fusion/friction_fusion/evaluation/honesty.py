@@ -11,36 +11,24 @@ from __future__ import annotations
 
 import numpy as np
 
-from friction_io.bag import read_bag
-
-from .metrics import read_truth, road_under_car
-
-ESTIMATE, TYRE = '/friction/estimate', '/friction/tyre'
+from .metrics import read_outputs, read_truth, road_under_car
 
 
 def read_run(in_bag, out_bag) -> dict:
-    """Truth of the drive and the run's estimates, valid mu and lower bounds, as arrays."""
-    truth = read_truth(in_bag)
-    est_stamp, est_q, est_mu = [], [], []
-    mu_stamp, mu_value, mu_span_end = [], [], []
-    bound_value, bound_span_end = [], []
-    for item in read_bag(out_bag, [ESTIMATE, TYRE]):
-        msg = item.msg
-        if item.topic == ESTIMATE:
-            est_stamp.append(item.stamp_ns)
-            est_q.append(msg.mu_lower_quantile)
-            est_mu.append(msg.mu)
-        elif msg.mu_valid:
-            mu_stamp.append(item.stamp_ns)
-            mu_value.append(msg.mu)
-            mu_span_end.append(msg.excitation_end_ns if msg.excitation_end_ns > 0 else item.stamp_ns)
-        elif msg.mu_lower_bound_valid:
-            bound_value.append(msg.mu_lower_bound)
-            bound_span_end.append(msg.excitation_end_ns if msg.excitation_end_ns > 0 else item.stamp_ns)
-    return {'truth': truth, 'stamp': np.array(est_stamp, dtype=np.int64), 'q': np.array(est_q),
-            'mu': np.array(est_mu), 'valid_stamp': np.array(mu_stamp, dtype=np.int64),
-            'valid_mu': np.array(mu_value), 'valid_span_end': np.array(mu_span_end, dtype=np.int64),
-            'bound': np.array(bound_value), 'bound_span_end': np.array(bound_span_end, dtype=np.int64)}
+    """Truth of the drive and the run's estimates, valid mu and lower bounds (as
+    :func:`.metrics.read_outputs` reads them), as arrays."""
+    truth, out = read_truth(in_bag), read_outputs(out_bag)
+    stamps = np.array(out.tyre_stamp, dtype=np.int64)
+    ends = np.array([end for _, end in out.tyre_span], dtype=np.int64).reshape(-1)
+    ends = np.where(ends > 0, ends, stamps)               # no span: the road at the stamp
+    valid = np.array(out.tyre_valid, dtype=bool)
+    bound = np.array(out.tyre_bound_valid, dtype=bool) & ~valid
+    return {'truth': truth, 'stamp': np.array(out.estimate_stamp, dtype=np.int64), 'q': np.array(out.estimate_q),
+            'mu': np.array(out.estimate_mu), 'valid_stamp': stamps[valid],
+            'valid_mu': np.array(out.tyre_mu)[valid] if valid.size else np.zeros(0),
+            'valid_span_end': ends[valid],
+            'bound': np.array(out.tyre_lower_bound)[bound] if bound.size else np.zeros(0),
+            'bound_span_end': ends[bound]}
 
 
 def honesty_figures(run: dict, tolerance: float = 1e-9) -> dict:

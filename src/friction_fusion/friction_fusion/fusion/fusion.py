@@ -511,7 +511,6 @@ class FrictionFusion:
             'synchronized': bool(self.synchronized),
             'road_type_probability': float(posterior[road_type]),
             'evidence_conflict': conflict,
-            'type_evidence_conflict': self.weights @ self.conflict > 0.5,
             'unknown_road': unknown_road,
         }
 

@@ -104,27 +104,3 @@ def update_mixed_span(m: np.ndarray, P: np.ndarray, shares: np.ndarray, y: float
     # Var[y] - s_c^2 P_c = r + s_c (1 - s_c) P_c + rest: positive by construction, r for one type
     P[rows, cols] = prior_P * (r + share * (1.0 - share) * prior_P + rest) / variance
     return columns, gated, y - innovation, variance
-
-
-
-def update_lower_bound(floor: np.ndarray, columns: np.ndarray, bound: float) -> int:
-    """Hard censored update with the one-sided information mu >= ``bound``, in place on the floors
-    (the limit of :func:`.evidence.soft_bound_update` for a bound that cannot be wrong).
-
-    Each particle's type is a Gaussian N(m, P) truncated to [floor, inf) (floor 0 at the start:
-    friction is not negative). The likelihood of a bound is the indicator 1[mu >= bound], so the
-    exact posterior is the same Gaussian truncated at max(floor, bound): the update raises the
-    floor of particle i's type ``columns[i]`` (-1: skip) and leaves m, P alone. The family is
-    closed under the Kalman update too (a Gaussian likelihood times a truncated Gaussian is the
-    Kalman posterior truncated at the same floor), so bounds and valid mu combine exactly; the
-    outputs are its moments (:func:`.mixture.truncated_moments`, moment matching per component).
-    Returns the number of particles whose floor rose.
-    """
-    rows = np.flatnonzero(columns >= 0)
-    if rows.size == 0 or not np.isfinite(bound):
-        return 0
-    cols = columns[rows]
-    rising = bound > floor[rows, cols]
-    floor[rows[rising], cols[rising]] = bound
-    return int(np.count_nonzero(rising))
-
