@@ -14,6 +14,7 @@ set(msg_files
   "msg/RoadClassification.msg"
   "msg/ParticleSet.msg"
   "msg/FrictionEstimate.msg"
+  "msg/RoadTypeEvidence.msg"
 )
 
 rosidl_generate_interfaces(${PROJECT_NAME}

@@ -39,6 +39,7 @@ import yaml
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / 'tools' / 'bench'))
 SCENARIO = ROOT / 'tools' / 'bench' / 'untrained_near_wet.yaml'
+SCENARIOS = ROOT / 'test' / 'scenarios'
 NEW = 5             # the simulator's id of black ice
 TRAINED = (1, 2, 3, 4)
 
@@ -59,95 +60,107 @@ def visits(mask: np.ndarray) -> list[np.ndarray]:
     return [np.arange(a, b) for a, b in zip(edges[::2], edges[1::2])]
 
 
-def classify(params: dict, values: np.ndarray, seed: int, watch=None):
-    """Filtered road types of every step, the final type names, the filter, and the weighted
-    mean of component ``watch`` at every step (None: not kept)."""
-    from road_classifier.rbmcda import RBMCDAFilter
-    filt = RBMCDAFilter.from_params(params, n_particles=100, rng=np.random.default_rng(seed),
-                                    keep_history=False)
-    types = np.zeros(len(values), dtype=int)
-    watched = np.zeros((len(values), values.shape[1])) if watch is not None else None
-    for k, y in enumerate(values):
-        result = filt.step(y)
-        types[k] = result.road_type
-        if watch is not None:
-            watched[k] = result.means[watch]
-    return types, filt.type_names, filt, watched
+def params_names(params_path: Path) -> list:
+    from road_classifier.params import load_params
+    return load_params(params_path)['type_names']
 
 
-def classifier_figures(seed: int, files: dict, params: dict) -> dict:
-    from friction_fusion.sim import load_scenario, simulate_drive
-    wrong = {}
+def run_system(scenario: Path, seed: int, tmp: Path, params_path: Path, label: str) -> dict:
+    """The drive of ``scenario`` (seed) through ``friction_fusion offline`` (estimator, classifier,
+    fusion, and the fusion's road-type evidence back to the classifier, as on line): per road
+    measurement the truth, the filtered road type, wet's region mean and the lower quantile."""
+    from friction_fusion.offline.pipeline import run_offline
+    from friction_fusion.sim import load_scenario, simulate_drive, write_bag
+    from friction_io.bag import read_bag
+    bag, out = tmp / f'drive_{label}_{seed}', tmp / f'out_{label}_{seed}'
+    write_bag(simulate_drive(load_scenario(scenario), seed=seed), bag)
+    summary = run_offline(bag, out, params_path, seed=seed, particles=100, show_progress=False)
+    truth, road, lower = {}, {}, {}
+    for item in read_bag(out, ['/ground_truth/road', '/road/classification', '/friction/estimate']):
+        msg = item.msg
+        if item.topic == '/ground_truth/road':
+            truth[item.stamp_ns] = (int(msg.road_type), float(msg.mu_max), bool(msg.clutter))
+        elif item.topic == '/road/classification':
+            d = int(msg.dimension)
+            road[item.stamp_ns] = (int(msg.road_type), np.asarray(msg.region_means, dtype=float).reshape(-1, d)[1])
+        else:
+            lower[item.stamp_ns] = float(msg.mu_lower_quantile)
+    stamps = sorted(set(truth) & set(road) & set(lower))
+    return {'truth': np.array([truth[s][0] for s in stamps]), 'mu': np.array([truth[s][1] for s in stamps]),
+            'clutter': np.array([truth[s][2] for s in stamps]), 'types': np.array([road[s][0] for s in stamps]),
+            'wet': np.array([road[s][1] for s in stamps]), 'lower': np.array([lower[s] for s in stamps]),
+            'names': list(params_names(params_path)) + list(summary['born_types']), 'born': list(summary['born_types']),
+            'type_evidence': summary.get('type_evidence', {})}
+
+
+def classifier_figures(seed: int, runs: dict, params: dict) -> dict:
+    """Misclassified trained-type measurements outside the new surface, with and without it; the
+    second visit's type; wet's region shift over the first visit."""
     line = {'what': 'classifier', 'seed': seed}
+    wrong = {}
     R_wet_inv = np.linalg.inv(np.asarray(params['region_covariances'])[1])
-    for label, path in files.items():
-        drive = simulate_drive(load_scenario(path), seed=seed)
-        truth, clutter = drive.truth_road_type, drive.truth_clutter
-        types, names, filt, wet = classify(params, drive.road_values, seed, watch=1)
+    for label, run in runs.items():
+        truth, clutter, types = run['truth'], run['clutter'], run['types']
         trained = np.isin(truth, TRAINED) & ~clutter
         wrong[label] = int(np.sum(types[trained] != truth[trained]))
         line[f'trained_misclassified_{label}'] = wrong[label]
         line[f'trained_measurements_{label}'] = int(trained.sum())
         if label == 'with':
+            names = run['names'] or [f'type_{i}' for i in range(1, int(types.max()) + 1)]
             first, second = visits(truth == NEW)[:2]
             keep = second[~clutter[second]]
             ids, counts = np.unique(types[keep], return_counts=True)
             mode = int(ids[counts.argmax()])
+            wet = run['wet']
             shift = wet[first[-1]] - wet[first[0] - 1]
-            line.update(born_types=names[len(TRAINED):], second_visit_type=(['clutter'] + list(names))[mode],
+            line.update(born_types=run['born'], second_visit_type=(['clutter'] + list(names))[mode],
                         second_visit_share=round(float(counts.max() / len(keep)), 4),
                         second_visit_born=mode > len(TRAINED),
                         first_visit_share_born=round(float(np.mean(types[first[~clutter[first]]]
                                                                    > len(TRAINED))), 4),
                         wet_region_shift_sigma=round(float(np.sqrt(shift @ R_wet_inv @ shift)), 3),
-                        rejected_births=getattr(filt.births, 'rejected_births', None))
+                        type_evidence_applied=run['type_evidence'].get('type_evidence_applied'))
     line['ratio'] = round(wrong['with'] / max(wrong['without'], 1), 3)
     return line
 
 
-def no_birth(seeds) -> dict:
-    from classifier_goals import drives, five_surface_model
-    from road_classifier.params import default_params_path, load_params
-    from road_classifier.rbmcda import RBMCDAFilter
-    data = drives()
-    bundled = load_params(default_params_path())
-    models = {'paper': bundled, 'calibration': bundled, 'shifted': bundled,
-              'five_surfaces': five_surface_model(data['five_surfaces_calibration'])}
+def no_birth(seeds, tmp: Path, params_path: Path) -> dict:
+    """Confirmed births through the whole system (offline) on drives without a new surface."""
+    from friction_fusion.offline.pipeline import run_offline
+    from friction_fusion.sim import load_scenario, simulate_drive, write_bag
+    five_bag = tmp / 'five_calibration'
+    write_bag(simulate_drive(load_scenario(SCENARIOS / 'five_surfaces_calibration.yaml'), seed=11), five_bag)
+    five_params = tmp / 'five.yaml'
+    subprocess.run([str(ROOT / 'run'), 'road_classifier', 'train', str(five_bag), '-o', str(five_params)],
+                   check=True, capture_output=True)
+    drives = {'paper': (ROOT / 'bags' / 'paper', params_path), 'calibration': (ROOT / 'bags' / 'calibration', params_path)}
+    for name, scenario, model in (('shifted', 'shifted.yaml', params_path), ('five_surfaces', 'five_surfaces.yaml', five_params)):
+        bag = tmp / f'nb_{name}'
+        write_bag(simulate_drive(load_scenario(SCENARIOS / scenario), seed=1), bag)
+        drives[name] = (bag, model)
     born = {}
-    for name, params in models.items():
+    for name, (bag, model) in drives.items():
         born[name] = []
         for seed in seeds:
-            filt = RBMCDAFilter.from_params(params, n_particles=100,
-                                            rng=np.random.default_rng(seed), keep_history=False)
-            for y in data[name][0]:
-                filt.step(y)
-            born[name].append(len(filt.births.names) if filt.births is not None else 0)
-    return {'what': 'no_birth', 'runs': len(seeds) * len(models),
+            out = tmp / f'nb_out_{name}_{seed}'
+            summary = run_offline(bag, out, model, seed=seed, particles=100, show_progress=False,
+                                  outputs=_tables_only())
+            born[name].append(len(summary['born_types']))
+    return {'what': 'no_birth', 'runs': len(seeds) * len(drives),
             'confirmed_births': sum(map(sum, born.values())), 'per_drive': born}
 
 
-def quantile_figures(seed: int, tmp: Path) -> dict:
-    from friction_fusion.offline.pipeline import run_offline
-    from friction_fusion.sim import load_scenario, simulate_drive, write_bag
-    from friction_io.bag import read_bag
-    from road_classifier.params import default_params_path
-    bag = tmp / f'drive_{seed}'
-    write_bag(simulate_drive(load_scenario(SCENARIO), seed=seed), bag)
-    out = tmp / f'out_{seed}'
-    run_offline(bag, out, default_params_path(), seed=seed, particles=100, show_progress=False)
-    truth, lower = {}, {}
-    for item in read_bag(out, ['/ground_truth/road', '/friction/estimate']):
-        if item.topic == '/ground_truth/road':
-            truth[item.stamp_ns] = (int(item.msg.road_type), float(item.msg.mu_max))
-        else:
-            lower[item.stamp_ns] = float(item.msg.mu_lower_quantile)
-    stamps = sorted(set(truth) & set(lower))
-    surface = np.array([truth[s][0] for s in stamps])
-    above = np.array([lower[s] > truth[s][1] for s in stamps])
-    line = {'what': 'quantile', 'seed': seed, 'road_measurements': len(stamps),
+def _tables_only():
+    from friction_fusion.offline.outputs import OutputSpec
+    return OutputSpec(tables=True)
+
+
+def quantile_figures(seed: int, run: dict) -> dict:
+    above = run['lower'] > run['mu']
+    line = {'what': 'quantile', 'seed': seed, 'road_measurements': int(above.size),
             'above_truth_percent': round(100.0 * float(above.mean()), 3)}
     for t in (*TRAINED, NEW):
-        mask = surface == t
+        mask = run['truth'] == t
         line[f'above_truth_percent_type_{t}'] = round(100.0 * float(above[mask].mean()), 3) \
             if mask.any() else None
     return line
@@ -182,29 +195,40 @@ def main(argv=None) -> int:
     parser.add_argument('--params', help='classifier parameter file (default: the bundled one)')
     args = parser.parse_args(argv)
     from road_classifier.params import default_params_path, load_params
-    params = load_params(args.params or default_params_path())
+    params_path = Path(args.params or default_params_path())
+    params = load_params(params_path)
     with tempfile.TemporaryDirectory() as name:
         tmp = Path(name)
-        if 'classifier' in args.only:
+        if 'classifier' in args.only or 'quantile' in args.only:
             files = scenarios(tmp)
-            lines = [classifier_figures(seed, files, params) for seed in args.seeds]
-            for line in lines:
-                print(json.dumps(line), flush=True)
-            print(json.dumps({
-                'what': 'classifier_summary',
-                'ratio_max': max(line['ratio'] for line in lines),
-                'ratio_total': round(sum(line['trained_misclassified_with'] for line in lines)
-                                     / max(1, sum(line['trained_misclassified_without']
-                                                  for line in lines)), 3),
-                'second_visit_share_min': min(line['second_visit_share'] for line in lines),
-                'second_visit_born_all': all(line['second_visit_born'] for line in lines),
-                'wet_region_shift_sigma_max': max(line['wet_region_shift_sigma'] for line in lines)}),
-                flush=True)
-        if 'no_birth' in args.only:
-            print(json.dumps(no_birth(args.seeds)), flush=True)
-        if 'quantile' in args.only:
+            lines, quantiles = [], []
             for seed in args.seeds:
-                print(json.dumps(quantile_figures(seed, tmp)), flush=True)
+                runs = {label: run_system(path, seed, tmp, params_path, label) for label, path in files.items()}
+                if 'classifier' in args.only:
+                    lines.append(classifier_figures(seed, runs, params))
+                    print(json.dumps(lines[-1]), flush=True)
+                if 'quantile' in args.only:
+                    quantiles.append(quantile_figures(seed, runs['with']))
+                    print(json.dumps(quantiles[-1]), flush=True)
+            if lines:
+                print(json.dumps({
+                    'what': 'classifier_summary',
+                    'ratio_max': max(line['ratio'] for line in lines),
+                    'ratio_total': round(sum(line['trained_misclassified_with'] for line in lines)
+                                         / max(1, sum(line['trained_misclassified_without']
+                                                      for line in lines)), 3),
+                    'second_visit_share_min': min(line['second_visit_share'] for line in lines),
+                    'second_visit_born_all': all(line['second_visit_born'] for line in lines),
+                    'wet_region_shift_sigma_max': max(line['wet_region_shift_sigma'] for line in lines)}),
+                    flush=True)
+            if quantiles:
+                print(json.dumps({'what': 'quantile_summary',
+                                  'above_truth_percent_max': max(q['above_truth_percent'] for q in quantiles),
+                                  'trained_type_above_truth_percent_max': max(
+                                      q[f'above_truth_percent_type_{t}'] or 0.0 for q in quantiles for t in TRAINED)}),
+                      flush=True)
+        if 'no_birth' in args.only:
+            print(json.dumps(no_birth(args.seeds, tmp, params_path)), flush=True)
         if 'step_cost' in args.only:
             print(json.dumps(step_cost(args.before)), flush=True)
     return 0

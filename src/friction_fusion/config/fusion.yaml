@@ -50,4 +50,8 @@ fusion_node:
     # and while it is the best particle the estimate is the type with the lowest lower quantile,
     # road_type 0. One second from the first is 21 measurements in a row at 20 Hz: random clutter (2-5 %) never does it.
     unknown_road_after: 1.0       # [s] (0: never)
+    # Each valid mu and lower bound is also evidence of which road the car is on: its likelihood
+    # under each particle's own type and mu filter goes to the classifier, which multiplies it into
+    # the particle weights (/friction/road_type_evidence; docs/design.md).
+    road_type_evidence: true
     queue_depth: 1000             # reliable input queues, deep so a --max-rate replay loses nothing

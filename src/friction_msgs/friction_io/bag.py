@@ -21,7 +21,7 @@ from .convert import stamp_to_ns, to_rosbags
 MSG_PACKAGE = 'friction_msgs'
 MSG_NAMES = (
     'ChassisSignals', 'RoadSurfaceMeasurement', 'RoadTruth', 'TyreFrictionMeasurement',
-    'RoadClassification', 'ParticleSet', 'FrictionEstimate',
+    'RoadClassification', 'ParticleSet', 'FrictionEstimate', 'RoadTypeEvidence',
 )
 
 # Default topic -> message type of the system (README "Topics").
@@ -35,6 +35,7 @@ TOPICS = {
     '/road/classification_retrospective': 'friction_msgs/msg/RoadClassification',
     '/road/particles': 'friction_msgs/msg/ParticleSet',
     '/friction/estimate': 'friction_msgs/msg/FrictionEstimate',
+    '/friction/road_type_evidence': 'friction_msgs/msg/RoadTypeEvidence',
 }
 
 

@@ -33,6 +33,8 @@ classifier_node:
     birth_confirm_count: 10
     birth_confirm_window: 2.0
     birth_share: 0.5
+    type_evidence: true
+    type_evidence_delay: 1.5
     type_names: [dry_tarmac, wet_tarmac, snow, ice]
     dimension: 3
     component_type: [1, 2, 3, 4]

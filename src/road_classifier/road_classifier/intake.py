@@ -154,10 +154,13 @@ class NoiseWatch:
 
 
 class Intake:
-    """Stamp order and value checks around :meth:`RBMCDAFilter.step`, the clutter and noise watches."""
+    """Stamp order and value checks around :meth:`RBMCDAFilter.step`, the clutter and noise watches,
+    and the friction fusion's road-type evidence applied at its step (``evidence``, a
+    :class:`~.type_evidence.TypeEvidence` of the same filter; None: none)."""
 
-    def __init__(self, filt):
+    def __init__(self, filt, evidence=None):
         self.filter = filt
+        self.evidence = evidence
         self.last_stamp: int | None = None
         self.rejected = {reason: 0 for reason in REASONS}
         self.clutter = ClutterWatch(filt.trained_model.clutter_probability)
@@ -172,6 +175,8 @@ class Intake:
             values = self.filter.check_measurement(values)
         except (TypeError, ValueError) as exc:
             return self._reject('invalid_values', str(exc))
+        if self.evidence is not None:
+            self.evidence.apply_due(stamp_ns)
         try:
             result = self.filter.step(values)
         except FilterError as exc:       # a numerical failure: the filter is as it was before
@@ -179,6 +184,8 @@ class Intake:
         except Exception as exc:  # noqa: BLE001 - numerical trouble must not stop a node or a tool
             return self._reject('filter_error', repr(exc))
         self.last_stamp = int(stamp_ns)
+        if self.evidence is not None:
+            self.evidence.record(stamp_ns, result)
         # a born type is a road the trained model does not know: the alarm counts it as clutter
         best = result.best_particle_type
         self.clutter.add(0 if best > self._trained_types else best)

@@ -1,6 +1,8 @@
 """`road_classifier classifier_node`: the RBMCDA classifier on line (a thin shell over rbmcda).
 
-Subscribes /road/surface (RoadSurfaceMeasurement); for every accepted measurement publishes
+Subscribes /road/surface (RoadSurfaceMeasurement) and the fusion's /friction/road_type_evidence
+(RoadTypeEvidence: each valid mu and lower bound multiplies the particle weights at the step its
+stamp fixes, type_evidence.py); for every accepted measurement publishes
 /road/classification (the association marginal) and /road/particles, and, `fixed_lag` steps
 later, the fixed-lag marginal on /road/classification_smoothed stamped like the measurement it
 classifies. When /road/surface has been silent for `end_of_drive_s` (the drive ended, or the
@@ -27,7 +29,7 @@ from friction_io.handover import create_publisher, create_subscription, malforme
 from friction_io.links import link_counts
 from friction_io.spin import init as init_ros
 from friction_io.spin import spin, steady_timer
-from friction_msgs.msg import ParticleSet, RoadClassification, RoadSurfaceMeasurement
+from friction_msgs.msg import ParticleSet, RoadClassification, RoadSurfaceMeasurement, RoadTypeEvidence
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
 from rclpy.duration import Duration
@@ -43,6 +45,7 @@ from .intake import Intake
 from .params import ALL_KEYS, default_params_path, read_parameter_file, validate_params
 from .model_file import write_model
 from .rbmcda import RBMCDAFilter
+from . import type_evidence
 
 SILENCE_WARN_S = 2.0
 END_OF_DRIVE_CHECK_S = 0.1   # how often the silence of /road/surface is looked at
@@ -142,11 +145,15 @@ class ClassifierNode(Node):
         self.pub_particles = create_publisher(self, ParticleSet, '/road/particles', qos, handover)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         create_subscription(self, RoadSurfaceMeasurement, '/road/surface', self.on_surface, qos)
+        self.type_evidence = type_evidence.for_filter(self.filter, self.run_id)
+        if self.type_evidence is not None:
+            create_subscription(self, RoadTypeEvidence, '/friction/road_type_evidence', self.on_type_evidence,
+                                qos, handover)
         steady_timer(self, 1.0, self.publish_diagnostics)
         if self.end_of_drive_s > 0:
             steady_timer(self, min(END_OF_DRIVE_CHECK_S, self.end_of_drive_s), self._check_end_of_drive)
         self.inputs = self.outputs = 0
-        self.intake = Intake(self.filter)
+        self.intake = Intake(self.filter, self.type_evidence)
         self.last_input_time = None
         self.step_times: list[float] = []
         self.last_result = None
@@ -201,6 +208,15 @@ class ClassifierNode(Node):
         if result.smoothed is not None and result.smoothed[0] >= self._smoothed_from:
             self._publish_smoothed(result, result.smoothed)
         self.last_result = result
+
+    def on_type_evidence(self, fields: dict) -> None:
+        """One RoadTypeEvidence from the fusion: kept for its step (type_evidence.py); a refused
+        one is counted and logged (throttled), the weights stay as they were."""
+        reason = self.type_evidence.add(fields)
+        if reason is not None:
+            self.get_logger().warning(f'road-type evidence refused ({reason}): run {fields.get("run_id")!r} '
+                                      f'step {fields.get("step")}; refused so far: {self.type_evidence.rejected}',
+                                      throttle_duration_sec=5.0)
 
     def _publish_smoothed(self, result, lagged) -> None:
         old = lagged[0] % (self.lag + 1)
@@ -284,6 +300,8 @@ class ClassifierNode(Node):
                        'clutter_alarm_steps': watch.alarm_steps})
         values.update({'sensor_noise_ratio': noise.ratio, 'sensor_noise_ratio_high': noise.high,
                        'sensor_noise_ratio_low': noise.low, 'noise_alarm_steps': noise.alarm_steps})
+        if self.type_evidence is not None:
+            values.update(self.type_evidence.counters())
         values.update(link_counts(self))
         if self.last_result is not None:
             values['effective_sample_size'] = self.last_result.ess

@@ -90,6 +90,16 @@ SETTINGS = {
                                 'birth_confirm_window of its birth to be confirmed', 1, 100_000),
     'birth_confirm_window': Spec(2.0, 'S [s at nominal_rate_hz]: an unnamed birth dies this long '
                                  'after it was born', 0.05, 3600.0),
+    # the friction fusion's valid mu and lower bounds as road-type evidence (type_evidence.py)
+    'type_evidence': Spec(True, "multiply the particle weights by the friction fusion's road-type "
+                          'evidence (/friction/road_type_evidence: each valid mu and lower bound under '
+                          "each particle's own type and mu filter)"),
+    # longer than a replay's in-flight window (friction_fusion replay --max-rate: 20 road
+    # measurements, 1 s at 20 Hz) plus a road period, so replays apply it where offline does
+    'type_evidence_delay': Spec(1.5, 'road-type evidence of a tyre measurement stamped t is applied '
+                                'before the first road measurement stamped at or after t + this [s]: '
+                                'the same step live and offline, if the evidence arrives within it',
+                                0.0, 60.0),
     'birth_share': Spec(0.5, 'weight of the particles holding a confirmed birth at which it is '
                         'named (new_1, new_2, ...)', 0.0, 1.0),
 }

@@ -81,18 +81,23 @@ def soft_bound_update(m: np.ndarray, P: np.ndarray, floor: np.ndarray, belief: n
     rows, cols, f = rows[rising], cols[rising], f[rising]
     if rows.size == 0:
         return 0
-    mean, variance, pi = m[rows, cols], P[rows, cols], belief[rows, cols]
-    std = np.sqrt(variance)
-    spread = np.sqrt(variance + max(bound_variance, 0.0))
-    log_above = log_ndtr((mean - bound) / spread)
-    # P(mu >= u) under the cell: its floored part (on [f, inf)) and its unfloored part (on [0, inf))
-    z_floored = np.exp(np.minimum(log_above - log_ndtr((mean - f) / std), 0.0))
-    z_free = np.exp(np.minimum(log_above - log_ndtr(mean / std), 0.0))
-    z = pi * z_floored + (1.0 - pi) * z_free
+    z = probability_above(m[rows, cols], P[rows, cols], f, belief[rows, cols], bound, max(bound_variance, 0.0))
     right = (1.0 - eps) * z
     floor[rows, cols] = held
     belief[rows, cols] = right / (right + eps) if eps > 0.0 else 1.0
     return int(rows.size)
+
+
+def probability_above(mean: np.ndarray, variance: np.ndarray, floor: np.ndarray, belief: np.ndarray,
+                      bound: float, bound_variance: float) -> np.ndarray:
+    """Z = P(mu >= bound) of cells N(mean, variance) with a floor of belief pi: their floored
+    part (on [floor, inf)) and their unfloored part (on [0, inf)), the bound known to
+    +-sqrt(bound_variance)."""
+    std = np.sqrt(variance)
+    log_above = log_ndtr((mean - bound) / np.sqrt(variance + bound_variance))
+    z_floored = np.exp(np.minimum(log_above - log_ndtr((mean - floor) / std), 0.0))
+    z_free = np.exp(np.minimum(log_above - log_ndtr(mean / std), 0.0))
+    return belief * z_floored + (1.0 - belief) * z_free
 
 
 class MuHypotheses(NamedTuple):

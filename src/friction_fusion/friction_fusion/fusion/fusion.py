@@ -21,6 +21,8 @@ from .history import RoadTypeHistory
 from .mixture import (believed_gaussians, believed_mixtures, censored_component_quantiles, component_moments,
                       component_quantiles, mixture_moments)
 from .params import FusionParameters
+from .type_evidence import (LOWER_BOUND, VALID_MU, bound_log_likelihood, informative,
+                            unattributed_mu_log_likelihood)
 
 NS_PER_S = 1_000_000_000
 
@@ -70,6 +72,8 @@ class FrictionFusion:
         self.alt_w: np.ndarray | None = None
         self.conflict: np.ndarray | None = None   # (N, T) bool: the type's last valid mu contradicted it
         self.mu_log_likelihood: np.ndarray | None = None   # (N,) of the last valid mu under each particle
+        # (kind, (N,) log-likelihood) of the last valid mu or bound under each particle (type_evidence.py)
+        self.type_evidence: tuple | None = None
         # which cells of m, P, floor are copies of each other (resampling): the estimate's components
         self.labels: ComponentLabels | None = None
         # 0..N-1: the particles' row indices, and the ancestors of a step that resamples nothing
@@ -151,10 +155,13 @@ class FrictionFusion:
     def _robust(self, rows, cols, prior_m, prior_P, mean, variance, mu: float, r: float) -> None:
         """The plain update just applied to cells (rows, cols) becomes the update under the three
         explanations of a valid mu (:func:`.evidence.robust_mu_update`); conflicts flagged and counted."""
-        self.mu_log_likelihood = np.zeros(self.n_particles)
+        p = self.params
+        # a particle the mu is not attributed to holds a road of no known type (type_evidence.py)
+        self.mu_log_likelihood = np.full(self.n_particles, unattributed_mu_log_likelihood(
+            float(mu), float(r), p.born_prior_mu, p.born_prior_mu_variance))
+        self.type_evidence = (VALID_MU, self.mu_log_likelihood)
         if rows.size == 0:
             return
-        p = self.params
         hypotheses = robust_mu_update(self, rows, cols, prior_m[rows, cols], prior_P[rows, cols], mean, variance,
                                       float(mu), float(r), p.mu_outlier_probability,
                                       p.surface_change_probability, p.surface_change_variance,
@@ -248,6 +255,10 @@ class FrictionFusion:
             return 0
         variance = bound_variance if math.isfinite(bound_variance) and bound_variance >= 0.0 \
             else self.params.bound_variance_default
+        p = self.params
+        self.type_evidence = (LOWER_BOUND, bound_log_likelihood(
+            self.m, self.P, self.floor, self.belief, attributed[0], float(bound), float(variance),
+            p.bound_outlier_probability, p.born_prior_mu, p.born_prior_mu_variance))
         with self._relabelling_updates():
             updated = soft_bound_update(self.m, self.P, self.floor, self.belief, attributed[0], float(bound),
                                         float(variance), self.params.bound_outlier_probability,
@@ -611,6 +622,8 @@ class FusionPipeline:
         self.step_count = 0
         self.estimate_count = 0
         self.rejected: dict[str, int] = {}
+        self.type_evidence: list[dict] = []    # RoadTypeEvidence fields not yet taken (take_type_evidence)
+        self.type_evidence_count = 0
 
     def reject(self, reason: str) -> None:
         """Count an input refused (by reason, in `rejected` of the counters)."""
@@ -658,14 +671,34 @@ class FusionPipeline:
         for kind, payload in events:
             if kind == 'tyre':
                 what, values = payload
+                self.fusion.type_evidence = None
                 if what == 'mu':
                     self.fusion.fuse_measurement(*values)
                 else:
                     self.fusion.fuse_lower_bound(*values)
+                self._keep_type_evidence(values[0])
             else:
                 estimates.append(self.fusion.apply_step(*payload))
         self.estimate_count += len(estimates)
         return estimates
+
+    def _keep_type_evidence(self, stamp_ns: int) -> None:
+        """The fused measurement's road-type evidence (type_evidence.py), for the classifier: only
+        from a mirror in step with the classifier's particles, and only if it tells them apart."""
+        fusion, evidence = self.fusion, self.fusion.type_evidence
+        if not (self.params.road_type_evidence and evidence is not None and fusion.synchronized):
+            return
+        kind, log_likelihood = evidence
+        if not informative(log_likelihood):
+            return
+        self.type_evidence.append({'stamp_ns': int(stamp_ns), 'run_id': fusion.run_id, 'step': int(fusion.step),
+                                   'kind': int(kind), 'log_likelihood': np.array(log_likelihood, dtype=float)})
+        self.type_evidence_count += 1
+
+    def take_type_evidence(self) -> list[dict]:
+        """The RoadTypeEvidence fields kept since the last call (oldest first)."""
+        taken, self.type_evidence = self.type_evidence, []
+        return taken
 
     def counters(self) -> dict:
         """Counts for diagnostics and summaries."""
@@ -683,6 +716,7 @@ class FusionPipeline:
             'mu_gated': fusion.gated, 'particle_gated': fusion.particle_gated,
             'mu_conflicts': fusion.mu_conflicts, 'mu_outliers': fusion.mu_outliers,
             'mu_surface_changes': fusion.mu_surface_changes,
+            'road_type_evidence': self.type_evidence_count,
             'types_in_conflict': ','.join(fusion.types_in_conflict()),
             'resyncs': fusion.resyncs, 'unknown_road_steps': fusion.unknown_road_steps,
             'synchronized': fusion.synchronized, 'late_tyres': aligner.late_tyres,

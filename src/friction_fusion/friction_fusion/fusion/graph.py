@@ -5,8 +5,8 @@ The three nodes of the system (the same classes as ``estimator_node``, ``classif
 configure the separate processes; ``-p node_name:key:=value`` sets one node's parameter) in one
 process and one executor (friction_io.spin). The links between them are handed over in process
 (friction_io.handover): the estimator's /friction/tyre and the classifier's /road/particles and
-/road/classification reach the fusion as the message objects the producers built, with no DDS
-round trip. Every topic is still published over DDS for observers outside (a recorder,
+/road/classification reach the fusion, and the fusion's /friction/road_type_evidence the
+classifier, as the message objects the producers built, with no DDS round trip. Every topic is still published over DDS for observers outside (a recorder,
 ``ros2 topic echo``) whenever one is listening; inputs and /friction/estimate are DDS topics as
 before.
 
@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import sys
 
-HANDED_OVER = ('/friction/tyre', '/road/particles', '/road/classification')
+HANDED_OVER = ('/friction/tyre', '/road/particles', '/road/classification', '/friction/road_type_evidence')
 
 
 def make_nodes(handover):

@@ -1,8 +1,9 @@
 """``friction_fusion fusion_node``: the live shell around :class:`~.fusion.FusionPipeline`.
 
 Subscribes /friction/tyre (TyreFrictionMeasurement) and /road/particles (ParticleSet), publishes
-one FrictionEstimate per road step on /friction/estimate (stamp copied) and diagnostics once a
-second. Messages become field dicts, the core decides everything, estimates go back through the
+one FrictionEstimate per road step on /friction/estimate (stamp copied), each fused valid mu and
+lower bound as road-type evidence for the classifier on /friction/road_type_evidence
+(RoadTypeEvidence, stamped like the tyre measurement) and diagnostics once a second. Messages become field dicts, the core decides everything, estimates go back through the
 converter shared with the offline pipeline.
 """
 from __future__ import annotations
@@ -18,7 +19,8 @@ from friction_io.handover import create_publisher, create_subscription, malforme
 from friction_io.links import link_counts
 from friction_io.spin import init as init_ros
 from friction_io.spin import spin, steady_timer
-from friction_msgs.msg import FrictionEstimate, ParticleSet, RoadClassification, TyreFrictionMeasurement
+from friction_msgs.msg import (FrictionEstimate, ParticleSet, RoadClassification, RoadTypeEvidence,
+                               TyreFrictionMeasurement)
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
@@ -89,6 +91,8 @@ class FusionNode(Node):
                              reliability=ReliabilityPolicy.RELIABLE)
         self.estimate_pub = create_publisher(self, FrictionEstimate, '/friction/estimate', outputs)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.evidence_pub = create_publisher(self, RoadTypeEvidence, '/friction/road_type_evidence', outputs,
+                                             handover)
         create_subscription(self, TyreFrictionMeasurement, '/friction/tyre', self.on_tyre, inputs, handover)
         create_subscription(self, ParticleSet, '/road/particles', self.on_particles, inputs, handover)
         # only to check that the classifier's road types are the ones fused here
@@ -126,6 +130,8 @@ class FusionNode(Node):
             self.get_logger().error(f'fusion core error, input dropped: {exc!r}', throttle_duration_sec=5.0)
             return
         self.step_times.append(time.perf_counter() - start)
+        for evidence in self.pipeline.take_type_evidence():
+            self.evidence_pub.publish_fields(evidence, evidence['stamp_ns'])
         for estimate in estimates:
             self.step_waits.popleft()
             self.estimate_pub.publish_fields(estimate, estimate['stamp_ns'])

@@ -38,6 +38,7 @@ class FusionParameters:
     unknown_road_after: float = 1.0                       # [s] of clutter in a row: road unknown (0: never)
     born_prior_mu: float = 0.65                           # prior mean of mu of a road type born on line
     born_prior_mu_variance: float = 0.16                  # its prior variance (std 0.4: train's unnamed surface)
+    road_type_evidence: bool = True                       # publish each valid mu / bound as road-type evidence
 
     DESCRIPTIONS = {
         'type_names': 'road type names, type 1 first (the classifier\'s order)',
@@ -77,6 +78,9 @@ class FusionParameters:
         'born_prior_mu': ('prior mean of mu_max of a road type the classifier gives birth to on line '
                           '(new_1, new_2, ...) [-]'),
         'born_prior_mu_variance': 'prior variance of a born road type\'s mu_max [-^2]',
+        'road_type_evidence': ('publish each valid mu and lower bound as evidence of the road type: its '
+                               'likelihood under each particle\'s own type and mu filter, which the classifier '
+                               'multiplies into its particle weights (/friction/road_type_evidence; false: none)'),
     }
 
     @property
@@ -104,6 +108,8 @@ class FusionParameters:
         return params
 
     def check(self) -> None:
+        if not isinstance(self.road_type_evidence, bool):
+            raise ValueError(f'road_type_evidence must be true or false, got {self.road_type_evidence!r}')
         n = len(self.type_names)
         if n < 1 or any(not str(name) for name in self.type_names):
             raise ValueError('type_names must list at least one non-empty name')

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 # every topic offline can write, in the order it writes them
 BAG_TOPICS = ('/friction/tyre', '/road/classification', '/road/particles', '/friction/estimate',
-              '/road/classification_smoothed', '/road/classification_retrospective', '/ground_truth/road')
+              '/road/classification_smoothed', '/road/classification_retrospective', '/ground_truth/road',
+              '/friction/road_type_evidence')
 
 
 @dataclass(frozen=True)

@@ -159,6 +159,7 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
     for the tables and must not exist. ``evaluation``: the summary gets ``evaluation``, the
     figures ``evaluate`` would read from the bag, computed from the run itself."""
     started = time.perf_counter()
+    from road_classifier import type_evidence
     from road_classifier.intake import Intake
     from road_classifier.messages import (classification_fields, particle_set_fields,
                                           retrospective_fields, smoothed_fields)
@@ -175,8 +176,9 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
     loaded = time.perf_counter()
     seconds = {'estimator': 0.0, 'classifier': 0.0, 'fusion': 0.0}
     counts = {'chassis': 0, 'road': 0, 'truth': 0, 'road_rejected': 0, 'chassis_rejected': 0}
-    intake = Intake(classifier)
     run_id = f'offline-seed{seed}'
+    evidence = type_evidence.for_filter(classifier, run_id)
+    intake = Intake(classifier, evidence)
     results, classifications, estimates, truths, valid_mu_stamps = [], [], [], [], []
     smoothed = {}                                  # classifier step -> fixed-lag road type
     tables = DriveTables(events[0][0] if events else None) if outputs.tables else None
@@ -191,10 +193,18 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
         smoothed[lagged[0]] = int(np.asarray(lagged[1]).argmax())
 
     with open_outputs(out_bag, outputs, storage) as writer:
+        def pass_type_evidence():
+            # each valid mu and bound fused is road-type evidence, as the fusion node publishes it
+            for item in pipeline.take_type_evidence():
+                writer.write('/friction/road_type_evidence', item, item['stamp_ns'])
+                if evidence is not None:
+                    evidence.add(item)
+
         def fuse(call, fields):
             tick = time.perf_counter()
             ready = call(fields)
             seconds['fusion'] += time.perf_counter() - tick
+            pass_type_evidence()
             for estimate in ready:
                 writer.write('/friction/estimate', estimate, estimate['stamp_ns'])
                 estimates.append(estimate)
@@ -251,6 +261,7 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
             writer.write('/friction/estimate', estimate, estimate['stamp_ns'])
             estimates.append(estimate)
         seconds['fusion'] += time.perf_counter() - tick
+        pass_type_evidence()
         last = results[-1][1] if results else None
         for lagged in (classifier.fixed_lag() if results else []):     # the final posterior
             write_smoothed(writer, last, lagged)
@@ -273,6 +284,7 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
         'noise_alarm_steps': intake.noise.alarm_steps,
         'sensor_noise_ratio': round(intake.noise.ratio, 3),
         'classifier_rejected': dict(intake.rejected),
+        'type_evidence': evidence.counters() if evidence is not None else {},
         'log_evidence': classifier.log_evidence,
         # road types the classifier gave birth to (road_classifier/births.py; [] with births off)
         'born_types': list(classifier.births.names) if classifier.births is not None else [],
