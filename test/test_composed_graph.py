@@ -13,7 +13,8 @@ from test_fusion_graph import cut_bag
 from test_live_graph import _assert_same, _decoded
 
 CALIBRATION = ROOT / 'bags' / 'calibration'
-OUTPUTS = ['/friction/tyre', '/road/classification', '/road/particles', '/friction/estimate']
+OUTPUTS = ['/friction/tyre', '/road/classification', '/road/particles', '/friction/estimate',
+           '/friction/road_type_evidence']
 SEED, PARTICLES = 11, 40
 
 

@@ -19,7 +19,7 @@ from conftest import run_exe, spin_until, start_exe, stop_process, wait_for_line
 NODES = {'estimator_node': 'vehicle_dynamics_estimator', 'classifier_node': 'road_classifier',
          'fusion_node': 'friction_fusion'}
 OUTPUTS = ['/friction/tyre', '/road/classification', '/road/classification_smoothed', '/road/particles',
-           '/friction/estimate']
+           '/friction/estimate', '/friction/road_type_evidence']
 SEED, PARTICLES = 11, 40
 
 
@@ -112,7 +112,11 @@ def test_live_graph_equals_offline(live_and_offline, topic):
     offline, live, replay, alive = live_and_offline
     assert all(alive.values()), alive
     assert replay['answered'] == replay['published']['/road/surface']   # no road measurement lost
-    _assert_same(_decoded(offline, topic), _decoded(live, topic), topic)
+    expected = _decoded(offline, topic)
+    # the drive's valid mu and bounds that tell the particles apart: the classifier applies each
+    # at the step its stamp fixes, live (behind a replay at full speed) as offline
+    assert topic != '/friction/road_type_evidence' or len(expected) >= 3
+    _assert_same(expected, _decoded(live, topic), topic)
 
 
 def test_the_recorder_gets_a_smoothed_output_for_every_road_measurement(live_and_offline):

@@ -177,6 +177,25 @@ def create_subscription(node, msg_type, topic: str, callback: Callable, qos,
     return None
 
 
+def take_queued(subscription) -> int:
+    """Deliver the messages already queued on a subscription of :func:`create_subscription`
+    now, in order, outside the executor's turn (None, a handed-over topic: its messages arrive in
+    process, nothing queues). For an input that must be seen before another one is processed
+    (the classifier takes the fusion's road-type evidence before each road measurement): an
+    executor serves a subscription with a deep queue in batches, and a message on another one
+    would wait for the whole batch. Returns how many were delivered."""
+    if subscription is None:
+        return 0
+    handle, callback, msg_type = subscription.handle, subscription.callback, subscription.msg_type
+    delivered = 0
+    while True:
+        taken = handle.take_message(msg_type, subscription.raw)
+        if taken is None:
+            return delivered
+        callback(taken[0])
+        delivered += 1
+
+
 def malformed_count(node) -> int:
     """Messages the node's field subscriptions (:func:`create_subscription`) could not decode."""
     return sum(getattr(sub.callback, 'malformed', 0) for sub in node.subscriptions)

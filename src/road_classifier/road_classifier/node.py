@@ -25,7 +25,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from friction_io.cli import UserError, run_cli
-from friction_io.handover import create_publisher, create_subscription, malformed_count
+from friction_io.handover import create_publisher, create_subscription, malformed_count, take_queued
 from friction_io.links import link_counts
 from friction_io.spin import init as init_ros
 from friction_io.spin import spin, steady_timer
@@ -146,9 +146,10 @@ class ClassifierNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         create_subscription(self, RoadSurfaceMeasurement, '/road/surface', self.on_surface, qos)
         self.type_evidence = type_evidence.for_filter(self.filter, self.run_id)
+        self._evidence_sub = None
         if self.type_evidence is not None:
-            create_subscription(self, RoadTypeEvidence, '/friction/road_type_evidence', self.on_type_evidence,
-                                qos, handover)
+            self._evidence_sub = create_subscription(self, RoadTypeEvidence, '/friction/road_type_evidence',
+                                                     self.on_type_evidence, qos, handover)
         steady_timer(self, 1.0, self.publish_diagnostics)
         if self.end_of_drive_s > 0:
             steady_timer(self, min(END_OF_DRIVE_CHECK_S, self.end_of_drive_s), self._check_end_of_drive)
@@ -184,6 +185,8 @@ class ClassifierNode(Node):
         self.inputs += 1
         self.last_input_time = time.monotonic()
         stamp = fields['stamp_ns']
+        # evidence already here goes first, whatever the executor's order (it may be due now)
+        take_queued(self._evidence_sub)
         started = time.perf_counter()
         result, reason, detail = self.intake.step(stamp, fields['values'])
         if result is None:
