@@ -72,6 +72,38 @@ def test_fit_with_the_lateral_share_recovers_mu_the_pure_slip_fit_misses(seed):
     assert not pure.identifiable and pure.reason == 'misfit' and pure.residual_scale > 2.0
 
 
+def test_a_window_the_two_lateral_models_read_apart_is_no_valid_mu(monkeypatch):
+    """Traction control holding the slip at 95 % of a snow tyre's peak (mu 0.3, C 12) in a curve
+    whose lateral share swells from 0.06 to 0.09, on a tyre that gives the longitudinal force no
+    matter the lateral one (the simulator's car without combined slip): the friction circle
+    explains the constant force by a higher mu, 0.325 +- 0.007, the independent model by 0.3,
+    and these data cannot tell them apart. The spread goes into mu's variance and takes it over
+    the identifiability limit. On a friction-circle tyre (curve_window) the independent model is
+    a misfit: no spread."""
+    import vehicle_dynamics_estimator.brush_fit as brush_fit
+    n, ramp = 553, 8
+    slip_true = np.concatenate([np.linspace(0.005, 0.035, ramp), np.full(n - ramp, 0.0474)])
+    lateral = np.concatenate([np.full(ramp, 0.06), 0.06 + 0.03 * np.sin(np.linspace(0.0, np.pi, n - ramp))])
+    rng = np.random.default_rng(0)
+    force = brush_force(slip_true, 0.3, 12.0) + rng.normal(0.0, 0.0067, n)
+    slip = slip_true + rng.normal(0.0, 0.00125, n)
+    args = (slip, force, np.full(n, 0.00125), np.full(n, 0.0067), 0.0, 0.001, 2.0, 0.07)
+    fit = fit_brush(*args, lateral=lateral)
+    independent = fit_brush(*args)
+    assert abs(independent.mu - 0.3) < 0.01 and independent.residual_scale <= 1.5
+    assert fit.mu > 0.3 + 3.0 * math.sqrt(fit.mu_variance - fit.lateral_model_variance)
+    assert fit.lateral_model_variance == pytest.approx((fit.mu - independent.mu) ** 2)
+    assert fit.lateral_model_variance > (0.07 * fit.mu) ** 2
+    assert not fit.identifiable and fit.reason == 'lateral_model'
+    monkeypatch.setattr(brush_fit, 'LATERAL_MODEL_SHARE', 10.0)       # the circle alone: valid
+    alone = fit_brush(*args, lateral=lateral)
+    assert alone.identifiable and alone.mu == pytest.approx(fit.mu)
+    slip, force, lateral = curve_window(0)
+    args = (slip, force, np.full(slip.size, 5e-4), np.full(slip.size, 0.005), 0.0, 0.001, 2.0, 0.07)
+    circle = fit_brush(*args, lateral=lateral)
+    assert circle.identifiable and circle.lateral_model_variance == 0.0
+
+
 @pytest.mark.parametrize('seed', [1, 3])
 def test_traction_in_curves_gives_a_valid_mu(tmp_path, seed):
     """30 s seeded drives on dry tarmac (brush tyre, friction circle) whose launches run through

@@ -131,8 +131,8 @@ def no_birth(seeds, tmp: Path, params_path: Path) -> dict:
     five_bag = tmp / 'five_calibration'
     write_bag(simulate_drive(load_scenario(SCENARIOS / 'five_surfaces_calibration.yaml'), seed=11), five_bag)
     five_params = tmp / 'five.yaml'
-    subprocess.run([str(ROOT / 'run'), 'road_classifier', 'train', str(five_bag), '-o', str(five_params)],
-                   check=True, capture_output=True)
+    subprocess.run([str(ROOT / 'run'), 'road_classifier', 'train', str(five_bag), '-o', str(five_params),
+                    '--type-names', 'dry_tarmac,wet_tarmac,snow,ice,gravel'], check=True, capture_output=True)
     drives = {'paper': (ROOT / 'bags' / 'paper', params_path), 'calibration': (ROOT / 'bags' / 'calibration', params_path)}
     for name, scenario, model in (('shifted', 'shifted.yaml', params_path), ('five_surfaces', 'five_surfaces.yaml', five_params)):
         bag = tmp / f'nb_{name}'

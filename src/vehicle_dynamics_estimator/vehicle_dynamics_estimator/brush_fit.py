@@ -17,7 +17,10 @@ from .stepwise import Steps, run_to_end
 from .trust_region import least_squares_bounded_steps
 
 FIT_REJECTIONS = ('failed', 'no_force_span', 'mu_at_bound', 'variance', 'stiffness_undetermined', 'saturated_plateau',
-                  'misfit', 'profile_low', 'profile_high')
+                  'misfit', 'profile_low', 'profile_high', 'lateral_model')
+# a window whose lateral share reaches this fraction of mu is also fitted without the friction
+# circle (a share of 0.1 moves the longitudinal capacity by 0.5 %)
+LATERAL_MODEL_SHARE = 0.1
 
 
 class BrushCurve:
@@ -192,6 +195,7 @@ class BrushFit:
     residual_scale: float = 1.0          # variance inflation from the residuals (>= 1)
     profile_rise_low: float = float('nan')   # cost rise with mu held lower by the step [sigma^2]
     profile_rise_high: float = float('nan')  # cost rise with mu held higher by the step [sigma^2]
+    lateral_model_variance: float = 0.0      # (mu - mu without the friction circle)^2, in mu_variance
 
 
 def fit_brush(slip, force, slip_noise, force_noise, offset_prior: float, offset_prior_std: float,
@@ -226,6 +230,16 @@ def fit_brush_steps(slip, force, slip_noise, force_noise, offset_prior: float, o
     ``lateral`` (per sample, optional): the front axle's lateral share f_y of a sample in a curve;
     the model is then the friction circle's F = sqrt(1 - (f_y / mu)^2) brush(kappa), and mu is at
     least the peak resultant utilisation sqrt(F^2 + f_y^2) (:mod:`.combined_slip`).
+
+    How a tyre shares its friction between the lateral and the longitudinal force is not known:
+    a circle takes the most from the longitudinal force, a tyre whose limits are independent
+    none. Where the lateral share reaches ``LATERAL_MODEL_SHARE`` of mu, the window is also fitted
+    without the circle; unless the data reject that fit (a misfit), the square of the difference
+    of the two mu is added to mu's variance (``lateral_model_variance``): the spread of mu over the
+    models the data cannot tell apart. A
+    window the two models read far apart (traction control holding one slip while the lateral
+    share changes: the circle then explains a constant force by a higher mu) is not identifiable
+    ('lateral_model') when that spread takes mu's standard deviation over ``mu_relative_std_max``.
     """
     slip = np.asarray(slip, dtype=float)
     force = np.asarray(force, dtype=float)
@@ -305,7 +319,19 @@ def fit_brush_steps(slip, force, slip_noise, force_noise, offset_prior: float, o
             reason = 'profile_low'
         elif rise_high < 4.0:
             reason = 'profile_high'
-    return BrushFit(mu, c, delta, mu_var, c_var, n, reason == '', reason, scale, rise_low, rise_high)
+    spread = 0.0
+    if not reason and lateral is not None and float(np.max(lateral)) >= LATERAL_MODEL_SHARE * mu:
+        independent = yield from fit_brush_steps(slip, force, slip_noise, force_noise, offset_prior, offset_prior_std,
+                                                 mu_upper, mu_relative_std_max, stiffness_guess,
+                                                 stiffness_relative_std_max, saturated_fraction_max, force_span,
+                                                 residual_scale_max, lateral=None)
+        # only a model the data do not reject counts: one they misfit is told apart already
+        if np.isfinite(independent.mu) and independent.residual_scale <= residual_scale_max:
+            spread = (mu - independent.mu) ** 2
+            mu_var += spread
+            if mu_var > (mu_relative_std_max * mu) ** 2:
+                reason = 'lateral_model'
+    return BrushFit(mu, c, delta, mu_var, c_var, n, reason == '', reason, scale, rise_low, rise_high, spread)
 
 
 def grid_start(cost: BrushCost, mu_grid, c_grid, delta):
