@@ -77,7 +77,10 @@ def figures(root: Path, drive: Path, params: Path | None, seed: int, out: Path) 
     args = ['friction_fusion', 'offline', drive, '-o', out, '--seed', seed, '--particles', 100]
     run(root, *(args + (['--params', params] if params else [])))
     evaluation = json.loads(run(root, 'friction_fusion', 'evaluate', drive, out, '--json'))
-    above, gap = quantile_figures(out)
+    # read by that revision's own friction_io: its bags carry its own message definitions
+    above, gap = json.loads(subprocess.run(
+        ['bash', '-c', f'set +u; source "{root}/tools/env.sh"; exec python "{Path(__file__).resolve()}" '
+                       f'--quantiles "{out}"'], capture_output=True, text=True, check=True).stdout)
     return {'filtered': evaluation['classification_filtered']['misclassified'],
             'fixed_lag': evaluation['classification_smoothed']['misclassified'],
             'above_truth_percent': 100.0 * above, 'median_gap_after_first_mu': gap}
@@ -87,7 +90,11 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--reference-root', type=Path, help='a built worktree of the revision to compare with')
     parser.add_argument('--seeds', type=int, nargs='+', default=[0, 1, 2, 3, 4])
+    parser.add_argument('--quantiles', type=Path, help=argparse.SUPPRESS)    # one output bag's two figures
     args = parser.parse_args(argv)
+    if args.quantiles:
+        print(json.dumps(quantile_figures(args.quantiles)))
+        return 0
     roots = {'today': ROOT}
     if args.reference_root:
         roots['reference'] = args.reference_root.resolve()
