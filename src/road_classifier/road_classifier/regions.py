@@ -26,9 +26,10 @@ The measurement a region filter sees may differ per particle (``y`` (d, N): the 
 calibration coordinates of each particle's common mode, common_mode.py), and the common mode's
 variance adds to each trained region's S (``spread``).
 
-A step reads the committed arrays only (``log_likelihood`` into scratch, ``propose`` into new
-arrays: the chosen columns gathered by one take and updated there); ``commit`` writes them back,
-so a failure in between leaves the regions as they were.
+A step reads the committed arrays only (``log_likelihood`` predicts into scratch, ``propose``
+into new arrays: the chosen columns gathered by one take and updated there); ``commit`` makes
+the prediction the state and writes the updated columns over it, so a failure in between
+leaves the regions as they were.
 """
 from __future__ import annotations
 
@@ -95,10 +96,11 @@ class EigenRegions:
         # ỹ = U_cᵀ y of every component as one (d*C, d) matrix product, j-major as the rows
         self._Ut_rows = np.ascontiguousarray(U.transpose(2, 0, 1).reshape(d * C, d))
         # two buffers (blocks * d, C*N): the state, rotated means m̃ (d rows) and variances p
-        # along the eigenvectors (d rows), then the scratch of a step, the residual ỹ - m̃
-        # (d rows) and s = p + q + r (d rows), with constants a subclass gathers in between:
-        # one take of the leading rows gathers what an update needs. A resampling step writes
-        # the resampled state into the other buffer and swaps.
+        # along the eigenvectors (d rows), then scratch rows, the residual ỹ - m̃ (d rows) and
+        # s = p + q + r (d rows), with constants a subclass gathers in between. A step predicts
+        # every column into the other buffer (its state rows m⁻, p⁻, then ỹ - m⁻ and S), so
+        # that one take of its leading rows gathers what an update needs, and commit makes it
+        # the state by a swap (or a resampling take) instead of predicting again.
         self._buffers = [np.empty((self.blocks * d, C * n)) for _ in range(2)]
         self._rows = [_Rows(buffer, d, C, n) for buffer in self._buffers]
         current = self._rows[0]
@@ -106,17 +108,12 @@ class EigenRegions:
         current.m2[...] = rotated.reshape(-1, 1)
         self._initial_rotated = rotated
         current.p[...] = model.initial_mean_variance
-        # the mean reversion: a and (1 - a) μ̃ per row; a, a², c and (1 - a) μ̃ per column
+        # the mean reversion: a and (1 - a) μ̃ per row; a² and c per column
         a = dynamics.a
-        self._a_rows = np.tile(a, d)[:, None]
+        self._a3 = np.tile(a, d).reshape(d, C, 1)
         self._target_rows = ((1.0 - a)[None, :] * rotated).reshape(-1, 1)
-        self._a_columns = np.repeat(a, n)
         self._a2_columns = np.repeat(a * a, n)
-        self._a3 = self._a_rows.reshape(d, C, 1)
-        self._target3 = self._target_rows.reshape(d, C, 1)
         self._c_columns = np.repeat(dynamics.c, n)
-        self._target_columns = np.repeat((1.0 - a)[None, :] * rotated, n, axis=1)    # (d, C*N)
-        self._target_components = (1.0 - a)[None, :] * rotated                        # (d, C)
         # the constants of every step as 0-d arrays: a ufunc converts a Python float each call
         self._q = np.array(self.q)
         self._minus_half = np.array(-0.5)
@@ -136,37 +133,49 @@ class EigenRegions:
         slots no particle uses, births.py)."""
         K = self.C if components is None else components
         cols = K * self.n
-        rows = self._rows[0]
-        s = rows.s[:, :cols]
-        if self.reverting:
-            np.multiply(rows.p[:, :cols], self._a2_columns[:cols], out=s)
-            s += self._r_plus_q[:, :cols]
+        work = self._rows[1]
+        s = work.s[:, :cols]
+        if self.reverting:                    # s = a² p + (r + c), p⁻ = a² p + c
+            np.multiply(self._rows[0].p, self._a2_columns, out=work.p)
+            np.add(work.p[:, :cols], self._r_plus_q[:, :cols], out=s)
+            work.p += self._c_columns
         else:
-            np.add(rows.p[:, :cols], self._r_plus_q[:, :cols], out=s)
+            np.add(self._rows[0].p[:, :cols], self._r_plus_q[:, :cols], out=s)
+        self._predict_rest()
         self._add_spread(spread)
         return self._log_likelihood_from_scratch(y, K)
 
+    def _predict_rest(self) -> None:
+        """The predicted means m⁻ of every column into the step's buffer (and p⁻ where the
+        caller has not written it): what commit makes the state."""
+        current, work = self._rows
+        if self.reverting:
+            np.multiply(_view(current.m, (self.d, self.C, self.n)), self._a3,
+                        out=_view(work.m, (self.d, self.C, self.n)))
+            work.m2 += self._target_rows
+        else:
+            np.copyto(work.m, current.m)
+            if self.q > 0:
+                np.add(current.p, self._q, out=work.p)
+            else:
+                np.copyto(work.p, current.p)
+
     def _add_spread(self, spread) -> None:
         if spread is not None:
-            s = self._rows[0].s
+            s = self._rows[1].s
             trained = spread.size
             s[:, :trained] += spread.reshape(-1)
 
     def _log_likelihood_from_scratch(self, y: np.ndarray, K: int) -> np.ndarray:
-        """log N(y; m⁻_c, S) of the first K components, S already in the scratch rows
-        (diagonal)."""
+        """log N(y; m⁻_c, S) of the first K components, m⁻ and S already in the step's buffer
+        (S diagonal)."""
         d, C, n = self.d, self.C, self.n
         cols = K * n
-        rows = self._rows[0]
+        rows = self._rows[1]
         y_rot = self._Ut_rows.dot(y).reshape(d, C, -1)[:, :K]         # (d, K, 1) or (d, K, N)
         m = _view(rows.m, (d, C, n))[:, :K]
         residual = _view(rows.residual, (d, C, n))[:, :K]
-        if self.reverting:                                # m⁻ = a m̃ + (1 - a) μ̃
-            np.multiply(m, self._a3[:, :K], out=residual)
-            residual += self._target3[:, :K]
-            np.subtract(y_rot, residual, out=residual)
-        else:
-            np.subtract(y_rot, m, out=residual)
+        np.subtract(y_rot, m, out=residual)
         quad, total, log_lik = self._work             # preallocated: no page faults per step
         quad, total, log_lik = quad[:, :cols], total[:cols], log_lik[:cols]
         residual, s = rows.residual[:, :cols], rows.s[:, :cols]
@@ -186,31 +195,20 @@ class EigenRegions:
     def propose(self, source: np.ndarray, particles: np.ndarray, components: np.ndarray, y,
                 noise_state):
         """Updated (m̃, p) of the columns ``source`` (of ``particles``, ``components``) from the
-        scratch of ``log_likelihood``: ((2d, n) new m̃ then p, noise changes)."""
+        step's buffer of ``log_likelihood`` (m⁻, p⁻, ỹ - m⁻, S): ((2d, n) new m̃ then p, noise
+        changes)."""
         d = self.d
-        block = self._buffers[0].take(source, axis=1)
-        m, p, residual, s = block[:d], block[d:2 * d], block[2 * d:3 * d], block[-d:]
-        self._predict_chosen(m, p, components)
+        block = self._buffers[1].take(source, axis=1)
+        p, residual, s = block[d:2 * d], block[2 * d:3 * d], block[-d:]
         gain = np.divide(p, s)
-        m += gain * residual
+        block[:d] += gain * residual
         p -= gain * p
         return block[:2 * d], {}
-
-    def _predict_chosen(self, m: np.ndarray, p: np.ndarray, components: np.ndarray) -> None:
-        """In place: the prediction of gathered columns (m̃, p (d, n)) of ``components``."""
-        if self.reverting:
-            a = self.dynamics.a.take(components)
-            m *= a
-            m += self._target_components[:, components]
-            p *= a * a
-            p += self.dynamics.c.take(components)
-        else:
-            p += self._q
 
     def innovation(self, source: np.ndarray):
         """The rotated innovation ẽ and the diagonal S (d, n) of the columns ``source``, from
         the scratch of ``log_likelihood`` (the common mode's update, common_mode.py)."""
-        rows = self._rows[0]
+        rows = self._rows[1]
         return rows.residual.take(source, axis=1), rows.s.take(source, axis=1)
 
     @property
@@ -219,23 +217,17 @@ class EigenRegions:
         return self._initial_rotated
 
     def commit(self, ancestors, target: np.ndarray, proposal) -> None:
-        """Resample (``ancestors`` or None), predict every column, write the updated ones."""
+        """The predicted state of ``log_likelihood`` becomes the state, resampled
+        (``ancestors`` or None); the updated columns written over it."""
         d, n, C = self.d, self.n, self.C
+        current, work = self._rows
         if ancestors is not None:
-            old, new = self._rows
-            np.take(_view(old.state, (2 * d, C, n)), ancestors, axis=2,
-                    out=_view(new.state, (2 * d, C, n)))
+            np.take(_view(work.state, (2 * d, C, n)), ancestors, axis=2,
+                    out=_view(current.state, (2 * d, C, n)))
+        else:
             self._buffers.reverse()
             self._rows.reverse()
-        rows = self._rows[0]
-        if self.reverting:
-            rows.m *= self._a_columns
-            rows.m += self._target_columns
-            rows.p *= self._a2_columns
-            rows.p += self._c_columns
-        elif self.q > 0:
-            np.add(rows.p, self._q, out=rows.p)
-        rows.state[:, target] = proposal[0]
+        self._rows[0].state[:, target] = proposal[0]
 
     def reset(self, columns: np.ndarray, variance: float) -> None:
         """The initial mean and P = variance I in ``columns`` (a freed born-type slot,
@@ -436,19 +428,21 @@ class ScaledEigenRegions(EigenRegions):
         d, C, n = self.d, self.C, self.n
         K = C if components is None else components
         cols = K * n
-        rows = self._rows[0]
         scaled_r = self._scaled_r[:, :cols]
         np.multiply(_view(self._r_columns, (d, C, n))[:, :K], self.noise.scale(noise_state),
                     out=_view(self._scaled_r, (d, C, n))[:, :K])                  # s_i r
-        s = rows.s[:, :cols]
-        if self.reverting:
-            np.multiply(rows.p[:, :cols], self._a2_columns[:cols], out=s)
-            s += scaled_r
+        work = self._rows[1]
+        s = work.s[:, :cols]
+        if self.reverting:                    # s = (a² p + s_i r) + c, p⁻ = a² p + c
+            np.multiply(self._rows[0].p, self._a2_columns, out=work.p)
+            np.add(work.p[:, :cols], scaled_r, out=s)
             s += self._c_columns[:cols]
+            work.p += self._c_columns
         else:
-            np.add(rows.p[:, :cols], scaled_r, out=s)
+            np.add(self._rows[0].p[:, :cols], scaled_r, out=s)
             if self.q > 0:
                 np.add(s, self._q, out=s)
+        self._predict_rest()
         self._add_spread(spread)
         # the rest as a fixed R, with S = p⁻ + s_i r in the scratch
         return self._log_likelihood_from_scratch(y, K)
@@ -458,9 +452,8 @@ class ScaledEigenRegions(EigenRegions):
         if not self.noise.learn_scale:                     # s = 1: the fixed R's update
             return super().propose(source, particles, components, y, noise_state)
         d = self.d
-        block = self._buffers[0][:4 * d].take(source, axis=1)
+        block = self._buffers[1][:4 * d].take(source, axis=1)        # m⁻, p⁻, ỹ - m⁻, r
         m, p, residual, r = block[:d], block[d:2 * d], block[2 * d:3 * d], block[3 * d:]
-        self._predict_chosen(m, p, components)
         _, _, changes = self.noise.update_eigen(noise_state, particles, m, p, r, residual)
         return block[:2 * d], changes
 
