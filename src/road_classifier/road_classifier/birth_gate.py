@@ -35,12 +35,13 @@ class GroupGate:
         self.gate = float(gate)
         self.d = d
         size = self.window - 1              # the window's measurements before the current one
-        self._ring = np.zeros((size, d))
+        self._size = size
+        # the ring written twice, at j and j + size: the window in chronological order is then
+        # the slice [next, next + size), and each half a slice of it (no gather per step)
+        self._ring2 = np.zeros((2 * size, d))
+        self._ring = self._ring2[:size]
         self._filled, self._next = 0, 0
-        # chronological order of the ring for each write position: the oldest half, the newest
-        order = (np.arange(size)[None, :] + np.arange(size)[:, None]) % size
-        self._oldest = order[:, :self.half]
-        self._newest = order[:, size - (self.half - 1):]
+        self._newest_start = size - (self.half - 1)
         self.opened = 0                    # steps on which the group test opened the gate
 
     def test(self, y: np.ndarray, whitened_means: np.ndarray, whitening: np.ndarray,
@@ -57,10 +58,11 @@ class GroupGate:
         keep = bool(residual.sum(axis=1).min() <= limit)
         if not keep or self._filled < self.window - 1:
             return False, keep
-        ring, h = self._ring, self.half
+        h, start = self.half, self._next
+        window = self._ring2[start:start + self._size]                    # oldest first
         halves = np.empty((d, 2))
-        halves[:, 0] = ring[self._oldest[self._next]].sum(axis=0)
-        halves[:, 1] = ring[self._newest[self._next]].sum(axis=0) + y
+        halves[:, 0] = window[:h].sum(axis=0)
+        halves[:, 1] = window[self._newest_start:].sum(axis=0) + y
         halves /= h
         residual = whitening.dot(halves).reshape(K, d, 2)
         residual -= whitened_means[:, :, None]
@@ -74,7 +76,8 @@ class GroupGate:
 
     def commit(self, y: np.ndarray, keep: bool, opened: bool) -> None:
         if keep:
-            self._ring[self._next] = y
-            self._next = (self._next + 1) % len(self._ring)
-            self._filled = min(self._filled + 1, len(self._ring))
+            self._ring2[self._next] = y
+            self._ring2[self._next + self._size] = y
+            self._next = (self._next + 1) % self._size
+            self._filled = min(self._filled + 1, self._size)
         self.opened += opened

@@ -110,6 +110,17 @@ class Births:
         self._last_regions: list[tuple] = []    # (mean, R) of each born type when last held
         self.confirmed_births = 0
         self.deaths = 0
+        self._changed()
+
+    def _changed(self) -> None:
+        """The slots' state (birth_step, type_id) has changed: its summaries are stale."""
+        self._summary = None
+
+    def _slots(self) -> '_SlotSummary':
+        """What every step reads of the slots' state, recomputed only after it changed."""
+        if self._summary is None:
+            self._summary = _SlotSummary(self.birth_step, self.type_id, self.C, self.B)
+        return self._summary
 
     # -- the proposal: the birth hypothesis in the optimal importance distribution --
 
@@ -126,15 +137,17 @@ class Births:
         """Components whose likelihood a step needs: the trained ones, every slot up to the
         last one active in any particle, and one more (each particle's first free slot lies
         at most there)."""
-        active = np.flatnonzero((self.birth_step >= 0).any(axis=0))
-        last = int(active[-1]) if active.size else -1
-        return self.C + min(self.B, last + 2)
+        return self._slots().in_use
 
     def log_type_prior(self, log_prior: np.ndarray) -> np.ndarray:
         """(N, T+B) association prior renormalised over each particle's active types and scaled
         by (1 - p_c - p_b) / (1 - p_c) (the filter applies 1 - p_c); free slots -inf."""
         log_prior = log_prior.copy()
-        np.copyto(log_prior[:, self.T:], -np.inf, where=self.birth_step < 0)
+        slots = self._slots()
+        if slots.any_active:
+            np.copyto(log_prior[:, self.T:], -np.inf, where=slots.free)
+        else:
+            log_prior[:, self.T:] = -np.inf
         top = log_prior.max(axis=1, keepdims=True)
         norm = np.exp(log_prior - top).sum(axis=1, keepdims=True)
         np.log(norm, out=norm)
@@ -175,20 +188,34 @@ class Births:
         against the region's peak under its prior R), or everywhere when ``group_open`` (the
         recent measurements unexplained together, birth_gate.py; the birth then has the
         density of :meth:`group_test`, its region prior centred on the group)."""
-        free = (self.birth_step < 0).T                              # (B, N)
+        summary = self._slots()
         slots = comp[self.C:]
-        np.copyto(slots, -np.inf, where=free)
+        if summary.any_active:
+            np.copyto(slots, -np.inf, where=summary.free.T)
+        else:
+            slots[...] = -np.inf
+        if summary.nowhere_free:
+            return
         if group_open:
-            may_birth = free.any(axis=0)
+            may_birth = summary.any_free
             log_birth = self._log_birth_group
         else:
             log_birth = self.log_birth
-            inside = np.greater_equal(log_lik, self._log_gate)      # (C+B, N)
-            inside[self.C:] &= ~free
-            may_birth = free.any(axis=0) & ~inside.any(axis=0)
+            if summary.any_active:
+                inside = np.greater_equal(log_lik, self._log_gate)      # (C+B, N)
+                inside[self.C:] &= summary.active.T
+                inside = inside.any(axis=0)
+            else:                                       # no slot region to lie inside
+                inside = np.greater_equal(log_lik[:self.C], self._log_gate[:self.C]).any(axis=0)
+            if summary.everywhere_free:
+                if inside.all():
+                    return
+                may_birth = ~inside
+            else:
+                may_birth = summary.any_free & ~inside
         if may_birth.any():
             particles = np.flatnonzero(may_birth)
-            slots[free[:, particles].argmax(axis=0), particles] = log_birth
+            slots[summary.first_free.take(particles), particles] = log_birth
 
     def marginal(self, weights: np.ndarray, choices: np.ndarray, ancestors) -> np.ndarray:
         """(T+1+G,) association marginal over the output types: known components summed into
@@ -209,6 +236,7 @@ class Births:
     def resample(self, ancestors: np.ndarray) -> None:
         for name in ('birth_step', 'count', 'confirmed', 'type_id'):
             setattr(self, name, getattr(self, name)[ancestors])
+        self._changed()
 
     def commit(self, types: np.ndarray, k: int, weights: np.ndarray, regions, noise,
                noise_state: dict) -> np.ndarray:
@@ -218,16 +246,17 @@ class Births:
         opened, keep, y = self._group_pending
         if y is not None:
             self.group.commit(y, keep, opened)
-        rows = np.flatnonzero(types > T)
-        slot = types[rows] - T - 1
-        if rows.size:
+        rows = np.flatnonzero(types > T) if types.max() > T else None
+        if rows is not None:
+            slot = types[rows] - T - 1
             born = self.birth_step[rows, slot] < 0
             self.birth_step[rows[born], slot[born]] = k
             self.count[rows, slot] += 1
+            self._changed()
             self._reject_singular(rows, slot, regions, noise, noise_state)
         # only births not yet named are confirmed or die: their slots have type_id 0
-        pending = (self.birth_step >= 0) & (self.type_id == 0)
-        if pending.any():
+        if self._slots().pending:
+            pending = (self.birth_step >= 0) & (self.type_id == 0)
             age = k - self.birth_step
             self.confirmed |= pending & (self.count >= self.M) & (age <= self.window)
             if np.any(self.confirmed & pending):
@@ -235,9 +264,10 @@ class Births:
             dead = pending & (self.type_id == 0) & (age >= self.window)
             if dead.any():
                 self._free(dead, regions, noise, noise_state)
+        if rows is None:
+            return types
         out = types.copy()
-        if rows.size:
-            out[rows] = self.type_id[rows, slot]
+        out[rows] = self.type_id[rows, slot]
         return out
 
     def _reject_singular(self, rows, slot, regions, noise, noise_state: dict) -> None:
@@ -252,6 +282,7 @@ class Births:
             self.count[rows, slot] = 0
             self.confirmed[rows, slot] = False
             self.type_id[rows, slot] = 0
+            self._changed()
             self.reset_slots(rows, self.C + slot, regions, noise, noise_state)
 
     def _name(self, weights: np.ndarray, regions) -> None:
@@ -275,6 +306,7 @@ class Births:
             close = np.einsum('nbi,ij,nbj->nb', diff, self._born_R_inv, diff) \
                 <= MATCH_DISTANCE ** 2
             self.type_id[candidates & close] = type_id
+            self._changed()
             candidates &= ~close
         if not candidates.any():
             return
@@ -284,6 +316,7 @@ class Births:
                 self.names.append(self._next_name())
                 self._last_regions.append((np.zeros(self.d), self.born_R))
                 self.type_id[group] = self.n_types
+                self._changed()
                 self.confirmed_births += 1
 
     def _next_name(self) -> str:
@@ -303,6 +336,7 @@ class Births:
         rows, slot = np.nonzero(dead)
         self.deaths += rows.size
         self.birth_step[dead] = -1
+        self._changed()
         self.count[dead] = 0
         self.confirmed[dead] = False
         comps = self.C + slot
@@ -339,3 +373,21 @@ class Births:
         return (np.vstack([means[:self.C], born_means]), np.concatenate([known_R, born_R]),
                 np.concatenate([self.known.component_type,
                                 self.T + 1 + np.arange(len(self.names))]))
+
+
+class _SlotSummary:
+    """Functions of the slots' state that every step needs (:meth:`Births._slots`)."""
+
+    def __init__(self, birth_step: np.ndarray, type_id: np.ndarray, C: int, B: int):
+        self.free = birth_step < 0                                      # (N, B)
+        self.active = ~self.free
+        self.any_free = self.free.any(axis=1)                           # (N,)
+        self.everywhere_free = bool(self.any_free.all())
+        self.nowhere_free = not self.any_free.any()
+        self.first_free = self.free.argmax(axis=1)                      # (N,)
+        columns = self.active.any(axis=0)
+        self.any_active = bool(columns.any())
+        last = int(np.flatnonzero(columns)[-1]) if self.any_active else -1
+        # the trained components, every slot up to the last active one, and one more
+        self.in_use = C + min(B, last + 2)
+        self.pending = bool((self.active & (type_id == 0)).any())      # births not yet named
