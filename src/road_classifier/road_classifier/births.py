@@ -85,6 +85,7 @@ class Births:
         self._log_gate = (log_peak - 0.5 * self.gate)[:, None]          # (C+B, 1)
         self._known_R_inv = np.linalg.inv(model.covariances)
         self._group_pending = (False, False, None)
+        self._slot_choices = True               # birth_choices: some slot's choice may be > 0
         self.rejected_births = 0        # births refused because their region went singular
         p_c = model.clutter_probability
         self.log_keep = math.log1p(-p_c - probability) - math.log1p(-p_c)
@@ -190,6 +191,8 @@ class Births:
         density of :meth:`group_test`, its region prior centred on the group)."""
         summary = self._slots()
         slots = comp[self.C:]
+        # whether some slot may take this step's measurement (else every slot's choice is 0)
+        self._slot_choices = summary.any_active
         if summary.any_active:
             np.copyto(slots, -np.inf, where=summary.free.T)
         else:
@@ -216,15 +219,20 @@ class Births:
         if may_birth.any():
             particles = np.flatnonzero(may_birth)
             slots[summary.first_free.take(particles), particles] = log_birth
+            self._slot_choices = True
 
     def marginal(self, weights: np.ndarray, choices: np.ndarray, ancestors) -> np.ndarray:
         """(T+1+G,) association marginal over the output types: known components summed into
         their types, a slot into its born type (tentative: clutter, id 0). ``choices`` (C+B+1, N),
         ``ancestors`` the particles whose slots the choices belong to (None: as they are)."""
         known = choices[:self.C + 1].T
-        marginal = np.zeros(self.n_types + 1)
         known_marginal = weights @ known if self.indicator is None \
             else (weights @ known) @ self.indicator
+        if not self._slot_choices:           # every slot's choice 0: nothing to add
+            if self.n_types == self.T:
+                return known_marginal
+            return np.concatenate([known_marginal, np.zeros(self.n_types - self.T)])
+        marginal = np.zeros(self.n_types + 1)
         marginal[:self.T + 1] = known_marginal
         ids = self.type_id if ancestors is None else self.type_id[ancestors]
         marginal += np.bincount(ids.T.ravel(), weights=(choices[self.C + 1:] * weights).ravel(),

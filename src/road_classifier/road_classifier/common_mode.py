@@ -75,7 +75,8 @@ class CommonMode:
         gain_step *= P
         g += gain_step
         P -= P * P * information
-        if not ((g > 0).all() and (P > 0).all() and np.isfinite(g).all()):
+        # min and max propagate NaN: a NaN fails the first two tests, +inf the last
+        if not (g.min() > 0 and P.min() > 0 and g.max() < np.inf):
             raise FloatingPointError('the common-mode update gave a non-positive gain or variance')
         return g, P
 

@@ -132,6 +132,7 @@ class RBMCDAFilter:
             births.reset_slots(rows, births.C + slots, self.regions, noise, self.noise_state)
         self.k = 0
         self._means = None        # (C, d) weighted region means of the last step (calibration)
+        self._weighted_gain = (None, 1.0)    # (weights, Σ w_i g_i) of the last step's outputs
         self.log_evidence = 0.0
         self.ring = np.zeros((self.lag + 1, n), dtype=np.uint8)   # last lag+1 associations
         self._ancestry: list[np.ndarray] = []      # per step (ancestors, associations), offline
@@ -333,7 +334,8 @@ class RBMCDAFilter:
         all in the weighted common mode's calibration coordinates."""
         weights, C = self._weights, self.births.C
         if self.common is not None:
-            y = y / self.common.weighted(weights)
+            cached, gain = self._weighted_gain
+            y = y / (gain if cached is weights else self.common.weighted(weights))
         scale = 1.0
         if 'scale_rate' in self.noise_state:
             scale = float(weights.dot(self.noise_state['scale_rate'] /
@@ -490,7 +492,9 @@ class RBMCDAFilter:
             means, covariances, component_type = self.births.outputs(means, R, weights,
                                                                      self.regions)
         if self.common is not None:
-            means = means * self.common.weighted(weights)
+            gain = self.common.weighted(weights)
+            self._weighted_gain = (weights, gain)        # the next step's group test reads it
+            means = means * gain
         return StepResult(
             step=k, road_type=int(marginal.argmax()), best_particle_type=int(types[best]),
             probabilities=marginal, ess=ess, ancestors=ancestors, associations=types,
