@@ -55,20 +55,21 @@ class GroupGate:
         residual = whitening.dot(y).reshape(K, d)
         residual -= whitened_means
         residual *= residual
-        keep = bool(residual.sum(axis=1).min() <= limit)
+        keep = bool(np.minimum.reduce(np.add.reduce(residual, axis=1)) <= limit)
         if not keep or self._filled < self.window - 1:
             return False, keep
         h, start = self.half, self._next
         window = self._ring2[start:start + self._size]                    # oldest first
         halves = np.empty((d, 2))
-        halves[:, 0] = window[:h].sum(axis=0)
-        halves[:, 1] = window[self._newest_start:].sum(axis=0) + y
+        np.add.reduce(window[:h], axis=0, out=halves[:, 0])
+        newest = np.add.reduce(window[self._newest_start:], axis=0, out=halves[:, 1])
+        newest += y
         halves /= h
         residual = whitening.dot(halves).reshape(K, d, 2)
         residual -= whitened_means[:, :, None]
         residual *= residual
-        distance = residual.sum(axis=1)                                   # (K, 2)
-        return bool(distance.min() * h > limit), keep
+        distance = np.add.reduce(residual, axis=1)                        # (K, 2)
+        return bool(np.minimum.reduce(distance, axis=None) * h > limit), keep
 
     def centre(self) -> np.ndarray:
         """(d,) the mean of the window's measurements before the current one."""

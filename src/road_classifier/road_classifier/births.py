@@ -149,8 +149,10 @@ class Births:
             np.copyto(log_prior[:, self.T:], -np.inf, where=slots.free)
         else:
             log_prior[:, self.T:] = -np.inf
-        top = log_prior.max(axis=1, keepdims=True)
-        norm = np.exp(log_prior - top).sum(axis=1, keepdims=True)
+        top = np.maximum.reduce(log_prior, axis=1, keepdims=True)
+        norm = np.subtract(log_prior, top)
+        np.exp(norm, out=norm)
+        norm = np.add.reduce(norm, axis=1, keepdims=True)
         np.log(norm, out=norm)
         norm += top
         norm -= self.log_keep
@@ -207,16 +209,17 @@ class Births:
             if summary.any_active:
                 inside = np.greater_equal(log_lik, self._log_gate)      # (C+B, N)
                 inside[self.C:] &= summary.active.T
-                inside = inside.any(axis=0)
+                inside = np.logical_or.reduce(inside, axis=0)
             else:                                       # no slot region to lie inside
-                inside = np.greater_equal(log_lik[:self.C], self._log_gate[:self.C]).any(axis=0)
+                inside = np.logical_or.reduce(
+                    np.greater_equal(log_lik[:self.C], self._log_gate[:self.C]), axis=0)
             if summary.everywhere_free:
-                if inside.all():
+                if np.logical_and.reduce(inside):
                     return
                 may_birth = ~inside
             else:
                 may_birth = summary.any_free & ~inside
-        if may_birth.any():
+        if np.logical_or.reduce(may_birth):
             particles = np.flatnonzero(may_birth)
             slots[summary.first_free.take(particles), particles] = log_birth
             self._slot_choices = True

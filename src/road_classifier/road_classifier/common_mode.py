@@ -47,13 +47,14 @@ class CommonMode:
         self.q = float(gain_drift) ** 2 * step_seconds
         self._spread_rows = (self.rotated ** 2).sum(axis=0)[:, None] / self.d   # (C_t, 1)
         self.gain = np.ones(n)
+        self._minus_d = np.array(-float(self.d))      # 0-d: a ufunc converts an int each call
         self.P = np.full(n, self.variance0)
 
     def calibrated(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(d, N) y' = y / g of every particle and (N,) log g^-d, the density's factor."""
         calibrated = np.divide(y[:, None], self.gain)
         log_jacobian = np.log(self.gain)
-        log_jacobian *= -self.d
+        log_jacobian *= self._minus_d
         return calibrated, log_jacobian
 
     def spread(self) -> np.ndarray:

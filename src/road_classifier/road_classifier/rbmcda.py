@@ -322,7 +322,7 @@ class RBMCDAFilter:
         top = np.maximum.reduce(log_joint, axis=0, out=self._top)   # log-sum-exp, exp kept
         joint = np.subtract(log_joint, top, out=self._joint)
         np.exp(joint, out=joint)
-        norm = np.ascontiguousarray(joint.T).sum(axis=1) if self._rowwise_norm \
+        norm = np.add.reduce(np.ascontiguousarray(joint.T), axis=1) if self._rowwise_norm \
             else np.add.reduce(joint, axis=0, out=self._norm)
         choice_prob = np.divide(joint, norm, out=joint)                       # (C+1, N)
         log_norm = np.log(norm, out=self._log_norm)

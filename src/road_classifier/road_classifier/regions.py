@@ -55,6 +55,9 @@ class _Rows:
         self.m, self.p, self.residual = (buffer[j * d:(j + 1) * d] for j in range(3))
         self.s = buffer[-d:]
         self.m2 = _view(self.m, (d * C, n))
+        self.m3 = _view(self.m, (d, C, n))
+        self.residual3 = _view(self.residual, (d, C, n))
+        self.state3 = _view(self.state, (2 * d, C, n))
         self.residual2 = _view(self.residual, (d * C, n))
 
 
@@ -150,8 +153,7 @@ class EigenRegions:
         caller has not written it): what commit makes the state."""
         current, work = self._rows
         if self.reverting:
-            np.multiply(_view(current.m, (self.d, self.C, self.n)), self._a3,
-                        out=_view(work.m, (self.d, self.C, self.n)))
+            np.multiply(current.m3, self._a3, out=work.m3)
             work.m2 += self._target_rows
         else:
             np.copyto(work.m, current.m)
@@ -173,9 +175,7 @@ class EigenRegions:
         cols = K * n
         rows = self._rows[1]
         y_rot = self._Ut_rows.dot(y).reshape(d, C, -1)[:, :K]         # (d, K, 1) or (d, K, N)
-        m = _view(rows.m, (d, C, n))[:, :K]
-        residual = _view(rows.residual, (d, C, n))[:, :K]
-        np.subtract(y_rot, m, out=residual)
+        np.subtract(y_rot, rows.m3[:, :K], out=rows.residual3[:, :K])
         quad, total, log_lik = self._work             # preallocated: no page faults per step
         quad, total, log_lik = quad[:, :cols], total[:cols], log_lik[:cols]
         residual, s = rows.residual[:, :cols], rows.s[:, :cols]
@@ -222,8 +222,7 @@ class EigenRegions:
         d, n, C = self.d, self.n, self.C
         current, work = self._rows
         if ancestors is not None:
-            np.take(_view(work.state, (2 * d, C, n)), ancestors, axis=2,
-                    out=_view(current.state, (2 * d, C, n)))
+            np.take(work.state3, ancestors, axis=2, out=current.state3)
         else:
             self._buffers.reverse()
             self._rows.reverse()
