@@ -143,21 +143,23 @@ class Births:
     def log_type_prior(self, log_prior: np.ndarray) -> np.ndarray:
         """(N, T+B) association prior renormalised over each particle's active types and scaled
         by (1 - p_c - p_b) / (1 - p_c) (the filter applies 1 - p_c); free slots -inf."""
-        log_prior = log_prior.copy()
+        # type-major (T+B, N): the maximum runs down whole particle rows; the sum runs along
+        # each particle's types in their order, as numpy sums a row (pairwise beyond 8)
+        prior = np.array(log_prior.T)
         slots = self._slots()
         if slots.any_active:
-            np.copyto(log_prior[:, self.T:], -np.inf, where=slots.free)
+            np.copyto(prior[self.T:], -np.inf, where=slots.free.T)
         else:
-            log_prior[:, self.T:] = -np.inf
-        top = np.maximum.reduce(log_prior, axis=1, keepdims=True)
-        norm = np.subtract(log_prior, top)
+            prior[self.T:] = -np.inf
+        top = np.maximum.reduce(prior, axis=0)
+        norm = np.subtract(prior, top)
         np.exp(norm, out=norm)
-        norm = np.add.reduce(norm, axis=1, keepdims=True)
+        norm = np.add.reduce(np.ascontiguousarray(norm.T), axis=1)
         np.log(norm, out=norm)
         norm += top
         norm -= self.log_keep
-        log_prior -= norm
-        return log_prior
+        prior -= norm
+        return prior.T
 
     def group_test(self, y: np.ndarray, known_means: np.ndarray, scale: float) -> bool:
         """The group test of birth_gate.py on y (calibration coordinates of the weighted common
@@ -257,7 +259,7 @@ class Births:
         opened, keep, y = self._group_pending
         if y is not None:
             self.group.commit(y, keep, opened)
-        rows = np.flatnonzero(types > T) if types.max() > T else None
+        rows = np.flatnonzero(types > T) if np.maximum.reduce(types) > T else None
         if rows is not None:
             slot = types[rows] - T - 1
             born = self.birth_step[rows, slot] < 0
@@ -270,10 +272,10 @@ class Births:
             pending = (self.birth_step >= 0) & (self.type_id == 0)
             age = k - self.birth_step
             self.confirmed |= pending & (self.count >= self.M) & (age <= self.window)
-            if np.any(self.confirmed & pending):
+            if np.logical_or.reduce(self.confirmed & pending, axis=None):
                 self._name(weights, regions)
             dead = pending & (self.type_id == 0) & (age >= self.window)
-            if dead.any():
+            if np.logical_or.reduce(dead, axis=None):
                 self._free(dead, regions, noise, noise_state)
         if rows is None:
             return types

@@ -77,7 +77,8 @@ class CommonMode:
         g += gain_step
         P -= P * P * information
         # min and max propagate NaN: a NaN fails the first two tests, +inf the last
-        if not (g.min() > 0 and P.min() > 0 and g.max() < np.inf):
+        if not (np.minimum.reduce(g) > 0 and np.minimum.reduce(P) > 0
+                and np.maximum.reduce(g) < np.inf):
             raise FloatingPointError('the common-mode update gave a non-positive gain or variance')
         return g, P
 

@@ -410,7 +410,7 @@ class RBMCDAFilter:
             parents, source = rows, target
         common_update = None
         if self.common is not None:        # only a trained type's measurement: see common_mode.py
-            if rows.size and component.max() < self.common.C:     # the usual step: no slot
+            if rows.size and np.maximum.reduce(component) < self.common.C:     # the usual step: no slot
                 common_rows, common_source, common_parents, common_component = \
                     rows, source, parents, component
             else:
