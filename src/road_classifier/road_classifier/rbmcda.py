@@ -408,6 +408,7 @@ class RBMCDAFilter:
             source = self.regions.columns(parents, component)
         else:
             parents, source = rows, target
+        update = self.regions.propose(source, parents, component, y, self.noise_state)
         common_update = None
         if self.common is not None:        # only a trained type's measurement: see common_mode.py
             if rows.size and np.maximum.reduce(component) < self.common.C:     # the usual step: no slot
@@ -421,7 +422,6 @@ class RBMCDAFilter:
                 residual, s = self.regions.innovation(common_source)
                 common_update = (common_rows, self.common.propose(
                     common_parents, common_component, residual, s))
-        update = self.regions.propose(source, parents, component, y, self.noise_state)
         if not summaries:
             marginal = None
         elif self.births is None:

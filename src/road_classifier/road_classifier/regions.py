@@ -123,6 +123,7 @@ class EigenRegions:
         self._half_d_log2pi = np.array(0.5 * d * LOG_2PI)
         self._work = (np.empty((d, C * n)), np.empty(C * n), np.empty(C * n))
         self._log_lik = _view(self._work[2], (C, n))
+        self._proposed = None           # (columns, ỹ - m⁻, S) gathered by the last propose
 
     def columns(self, particles: np.ndarray, components: np.ndarray) -> np.ndarray:
         """Column index of each (particle, component)."""
@@ -203,11 +204,16 @@ class EigenRegions:
         gain = np.divide(p, s)
         block[:d] += gain * residual
         p -= gain * p
+        self._proposed = (source, residual, s)      # left as they were: innovation reads them
         return block[:2 * d], {}
 
     def innovation(self, source: np.ndarray):
         """The rotated innovation ẽ and the diagonal S (d, n) of the columns ``source``, from
-        the scratch of ``log_likelihood`` (the common mode's update, common_mode.py)."""
+        the scratch of ``log_likelihood`` (the common mode's update, common_mode.py); after
+        :meth:`propose` of the same columns, its gathered copies."""
+        proposed = self._proposed
+        if proposed is not None and proposed[0] is source:
+            return proposed[1], proposed[2]
         rows = self._rows[1]
         return rows.residual.take(source, axis=1), rows.s.take(source, axis=1)
 
