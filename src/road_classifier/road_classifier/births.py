@@ -365,13 +365,16 @@ class Births:
                     continue            # a born type is seen by the same sensor, with its scale
                 values[rows, comps] = initial[key][0, comps]
 
-    def outputs(self, means: np.ndarray, R: np.ndarray, weights: np.ndarray, regions):
+    def outputs(self, means: np.ndarray, noise, noise_state: dict, weights: np.ndarray,
+                regions):
         """Region means (C+G, d), covariances (C+G, d, d) and component types (C+G,) of the
         outputs: the trained components, then each born type weighted over the particles."""
-        known_R = R[:self.C] if R.ndim == 3 else (weights @ R[:, :self.C].reshape(
-            self.n, -1)).reshape((self.C,) + R.shape[2:])
+        known_R = noise.covariance(noise_state, self.C)      # the slots' only for born types
+        if known_R.ndim == 4:
+            known_R = (weights @ known_R.reshape(self.n, -1)).reshape(known_R.shape[1:])
         if not self.names:
             return means[:self.C], known_R, self.known.component_type.copy()
+        R = noise.covariance(noise_state)
         slot_means = regions.m[:, self.C:]
         for j in range(len(self.names)):
             holding = (self.type_id == self.T + 1 + j) * weights[:, None]

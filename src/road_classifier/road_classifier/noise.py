@@ -45,8 +45,9 @@ class FixedNoise:
     def initial_state(self, n: int) -> dict:
         return {}
 
-    def covariance(self, state: dict) -> np.ndarray:
-        return self.R
+    def covariance(self, state: dict, components: int | None = None) -> np.ndarray:
+        """R of the first ``components`` components (None: all)."""
+        return self.R[:components]
 
     def entries(self, state: dict) -> np.ndarray:
         return self.R_entries                           # (d, d, 1, C)
@@ -67,8 +68,8 @@ class DiagonalVBNoise:
         alpha = np.full((n,) + variances.shape, self.alpha0)
         return {'alpha': alpha, 'beta': alpha * variances}
 
-    def covariance(self, state: dict) -> np.ndarray:
-        variances = state['beta'] / state['alpha']
+    def covariance(self, state: dict, components: int | None = None) -> np.ndarray:
+        variances = state['beta'][:, :components] / state['alpha'][:, :components]
         return variances[..., :, None] * np.eye(variances.shape[-1])
 
     def entries(self, state: dict) -> np.ndarray:
@@ -101,8 +102,8 @@ class FullVBNoise:
         nu = np.full((n, self.R0.shape[0]), self.nu0)
         return {'nu': nu, 'V': nu[..., None, None] * self.R0}
 
-    def covariance(self, state: dict) -> np.ndarray:
-        return state['V'] / state['nu'][..., None, None]
+    def covariance(self, state: dict, components: int | None = None) -> np.ndarray:
+        return state['V'][:, :components] / state['nu'][:, :components, None, None]
 
     def entries(self, state: dict) -> np.ndarray:
         return state['V'].transpose(2, 3, 0, 1) / state['nu']

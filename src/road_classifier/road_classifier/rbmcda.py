@@ -472,11 +472,11 @@ class RBMCDAFilter:
             self._ancestry.append((ancestors, types.astype(np.uint8)))
         self.k = k + 1
         self.log_evidence += p['step_log_likelihood']
-        R = self.noise.covariance(self.noise_state) if summaries or self.births is not None else None
         if not summaries:
             if self.births is not None:              # births.outputs keeps the born regions
                 self._means = self.regions.weighted_means(weights)
-                self.births.outputs(self._means, R, weights, self.regions)
+                self.births.outputs(self._means, self.noise, self.noise_state, weights,
+                                    self.regions)
             return p['step_log_likelihood']
         # region means of the outputs in the sensor's coordinates (common_mode.py)
         best = int(weights.argmax())         # the first of equal weights, as the fusion takes it
@@ -486,11 +486,12 @@ class RBMCDAFilter:
         marginal = p['marginal']
         means = self._means = self.regions.weighted_means(weights)
         if self.births is None:
+            R = self.noise.covariance(self.noise_state)
             covariances = R if R.ndim == 3 else weights.dot(R.reshape(n, -1)).reshape(R.shape[1:])
             component_type = self.model.component_type.copy()
         else:
-            means, covariances, component_type = self.births.outputs(means, R, weights,
-                                                                     self.regions)
+            means, covariances, component_type = self.births.outputs(
+                means, self.noise, self.noise_state, weights, self.regions)
         if self.common is not None:
             gain = self.common.weighted(weights)
             self._weighted_gain = (weights, gain)        # the next step's group test reads it

@@ -54,8 +54,8 @@ class _TrainedShape:
     def initial_state(self, n: int) -> dict:
         return {}
 
-    def covariance(self, state: dict) -> np.ndarray:
-        return self.R                                                     # (C, d, d)
+    def covariance(self, state: dict, components: int | None = None) -> np.ndarray:
+        return self.R[:components]                                        # (C, d, d)
 
     def entries(self, state: dict) -> np.ndarray:
         return self.R_entries                                             # (d, d, 1, C)
@@ -151,8 +151,8 @@ class ScaledNoise:
         """(N,) point estimate of s per particle, E[λ]⁻¹ = b/a."""
         return state['scale_rate'] / state['scale_shape']
 
-    def covariance(self, state: dict) -> np.ndarray:
-        return self.shape.covariance(state) * self.scale(state)[:, None, None, None]
+    def covariance(self, state: dict, components: int | None = None) -> np.ndarray:
+        return self.shape.covariance(state, components) * self.scale(state)[:, None, None, None]
 
     def entries(self, state: dict) -> np.ndarray:
         if not self.learn_scale:                      # s = 1: the shape's own numbers
