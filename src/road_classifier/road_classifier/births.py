@@ -152,8 +152,11 @@ class Births:
         else:
             prior[self.T:] = -np.inf
         top = np.maximum.reduce(prior, axis=0)
-        norm = np.subtract(prior, top)
-        np.exp(norm, out=norm)
+        # the slots beyond those in use are free in every particle: -inf, exp 0
+        live = self.T + slots.in_use - self.C
+        norm = np.zeros_like(prior)
+        np.subtract(prior[:live], top, out=norm[:live])
+        np.exp(norm[:live], out=norm[:live])
         norm = np.add.reduce(np.ascontiguousarray(norm.T), axis=1)
         np.log(norm, out=norm)
         norm += top

@@ -320,8 +320,15 @@ class RBMCDAFilter:
         if self.births is not None:                       # free slots: the birth hypothesis
             self.births.birth_choices(comp, log_lik, self._group_open(y))
         top = np.maximum.reduce(log_joint, axis=0, out=self._top)   # log-sum-exp, exp kept
-        joint = np.subtract(log_joint, top, out=self._joint)
-        np.exp(joint, out=joint)
+        joint = self._joint
+        if components is None or components == self._C:
+            np.subtract(log_joint, top, out=joint)
+            np.exp(joint, out=joint)
+        else:             # the slots beyond those in use are -inf in every particle: exp 0
+            live = joint[:components + 1]
+            np.subtract(log_joint[:components + 1], top, out=live)
+            np.exp(live, out=live)
+            joint[components + 1:] = 0.0
         norm = np.add.reduce(np.ascontiguousarray(joint.T), axis=1) if self._rowwise_norm \
             else np.add.reduce(joint, axis=0, out=self._norm)
         choice_prob = np.divide(joint, norm, out=joint)                       # (C+1, N)
