@@ -111,12 +111,15 @@ class EigenRegions:
         current.m2[...] = rotated.reshape(-1, 1)
         self._initial_rotated = rotated
         current.p[...] = model.initial_mean_variance
-        # the mean reversion: a and (1 - a) μ̃ per row; a² and c per column
+        # the mean reversion's a, (1 - a) μ̃, a² and c of every entry (d, C*N): an operation
+        # with an array of its own shape is one pass, with a broadcast one row by row
         a = dynamics.a
-        self._a3 = np.tile(a, d).reshape(d, C, 1)
-        self._target_rows = ((1.0 - a)[None, :] * rotated).reshape(-1, 1)
-        self._a2_columns = np.repeat(a * a, n)
-        self._c_columns = np.repeat(dynamics.c, n)
+        columns = (d, C, n)
+        self._a_full = np.broadcast_to(a[None, :, None], columns).reshape(d, -1).copy()
+        self._target_full = np.broadcast_to(((1.0 - a)[None, :] * rotated)[:, :, None],
+                                            columns).reshape(d, -1).copy()
+        self._a2_full = np.broadcast_to((a * a)[None, :, None], columns).reshape(d, -1).copy()
+        self._c_full = np.broadcast_to(dynamics.c[None, :, None], columns).reshape(d, -1).copy()
         # the constants of every step as 0-d arrays: a ufunc converts a Python float each call
         self._q = np.array(self.q)
         self._minus_half = np.array(-0.5)
@@ -140,9 +143,9 @@ class EigenRegions:
         work = self._rows[1]
         s = work.s[:, :cols]
         if self.reverting:                    # s = a² p + (r + c), p⁻ = a² p + c
-            np.multiply(self._rows[0].p, self._a2_columns, out=work.p)
+            np.multiply(self._rows[0].p, self._a2_full, out=work.p)
             np.add(work.p[:, :cols], self._r_plus_q[:, :cols], out=s)
-            work.p += self._c_columns
+            work.p += self._c_full
         else:
             np.add(self._rows[0].p[:, :cols], self._r_plus_q[:, :cols], out=s)
         self._predict_rest()
@@ -154,8 +157,8 @@ class EigenRegions:
         caller has not written it): what commit makes the state."""
         current, work = self._rows
         if self.reverting:
-            np.multiply(current.m3, self._a3, out=work.m3)
-            work.m2 += self._target_rows
+            np.multiply(current.m, self._a_full, out=work.m)
+            work.m += self._target_full
         else:
             np.copyto(work.m, current.m)
             if self.q > 0:
@@ -439,10 +442,10 @@ class ScaledEigenRegions(EigenRegions):
         work = self._rows[1]
         s = work.s[:, :cols]
         if self.reverting:                    # s = (a² p + s_i r) + c, p⁻ = a² p + c
-            np.multiply(self._rows[0].p, self._a2_columns, out=work.p)
+            np.multiply(self._rows[0].p, self._a2_full, out=work.p)
             np.add(work.p[:, :cols], scaled_r, out=s)
-            s += self._c_columns[:cols]
-            work.p += self._c_columns
+            s += self._c_full[:, :cols]
+            work.p += self._c_full
         else:
             np.add(self._rows[0].p[:, :cols], scaled_r, out=s)
             if self.q > 0:
