@@ -58,6 +58,19 @@ class _Rows:
         self.m3 = _view(self.m, (d, C, n))
         self.residual3 = _view(self.residual, (d, C, n))
         self.state3 = _view(self.state, (2 * d, C, n))
+        self._n = n
+        self._cuts = {}
+
+    def cut(self, K: int):
+        """(p, s, residual (d, K*N), m⁻ and residual (d, K, N)) of the first K components,
+        views made once per K."""
+        cut = self._cuts.get(K)
+        if cut is None:
+            cols = K * self._n
+            cut = self._cuts[K] = (self.p[:, :cols], self.s[:, :cols],
+                                   self.residual[:, :cols], self.m3[:, :K],
+                                   self.residual3[:, :K])
+        return cut
         self.residual2 = _view(self.residual, (d * C, n))
 
 
@@ -127,6 +140,7 @@ class EigenRegions:
         self._work = (np.empty((d, C * n)), np.empty(C * n), np.empty(C * n))
         self._log_lik = _view(self._work[2], (C, n))
         self._proposed = None           # (columns, ỹ - m⁻, S) gathered by the last propose
+        self._constant_cuts = {}
 
     def columns(self, particles: np.ndarray, components: np.ndarray) -> np.ndarray:
         """Column index of each (particle, component)."""
@@ -139,18 +153,29 @@ class EigenRegions:
         components' S. Only the first ``components`` are computed (the others -inf: born-type
         slots no particle uses, births.py)."""
         K = self.C if components is None else components
-        cols = K * self.n
-        work = self._rows[1]
-        s = work.s[:, :cols]
+        current, work = self._rows
+        p, s = work.cut(K)[:2]
+        r_plus_q = self._constant_cut(K)[0]
         if self.reverting:                    # s = a² p + (r + c), p⁻ = a² p + c
-            np.multiply(self._rows[0].p, self._a2_full, out=work.p)
-            np.add(work.p[:, :cols], self._r_plus_q[:, :cols], out=s)
+            np.multiply(current.p, self._a2_full, out=work.p)
+            np.add(p, r_plus_q, out=s)
             work.p += self._c_full
         else:
-            np.add(self._rows[0].p[:, :cols], self._r_plus_q[:, :cols], out=s)
+            np.add(current.cut(K)[0], r_plus_q, out=s)
         self._predict_rest()
         self._add_spread(spread)
         return self._log_likelihood_from_scratch(y, K)
+
+    def _constant_cut(self, K: int):
+        """(r + c, c (d, K*N), the scratch of log N (d, K*N), (K*N,), (K*N,)) of the first K
+        components, views made once per K."""
+        cut = self._constant_cuts.get(K)
+        if cut is None:
+            cols = K * self.n
+            quad, total, log_lik = self._work
+            cut = self._constant_cuts[K] = (self._r_plus_q[:, :cols], self._c_full[:, :cols],
+                                            quad[:, :cols], total[:cols], log_lik[:cols])
+        return cut
 
     def _predict_rest(self) -> None:
         """The predicted means m⁻ of every column into the step's buffer (and p⁻ where the
@@ -175,14 +200,12 @@ class EigenRegions:
     def _log_likelihood_from_scratch(self, y: np.ndarray, K: int) -> np.ndarray:
         """log N(y; m⁻_c, S) of the first K components, m⁻ and S already in the step's buffer
         (S diagonal)."""
-        d, C, n = self.d, self.C, self.n
-        cols = K * n
-        rows = self._rows[1]
+        d, C = self.d, self.C
+        _, s, residual, m, residual3 = self._rows[1].cut(K)
         y_rot = self._Ut_rows.dot(y).reshape(d, C, -1)[:, :K]         # (d, K, 1) or (d, K, N)
-        np.subtract(y_rot, rows.m3[:, :K], out=rows.residual3[:, :K])
-        quad, total, log_lik = self._work             # preallocated: no page faults per step
-        quad, total, log_lik = quad[:, :cols], total[:cols], log_lik[:cols]
-        residual, s = rows.residual[:, :cols], rows.s[:, :cols]
+        np.subtract(y_rot, m, out=residual3)
+        # preallocated scratch: no page faults per step
+        quad, total, log_lik = self._constant_cut(K)[2:]
         np.multiply(residual, residual, out=quad)
         np.divide(quad, s, out=quad)
         # reductions over the leading axis run over its rows in order: (q_0 + q_1) + q_2 ...
@@ -193,7 +216,7 @@ class EigenRegions:
         log_lik *= self._minus_half
         log_lik -= self._half_d_log2pi
         if K < C:
-            self._work[2][cols:] = -np.inf
+            self._work[2][K * self.n:] = -np.inf
         return self._log_lik                    # (C, N), valid until the next call
 
     def propose(self, source: np.ndarray, particles: np.ndarray, components: np.ndarray, y,
@@ -427,27 +450,36 @@ class ScaledEigenRegions(EigenRegions):
             _view(buffer[3 * d:4 * d], (d * C, n))[...] = self._r
         self._r_columns = _view(self._buffers[0][3 * d:4 * d], (d * C, n))   # never written
         self._scaled_r = np.empty((d, C * n))
-        self._scaled_r2 = _view(self._scaled_r, (d * C, n))
+        self._scaled_cuts = {}
+
+    def _scaled_cut(self, K: int):
+        """(r (d, K, N), s_i r (d, K*N) and (d, K, N)) of the first K components, views made
+        once per K."""
+        cut = self._scaled_cuts.get(K)
+        if cut is None:
+            d, C, n = self.d, self.C, self.n
+            cut = self._scaled_cuts[K] = (_view(self._r_columns, (d, C, n))[:, :K],
+                                          self._scaled_r[:, :K * n],
+                                          _view(self._scaled_r, (d, C, n))[:, :K])
+        return cut
 
     def log_likelihood(self, y: np.ndarray, noise_state, spread=None,
                        components: int | None = None) -> np.ndarray:
         if not self.noise.learn_scale:                     # s = 1: the fixed R's numbers
             return super().log_likelihood(y, noise_state, spread, components)
-        d, C, n = self.d, self.C, self.n
+        C = self.C
         K = C if components is None else components
-        cols = K * n
-        scaled_r = self._scaled_r[:, :cols]
-        np.multiply(_view(self._r_columns, (d, C, n))[:, :K], self.noise.scale(noise_state),
-                    out=_view(self._scaled_r, (d, C, n))[:, :K])                  # s_i r
-        work = self._rows[1]
-        s = work.s[:, :cols]
+        r, scaled_r, scaled_r3 = self._scaled_cut(K)
+        np.multiply(r, self.noise.scale(noise_state), out=scaled_r3)                # s_i r
+        current, work = self._rows
+        p, s = work.cut(K)[:2]
         if self.reverting:                    # s = (a² p + s_i r) + c, p⁻ = a² p + c
-            np.multiply(self._rows[0].p, self._a2_full, out=work.p)
-            np.add(work.p[:, :cols], scaled_r, out=s)
-            s += self._c_full[:, :cols]
+            np.multiply(current.p, self._a2_full, out=work.p)
+            np.add(p, scaled_r, out=s)
+            s += self._constant_cut(K)[1]
             work.p += self._c_full
         else:
-            np.add(self._rows[0].p[:, :cols], scaled_r, out=s)
+            np.add(current.cut(K)[0], scaled_r, out=s)
             if self.q > 0:
                 np.add(s, self._q, out=s)
         self._predict_rest()
