@@ -86,6 +86,9 @@ class Births:
         self._known_R_inv = np.linalg.inv(model.covariances)
         self._group_pending = (False, False, None)
         self._slot_choices = True               # birth_choices: some slot's choice may be > 0
+        # log_type_prior's (T+B, N) type-major prior and its exp: scratch of every step
+        self._prior = np.empty((self.T + self.B, n))
+        self._prior_exp = np.empty((self.T + self.B, n))
         self.rejected_births = 0        # births refused because their region went singular
         p_c = model.clutter_probability
         self.log_keep = math.log1p(-p_c - probability) - math.log1p(-p_c)
@@ -145,7 +148,8 @@ class Births:
         by (1 - p_c - p_b) / (1 - p_c) (the filter applies 1 - p_c); free slots -inf."""
         # type-major (T+B, N): the maximum runs down whole particle rows; the sum runs along
         # each particle's types in their order, as numpy sums a row (pairwise beyond 8)
-        prior = np.array(log_prior.T)
+        prior = self._prior
+        np.copyto(prior, log_prior.T)
         slots = self._slots()
         if slots.any_active:
             np.copyto(prior[self.T:], -np.inf, where=slots.free.T)
@@ -154,15 +158,16 @@ class Births:
         top = np.maximum.reduce(prior, axis=0)
         # the slots beyond those in use are free in every particle: -inf, exp 0
         live = self.T + slots.in_use - self.C
-        norm = np.zeros_like(prior)
+        norm = self._prior_exp
         np.subtract(prior[:live], top, out=norm[:live])
         np.exp(norm[:live], out=norm[:live])
+        norm[live:] = 0.0
         norm = np.add.reduce(np.ascontiguousarray(norm.T), axis=1)
         np.log(norm, out=norm)
         norm += top
         norm -= self.log_keep
         prior -= norm
-        return prior.T
+        return prior.T                  # valid until the next call
 
     def group_test(self, y: np.ndarray, known_means: np.ndarray, scale: float) -> bool:
         """The group test of birth_gate.py on y (calibration coordinates of the weighted common
