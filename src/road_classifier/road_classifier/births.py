@@ -276,13 +276,18 @@ class Births:
             self._changed()
             self._reject_singular(rows, slot, regions, noise, noise_state)
         # only births not yet named are confirmed or die: their slots have type_id 0
-        if self._slots().pending:
-            pending = (self.birth_step >= 0) & (self.type_id == 0)
+        summary = self._slots()
+        if summary.pending:
+            pending = summary.pending_mask
             age = k - self.birth_step
-            self.confirmed |= pending & (self.count >= self.M) & (age <= self.window)
+            confirm = pending & (self.count >= self.M)
+            confirm &= age <= self.window
+            self.confirmed |= confirm
+            dead = age >= self.window
             if np.logical_or.reduce(self.confirmed & pending, axis=None):
                 self._name(weights, regions)
-            dead = pending & (self.type_id == 0) & (age >= self.window)
+                dead &= self.type_id == 0              # a slot named now does not die
+            dead &= pending
             if np.logical_or.reduce(dead, axis=None):
                 self._free(dead, regions, noise, noise_state)
         if rows is None:
@@ -414,4 +419,5 @@ class _SlotSummary:
         last = int(np.flatnonzero(columns)[-1]) if self.any_active else -1
         # the trained components, every slot up to the last active one, and one more
         self.in_use = C + min(B, last + 2)
-        self.pending = bool((self.active & (type_id == 0)).any())      # births not yet named
+        self.pending_mask = self.active & (type_id == 0)               # births not yet named
+        self.pending = bool(self.pending_mask.any())
