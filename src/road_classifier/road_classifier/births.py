@@ -286,7 +286,7 @@ class Births:
             dead = age >= self.window
             if np.logical_or.reduce(self.confirmed & pending, axis=None):
                 self._name(weights, regions)
-                dead &= self.type_id == 0              # a slot named now does not die
+                dead &= self.type_id == 0              # a slot named at this step does not die
             dead &= pending
             if np.logical_or.reduce(dead, axis=None):
                 self._free(dead, regions, noise, noise_state)
