@@ -1,10 +1,18 @@
 """CAN bridge figures (docs/can.md): CPU at a real car's bus load, the round trip, the live route.
 
-``--part cpu``: can_bridge in this process on a python-can virtual bus, fed in real time by a
-player thread with the simulated car's frames (450 mapped frames/s from the paper drive's CAN
-log) plus other traffic of unmapped IDs up to ``--frames-per-s`` (default 2000), and an
-estimator_node process reading /vehicle/chassis (so the bridge serialises and sends every
-sample). The bridge's CPU is this process's CPU time less the player thread's own.
+``--part cpu``: can_bridge in this process, fed in real time with the simulated car's frames
+(450-500 mapped frames/s from the paper drive's CAN log) plus other traffic of unmapped IDs up to
+``--frames-per-s`` (default 2000), an estimator_node process reading /vehicle/chassis (so the
+bridge serialises and sends every sample). The bridge spins as its ``main`` does.
+``--bus datagram`` (default): a stand-in for socketcan, which this VM lacks (no vcan module):
+frames in the kernel's ``can_frame`` layout arrive on a local UDP socket stamped by the kernel
+(SO_TIMESTAMPNS) and are read by python-can's own socketcan receive code (select, then
+``capture_message``), sent by a player in a process of its own, so this process's CPU is the
+bridge's alone. The bridge sets its receive filter on this bus as on socketcan; the player then
+leaves out what a kernel filter would drop (``--no-receive-filter``: every frame reaches the
+bridge). ``--bus virtual``: python-can's virtual bus, whose player must run in the bridge's
+process (a thread competing with it for the GIL; its own CPU is subtracted); the virtual bus has
+no kernel filter, so every frame reaches the bridge.
 
 ``--part round-trip``: the bundled paper drive (seed 0) -> CAN log (.blf) through our DBC ->
 import_can --with the drive's bag -> offline, against offline on the drive's bag
@@ -74,12 +82,73 @@ def filler_messages(frames_per_s: float, mapped_per_s: float):
     return out
 
 
-def part_cpu(work: Path, seconds: float, frames_per_s: float, receive_filter: bool = False,
-             batch_period: float = 0.01) -> dict:
+def datagram_bus():
+    """A socketcan stand-in: a UDP socket on 127.0.0.1 carrying ``can_frame`` datagrams with the
+    kernel's receive timestamps, read the way python-can's SocketcanBus reads its CAN_RAW socket.
+    Its ``_apply_filters`` records the filter (the player applies it, as the kernel would)."""
+    import select
+    import socket
     import can
-    import rclpy
-    from friction_io.spin import make_executor
-    from vehicle_dynamics_estimator.can_bridge import CanBridgeNode
+    from can.interfaces.socketcan.socketcan import capture_message
+
+    class Bus(can.BusABC):
+        def __init__(self):
+            self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+            self.socket.setsockopt(socket.SOL_SOCKET, 35, 1)          # SO_TIMESTAMPNS, as socketcan
+            self.socket.bind(('127.0.0.1', 0))
+            self.port = self.socket.getsockname()[1]
+            self.kernel_filters = None
+            super().__init__(channel=f'udp:{self.port}')
+
+        def _recv_internal(self, timeout):
+            ready, _, _ = select.select([self.socket], [], [], timeout)
+            if ready:
+                return capture_message(self.socket), self.kernel_filters is not None
+            return None, self.kernel_filters is not None
+
+        def _apply_filters(self, filters):
+            self.kernel_filters = filters
+
+        def send(self, msg, timeout=None):
+            raise can.CanOperationError('receive only')
+
+        def shutdown(self):
+            super().shutdown()
+            self.socket.close()
+
+    return Bus()
+
+
+def passes(filters, msg) -> bool:
+    """Whether a kernel receive filter (python-can's filter dicts) lets ``msg`` through."""
+    if not filters:
+        return True
+    return any((f['can_id'] ^ msg.arbitration_id) & f['can_mask'] == 0
+               and f.get('extended', msg.is_extended_id) == msg.is_extended_id for f in filters)
+
+
+def play_datagrams(port: int, schedule_path: str) -> None:
+    """The player process: each frame sent at its scheduled time (1 ms slices); prints its CPU."""
+    import pickle
+    import socket
+    with open(schedule_path, 'rb') as f:
+        schedule = pickle.load(f)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    address = ('127.0.0.1', port)
+    cpu0, start = time.process_time(), time.monotonic()
+    for t, frame in schedule:
+        delay = start + t - time.monotonic()
+        if delay > 0.0005:
+            time.sleep(delay)
+        sock.sendto(frame, address)
+    print(json.dumps({'cpu_s': time.process_time() - cpu0, 'wall_s': time.monotonic() - start}), flush=True)
+
+
+def traffic(work: Path, seconds: float, frames_per_s: float) -> tuple[list, int]:
+    """(seconds from the start, python-can Message) in time order: the paper drive's mapped frames
+    and the filler; and how many of them are mapped."""
+    import can
     simulate(work, 'paper', 0)
     mapped = [m for m in can.LogReader(str(work / 'drive.blf'))]
     t0 = mapped[0].timestamp
@@ -91,11 +160,20 @@ def part_cpu(work: Path, seconds: float, frames_per_s: float, receive_filter: bo
         schedule += [(phase + i * period, can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
                      for i in range(int(seconds / period))]
     schedule.sort(key=lambda e: e[0])
+    return schedule, len(mapped)
+
+
+def part_cpu(work: Path, seconds: float, frames_per_s: float, bus_kind: str = 'datagram',
+             receive_filter: bool = True, sample_delay: float = 0.002, samples_per_read: int = 1) -> dict:
+    import gc
+    import pickle
+    import can
+    import rclpy
+    from rclpy.parameter import Parameter
+    from friction_io.spin import STOP_POLL_S, make_executor
+    from vehicle_dynamics_estimator.can_bridge import CanBridgeNode
+    schedule, mapped = traffic(work, seconds, frames_per_s)
     bus_frames = len(schedule)
-    if receive_filter:
-        # socketcan applies the bridge's receive filter in the kernel: unmapped frames never reach
-        # the process. The virtual bus filters in Python, so the player leaves them out instead.
-        schedule = [(t, m) for t, m in schedule if m.arbitration_id in {f.arbitration_id for _, f in mapped}]
 
     consumer = subprocess.Popen([str(ROOT / 'run'), 'vehicle_dynamics_estimator', 'estimator_node'],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
@@ -103,9 +181,11 @@ def part_cpu(work: Path, seconds: float, frames_per_s: float, receive_filter: bo
     rclpy.init(context=context)
     executor = make_executor('waitset', context)      # what the node's main spins it with
     channel = f'bench_{os.getpid()}'
-    from rclpy.parameter import Parameter
-    bridge = CanBridgeNode(bus_factory=lambda: can.Bus(interface='virtual', channel=channel), context=context,
-                           parameter_overrides=[Parameter('batch_period', value=batch_period)])
+    factory = datagram_bus if bus_kind == 'datagram' else (lambda: can.Bus(interface='virtual', channel=channel))
+    bridge = CanBridgeNode(bus_factory=factory, context=context,
+                           parameter_overrides=[Parameter('sample_delay', value=sample_delay),
+                                                Parameter('samples_per_read', value=samples_per_read),
+                                                Parameter('receive_filter', value=receive_filter)])
     executor.add_node(bridge)
     deadline = time.monotonic() + 30
     while (bridge.publisher.get_subscription_count() == 0 or not bridge.reader.connected) \
@@ -114,27 +194,41 @@ def part_cpu(work: Path, seconds: float, frames_per_s: float, receive_filter: bo
     time.sleep(0.5)       # the reader's first log line (rclpy finds its caller's source: 0.1-0.7 s CPU)
     player_cpu = {}
     done = threading.Event()
+    if bus_kind == 'datagram':
+        filters = bridge.reader.bus.kernel_filters
+        schedule = [(t, m) for t, m in schedule if passes(filters, m)]
+        from can.interfaces.socketcan.socketcan import build_can_frame
+        with open(work / 'schedule.pickle', 'wb') as f:
+            pickle.dump([(t, build_can_frame(m)) for t, m in schedule], f)
+        player = subprocess.Popen([sys.executable, __file__, '--player', str(bridge.reader.bus.port),
+                                   str(work / 'schedule.pickle')], stdout=subprocess.PIPE, text=True)
 
-    def play():
-        # frames carry their scheduled times (an ECU on time, a kernel stamping them); sent in
-        # the 1 ms slices they fall in, so the player thread wakes 1000 times a second at most
-        bus = can.Bus(interface='virtual', channel=channel, preserve_timestamps=True)
-        cpu0 = time.thread_time()
-        start, start_wall = time.monotonic(), time.time()
-        for t, msg in schedule:
-            delay = start + t - time.monotonic()
-            if delay > 0.0005:
-                time.sleep(delay)
-            msg.timestamp = start_wall + t
-            bus.send(msg)
-        player_cpu['s'] = time.thread_time() - cpu0
-        player_cpu['wall'] = time.monotonic() - start
-        bus.shutdown()
-        done.set()
+        def play():
+            player_cpu.update(json.loads(player.communicate()[0]))
+            player_cpu['s'] = 0.0       # another process: nothing of it in this one's CPU
+            done.set()
+    else:
+        def play():
+            # frames carry their scheduled times (an ECU on time, a kernel stamping them); sent in
+            # the 1 ms slices they fall in, so the player thread wakes 1000 times a second at most
+            bus = can.Bus(interface='virtual', channel=channel, preserve_timestamps=True)
+            cpu0 = time.thread_time()
+            start, start_wall = time.monotonic(), time.time()
+            for t, msg in schedule:
+                delay = start + t - time.monotonic()
+                if delay > 0.0005:
+                    time.sleep(delay)
+                msg.timestamp = start_wall + t
+                bus.send(msg)
+            player_cpu['s'] = player_cpu['cpu_s'] = time.thread_time() - cpu0
+            bus.shutdown()
+            done.set()
 
-    frames0 = bridge.decoder.counters['frames']
-    reader0 = bridge.reader.cpu_s
+    counters0 = dict(bridge.decoder.counters)
+    reader0, wakeups0 = bridge.reader.cpu_s, bridge.reader.wakeups
     published0 = bridge.published
+    gc.collect()
+    gc.freeze()                                       # as friction_io.spin does before spinning
     cpu0, wall0, main0 = time.process_time(), time.monotonic(), time.thread_time()
     threading.Thread(target=play, daemon=True).start()
     profiler = None
@@ -143,16 +237,18 @@ def part_cpu(work: Path, seconds: float, frames_per_s: float, receive_filter: bo
         profiler = cProfile.Profile(time.thread_time)
         profiler.enable()
     while not done.is_set():
-        executor.spin_once(timeout_sec=0.05)
+        executor.spin_once(timeout_sec=STOP_POLL_S)
     if profiler is not None:
         profiler.disable()
         profiler.dump_stats(os.environ['CAN_BENCH_PROFILE'])
     cpu, wall, main_cpu = time.process_time() - cpu0, time.monotonic() - wall0, time.thread_time() - main0
-    counters = dict(bridge.decoder.counters)
+    counters = {k: v - counters0.get(k, 0) for k, v in bridge.decoder.counters.items()}
     reader_cpu = bridge.reader.cpu_s - reader0
+    wakeups = bridge.reader.wakeups - wakeups0
     published = bridge.published - published0
+    receive_filter_state = bridge.receive_filter
     bridge.reader.stop()
-    processing = processing_cpu(bridge, schedule, seconds)
+    work_cpu = processing_cpu(bridge, schedule)
     executor.remove_node(bridge)
     bridge.destroy_node()
     executor.shutdown()
@@ -160,44 +256,55 @@ def part_cpu(work: Path, seconds: float, frames_per_s: float, receive_filter: bo
     os.killpg(consumer.pid, signal.SIGTERM)       # ./run and the node it started
     consumer.wait(timeout=10)
     bridge_cpu = cpu - player_cpu['s']
-    frames = counters['frames'] - frames0
-    return {'part': 'cpu', 'receive_filter': receive_filter, 'batch_period': batch_period,
-            'bus_frames_per_s': round(bus_frames / seconds, 1),
+    frames = counters['frames']
+    return {'part': 'cpu', 'bus': bus_kind, 'receive_filter': receive_filter_state, 'sample_delay': sample_delay,
+            'samples_per_read': samples_per_read, 'bus_frames_per_s': round(bus_frames / seconds, 1), 'mapped_frames_per_s_on_bus': round(mapped / seconds, 1),
             'seconds': round(wall, 2), 'frames': frames, 'frames_per_s': round(frames / wall, 1),
             'mapped_frames_per_s': round(counters['mapped_frames'] / wall, 1),
             'unknown_id_per_s': round(counters['unknown_id'] / wall, 1), 'published_per_s': round(published / wall, 1),
-            'process_cpu_s': round(cpu, 3), 'player_cpu_s': round(player_cpu['s'], 3),
+            'late_frames': counters['late_frames'], 'stale_samples': counters['stale_samples'],
+            'reader_wakeups_per_s': round(wakeups / wall, 1),
+            'process_cpu_s': round(cpu, 3), 'player_cpu_s': round(player_cpu['cpu_s'], 3),
+            'player_in_process': bus_kind == 'virtual',
             'bridge_cpu_core': round(bridge_cpu / wall, 4),
             'executor_thread_core': round(main_cpu / wall, 4),
             'reader_thread_core': round(reader_cpu / wall, 4),
-            'dds_threads_core': round((bridge_cpu - main_cpu - reader_cpu) / wall, 4), 'bridge_us_per_frame': round(1e6 * bridge_cpu / frames, 1),
-            'processing_cpu_core': round(processing / seconds, 4), 'goal_core': 0.05}
+            'dds_threads_core': round((bridge_cpu - main_cpu - reader_cpu) / wall, 4),
+            'bridge_us_per_frame': round(1e6 * bridge_cpu / max(frames, 1), 1),
+            'work_without_waiting_or_sending_core': round(work_cpu / seconds, 4), 'goal_core': 0.05}
 
 
-def processing_cpu(bridge, schedule, seconds: float) -> float:
-    """CPU seconds of the bridge's work on the same traffic without the waiting: every frame
-    through python-can's virtual bus (queued beforehand), the bridge's frame handler in batches
-    of 10 ms of traffic, a sample published after each; no thread wake-ups."""
-    import can
-    channel = f'bench_processing_{os.getpid()}'
-    receiver = can.Bus(interface='virtual', channel=channel)
-    sender = can.Bus(interface='virtual', channel=channel)
-    for _, msg in schedule:
-        sender.send(msg)
-    bridge.decoder.deadline_ns = [time.time_ns() + 10**12] * len(bridge.decoder.deadline_ns)
+def processing_cpu(bridge, schedule) -> float:
+    """CPU seconds of the bridge's per-frame and per-sample work on the frames that reached it,
+    without the waiting, the bus and DDS: a fresh decoder and grid, the frames' scheduled times as
+    their receive times, the reader's two calls (the batch handler, then the tick) on each 10 ms
+    of traffic, every sample serialised (not sent: DDS takes a burst of thousands at a cost of its
+    own, unlike one sample every 10 ms)."""
+    import types
+    from vehicle_dynamics_estimator.can_decoder import ChassisDecoder
+    from vehicle_dynamics_estimator.can_sampling import GridSampler
+    base = time.time()
+    period = bridge.period_s
+    bridge.decoder = ChassisDecoder(bridge.mapping)
+    bridge.grid = GridSampler(bridge.decoder, bridge.params['publish_rate'])
+    clock = {'now': 0}
+    bridge.clock_ns = lambda: clock['now']
+    encode = bridge.publisher.encode
+    bridge.publisher = types.SimpleNamespace(publish_fields=lambda fields, stamp, frame_id: encode(fields, stamp, frame_id))
+    slices, batch, end = [], [], period
+    for t, m in schedule:
+        if t >= end:
+            slices.append((end, batch))
+            batch, end = [], end + period
+        m.timestamp = base + t
+        batch.append(m)
     start = time.thread_time()
-    batch, batch_end, tick = [], 0.01, 0.01
-    for t, _ in schedule:
-        batch.append(receiver.recv(0.0))
-        if t >= batch_end:
-            bridge.on_frames(batch)
-            batch, batch_end = [], batch_end + 0.01
-        if t >= tick:
-            bridge.publish_sample()
-            tick += 0.01
+    for end, batch in slices:
+        clock['now'] = int((base + end) * 1e9) + bridge.delay_ns
+        bridge.on_frames(batch)
+        bridge.publish_samples()
     cpu = time.thread_time() - start
-    sender.shutdown()
-    receiver.shutdown()
+    bridge.clock_ns = time.time_ns
     return cpu
 
 
@@ -228,7 +335,7 @@ def part_idle(seconds: float) -> dict:
     return out
 
 
-def part_live(work: Path) -> dict:
+def part_live(work: Path, sample_delay: float, samples_per_read: int) -> dict:
     sys.path.insert(0, str(ROOT / 'test'))
     import can
     import rclpy
@@ -252,7 +359,10 @@ def part_live(work: Path) -> dict:
     rclpy.init(context=context)
     executor = SingleThreadedExecutor(context=context)
     channel = f'bench_live_{os.getpid()}'
-    bridge = CanBridgeNode(bus_factory=lambda: can.Bus(interface='virtual', channel=channel), context=context)
+    from rclpy.parameter import Parameter
+    bridge = CanBridgeNode(bus_factory=lambda: can.Bus(interface='virtual', channel=channel), context=context,
+                           parameter_overrides=[Parameter('sample_delay', value=sample_delay),
+                                                Parameter('samples_per_read', value=samples_per_read)])
     estimator = EstimatorNode(context=context)
     probe = Node('bench_probe', context=context)
     tyre = []
@@ -283,8 +393,9 @@ def part_live(work: Path) -> dict:
                        if m.source == TyreFrictionMeasurement.SOURCE_LONGITUDINAL], dtype=np.int64)
     gaps = np.diff(stamps) * 1e-6 if len(stamps) > 1 else np.array([0.0])
     conditions = np.bincount([m.driving_condition for m in tyre], minlength=8).tolist()
-    out = {'part': 'live', 'drive': 'test/scenarios/can_tiny.yaml seed 1', 'published': bridge.published,
-           'ticks_dropped': bridge.reader.counters['ticks_dropped'], 'stale_samples': bridge.decoder.counters['stale_samples'],
+    out = {'part': 'live', 'sample_delay': sample_delay, 'samples_per_read': samples_per_read, 'drive': 'test/scenarios/can_tiny.yaml seed 1', 'published': bridge.published,
+           'late_frames': bridge.decoder.counters['late_frames'], 'stale_samples': bridge.decoder.counters['stale_samples'],
+           'reader_wakeups': bridge.reader.wakeups,
            'sample_gap_ms': {'p1': round(float(np.percentile(gaps, 1)), 2), 'median': round(float(np.median(gaps)), 2),
                              'p99': round(float(np.percentile(gaps, 99)), 2), 'max': round(float(gaps.max()), 2)},
            'driving_conditions': conditions,
@@ -303,20 +414,34 @@ def main() -> int:
     parser.add_argument('--part', choices=('cpu', 'idle', 'round-trip', 'live', 'all'), default='all')
     parser.add_argument('--seconds', type=float, default=30.0, help='cpu: seconds of CAN traffic (default 30)')
     parser.add_argument('--frames-per-s', type=float, default=2000.0, help='cpu: total bus load (default 2000)')
-    parser.add_argument('--batch-period', type=float, default=0.01, help='cpu: the bridge\'s batch_period')
-    parser.add_argument('--receive-filter', action='store_true',
-                        help='cpu: only the mapped IDs reach the bridge, as with socketcan\'s kernel filter')
+    parser.add_argument('--bus', choices=('datagram', 'virtual'), default='datagram',
+                        help='cpu: the socketcan stand-in with a player process (default), or python-can\'s '
+                             'virtual bus with the player in this process')
+    parser.add_argument('--sample-delay', type=float, default=None,
+                        help='cpu, live: the bridge\'s sample_delay (default: the parameter\'s default)')
+    parser.add_argument('--samples-per-read', type=int, default=None,
+                        help='cpu, live: the bridge\'s samples_per_read (default: the parameter\'s default)')
+    parser.add_argument('--no-receive-filter', action='store_true',
+                        help='cpu: the bridge sets no receive filter, every frame reaches it')
+    parser.add_argument('--player', nargs=2, metavar=('PORT', 'SCHEDULE'), help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.player:
+        play_datagrams(int(args.player[0]), args.player[1])
+        return 0
+    from vehicle_dynamics_estimator.can_params import PARAMETERS
+    delay = PARAMETERS['sample_delay'].default if args.sample_delay is None else args.sample_delay
+    per_read = PARAMETERS['samples_per_read'].default if args.samples_per_read is None else args.samples_per_read
     parts = ('cpu', 'idle', 'live', 'round-trip') if args.part == 'all' else (args.part,)
     for part in parts:
         work = Path(tempfile.mkdtemp(prefix='bench_can_'))
         try:
             if part == 'cpu':
-                result = part_cpu(work, args.seconds, args.frames_per_s, args.receive_filter, args.batch_period)
+                result = part_cpu(work, args.seconds, args.frames_per_s, args.bus, not args.no_receive_filter, delay,
+                                  per_read)
             elif part == 'idle':
                 result = part_idle(args.seconds)
             elif part == 'live':
-                result = part_live(work)
+                result = part_live(work, delay, per_read)
             else:
                 result = part_round_trip(work)
         finally:

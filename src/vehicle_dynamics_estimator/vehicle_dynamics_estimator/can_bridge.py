@@ -4,10 +4,14 @@ A thin shell: a python-can bus read in a thread (can_reader, reopened when it go
 each frame, with its receive time, to the decoder core (can_decoder: DBC decoding, latest-value
 table, staleness) through the grid sampler (can_sampling, as ``import_can``): a ChassisSignals
 at every whole ``1 / publish_rate`` of the receive clock from the latest values, stamped with that
-instant, published from the reader's thread as soon as a later frame or the reader's tick shows
-the instant has passed. /diagnostics once per second carries every count: frames, unknown
-IDs, wrong lengths, out-of-range values, stale samples (and the field that made them stale), bus
-losses and reconnections. A corrupt frame is a counted rejection, never a stop.
+instant, published from the reader's thread ``sample_delay`` after the instant. The reader wakes
+then, once per sample, and takes every frame queued since its last look: its wake-ups follow the
+sample rate, not the frame rate. Where the interface filters in the kernel or the adapter
+(socketcan), only the IDs the mapping reads are let through (``receive_filter``); elsewhere an
+unmapped frame costs one dict lookup. /diagnostics once per second carries every count: frames,
+unknown IDs, wrong lengths, out-of-range values, frames read after their sample went out, stale
+samples (and the field that made them stale), bus losses and reconnections. A corrupt frame is a
+counted rejection, never a stop.
 """
 from __future__ import annotations
 
@@ -37,7 +41,6 @@ from .can_sampling import GridSampler
 
 CHASSIS = '/vehicle/chassis'
 CLOCK_TOLERANCE_NS = 1_000_000_000     # a frame's own timestamp within 1 s before now: this host's clock
-SAMPLE_MARGIN_NS = 5_000_000           # a quiet bus: a grid instant is sampled 5 ms after it
 
 
 def _descriptor(spec) -> ParameterDescriptor:
@@ -68,6 +71,13 @@ class CanBridgeNode(Node):
             raise UserError(str(exc)) from None
         self.decoder = ChassisDecoder(self.mapping)
         self.grid = GridSampler(self.decoder, p['publish_rate'])
+        self.known_ids = frozenset(self.mapping.messages)
+        self.delay_ns = int(round(p['sample_delay'] * 1e9))
+        self.period_s = 1.0 / p['publish_rate']
+        self.wake_after_ns = (p['samples_per_read'] - 1) * self.grid.period_ns + self.delay_ns
+        self.read_period_s = p['samples_per_read'] * self.period_s    # the longest sleep (a clock step)
+        self.receive_filter = 'off'            # what the open bus does with unmapped IDs (diagnostics)
+        self.clock_ns = time.time_ns           # the host's clock, the one socketcan stamps frames on
         self.lock = threading.Lock()
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=p['queue_depth'],
                          reliability=ReliabilityPolicy.RELIABLE)
@@ -83,7 +93,7 @@ class CanBridgeNode(Node):
 
         # sampled and published from the reader's thread (can_reader: cheaper than a ROS timer)
         self.reader = BusReader(bus_factory or self._open_bus, self.on_frames, p['reconnect_period'], log,
-                                p['batch_period'], self.publish_sample, 1.0 / p['publish_rate'])
+                                self.publish_samples, self.period_s, self._configure_bus)
         self.diagnostics_timer = steady_timer(self, 1.0, self.publish_diagnostics)
         self.reader.start()
 
@@ -95,28 +105,61 @@ class CanBridgeNode(Node):
             kwargs['bitrate'] = p['bitrate']
         return can.Bus(**kwargs)
 
+    def _configure_bus(self, bus) -> None:
+        """The receive filter, where the interface applies it below Python (socketcan: the kernel;
+        Kvaser, Vector, ...: the adapter). Elsewhere python-can would test every frame against
+        the filter list in Python, dearer than the decoder's own lookup, so none is set."""
+        import can
+        self.receive_filter = 'off'
+        if not self.params['receive_filter']:
+            return
+        if getattr(type(bus), '_apply_filters', None) is can.BusABC._apply_filters:
+            self.receive_filter = 'not on this interface'
+            return
+        bus.set_filters([{'can_id': plan.frame_id, 'can_mask': 0x1FFFFFFF if plan.is_extended else 0x7FF,
+                          'extended': plan.is_extended} for plan in self.mapping.messages.values()])
+        self.receive_filter = f'{len(self.mapping.messages)} IDs'
+
     def on_frames(self, batch) -> None:
         """Frames from the reader thread, each at its receive time: the interface's timestamp
-        (socketcan: the kernel's) when it is on this host's clock, else the time the reader got it
-        (some adapters count from their own start). Samples that fall due are published."""
-        now = time.time_ns()
+        (socketcan: the kernel's) when it is on this host's clock, else the time the reader took
+        the batch (some adapters count from their own start). A frame of an ID the mapping does
+        not read is counted and goes no further. Samples due before the last frame are published."""
+        now = self.clock_ns()
+        low = now - CLOCK_TOLERANCE_NS
+        known = self.known_ids
         frame = self.grid.frame
         due = []
+        unknown = 0
         with self.lock:
             for msg in batch:
+                if (msg.arbitration_id | (msg.is_extended_id << 31)) not in known and not msg.is_error_frame:
+                    unknown += 1
+                    continue
                 t_ns = int(msg.timestamp * 1e9)
-                if not now - CLOCK_TOLERANCE_NS <= t_ns <= now:
+                if not low <= t_ns <= now:
                     t_ns = now
                 due += frame(t_ns, msg.arbitration_id, msg.data, msg.is_extended_id, msg.is_error_frame,
                              msg.is_remote_frame)
+            if unknown:
+                self.decoder.count_unknown(unknown)
+                t_ns = int(batch[-1].timestamp * 1e9)       # an unmapped frame shows the instants before it complete too
+                due += self.grid.until(t_ns if low <= t_ns <= now else now)
         self._publish(due)
 
-    def publish_sample(self) -> None:
-        """The reader's tick: the samples of the grid instants already past (a margin for frames
-        still on their way into the queue), also when no frame came."""
+    def publish_samples(self) -> float | None:
+        """The reader's tick: the samples of the instants at least ``sample_delay`` past, also when
+        no frame came; returns the seconds until the reader should wake next (``sample_delay``
+        after the ``samples_per_read``-th instant from now), None when every signal will be stale
+        by the next instant (a silent bus: nothing is due until a frame comes)."""
         with self.lock:
-            due = self.grid.until(time.time_ns() - SAMPLE_MARGIN_NS)
+            due = self.grid.until(self.clock_ns() - self.delay_ns)
+            next_ns = self.grid.next_ns
+            quiet = next_ns is None or self.decoder.silent_at(next_ns)
         self._publish(due)
+        if quiet:
+            return None
+        return min(self.read_period_s, max(0.0, (next_ns + self.wake_after_ns - self.clock_ns()) * 1e-9))
 
     def _publish(self, samples) -> None:
         for fields in samples:
@@ -142,7 +185,7 @@ class CanBridgeNode(Node):
         else:
             status.level, status.message = DiagnosticStatus.OK, 'running'
         values = {
-            'connected': reader.connected, 'frame_rate_hz': (frames - self.last_frames) / span,
+            'connected': reader.connected, 'receive_filter': self.receive_filter, 'frame_rate_hz': (frames - self.last_frames) / span,
             'published': self.published, 'publish_rate_hz': self.window_published / span,
             **counts, **reader.counters,
         }

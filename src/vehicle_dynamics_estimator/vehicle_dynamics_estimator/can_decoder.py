@@ -10,7 +10,8 @@ so the estimator rejects it (``nan_wheel_speed``) whichever field went stale (an
 NaN alone would read as "no such sensor"). When every signal is stale the bus is silent and
 :meth:`sample` returns None: nothing to publish. Every rejection is counted in ``counters``: frames
 of unknown ID (ignored), of the wrong length, that do not decode, error and remote frames, values
-outside the DBC range (not stored), stale samples and the field that made each stale.
+outside the DBC range (not stored), frames received before an instant whose sample had already
+gone out (``late_frames``, can_sampling), stale samples and the field that made each stale.
 """
 from __future__ import annotations
 
@@ -18,7 +19,8 @@ from .can_mapping import FIELDS, CanMapping
 
 NAN = float('nan')
 COUNTERS = ('frames', 'mapped_frames', 'unknown_id', 'wrong_length', 'undecodable', 'error_frames',
-            'remote_frames', 'out_of_range', 'not_available', 'samples', 'stale_samples', 'silent_samples')
+            'remote_frames', 'out_of_range', 'not_available', 'late_frames', 'samples', 'stale_samples',
+            'silent_samples')
 
 
 class ChassisDecoder:
@@ -83,6 +85,16 @@ class ChassisDecoder:
             values[index] = physical
             deadline[index] = t_ns + timeout[index]
         return True
+
+    def count_unknown(self, n: int) -> None:
+        """``n`` frames of IDs the mapping does not read, sorted out before :meth:`feed` (the
+        bridge's batches: one set lookup per frame, nothing more)."""
+        self.counters['frames'] += n
+        self.counters['unknown_id'] += n
+
+    def silent_at(self, t_ns: int) -> bool:
+        """Every signal stale at ``t_ns``: :meth:`sample` would return None."""
+        return max(self.deadline_ns) < t_ns
 
     def stale_slots(self, t_ns: int) -> list:
         return [i for i, d in enumerate(self.deadline_ns) if d < t_ns]

@@ -32,10 +32,18 @@ PARAMETERS: dict[str, BridgeParameter] = {
                                     'stamped with that instant', 1.0, 1000.0),
     'reconnect_period': BridgeParameter(1.0, 's', 'wait between attempts to reopen a bus that went away',
                                         0.05, 60.0),
-    'batch_period': BridgeParameter(0.01, 's', 'the bus reader takes the queued frames at most this long '
-                                    'apart and always just before each sample, so it wakes once per sample, '
-                                    'not per frame (CPU at a full bus; receive times are the frames\' own); '
-                                    '0: it wakes for every frame', 0.0, 0.1),
+    'sample_delay': BridgeParameter(0.002, 's', 'each sample is published this long after its instant, from the '
+                                    'frames received before the instant; the bus reader wakes then, once per sample, '
+                                    'and takes every frame queued since its last look (wake-ups per sample, not per '
+                                    'frame). A frame received before an instant but read after its sample went out '
+                                    'is counted late_frames and held by the next sample', 0.0, 0.1),
+    'samples_per_read': BridgeParameter(2, 'samples', 'the bus reader wakes once per this many samples and '
+                                        'publishes them together: fewer wake-ups (CPU) for up to '
+                                        '(samples_per_read - 1) / publish_rate more latency; the samples\' '
+                                        'instants and contents do not change', 1, 50),
+    'receive_filter': BridgeParameter(True, '-', 'let only the CAN IDs the mapping reads through, where the '
+                                      'interface filters in the kernel or the adapter (socketcan: a CAN_RAW_FILTER); '
+                                      'false: every frame reaches the bridge and unknown_id counts the others'),
     'frame_id': BridgeParameter('base_link', '-', 'header frame_id of /vehicle/chassis'),
     'queue_depth': BridgeParameter(100, 'messages', 'depth of the reliable /vehicle/chassis publisher queue',
                                    1, 100000),

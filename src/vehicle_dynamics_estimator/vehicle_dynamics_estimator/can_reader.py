@@ -1,17 +1,18 @@
-"""A python-can bus read in a thread of its own, with a fixed-rate tick, reopened when it goes
-away (no ROS).
+"""A python-can bus read in a thread of its own, woken on its owner's schedule, reopened when it
+goes away (no ROS).
 
-Received frames go to ``on_frames(list of msgs)`` in batches: every ``batch_period`` seconds the
-reader takes what is queued and hands it over, so it wakes a fixed few hundred times a second
-instead of once per frame (0: it blocks for each frame). ``on_tick()`` is called every
-``tick_period`` seconds from the same thread (the bridge samples and publishes there): waiting
-for frames never runs past the next tick, and one thread waking a few hundred times a second
-costs a fraction of a ROS timer at 100 Hz beside a reader thread at 2000 frames/s. A tick that
-falls behind by more than a period is dropped, not caught up.
+Each wake-up takes everything the bus has queued (``recv(0)`` until it is empty) and hands it to
+``on_frames(list of msgs)``, then calls ``on_tick()``, which returns the seconds until the next
+wake-up (the bridge: just after its next sample instant), or None when nothing is due. The thread
+thus wakes at its owner's rate, not once per frame, however busy the bus. After a wake-up without
+frames and with nothing due (a silent bus) it blocks in ``recv`` until the next frame; with frames
+but nothing due it looks again one ``idle_period`` later, so traffic the owner ignores does not
+make it wake per frame either.
 
 A bus that cannot be opened, or whose ``recv`` fails (the interface went down, the adapter was
 unplugged), is closed and reopened every ``reconnect_period`` seconds; each loss, failed attempt
-and reconnection is counted and said once through ``log(level, text)``.
+and reconnection is counted and said once through ``log(level, text)``. ``configure(bus)`` runs
+on every bus opened (the bridge's receive filter); an error there is logged, not fatal.
 """
 from __future__ import annotations
 
@@ -19,38 +20,37 @@ import threading
 import time
 from typing import Callable
 
-RECV_TIMEOUT_S = 0.1
-MAX_BATCH = 1000
+RECV_TIMEOUT_S = 0.1      # a blocking recv looks at the stop request this often
+MAX_BATCH = 1000          # frames handed over at once: a flood is handled in slices, without sleeping
 
 
 class BusReader:
     def __init__(self, open_bus: Callable[[], object], on_frames: Callable[[list], None],
                  reconnect_period: float = 1.0, log: Callable[[str, str], None] | None = None,
-                 batch_period: float = 0.0, on_tick: Callable[[], None] | None = None,
-                 tick_period: float = 0.01):
+                 on_tick: Callable[[], float | None] | None = None, idle_period: float = 0.01,
+                 configure: Callable[[object], None] | None = None):
         self.open_bus = open_bus
         self.on_frames = on_frames
         self.on_tick = on_tick
-        self.tick_period = tick_period
+        self.idle_period = idle_period
+        self.configure = configure
         self.reconnect_period = reconnect_period
-        self.batch_period = batch_period
         self.log = log or (lambda level, text: None)
         self.bus = None
         self.counters = {'bus_losses': 0, 'open_failures': 0, 'reconnects': 0, 'frame_errors': 0,
-                         'tick_errors': 0, 'ticks_dropped': 0}
+                         'tick_errors': 0}
+        self.wakeups = 0                      # passes of the loop: what the thread costs beside its frames
         self.last_error = ''
         self.cpu_s = 0.0                      # CPU time of the reader thread so far
         self.opened_once = False
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._next_tick = 0.0
 
     @property
     def connected(self) -> bool:
         return self.bus is not None
 
     def start(self) -> None:
-        self._next_tick = time.monotonic() + self.tick_period
         self._thread = threading.Thread(target=self._run, name='can_reader', daemon=True)
         self._thread.start()
 
@@ -70,7 +70,7 @@ class BusReader:
 
     def _open(self) -> bool:
         try:
-            self.bus = self.open_bus()
+            bus = self.open_bus()
         except Exception as exc:  # noqa: BLE001 - python-can raises per interface
             self.counters['open_failures'] += 1
             text = ' '.join(str(exc).split())[:200]
@@ -78,6 +78,12 @@ class BusReader:
                 self.log('error', f'cannot open the CAN bus: {text}; retrying every {self.reconnect_period:g} s')
             self.last_error = text
             return False
+        if self.configure is not None:
+            try:
+                self.configure(bus)
+            except Exception as exc:  # noqa: BLE001 - a filter the interface refuses: read unfiltered
+                self.log('warn', f'CAN bus opened without its configuration: {" ".join(str(exc).split())[:200]}')
+        self.bus = bus
         if self.opened_once:
             self.counters['reconnects'] += 1
             self.log('info', 'CAN bus reconnected')
@@ -88,26 +94,14 @@ class BusReader:
         self.cpu_s = time.thread_time()
         return True
 
-    def _tick(self) -> float:
-        """Run the tick if due; seconds until the next one."""
-        now = time.monotonic()
+    def _tick(self) -> float | None:
         if self.on_tick is None:
-            return RECV_TIMEOUT_S
-        if now >= self._next_tick:
-            try:
-                self.on_tick()
-            except Exception:  # noqa: BLE001 - a bad sample must not stop the reader
-                self.counters['tick_errors'] += 1
-            self._next_tick += self.tick_period
-            if self._next_tick < now:
-                self.counters['ticks_dropped'] += int((now - self._next_tick) / self.tick_period) + 1
-                self._next_tick = now + self.tick_period
-        return max(0.0, self._next_tick - time.monotonic())
-
-    def _pause(self, seconds: float) -> None:
-        """Wait without a bus: nothing arrives, so the ticks meanwhile are skipped, not dropped."""
-        self._stop.wait(seconds)
-        self._next_tick = time.monotonic()
+            return None
+        try:
+            return self.on_tick()
+        except Exception:  # noqa: BLE001 - a bad sample must not stop the reader
+            self.counters['tick_errors'] += 1
+            return self.idle_period
 
     def _run(self) -> None:
         try:
@@ -117,16 +111,16 @@ class BusReader:
 
     def _loop(self) -> None:
         stop = self._stop
-        until_tick = 0.0
+        wait = None
         while not stop.is_set():
             if self.bus is None and not self._open():
-                self._pause(self.reconnect_period)
+                stop.wait(self.reconnect_period)
+                wait = None
                 continue
-            # with a batch period: poll, take what is queued, sleep (one wake-up per period, never
-            # per frame); without: block until a frame (or the next tick)
-            first_wait = 0.0 if self.batch_period > 0 else min(until_tick, RECV_TIMEOUT_S)
+            self.wakeups += 1
             try:
-                msg = self.bus.recv(first_wait)
+                # nothing due: block for the next frame; else the frames queued since the last look
+                msg = self.bus.recv(RECV_TIMEOUT_S if wait is None else 0.0)
                 batch = []
                 while msg is not None:
                     batch.append(msg)
@@ -138,18 +132,19 @@ class BusReader:
                 self.last_error = ' '.join(str(exc).split())[:200]
                 self.log('error', f'CAN bus lost: {self.last_error}; reconnecting every {self.reconnect_period:g} s')
                 self._close()
-                self._pause(self.reconnect_period)
+                stop.wait(self.reconnect_period)
+                wait = None
                 continue
             if batch:
                 try:
                     self.on_frames(batch)
                 except Exception:  # noqa: BLE001 - a frame is never allowed to stop the reader
                     self.counters['frame_errors'] += 1
-            until_tick = self._tick()          # after the frames: the sample holds them
+            wait = self._tick()              # after the frames: the samples hold them
+            if wait is None and batch:
+                wait = self.idle_period
             self.cpu_s = time.thread_time()
-            if self.batch_period > 0 and len(batch) < MAX_BATCH:
-                pause = self.batch_period
-                if self.on_tick is not None:
-                    pause = min(pause, self._next_tick - time.monotonic())
-                if pause > 0:
-                    time.sleep(pause)          # cheaper than an Event wait; stop() waits it out
+            if len(batch) >= MAX_BATCH:
+                wait = 0.0
+            elif wait:
+                time.sleep(wait)             # cheaper than an Event wait; stop() waits it out

@@ -40,9 +40,14 @@ class GridSampler:
 
     def frame(self, t_ns: int, arbitration_id: int, data, is_extended: bool = False,
               is_error: bool = False, is_remote: bool = False) -> list:
-        """Feed one frame; returns the samples that fell due before it."""
+        """Feed one frame; returns the samples that fell due before it. A frame received before
+        the instant of a sample already taken (it reached the bridge after the sample went out;
+        a log out of order) is counted ``late_frames``; it counts from the next sample on."""
         if self.next_ns is None:
             self.next_ns = (t_ns // self.period_ns + 1) * self.period_ns
+            out = []
+        elif t_ns < self.next_ns - self.period_ns:
+            self.decoder.counters['late_frames'] += 1
             out = []
         else:
             out = self.until(t_ns)
