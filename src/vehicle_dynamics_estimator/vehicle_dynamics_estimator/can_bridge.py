@@ -126,7 +126,7 @@ class CanBridgeNode(Node):
         the batch (some adapters count from their own start). A frame of an ID the mapping does
         not read is counted and goes no further. Samples due before the last frame are published."""
         now = self.clock_ns()
-        low = now - CLOCK_TOLERANCE_NS
+        now_s, low_s = now * 1e-9, (now - CLOCK_TOLERANCE_NS) * 1e-9     # NaN, inf: not this clock
         known = self.known_ids
         frame = self.grid.frame
         due = []
@@ -136,15 +136,13 @@ class CanBridgeNode(Node):
                 if (msg.arbitration_id | (msg.is_extended_id << 31)) not in known and not msg.is_error_frame:
                     unknown += 1
                     continue
-                t_ns = int(msg.timestamp * 1e9)
-                if not low <= t_ns <= now:
-                    t_ns = now
-                due += frame(t_ns, msg.arbitration_id, msg.data, msg.is_extended_id, msg.is_error_frame,
-                             msg.is_remote_frame)
+                stamp = msg.timestamp
+                due += frame(int(stamp * 1e9) if low_s <= stamp <= now_s else now, msg.arbitration_id, msg.data,
+                             msg.is_extended_id, msg.is_error_frame, msg.is_remote_frame)
             if unknown:
                 self.decoder.count_unknown(unknown)
-                t_ns = int(batch[-1].timestamp * 1e9)       # an unmapped frame shows the instants before it complete too
-                due += self.grid.until(t_ns if low <= t_ns <= now else now)
+                stamp = batch[-1].timestamp       # an unmapped frame shows the instants before it complete too
+                due += self.grid.until(int(stamp * 1e9) if low_s <= stamp <= now_s else now)
         self._publish(due)
 
     def publish_samples(self) -> float | None:
