@@ -32,7 +32,7 @@ PARAMETERS: dict[str, BridgeParameter] = {
                                     'stamped with that instant', 1.0, 1000.0),
     'reconnect_period': BridgeParameter(1.0, 's', 'wait between attempts to reopen a bus that went away',
                                         0.05, 60.0),
-    'sample_delay': BridgeParameter(0.005, 's', 'each sample is published this long after its instant, from the '
+    'sample_delay': BridgeParameter(0.01, 's', 'each sample is published this long after its instant, from the '
                                     'frames received before the instant; the bus reader wakes then, once per sample, '
                                     'and takes every frame queued since its last look (wake-ups per sample, not per '
                                     'frame). A frame received before an instant but read after its sample went out '
