@@ -159,3 +159,46 @@ def test_the_reader_wakes_per_period_at_2000_frames_per_s_and_sleeps_on_a_silent
         sender.shutdown()
     assert busy <= sending / 0.02 * 1.5 + 3, (busy, sending)    # one per 20 ms, not one per frame
     assert silent <= 7
+
+
+def test_the_reader_takes_socketcan_frames_from_the_socket_not_one_recv_each():
+    import socket
+    import can
+    from can.interfaces.socketcan import SocketcanBus
+    from can.interfaces.socketcan.socketcan import build_can_frame
+    from vehicle_dynamics_estimator.can_reader import BusReader
+
+    class Udp(SocketcanBus):       # socketcan's reading on a UDP socket: this machine may lack vcan
+        def __init__(self):
+            self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self.socket.setsockopt(socket.SOL_SOCKET, 35, 1)          # SO_TIMESTAMPNS, as socketcan
+            self.socket.bind(('127.0.0.1', 0))
+            self.channel, self._is_filtered, self.recvs = 'udp', False, 0
+            can.BusABC.__init__(self, channel='udp')
+
+        def recv(self, timeout=None):
+            self.recvs += 1
+            return super().recv(timeout)
+
+        def shutdown(self):
+            can.BusABC.shutdown(self)
+            self.socket.close()
+
+    bus = Udp()
+    got = []
+    reader = BusReader(lambda: bus, got.extend, on_tick=lambda: 0.02)
+    reader.start()
+    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        for k in range(50):
+            frame = can.Message(arbitration_id=k, data=bytes([k, 1]), is_extended_id=False)
+            sender.sendto(build_can_frame(frame), bus.socket.getsockname())
+        deadline = time.monotonic() + 3.0
+        while len(got) < 50 and time.monotonic() < deadline:
+            time.sleep(0.01)
+    finally:
+        reader.stop()
+        sender.close()
+    assert [(m.arbitration_id, bytes(m.data)) for m in got] == [(k, bytes([k, 1])) for k in range(50)]
+    assert abs(got[-1].timestamp - time.time()) < 5.0          # the kernel's receive time
+    assert bus.recvs <= 5 and reader.counters['bus_losses'] == 0

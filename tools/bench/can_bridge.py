@@ -5,10 +5,9 @@
 ``--frames-per-s`` (default 2000), an estimator_node process reading /vehicle/chassis (so the
 bridge serialises and sends every sample). The bridge spins as its ``main`` does.
 ``--bus datagram`` (default): a stand-in for socketcan, which this VM lacks (no vcan module):
-frames in the kernel's ``can_frame`` layout arrive on a local UDP socket stamped by the kernel
-(SO_TIMESTAMPNS) and are read by python-can's own socketcan receive code (select, then
-``capture_message``), sent by a player in a process of its own, so this process's CPU is the
-bridge's alone. The bridge sets its receive filter on this bus as on socketcan; the player then
+python-can's SocketcanBus on a local UDP socket instead of a CAN_RAW one, frames in the
+kernel's ``can_frame`` layout stamped by the kernel (SO_TIMESTAMPNS) and read by socketcan's own
+code, sent by a player in a process of its own, so this process's CPU is the bridge's alone. The bridge sets its receive filter on this bus as on socketcan; the player then
 leaves out what a kernel filter would drop (``--no-receive-filter``: every frame reaches the
 bridge). ``--bus virtual``: python-can's virtual bus, whose player must run in the bridge's
 process (a thread competing with it for the GIL; its own CPU is subtracted); the virtual bus has
@@ -83,38 +82,35 @@ def filler_messages(frames_per_s: float, mapped_per_s: float):
 
 
 def datagram_bus():
-    """A socketcan stand-in: a UDP socket on 127.0.0.1 carrying ``can_frame`` datagrams with the
-    kernel's receive timestamps, read the way python-can's SocketcanBus reads its CAN_RAW socket.
-    Its ``_apply_filters`` records the filter (the player applies it, as the kernel would)."""
-    import select
+    """A socketcan stand-in: python-can's SocketcanBus on a UDP socket of 127.0.0.1 instead of a
+    CAN_RAW socket, carrying ``can_frame`` datagrams stamped by the kernel (SO_TIMESTAMPNS), so
+    frames are read by socketcan's own code (``recv``, and the bridge's drain of the socket).
+    Its ``_apply_filters`` records the filter, which the player then applies as the kernel would."""
     import socket
     import can
-    from can.interfaces.socketcan.socketcan import capture_message
+    from can.interfaces.socketcan import SocketcanBus
 
-    class Bus(can.BusABC):
-        def __init__(self):
+    class Bus(SocketcanBus):
+        def __init__(self):                   # not SocketcanBus's: it opens a CAN_RAW socket
             self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             self.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
             self.socket.setsockopt(socket.SOL_SOCKET, 35, 1)          # SO_TIMESTAMPNS, as socketcan
             self.socket.bind(('127.0.0.1', 0))
             self.port = self.socket.getsockname()[1]
+            self.channel = f'udp:{self.port}'
+            self._is_filtered = False
             self.kernel_filters = None
-            super().__init__(channel=f'udp:{self.port}')
-
-        def _recv_internal(self, timeout):
-            ready, _, _ = select.select([self.socket], [], [], timeout)
-            if ready:
-                return capture_message(self.socket), self.kernel_filters is not None
-            return None, self.kernel_filters is not None
+            can.BusABC.__init__(self, channel=self.channel)
 
         def _apply_filters(self, filters):
             self.kernel_filters = filters
+            self._is_filtered = filters is not None
 
         def send(self, msg, timeout=None):
             raise can.CanOperationError('receive only')
 
         def shutdown(self):
-            super().shutdown()
+            can.BusABC.shutdown(self)
             self.socket.close()
 
     return Bus()

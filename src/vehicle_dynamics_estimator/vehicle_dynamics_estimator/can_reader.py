@@ -13,9 +13,15 @@ A bus that cannot be opened, or whose ``recv`` fails (the interface went down, t
 unplugged), is closed and reopened every ``reconnect_period`` seconds; each loss, failed attempt
 and reconnection is counted and said once through ``log(level, text)``. ``configure(bus)`` runs
 on every bus opened (the bridge's receive filter); an error there is logged, not fatal.
+
+On socketcan the queued frames are taken from the CAN_RAW socket directly (non-blocking, with
+python-can's own frame capture) instead of one ``recv(0)`` each, which would ask ``select`` first
+for every frame: one system call per frame instead of two. Where the kernel filter could not be
+set, python-can's filter is applied to each frame as its ``recv`` would.
 """
 from __future__ import annotations
 
+import errno
 import threading
 import time
 from typing import Callable
@@ -94,6 +100,41 @@ class BusReader:
         self.cpu_s = time.thread_time()
         return True
 
+    def _queued(self, bus):
+        """``queued(batch)``: ``batch`` with the frames queued on ``bus`` appended (up to MAX_BATCH)."""
+        try:
+            from can.interfaces.socketcan import SocketcanBus
+            from can.interfaces.socketcan.socketcan import capture_message
+        except ImportError:          # python-can without its socketcan module (not Linux)
+            SocketcanBus = None
+        if SocketcanBus is not None and isinstance(bus, SocketcanBus) and hasattr(bus, 'socket'):
+            import can
+            sock = bus.socket
+            sock.setblocking(False)          # python-can's own recv selects before it reads: unaffected
+            software_filter = not bus._is_filtered and bus._filters is not None
+
+            def queued(batch):
+                while len(batch) < MAX_BATCH:
+                    try:
+                        msg = capture_message(sock)
+                    except can.CanOperationError as exc:
+                        if exc.error_code in (errno.EAGAIN, errno.EWOULDBLOCK):
+                            return batch
+                        raise
+                    if msg is not None and (not software_filter or bus._matches_filters(msg)):
+                        batch.append(msg)
+                return batch
+            return queued
+
+        def queued(batch):
+            while len(batch) < MAX_BATCH:
+                msg = bus.recv(0.0)
+                if msg is None:
+                    break
+                batch.append(msg)
+            return batch
+        return queued
+
     def _tick(self) -> float | None:
         if self.on_tick is None:
             return None
@@ -112,21 +153,22 @@ class BusReader:
     def _loop(self) -> None:
         stop = self._stop
         wait = None
+        queued = None
         while not stop.is_set():
-            if self.bus is None and not self._open():
-                stop.wait(self.reconnect_period)
-                wait = None
-                continue
+            if self.bus is None:
+                if not self._open():
+                    stop.wait(self.reconnect_period)
+                    wait = None
+                    continue
+                queued = self._queued(self.bus)
             self.wakeups += 1
             try:
-                # nothing due: block for the next frame; else the frames queued since the last look
-                msg = self.bus.recv(RECV_TIMEOUT_S if wait is None else 0.0)
-                batch = []
-                while msg is not None:
-                    batch.append(msg)
-                    if len(batch) >= MAX_BATCH:
-                        break
-                    msg = self.bus.recv(0.0)
+                # nothing due: block for the next frame; then the frames queued since the last look
+                if wait is None:
+                    msg = self.bus.recv(RECV_TIMEOUT_S)
+                    batch = queued([msg]) if msg is not None else []
+                else:
+                    batch = queued([])
             except Exception as exc:  # noqa: BLE001 - the bus went away
                 self.counters['bus_losses'] += 1
                 self.last_error = ' '.join(str(exc).split())[:200]
