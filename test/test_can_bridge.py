@@ -133,7 +133,7 @@ def test_the_reader_wakes_per_period_at_2000_frames_per_s_and_sleeps_on_a_silent
     channel = f'reader_{time.monotonic_ns()}'
     got = []
     reader = BusReader(lambda: can.Bus(interface='virtual', channel=channel), got.extend,
-                       on_tick=lambda: 0.02)
+                       on_tick=lambda read_ns: 0.02)
     reader.start()
     sender = can.Bus(interface='virtual', channel=channel)
     try:
@@ -149,7 +149,7 @@ def test_the_reader_wakes_per_period_at_2000_frames_per_s_and_sleeps_on_a_silent
         busy, sending = reader.wakeups - wakeups0, time.monotonic() - start
         time.sleep(0.05)
         assert len(got) == 2000
-        reader.on_tick = lambda: None           # nothing due: blocks in recv, up to 0.1 s at a time
+        reader.on_tick = lambda read_ns: None           # nothing due: blocks in recv, up to 0.1 s at a time
         time.sleep(0.05)
         wakeups0 = reader.wakeups
         time.sleep(0.5)
@@ -186,7 +186,7 @@ def test_the_reader_takes_socketcan_frames_from_the_socket_not_one_recv_each():
 
     bus = Udp()
     got = []
-    reader = BusReader(lambda: bus, got.extend, on_tick=lambda: 0.02)
+    reader = BusReader(lambda: bus, got.extend, on_tick=lambda read_ns: 0.02)
     reader.start()
     sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:

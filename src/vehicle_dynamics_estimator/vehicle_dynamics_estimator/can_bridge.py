@@ -145,13 +145,14 @@ class CanBridgeNode(Node):
                 due += self.grid.until(int(stamp * 1e9) if low_s <= stamp <= now_s else now)
         self._publish(due)
 
-    def publish_samples(self) -> float | None:
-        """The reader's tick: the samples of the instants at least ``sample_delay`` past, also when
-        no frame came; returns the seconds until the reader should wake next (``sample_delay``
-        after the ``samples_per_read``-th instant from now), None when every signal will be stale
-        by the next instant (a silent bus: nothing is due until a frame comes)."""
+    def publish_samples(self, read_ns: int | None = None) -> float | None:
+        """The reader's tick: the samples of the instants at least ``sample_delay`` before
+        ``read_ns`` (when the reader took the queue; default now), also when no frame came.
+        Returns the seconds until the reader should wake next (``sample_delay`` after the
+        ``samples_per_read``-th instant from now), None when every signal will be stale by the
+        next instant (a silent bus: nothing is due until a frame comes)."""
         with self.lock:
-            due = self.grid.until(self.clock_ns() - self.delay_ns)
+            due = self.grid.until((self.clock_ns() if read_ns is None else read_ns) - self.delay_ns)
             next_ns = self.grid.next_ns
             quiet = next_ns is None or self.decoder.silent_at(next_ns)
         self._publish(due)

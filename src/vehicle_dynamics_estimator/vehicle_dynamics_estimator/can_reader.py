@@ -2,8 +2,10 @@
 goes away (no ROS).
 
 Each wake-up takes everything the bus has queued (``recv(0)`` until it is empty) and hands it to
-``on_frames(list of msgs)``, then calls ``on_tick()``, which returns the seconds until the next
-wake-up (the bridge: just after its next sample instant), or None when nothing is due. The thread
+``on_frames(list of msgs)``, then calls ``on_tick(read_ns)`` with the host's clock (time.time_ns)
+read just before the queue was taken (every frame the kernel had stamped before it is in the
+batch), which returns the seconds until the next wake-up (the bridge: just after its next
+sample instant), or None when nothing is due. The thread
 thus wakes at its owner's rate, not once per frame, however busy the bus. After a wake-up without
 frames and with nothing due (a silent bus) it blocks in ``recv`` until the next frame; with frames
 but nothing due it looks again one ``idle_period`` later, so traffic the owner ignores does not
@@ -33,7 +35,7 @@ MAX_BATCH = 1000          # frames handed over at once: a flood is handled in sl
 class BusReader:
     def __init__(self, open_bus: Callable[[], object], on_frames: Callable[[list], None],
                  reconnect_period: float = 1.0, log: Callable[[str, str], None] | None = None,
-                 on_tick: Callable[[], float | None] | None = None, idle_period: float = 0.01,
+                 on_tick: Callable[[int], float | None] | None = None, idle_period: float = 0.01,
                  configure: Callable[[object], None] | None = None):
         self.open_bus = open_bus
         self.on_frames = on_frames
@@ -135,11 +137,11 @@ class BusReader:
             return batch
         return queued
 
-    def _tick(self) -> float | None:
+    def _tick(self, read_ns: int) -> float | None:
         if self.on_tick is None:
             return None
         try:
-            return self.on_tick()
+            return self.on_tick(read_ns)
         except Exception:  # noqa: BLE001 - a bad sample must not stop the reader
             self.counters['tick_errors'] += 1
             return self.idle_period
@@ -166,8 +168,10 @@ class BusReader:
                 # nothing due: block for the next frame; then the frames queued since the last look
                 if wait is None:
                     msg = self.bus.recv(RECV_TIMEOUT_S)
+                    read_ns = time.time_ns()
                     batch = queued([msg]) if msg is not None else []
                 else:
+                    read_ns = time.time_ns()
                     batch = queued([])
             except Exception as exc:  # noqa: BLE001 - the bus went away
                 self.counters['bus_losses'] += 1
@@ -182,7 +186,7 @@ class BusReader:
                     self.on_frames(batch)
                 except Exception:  # noqa: BLE001 - a frame is never allowed to stop the reader
                     self.counters['frame_errors'] += 1
-            wait = self._tick()              # after the frames: the samples hold them
+            wait = self._tick(read_ns)       # after the frames: the samples hold them
             if wait is None and batch:
                 wait = self.idle_period
             self.cpu_s = time.thread_time()
