@@ -37,7 +37,7 @@ PARAMETERS: dict[str, BridgeParameter] = {
                                     'and takes every frame queued since its last look (wake-ups per sample, not per '
                                     'frame). A frame received before an instant but read after its sample went out '
                                     'is counted late_frames and held by the next sample', 0.0, 0.1),
-    'samples_per_read': BridgeParameter(2, 'samples', 'the bus reader wakes once per this many samples and '
+    'samples_per_read': BridgeParameter(4, 'samples', 'the bus reader wakes once per this many samples and '
                                         'publishes them together: fewer wake-ups (CPU) for up to '
                                         '(samples_per_read - 1) / publish_rate more latency; the samples\' '
                                         'instants and contents do not change', 1, 50),
