@@ -4,11 +4,11 @@ A thin shell: a python-can bus read in a thread (can_reader, reopened when it go
 each frame, with its receive time, to the decoder core (can_decoder: DBC decoding, latest-value
 table, staleness) through the grid sampler (can_sampling, as ``import_can``): a ChassisSignals
 at every whole ``1 / publish_rate`` of the receive clock from the latest values, stamped with that
-instant, published from the reader's thread ``sample_delay`` after the instant. The reader wakes
-then, once per sample, and takes every frame queued since its last look: its wake-ups follow the
-sample rate, not the frame rate. Where the interface filters in the kernel or the adapter
-(socketcan), only the IDs the mapping reads are let through (``receive_filter``); elsewhere an
-unmapped frame costs one dict lookup. /diagnostics once per second carries every count: frames,
+instant, published from the reader's thread ``sample_delay`` after the instant or later. The
+reader wakes then, once per ``samples_per_read`` samples, and takes every frame queued since its
+last look: its wake-ups follow the sample rate, not the frame rate. Where the interface filters
+in the kernel or the adapter (socketcan), only the IDs the mapping reads are let through
+(``receive_filter``); elsewhere an unmapped frame costs one set lookup. /diagnostics once per second carries every count: frames,
 unknown IDs, wrong lengths, out-of-range values, frames read after their sample went out, stale
 samples (and the field that made them stale), bus losses and reconnections. A corrupt frame is a
 counted rejection, never a stop.
@@ -184,7 +184,8 @@ class CanBridgeNode(Node):
         else:
             status.level, status.message = DiagnosticStatus.OK, 'running'
         values = {
-            'connected': reader.connected, 'receive_filter': self.receive_filter, 'frame_rate_hz': (frames - self.last_frames) / span,
+            'connected': reader.connected, 'receive_filter': self.receive_filter,
+            'frame_rate_hz': (frames - self.last_frames) / span,
             'published': self.published, 'publish_rate_hz': self.window_published / span,
             **counts, **reader.counters,
         }

@@ -90,7 +90,7 @@ class BusReader:
             try:
                 self.configure(bus)
             except Exception as exc:  # noqa: BLE001 - a filter the interface refuses: read unfiltered
-                self.log('warn', f'CAN bus opened without its configuration: {" ".join(str(exc).split())[:200]}')
+                self.log('warning', f'CAN bus opened without its configuration: {" ".join(str(exc).split())[:200]}')
         self.bus = bus
         if self.opened_once:
             self.counters['reconnects'] += 1
