@@ -138,25 +138,34 @@ class BelievedComponents(NamedTuple):
 def believed_gaussians(means, variances, floors, beliefs, alt_means=None, alt_variances=None,
                        alt_weights=None) -> BelievedComponents:
     """The components of :class:`BelievedComponents` from their (C,) parameters."""
-    first = truncated_gaussians(means, variances, floors)
-    doubled = np.flatnonzero((floors > 0.0) & (beliefs < 1.0))
+    doubled_cells = (floors > 0.0) & (beliefs < 1.0)
+    doubled = np.flatnonzero(doubled_cells)
     alternative = np.zeros(0, dtype=np.int64) if alt_weights is None else np.flatnonzero(alt_weights > 0.0)
+    n = means.size
     if doubled.size == 0 and alternative.size == 0:
-        return BelievedComponents(first, first.mean, first.variance, np.ones(means.size),
+        first = truncated_gaussians(means, variances, floors)
+        return BelievedComponents(first, first.mean, first.variance, np.ones(n),
                                   np.zeros(0, dtype=np.int64), np.zeros(0))
-    kept = np.ones(means.size) if alt_weights is None else 1.0 - alt_weights
-    share = kept * np.where((floors > 0.0) & (beliefs < 1.0), beliefs, 1.0)
-    free = truncated_gaussians(means[doubled], variances[doubled], np.zeros(doubled.size))
-    alt = truncated_gaussians(alt_means[alternative], alt_variances[alternative], np.zeros(alternative.size)) \
-        if alternative.size else free._make(np.zeros(0) for _ in free)
+    kept = np.ones(n) if alt_weights is None else 1.0 - alt_weights
+    share = kept * np.where(doubled_cells, beliefs, 1.0)
     sources = np.concatenate([doubled, alternative])
-    shares = np.concatenate([kept[doubled] * (1.0 - beliefs[doubled]), alt_weights[alternative]
-                             if alternative.size else np.zeros(0)])
-    parts = TruncatedGaussians(*(np.concatenate([a, b, c]) for a, b, c in zip(first, free, alt)))
-    mean = share * first.mean + np.bincount(sources, weights=shares * parts.mean[means.size:], minlength=means.size)
-    second = (share * (first.variance + first.mean ** 2)
-              + np.bincount(sources, weights=shares * (parts.variance[means.size:] + parts.mean[means.size:] ** 2),
-                            minlength=means.size))
+    # every part in one elementwise pass (the same floats as part by part): the C first parts,
+    # then the unfloored doubles, then the alternatives, both on [0, inf)
+    if alternative.size:
+        part_means = np.concatenate([means, means[doubled], alt_means[alternative]])
+        part_variances = np.concatenate([variances, variances[doubled], alt_variances[alternative]])
+        shares = np.concatenate([kept[doubled] * (1.0 - beliefs[doubled]), alt_weights[alternative]])
+    else:
+        part_means = np.concatenate([means, means[doubled]])
+        part_variances = np.concatenate([variances, variances[doubled]])
+        shares = kept[doubled] * (1.0 - beliefs[doubled])
+    part_floors = np.concatenate([floors, np.zeros(sources.size)])
+    parts = truncated_gaussians(part_means, part_variances, part_floors)
+    first_mean, first_variance = parts.mean[:n], parts.variance[:n]
+    further_mean = parts.mean[n:]
+    mean = share * first_mean + np.bincount(sources, weights=shares * further_mean, minlength=n)
+    second = (share * (first_variance + first_mean ** 2)
+              + np.bincount(sources, weights=shares * (parts.variance[n:] + further_mean ** 2), minlength=n))
     return BelievedComponents(parts, mean, np.maximum(second - mean ** 2, 0.0), share, sources, shares)
 
 
@@ -311,11 +320,20 @@ def _each_mixture(mixtures, alone: list, solve) -> list[float]:
     or ``solve(held, weights)`` for a mixture of several (``held``: its components of positive
     weight)."""
     out = []
+    solved = {}             # (components, their weights) -> quantile: a mixture asked for twice
     for components, weights in mixtures:
         held = [c for c in components if weights[c] > 0.0]
         if not held:
             raise ValueError('mixture has no positive weight')
-        out.append(alone[held[0]] if len(held) == 1 else solve(held, weights))
+        if len(held) == 1:
+            out.append(alone[held[0]])
+            continue
+        # e.g. every particle's own type is one type: the own-type mixture is that type's
+        key = (*held, *[weights[c] for c in held])
+        quantile = solved.get(key)
+        if quantile is None:
+            quantile = solved[key] = solve(held, weights)
+        out.append(quantile)
     return out
 
 
@@ -328,36 +346,59 @@ def _censored_quantile_of_one(level: float, w, m, s, f, tolerance: float, max_it
     # per component the factors each evaluation multiplies by, as the expressions
     # wi * 0.5 * erfc(..) and wi * exp(..) / (sqrt(2 pi) si) compute them (the same floats)
     terms = [(wi * 0.5, wi, mi, si, _SQRT2PI * si, fi) for wi, mi, si, fi in zip(w, m, s, f)]
-    erfc, exp = math.erfc, math.exp
+    erfc, exp, isfinite = math.erfc, math.exp, math.isfinite
 
-    def cdf_and_density(x):
-        cdf = density = 0.0
-        for half_w, wi, mi, si, scale, fi in terms:
+    def cdf_at(x):
+        cdf = 0.0
+        for half_w, _, mi, si, _, fi in terms:
             if x >= fi:
-                z = (x - mi) / si
-                cdf += half_w * erfc(-z / _SQRT2)
-                density += wi * exp(-0.5 * z * z) / scale
-        return cdf, density
+                cdf += half_w * erfc(-((x - mi) / si) / _SQRT2)
+        return cdf
 
     low = -math.inf
     for floor in sorted(set(f)) + [math.inf]:
-        if floor < math.inf and cdf_and_density(floor)[0] < level:
+        if floor < math.inf and cdf_at(floor) < level:
             low = floor
             continue
         # the quantile lies in (low, floor]: the CDF is continuous below floor, with the components
         # whose floors are <= low; it reaches level before floor unless the jump at floor does it
         if low == -math.inf:
             return floor                    # the lowest floor already holds level (f >= 0: never -inf)
-        active = [(wi, mi, si) for wi, mi, si, fi in zip(w, m, s, f) if fi <= low]
-        high = floor if floor < math.inf else max(mi + 10.0 * si for _, mi, si in active)
-        x_high = cdf_and_density(math.nextafter(floor, -math.inf))[0] if floor < math.inf else 1.0
+        high = floor if floor < math.inf else max(mi + 10.0 * si for _, _, mi, si, _, fi in terms if fi <= low)
+        x_high = cdf_at(math.nextafter(floor, -math.inf)) if floor < math.inf else 1.0
         if x_high < level:
             return floor
+        # on [low, floor) the CDF sums the components with fi <= low, in their order, and no other:
+        # an evaluation there skips the floor tests (same sums); outside it (never, but for a
+        # bracket shrunk to a float's width) every component is tested as above
+        held = [(half_w, wi, mi, si, scale) for half_w, wi, mi, si, scale, fi in terms if fi <= low]
+        start = low
         x = 0.5 * (low + high)
         for _ in range(max_iterations):
-            cdf, density = cdf_and_density(x)
-            low, high, newton = _shrunk_bracket(x, cdf - level, density, low, high)
-            step = newton - x if math.isfinite(newton) and low < newton < high else 0.5 * (low + high) - x
+            cdf = density = 0.0
+            if start <= x < floor:
+                for half_w, wi, mi, si, scale in held:
+                    z = (x - mi) / si
+                    cdf += half_w * erfc(-z / _SQRT2)
+                    density += wi * exp(-0.5 * z * z) / scale
+            else:
+                for half_w, wi, mi, si, scale, fi in terms:
+                    if x >= fi:
+                        z = (x - mi) / si
+                        cdf += half_w * erfc(-z / _SQRT2)
+                        density += wi * exp(-0.5 * z * z) / scale
+            # the bracket shrunk and the safeguarded Newton step, as _shrunk_bracket and the
+            # truncated solver take them
+            excess = cdf - level
+            if excess < 0.0:
+                low = x
+            else:
+                high = x
+            if density > 0.0:
+                newton = x - excess / density
+                step = newton - x if isfinite(newton) and low < newton < high else 0.5 * (low + high) - x
+            else:
+                step = 0.5 * (low + high) - x
             x += step
             if abs(step) <= tolerance or high - low <= tolerance:
                 break
