@@ -45,10 +45,16 @@ def _every(mask: np.ndarray) -> bool:
 
 class FrictionFusion:
     """Per-particle friction state: m, P (N, T), last non-clutter association (N,), weights (N,),
-    and the road-type history (N, steps) that attributes a mu to the road of its excitation."""
+    and the road-type history (N, steps) that attributes a mu to the road of its excitation.
 
-    def __init__(self, params: FusionParameters | None = None):
+    ``type_quantiles`` False: estimates carry no ``type_mu_lower_quantile`` (a caller that never
+    reads it, e.g. ``offline`` writing no /friction/estimate); each type's quantile is then solved
+    only on the steps whose estimate falls back to the conservative type. Every other field is
+    the same either way."""
+
+    def __init__(self, params: FusionParameters | None = None, type_quantiles: bool = True):
         self.params = params or FusionParameters()
+        self.type_quantiles = bool(type_quantiles)
         self.type_names = list(self.params.type_names)
         self.n_types = len(self.type_names)
         self.prior_m = np.asarray(self.params.prior_mu, dtype=float)
@@ -453,23 +459,34 @@ class FrictionFusion:
         # no particle falls back to the conservative type, so the own-type mixture is known now
         # and its quantile is solved with the types', in one pass
         typed = _every(own_type >= 0) and _every(self.measured[rows, own_type])
+        posterior = self.road_type_posterior()
+        road_type = int(posterior.argmax())
+        # the types' quantiles: published, or needed for the conservative type (a particle without
+        # a measured type, or no type the most probable)
+        solve_types = self.type_quantiles or not typed or road_type == 0
+        type_quantile = None
         if typed:
             columns = own_type
             own_weights = components.mixture_weights(columns, self.weights)
-            *type_quantile, own_quantile = quantiles(
-                level, gaussians, believed_mixtures(believed, type_mixtures + [components.mixture(own_weights)]))
+            if solve_types:
+                *type_quantile, own_quantile = quantiles(
+                    level, gaussians,
+                    believed_mixtures(believed, type_mixtures + [components.mixture(own_weights)]))
+            else:
+                (own_quantile,) = quantiles(level, gaussians,
+                                            believed_mixtures(believed, [components.mixture(own_weights)]))
         else:
             type_quantile = quantiles(level, gaussians, believed_mixtures(believed, type_mixtures))
-        type_quantile = np.array(type_quantile)
-        # the lowest lower quantile among the types some particle has measured (configured types
-        # by their prior; a born type no valid mu has reached is what falls back, not a fallback:
-        # its broad prior censored at 0 has quantile 0); among equal ones (censored quantiles held
-        # on one floor, e.g. 0 under flat priors) the lowest mean
-        candidates = np.flatnonzero(self.measured.any(axis=0))
-        order = np.lexsort((type_mu[candidates], type_quantile[candidates]))
-        conservative = int(candidates[order[0]])
-        posterior = self.road_type_posterior()
-        road_type = int(posterior.argmax())
+        conservative = -1
+        if type_quantile is not None:
+            type_quantile = np.array(type_quantile)
+            # the lowest lower quantile among the types some particle has measured (configured types
+            # by their prior; a born type no valid mu has reached is what falls back, not a fallback:
+            # its broad prior censored at 0 has quantile 0); among equal ones (censored quantiles held
+            # on one floor, e.g. 0 under flat priors) the lowest mean
+            candidates = np.flatnonzero(self.measured.any(axis=0))
+            order = np.lexsort((type_mu[candidates], type_quantile[candidates]))
+            conservative = int(candidates[order[0]])
         unknown_road = False
         if road_type == 0:
             # an unknown road (not merely none yet) holds most of the "no type" weight
@@ -495,7 +512,7 @@ class FrictionFusion:
         best_mu = mean_t[components.of(best, columns[best])]
         # the road under the car has evidence in conflict: most of the weight's own-type cell does
         conflict = bool(road_type > 0 and float(self.weights @ self.conflict[rows, columns]) > 0.5)
-        return {
+        estimate = {
             'stamp_ns': int(stamp_ns),
             'road_type': road_type,
             'mu': float(mu),
@@ -513,6 +530,9 @@ class FrictionFusion:
             'evidence_conflict': conflict,
             'unknown_road': unknown_road,
         }
+        if not self.type_quantiles:
+            del estimate['type_mu_lower_quantile']
+        return estimate
 
 
 def check_particle_set(fields: Mapping, configured_names):
@@ -600,9 +620,9 @@ class FusionPipeline:
     for the tyre stream; ``flush()`` applies all of them (end of input).
     """
 
-    def __init__(self, params: FusionParameters | None = None):
+    def __init__(self, params: FusionParameters | None = None, type_quantiles: bool = True):
         self.params = params or FusionParameters()
-        self.fusion = FrictionFusion(self.params)
+        self.fusion = FrictionFusion(self.params, type_quantiles)
         self.aligner = StampAligner(self.fusion.delay_ns,
                                     self.params.max_buffered_tyre)
         self.tyre_count = 0

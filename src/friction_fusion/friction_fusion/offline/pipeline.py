@@ -74,9 +74,11 @@ def fusion_parameters(section: dict) -> FusionParameters:
     return FusionParameters.from_dict(values)
 
 
-def build_cores(params_path, seed: int | None, particles: int | None):
+def build_cores(params_path, seed: int | None, particles: int | None, type_quantiles: bool = True):
     """(estimator, classifier, fusion pipeline, ignored keys, classifier seed) from the defaults,
-    the --params file and the command line."""
+    the --params file and the command line; ``type_quantiles`` False: the pipeline's estimates
+    carry no per-type lower quantiles (:class:`~.fusion.FrictionFusion`), for a run that writes
+    no /friction/estimate."""
     from road_classifier.params import ALL_KEYS, read_parameter_file
     from road_classifier.rbmcda import RBMCDAFilter
     from vehicle_dynamics_estimator.estimator import VehicleDynamicsEstimator
@@ -124,7 +126,8 @@ def build_cores(params_path, seed: int | None, particles: int | None):
         raise UserError(f'fusion road types ({", ".join(fusion_params.type_names)}) differ from the '
                         f'classifier\'s ({", ".join(classifier.type_names)}): set fusion_node type_names '
                         f'(`road_classifier train` writes a matching fusion_node section)')
-    return estimator, classifier, FusionPipeline(fusion_params), ignored, classifier_values.get('seed', 0)
+    return (estimator, classifier, FusionPipeline(fusion_params, type_quantiles), ignored,
+            classifier_values.get('seed', 0))
 
 
 def load_inputs(path):
@@ -163,7 +166,8 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
     from road_classifier.messages import (classification_fields, particle_set_fields,
                                           retrospective_fields, smoothed_fields)
     outputs = outputs or OutputSpec(bag_topics=frozenset(BAG_TOPICS))
-    estimator, classifier, pipeline, ignored, seed = build_cores(params_path, seed, particles)
+    estimator, classifier, pipeline, ignored, seed = build_cores(
+        params_path, seed, particles, type_quantiles=outputs.writes('/friction/estimate'))
     type_names = list(pipeline.params.type_names)
     tables_root, part = tables_at or (Path(out_bag) / 'tables', partition(Path(in_bag).resolve().name))
     if outputs.tables and not outputs.bag and tables_at is None:
