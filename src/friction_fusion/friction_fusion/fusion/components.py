@@ -19,7 +19,8 @@ then two components of equal value, which changes no figure), never the other wa
 component is a (column, label) pair; its weight in a mixture is found by counting (``bincount``),
 with no sort. Which cell belongs to which component depends on the labels alone, so it is worked
 out once and kept until the labels change (a resampling, an update, a born type); most road steps
-change only the weights.
+change only the weights. So is what the fusion works out from the components' filters but their
+variances (which the random walk moves every step): :attr:`ComponentLabels.memo`.
 """
 from __future__ import annotations
 
@@ -89,16 +90,23 @@ class ComponentLabels:
         self.labels = np.zeros((n_particles, n_types), dtype=np.int64)
         self._limit = 2 * n_particles + 64
         self._partition: _Partition | None = None
+        # emptied whenever the labels change: values worked out from the components' m, floor,
+        # belief and alternatives, which only an update changes, and an update relabels its cells
+        self.memo: dict = {}
+
+    def _forget(self) -> None:
+        self._partition = None
+        self.memo = {}
 
     def resample(self, ancestors: np.ndarray) -> None:
         self.labels = self.labels[ancestors]
-        self._partition = None
+        self._forget()
 
     def add_columns(self, keep: int, born: int) -> None:
         """Keep the first ``keep`` columns and append ``born`` of one label each (a born type's prior)."""
         self.labels = np.hstack([self.labels[:, :keep],
                                  np.zeros((self.labels.shape[0], born), dtype=np.int64)])
-        self._partition = None
+        self._forget()
 
     def relabel(self, changed: np.ndarray, *arrays: np.ndarray) -> None:
         """New labels for the cells of the (N, T) bool mask ``changed`` (their filters were
@@ -114,7 +122,7 @@ class ComponentLabels:
             self._compact()
             first = int(self.labels.max()) + 1
         self.labels[rows, cols] = first + index
-        self._partition = None
+        self._forget()
 
     def _compact(self) -> None:
         """Renumber each column's labels 0.. (the same partition into copies)."""

@@ -18,8 +18,8 @@ from .alignment import StampAligner
 from .components import ComponentLabels
 from .evidence import robust_mu_update, soft_bound_update
 from .history import RoadTypeHistory
-from .mixture import (believed_gaussians, believed_mixtures, censored_component_quantiles, component_moments,
-                      component_quantiles, mixture_moments)
+from .mixture import (belief_layout, believed_from_layout, believed_mixtures, censored_component_quantiles,
+                      component_moments, component_quantiles, mixture_moments)
 from .params import FusionParameters
 
 NS_PER_S = 1_000_000_000
@@ -450,7 +450,11 @@ class FrictionFusion:
         rows = self._particles
         # each distinct filter once (components.py), its truncated moments for every mixture
         components = self.labels.components(self.weights)
-        believed = believed_gaussians(*(components.at(a) for a in self._filters()))
+        layout = self.labels.memo.get('belief_layout')
+        if layout is None:        # the components' filters but P are as the labels last changed them
+            layout = self.labels.memo['belief_layout'] = belief_layout(
+                *(components.at(a) for a in (self.m, self.floor, self.belief, self.alt_m, self.alt_P, self.alt_w)))
+        believed = believed_from_layout(layout, components.at(self.P))
         gaussians, mean_t, variance_t = believed.gaussians, believed.mean, believed.variance
         type_mu, type_variance = component_moments(components.weights, mean_t, variance_t, components.bounds)
         type_mixtures = components.type_mixtures()

@@ -135,38 +135,71 @@ class BelievedComponents(NamedTuple):
     shares: np.ndarray
 
 
-def believed_gaussians(means, variances, floors, beliefs, alt_means=None, alt_variances=None,
-                       alt_weights=None) -> BelievedComponents:
-    """The components of :class:`BelievedComponents` from their (C,) parameters."""
+class BeliefLayout(NamedTuple):
+    """What :class:`BelievedComponents` takes from everything but the components' variances P
+    (which the random walk moves every step, while the rest changes only with an update): the
+    C components' parts laid out, ``part_means`` and ``part_floors`` of every part (the C first
+    parts, then the unfloored doubles, then the alternatives), ``doubled`` the components with a
+    double, ``alt_variances`` the alternatives' variances; ``share``, ``sources``, ``shares`` as
+    in :class:`BelievedComponents`; ``plain``: no component has a further part."""
+    plain: bool
+    part_means: np.ndarray
+    part_floors: np.ndarray
+    doubled: np.ndarray
+    alt_variances: np.ndarray
+    share: np.ndarray
+    sources: np.ndarray
+    shares: np.ndarray
+
+
+def belief_layout(means, floors, beliefs, alt_means=None, alt_variances=None, alt_weights=None) -> BeliefLayout:
+    """The :class:`BeliefLayout` of components with these (C,) parameters."""
     doubled_cells = (floors > 0.0) & (beliefs < 1.0)
     doubled = np.flatnonzero(doubled_cells)
     alternative = np.zeros(0, dtype=np.int64) if alt_weights is None else np.flatnonzero(alt_weights > 0.0)
     n = means.size
     if doubled.size == 0 and alternative.size == 0:
-        first = truncated_gaussians(means, variances, floors)
-        return BelievedComponents(first, first.mean, first.variance, np.ones(n),
-                                  np.zeros(0, dtype=np.int64), np.zeros(0))
+        return BeliefLayout(True, means, floors, doubled, np.zeros(0), np.ones(n),
+                            np.zeros(0, dtype=np.int64), np.zeros(0))
     kept = np.ones(n) if alt_weights is None else 1.0 - alt_weights
     share = kept * np.where(doubled_cells, beliefs, 1.0)
     sources = np.concatenate([doubled, alternative])
-    # every part in one elementwise pass (the same floats as part by part): the C first parts,
-    # then the unfloored doubles, then the alternatives, both on [0, inf)
     if alternative.size:
         part_means = np.concatenate([means, means[doubled], alt_means[alternative]])
-        part_variances = np.concatenate([variances, variances[doubled], alt_variances[alternative]])
         shares = np.concatenate([kept[doubled] * (1.0 - beliefs[doubled]), alt_weights[alternative]])
+        alt_part_variances = alt_variances[alternative]
     else:
         part_means = np.concatenate([means, means[doubled]])
-        part_variances = np.concatenate([variances, variances[doubled]])
         shares = kept[doubled] * (1.0 - beliefs[doubled])
+        alt_part_variances = np.zeros(0)
     part_floors = np.concatenate([floors, np.zeros(sources.size)])
-    parts = truncated_gaussians(part_means, part_variances, part_floors)
+    return BeliefLayout(False, part_means, part_floors, doubled, alt_part_variances, share, sources, shares)
+
+
+def believed_from_layout(layout: BeliefLayout, variances) -> BelievedComponents:
+    """The components of :class:`BelievedComponents` from their layout and (C,) variances."""
+    if layout.plain:
+        first = truncated_gaussians(layout.part_means, variances, layout.part_floors)
+        return BelievedComponents(first, first.mean, first.variance, layout.share, layout.sources, layout.shares)
+    n = variances.size
+    share, sources, shares = layout.share, layout.sources, layout.shares
+    # every part in one elementwise pass (the same floats as part by part), the doubles and the
+    # alternatives on [0, inf)
+    part_variances = np.concatenate([variances, variances[layout.doubled], layout.alt_variances])
+    parts = truncated_gaussians(layout.part_means, part_variances, layout.part_floors)
     first_mean, first_variance = parts.mean[:n], parts.variance[:n]
     further_mean = parts.mean[n:]
     mean = share * first_mean + np.bincount(sources, weights=shares * further_mean, minlength=n)
     second = (share * (first_variance + first_mean ** 2)
               + np.bincount(sources, weights=shares * (parts.variance[n:] + further_mean ** 2), minlength=n))
     return BelievedComponents(parts, mean, np.maximum(second - mean ** 2, 0.0), share, sources, shares)
+
+
+def believed_gaussians(means, variances, floors, beliefs, alt_means=None, alt_variances=None,
+                       alt_weights=None) -> BelievedComponents:
+    """The components of :class:`BelievedComponents` from their (C,) parameters."""
+    return believed_from_layout(belief_layout(means, floors, beliefs, alt_means, alt_variances, alt_weights),
+                                variances)
 
 
 def believed_mixtures(believed: BelievedComponents, mixtures) -> list:
