@@ -333,8 +333,10 @@ def component_quantiles(level: float, gaussians: TruncatedGaussians, mixtures,
     if not 0.0 < level < 1.0:
         raise ValueError(f'quantile level must be in (0, 1), got {level}')
     means, _, floors, stds, log_mass, mean_t, var_t = gaussians
-    # each component's own quantile, the answer for a mixture of one
-    alone = np.maximum(means + stds * -ndtri_exp(math.log1p(-level) + log_mass), floors).tolist()
+
+    def alone():
+        """each component's own quantile, the answer for a mixture of one"""
+        return np.maximum(means + stds * -ndtri_exp(math.log1p(-level) + log_mass), floors).tolist()
     lists = []                             # the components' values as lists, once a mixture needs them
 
     def solve(held, weights):
@@ -348,18 +350,21 @@ def component_quantiles(level: float, gaussians: TruncatedGaussians, mixtures,
     return _each_mixture(mixtures, alone, solve)
 
 
-def _each_mixture(mixtures, alone: list, solve) -> list[float]:
-    """Per (components, weights) of ``mixtures``: the one component's own quantile ``alone[c]``,
-    or ``solve(held, weights)`` for a mixture of several (``held``: its components of positive
-    weight)."""
+def _each_mixture(mixtures, alone, solve) -> list[float]:
+    """Per (components, weights) of ``mixtures``: the one component's own quantile ``alone()[c]``
+    (``alone()``: every component's, worked out on the first mixture of one), or ``solve(held,
+    weights)`` for a mixture of several (``held``: its components of positive weight)."""
     out = []
     solved = {}             # (components, their weights) -> quantile: a mixture asked for twice
+    own = None
     for components, weights in mixtures:
         held = [c for c in components if weights[c] > 0.0]
         if not held:
             raise ValueError('mixture has no positive weight')
         if len(held) == 1:
-            out.append(alone[held[0]])
+            if own is None:
+                own = alone()
+            out.append(own[held[0]])
             continue
         # e.g. every particle's own type is one type: the own-type mixture is that type's
         key = (*held, *[weights[c] for c in held])
@@ -439,6 +444,17 @@ def _censored_quantile_of_one(level: float, w, m, s, f, tolerance: float, max_it
     raise AssertionError('unreachable: the CDF reaches every level below 1')
 
 
+_NDTRI: dict = {}
+
+
+def _ndtri_of(level: float) -> float:
+    """float(ndtri(level)), worked out once per level (a step asks for one level every time)."""
+    z = _NDTRI.get(level)
+    if z is None:
+        z = _NDTRI[level] = float(ndtri(level))
+    return z
+
+
 def censored_component_quantiles(level: float, gaussians: TruncatedGaussians, mixtures,
                                  tolerance: float = 1e-10, max_iterations: int = 100) -> list[float]:
     """As :func:`component_quantiles`, but of each component *censored* at its floor instead of
@@ -453,7 +469,9 @@ def censored_component_quantiles(level: float, gaussians: TruncatedGaussians, mi
     if not 0.0 < level < 1.0:
         raise ValueError(f'quantile level must be in (0, 1), got {level}')
     means, floors, stds = gaussians.means, gaussians.floors, gaussians.stds
-    alone = np.maximum(means + stds * float(ndtri(level)), floors).tolist()
+
+    def alone():
+        return np.maximum(means + stds * _ndtri_of(level), floors).tolist()
     lists = []
 
     def solve(held, weights):
