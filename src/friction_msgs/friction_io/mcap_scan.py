@@ -226,15 +226,47 @@ def messages(scans: Sequence[McapScan], channel_ids: Sequence[set],
     the merge reaches their start time; a chunk that fails its CRC (or does not decode) is passed
     to ``on_bad_chunk`` once and skipped.
     """
-    sources = []
-    for index, (file_scan, wanted) in enumerate(zip(scans, channel_ids)):
-        loose = sorted((m for m in file_scan.loose if m[3] in wanted), key=lambda m: m[0])
-        sources.append(((t, index, off, i, cid, d) for t, off, i, cid, d in loose))
-        for chunk in file_scan.chunks:
-            sources.append(_chunk_source(file_scan, index, chunk, wanted, on_bad_chunk))
-    for log_time, index, _, seq, channel_id, data in heapq.merge(*sources):
+    sequential = _sequential_chunks(scans, channel_ids)
+    if sequential is not None:
+        merged = _one_after_another(scans[0], channel_ids[0], sequential, on_bad_chunk)
+    else:
+        sources = []
+        for index, (file_scan, wanted) in enumerate(zip(scans, channel_ids)):
+            loose = sorted((m for m in file_scan.loose if m[3] in wanted), key=lambda m: m[0])
+            sources.append(((t, index, off, i, cid, d) for t, off, i, cid, d in loose))
+            for chunk in file_scan.chunks:
+                sources.append(_chunk_source(file_scan, index, chunk, wanted, on_bad_chunk))
+        merged = heapq.merge(*sources)
+    for log_time, index, _, seq, channel_id, data in merged:
         if seq >= 0:   # seq -1: a chunk's start-time marker
             yield index, channel_id, log_time, data
+
+
+def _sequential_chunks(scans: Sequence[McapScan], channel_ids: Sequence[set]) -> list | None:
+    """The chunks of a lone file without wanted messages outside chunks, in time order, when each
+    chunk's time range ends before the next one's begins (as a recorder writes them); else None."""
+    if len(scans) != 1 or any(m[3] in channel_ids[0] for m in scans[0].loose):
+        return None
+    chunks = sorted(scans[0].chunks, key=lambda c: (c.start_ns, c.offset))
+    if any(a.end_ns >= b.start_ns for a, b in zip(chunks, chunks[1:])):
+        return None
+    return chunks
+
+
+def _one_after_another(file_scan, wanted, chunks, on_bad_chunk):
+    """The merge of :func:`messages` over ``chunks`` (:func:`_sequential_chunks`) without its heap:
+    while every chunk's messages lie within its time range, the merge yields one chunk's after
+    the other's, each decoded once the one before is done; from a chunk that strays outside its
+    range on, the merge of it and the chunks after it (what the merge holds at that point)."""
+    for k, chunk in enumerate(chunks):
+        source = _chunk_source(file_scan, 0, chunk, wanted, on_bad_chunk)
+        next(source)                                  # its start-time marker
+        found = list(source)
+        if found and not chunk.start_ns <= found[0][0] <= found[-1][0] <= chunk.end_ns:
+            rest = [_chunk_source(file_scan, 0, c, wanted, on_bad_chunk) for c in chunks[k + 1:]]
+            yield from heapq.merge(iter(found), *rest)
+            return
+        yield from found
 
 
 def _chunk_source(file_scan, index, chunk, wanted, on_bad_chunk):
