@@ -273,3 +273,29 @@ def _rosbags_messages(bag):
     from friction_io.bag import typestore
     with AnyReader([bag], default_typestore=typestore()) as reader:
         return [(c.topic, t, bytes(raw)) for c, t, raw in reader.messages()]
+
+
+def test_chunks_read_one_after_another_come_in_the_merge_order(monkeypatch):
+    """A lone file whose chunks follow one another in time is read chunk after chunk; the order is
+    the heap merge's, message for message, also when a chunk's messages stray outside the time
+    range its header gives (from there on the merge takes over)."""
+    from friction_io import mcap_scan
+    path = next(CALIBRATION.glob('*.mcap'))
+
+    def read(stray_chunk=None, merge=False):
+        layout = mcap_scan.scan(path)
+        if stray_chunk is not None:          # a header that claims less than its chunk holds
+            chunk = layout.chunks[stray_chunk]
+            chunk.end_ns = chunk.start_ns
+        with monkeypatch.context() as patch:
+            if merge:
+                patch.setattr(mcap_scan, '_sequential_chunks', lambda *_: None)
+            else:
+                assert mcap_scan._sequential_chunks([layout], [set(layout.channels)]) is not None
+            return [(cid, t, bytes(data)) for _, cid, t, data in
+                    mcap_scan.messages([layout], [set(layout.channels)], lambda *_: None)]
+
+    merged = read(merge=True)
+    assert len(merged) == 11200 and read() == merged
+    assert [t for _, t, _ in merged] == sorted(t for _, t, _ in merged)
+    assert read(stray_chunk=0) == read(stray_chunk=0, merge=True)

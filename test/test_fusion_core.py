@@ -900,3 +900,38 @@ def test_estimate_from_a_kept_component_partition_equals_the_dense_mixtures(form
     assert checked == len(steps) and fusion.n_types == 5
     assert 0.5 * checked < kept < checked          # most steps kept the partition, not all
     assert counters['mu_fused'] > 5 and counters['lower_bounds_fused'] > 2
+
+
+@pytest.mark.parametrize('form', ['censored', 'truncated'])
+def test_estimates_without_type_quantiles_equal_the_full_ones_field_by_field(form):
+    """``type_quantiles=False`` (offline writing no /friction/estimate): no estimate carries
+    type_mu_lower_quantile and every other field equals the full estimate's bit for bit, on a
+    seeded drive that takes every branch: particles without a type at the start, 1.5 s of clutter
+    (an unknown road: road type 0, the conservative type's figures), a type born midway that no
+    valid mu reaches, resampling, valid mu with spans and lower bounds."""
+    rng = np.random.default_rng(41)
+    n = 30
+    steps, tyres = random_drive(rng, 200, n, resample=True, spans=True)
+    tyres = tyres[1:]                             # (stamp 0 cannot close a span)
+    names = FusionParameters().type_names
+    for k, s in enumerate(steps):
+        if 60 <= k < 90:
+            s['associations'] = np.zeros(n, dtype=np.int64)
+        if k >= 120:
+            s['type_names'] = list(names) + ['new_1']
+            s['associations'] = rng.integers(0, 6, n)
+    for t in tyres:
+        if not t['mu_valid'] and rng.random() < 0.03:
+            t.update(mu_lower_bound_valid=True, mu_lower_bound=rng.uniform(0.05, 1.0))
+    params = FusionParameters(lower_quantile=form, attribution_horizon=5.0)
+    full = run_in_stamp_order(FusionPipeline(params), steps, tyres)
+    lean = run_in_stamp_order(FusionPipeline(params, type_quantiles=False), steps, tyres)
+    assert len(full) == len(lean) == len(steps)
+    road_types = [e['road_type'] for e in full]
+    assert road_types.count(0) >= 5 and sum(t > 0 for t in road_types) >= 100
+    assert len(full[-1]['type_mu']) == 5
+    for a, b in zip(full, lean):
+        assert set(a) - set(b) == {'type_mu_lower_quantile'} and set(b) <= set(a)
+        for key, value in b.items():
+            x, y = np.asarray(a[key]), np.asarray(value)
+            assert x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes(), key

@@ -244,11 +244,13 @@ def messages(scans: Sequence[McapScan], channel_ids: Sequence[set],
 
 def _sequential_chunks(scans: Sequence[McapScan], channel_ids: Sequence[set]) -> list | None:
     """The chunks of a lone file without wanted messages outside chunks, in time order, when each
-    chunk's time range ends before the next one's begins (as a recorder writes them); else None."""
+    chunk's time range ends before the next one's begins, or where the next one begins if it
+    follows in the file (as a recorder writes them: the merge takes equal log times in file
+    order); else None."""
     if len(scans) != 1 or any(m[3] in channel_ids[0] for m in scans[0].loose):
         return None
     chunks = sorted(scans[0].chunks, key=lambda c: (c.start_ns, c.offset))
-    if any(a.end_ns >= b.start_ns for a, b in zip(chunks, chunks[1:])):
+    if any((a.end_ns, a.offset) >= (b.start_ns, b.offset) for a, b in zip(chunks, chunks[1:])):
         return None
     return chunks
 

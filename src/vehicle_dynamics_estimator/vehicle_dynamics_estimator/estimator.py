@@ -504,6 +504,8 @@ class VehicleDynamicsEstimator:
         else:
             self.bound_f = NAN
         # F_norm scales with 1 / M: until the effective mass has converged its uncertainty is a scale error too
+        if not self.bound.due(t):        # most samples: the mass error below is not needed
+            return None
         episode = self.bound.poll(t, 2.0 * math.sqrt(self.effective_mass.relative_variance))
         self.counters['bounds_not_sustained'] = self.bound.not_sustained
         return episode

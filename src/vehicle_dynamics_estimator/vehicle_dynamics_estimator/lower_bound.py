@@ -105,12 +105,17 @@ class ExcitationBound:
         if utilisation >= self.episode_end_ratio * self.top:
             self.last_excited_t = t
 
+    def due(self, t: float) -> bool:
+        """An episode has ended by ``t``: :meth:`poll` has something to say (a bound, or that the
+        episode was not sustained)."""
+        return self.active and t - self.last_excited_t > self.episode_gap
+
     def poll(self, t: float, mass_scale_error: float = 0.0) -> EpisodeBound | None:
         """The bound of the episode that ended by ``t`` (once), else None; ``mass_scale_error``:
         the relative error of F_norm the effective mass's uncertainty allows (2 of its relative
         standard deviations: the prior's until it has converged), taken where it exceeds
         ``force_scale_error_relative``."""
-        if not self.active or t - self.last_excited_t <= self.episode_gap:
+        if not self.due(t):
             return None
         if self.peak <= 0.0:
             self.not_sustained += 1

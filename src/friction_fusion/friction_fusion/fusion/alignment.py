@@ -90,6 +90,8 @@ class StampAligner:
 
         ``force`` applies the oldest pending step even if the tyre stream has not reached it.
         """
+        if not (self._steps or self._carried or len(self._tyres) > self.max_buffered):
+            return []          # most tyre messages: nothing waits
         events, self._carried = self._carried, []
         while self._steps:
             effective_ns, payload = self._steps[0]

@@ -658,7 +658,8 @@ class FusionPipeline:
                 self.lower_bound_count += 1
                 payload = ('bound', (stamp_ns, *bound))
         self.aligner.add_tyre(stamp_ns, payload)
-        return self._run(self.aligner.pop_ready())
+        events = self.aligner.pop_ready()
+        return self._run(events) if events else []
 
     def add_particles(self, fields: Mapping) -> list[dict]:
         """One ParticleSet; ValueError (and no state change) for a malformed one."""

@@ -138,7 +138,7 @@ def load_inputs(path):
         if message.stamp_ns is None:
             continue
         events.append((message.stamp_ns, order, message.topic, message.msg, message))
-    events.sort(key=lambda e: (e[0], e[1]))
+    events.sort()      # by (stamp, bag order): the order is unique, nothing further is compared
     return events
 
 
