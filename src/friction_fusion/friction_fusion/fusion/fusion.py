@@ -385,7 +385,8 @@ class FrictionFusion:
             # a road found unknown now was unknown since its clutter run began: no mu excited
             # there may go to the type held before it
             newly = (unknown & ~self.unknown).nonzero()[0]
-            self.history.mark_unknown(newly, self.clutter_since[newly] + self.delay_ns)
+            if newly.size:
+                self.history.mark_unknown(newly, self.clutter_since[newly] + self.delay_ns)
         self.unknown = unknown
         self.known = np.where(unknown, 0, self.road_type)
         if self.history is not None:
@@ -457,7 +458,6 @@ class FrictionFusion:
         believed = believed_from_layout(layout, components.at(self.P))
         gaussians, mean_t, variance_t = believed.gaussians, believed.mean, believed.variance
         type_mu, type_variance = component_moments(components.weights, mean_t, variance_t, components.bounds)
-        type_mixtures = components.type_mixtures()
         own_type = self.known - 1
         # every particle has a type and a measured one (a born type no mu has reached is not):
         # no particle falls back to the conservative type, so the own-type mixture is known now
@@ -475,12 +475,12 @@ class FrictionFusion:
             if solve_types:
                 *type_quantile, own_quantile = quantiles(
                     level, gaussians,
-                    believed_mixtures(believed, type_mixtures + [components.mixture(own_weights)]))
+                    believed_mixtures(believed, components.type_mixtures() + [components.mixture(own_weights)]))
             else:
                 (own_quantile,) = quantiles(level, gaussians,
                                             believed_mixtures(believed, [components.mixture(own_weights)]))
         else:
-            type_quantile = quantiles(level, gaussians, believed_mixtures(believed, type_mixtures))
+            type_quantile = quantiles(level, gaussians, believed_mixtures(believed, components.type_mixtures()))
         conservative = -1
         if type_quantile is not None:
             type_quantile = np.array(type_quantile)
