@@ -54,6 +54,31 @@ def _msg_dir() -> Path:
 
 
 _TYPESTORE = None
+_OUR_FIELDDEFS = None
+
+
+def our_fielddefs() -> dict:
+    """The field definitions of the friction_msgs types (what ``typestore().fielddefs`` holds for
+    them), parsed once without building the ROS 2 Jazzy typestore: reading a bag of ours needs
+    only these to check its definitions, and that store takes longer to build than the rest of
+    the start-up of a tool that reads."""
+    global _OUR_FIELDDEFS
+    if _OUR_FIELDDEFS is None:
+        if _TYPESTORE is not None:
+            _OUR_FIELDDEFS = {name: _TYPESTORE.fielddefs[name] for name in _our_type_names()}
+        else:
+            from rosbags.typesys import get_types_from_msg
+            types = {}
+            directory = _msg_dir()
+            for name in MSG_NAMES:
+                types.update(get_types_from_msg((directory / f'{name}.msg').read_text(),
+                                                f'{MSG_PACKAGE}/msg/{name}'))
+            _OUR_FIELDDEFS = types
+    return _OUR_FIELDDEFS
+
+
+def _our_type_names() -> list:
+    return [f'{MSG_PACKAGE}/msg/{name}' for name in MSG_NAMES]
 
 
 def typestore():
@@ -231,15 +256,15 @@ def _check_definitions(path, store, conns) -> None:
     A type the bag defines without one (recorded before message definitions were stored, a
     package not installed here) cannot be decoded: one line too. Other packages' types (another
     ROS distribution's rcl_interfaces) decode with the bag's own definitions, whatever they hold."""
-    ours = typestore()
+    ours = our_fielddefs()
     for conn in conns:
         if conn.msgtype not in store.fielddefs:
             raise UserError(f'bag {path}: topic {conn.topic} has type {conn.msgtype}, which neither the '
                             'bag nor this installation defines; it cannot be decoded')
-        if conn.msgtype not in ours.fielddefs or not conn.msgtype.startswith(f'{MSG_PACKAGE}/'):
+        if conn.msgtype not in ours or not conn.msgtype.startswith(f'{MSG_PACKAGE}/'):
             continue
         theirs = {name for name, _ in store.fielddefs[conn.msgtype][1]}
-        lacking = [name for name, _ in ours.fielddefs[conn.msgtype][1] if name not in theirs]
+        lacking = [name for name, _ in ours[conn.msgtype][1] if name not in theirs]
         if lacking:
             raise UserError(f'bag {path}: its definition of {conn.msgtype} (topic {conn.topic}) lacks '
                             f'field(s) {", ".join(lacking)} of this friction_msgs; it was recorded '
@@ -441,12 +466,16 @@ def _build_bag_typestore(path, schemas):
         types.update(found)
     if not types:
         return typestore(), failed
-    ours = typestore().fielddefs
+    ours = None              # ROS 2 Jazzy's and ours, built only for a type the bag leaves undefined
     pending = [ref for fields in types.values() for _, ftype in fields[1] for ref in _type_refs(ftype)]
     pending += [name for name, _, _ in schemas if name not in failed]
     while pending:
         name = pending.pop()
-        if name not in types and name in ours:
+        if name in types:
+            continue
+        if ours is None:
+            ours = typestore().fielddefs
+        if name in ours:
             types[name] = ours[name]
             pending += [ref for _, ftype in ours[name][1] for ref in _type_refs(ftype)]
     store = get_typestore(Stores.EMPTY)
@@ -463,7 +492,7 @@ def _field_decoder(store, conns):
     object is built), through ``store`` and message_to_fields for the others."""
     from .cdr import decoder
     from .convert import message_class, message_to_fields
-    ours = typestore().fielddefs
+    ours = our_fielddefs()
     direct = {}
     for conn in conns:
         name = conn.msgtype
