@@ -18,8 +18,8 @@ from .alignment import StampAligner
 from .components import ComponentLabels
 from .evidence import robust_mu_update, soft_bound_update
 from .history import RoadTypeHistory
-from .mixture import (believed_gaussians, believed_mixtures, censored_component_quantiles, component_moments,
-                      component_quantiles, mixture_moments)
+from .mixture import (belief_layout, believed_from_layout, believed_mixtures, censored_component_quantiles,
+                      component_moments, component_quantiles, mixture_moments)
 from .params import FusionParameters
 from .type_evidence import (LOWER_BOUND, VALID_MU, bound_log_likelihood, informative,
                             unattributed_mu_log_likelihood)
@@ -47,10 +47,16 @@ def _every(mask: np.ndarray) -> bool:
 
 class FrictionFusion:
     """Per-particle friction state: m, P (N, T), last non-clutter association (N,), weights (N,),
-    and the road-type history (N, steps) that attributes a mu to the road of its excitation."""
+    and the road-type history (N, steps) that attributes a mu to the road of its excitation.
 
-    def __init__(self, params: FusionParameters | None = None):
+    ``type_quantiles`` False: estimates carry no ``type_mu_lower_quantile`` (a caller that never
+    reads it, e.g. ``offline`` writing no /friction/estimate); each type's quantile is then solved
+    only on the steps whose estimate falls back to the conservative type. Every other field is
+    the same either way."""
+
+    def __init__(self, params: FusionParameters | None = None, type_quantiles: bool = True):
         self.params = params or FusionParameters()
+        self.type_quantiles = bool(type_quantiles)
         self.type_names = list(self.params.type_names)
         self.n_types = len(self.type_names)
         self.prior_m = np.asarray(self.params.prior_mu, dtype=float)
@@ -390,7 +396,8 @@ class FrictionFusion:
             # a road found unknown now was unknown since its clutter run began: no mu excited
             # there may go to the type held before it
             newly = (unknown & ~self.unknown).nonzero()[0]
-            self.history.mark_unknown(newly, self.clutter_since[newly] + self.delay_ns)
+            if newly.size:
+                self.history.mark_unknown(newly, self.clutter_since[newly] + self.delay_ns)
         self.unknown = unknown
         self.known = np.where(unknown, 0, self.road_type)
         if self.history is not None:
@@ -455,32 +462,46 @@ class FrictionFusion:
         rows = self._particles
         # each distinct filter once (components.py), its truncated moments for every mixture
         components = self.labels.components(self.weights)
-        believed = believed_gaussians(*(components.at(a) for a in self._filters()))
+        layout = self.labels.memo.get('belief_layout')
+        if layout is None:        # the components' filters but P are as the labels last changed them
+            layout = self.labels.memo['belief_layout'] = belief_layout(
+                *(components.at(a) for a in (self.m, self.floor, self.belief, self.alt_m, self.alt_P, self.alt_w)))
+        believed = believed_from_layout(layout, components.at(self.P))
         gaussians, mean_t, variance_t = believed.gaussians, believed.mean, believed.variance
         type_mu, type_variance = component_moments(components.weights, mean_t, variance_t, components.bounds)
-        type_mixtures = components.type_mixtures()
         own_type = self.known - 1
         # every particle has a type and a measured one (a born type no mu has reached is not):
         # no particle falls back to the conservative type, so the own-type mixture is known now
         # and its quantile is solved with the types', in one pass
         typed = _every(own_type >= 0) and _every(self.measured[rows, own_type])
+        posterior = self.road_type_posterior()
+        road_type = int(posterior.argmax())
+        # the types' quantiles: published, or needed for the conservative type (a particle without
+        # a measured type, or no type the most probable)
+        solve_types = self.type_quantiles or not typed or road_type == 0
+        type_quantile = None
         if typed:
             columns = own_type
             own_weights = components.mixture_weights(columns, self.weights)
-            *type_quantile, own_quantile = quantiles(
-                level, gaussians, believed_mixtures(believed, type_mixtures + [components.mixture(own_weights)]))
+            if solve_types:
+                *type_quantile, own_quantile = quantiles(
+                    level, gaussians,
+                    believed_mixtures(believed, components.type_mixtures() + [components.mixture(own_weights)]))
+            else:
+                (own_quantile,) = quantiles(level, gaussians,
+                                            believed_mixtures(believed, [components.mixture(own_weights)]))
         else:
-            type_quantile = quantiles(level, gaussians, believed_mixtures(believed, type_mixtures))
-        type_quantile = np.array(type_quantile)
-        # the lowest lower quantile among the types some particle has measured (configured types
-        # by their prior; a born type no valid mu has reached is what falls back, not a fallback:
-        # its broad prior censored at 0 has quantile 0); among equal ones (censored quantiles held
-        # on one floor, e.g. 0 under flat priors) the lowest mean
-        candidates = np.flatnonzero(self.measured.any(axis=0))
-        order = np.lexsort((type_mu[candidates], type_quantile[candidates]))
-        conservative = int(candidates[order[0]])
-        posterior = self.road_type_posterior()
-        road_type = int(posterior.argmax())
+            type_quantile = quantiles(level, gaussians, believed_mixtures(believed, components.type_mixtures()))
+        conservative = -1
+        if type_quantile is not None:
+            type_quantile = np.array(type_quantile)
+            # the lowest lower quantile among the types some particle has measured (configured types
+            # by their prior; a born type no valid mu has reached is what falls back, not a fallback:
+            # its broad prior censored at 0 has quantile 0); among equal ones (censored quantiles held
+            # on one floor, e.g. 0 under flat priors) the lowest mean
+            candidates = np.flatnonzero(self.measured.any(axis=0))
+            order = np.lexsort((type_mu[candidates], type_quantile[candidates]))
+            conservative = int(candidates[order[0]])
         unknown_road = False
         if road_type == 0:
             # an unknown road (not merely none yet) holds most of the "no type" weight
@@ -506,7 +527,7 @@ class FrictionFusion:
         best_mu = mean_t[components.of(best, columns[best])]
         # the road under the car has evidence in conflict: most of the weight's own-type cell does
         conflict = bool(road_type > 0 and float(self.weights @ self.conflict[rows, columns]) > 0.5)
-        return {
+        estimate = {
             'stamp_ns': int(stamp_ns),
             'road_type': road_type,
             'mu': float(mu),
@@ -524,6 +545,9 @@ class FrictionFusion:
             'evidence_conflict': conflict,
             'unknown_road': unknown_road,
         }
+        if not self.type_quantiles:
+            del estimate['type_mu_lower_quantile']
+        return estimate
 
 
 def check_particle_set(fields: Mapping, configured_names):
@@ -611,9 +635,9 @@ class FusionPipeline:
     for the tyre stream; ``flush()`` applies all of them (end of input).
     """
 
-    def __init__(self, params: FusionParameters | None = None):
+    def __init__(self, params: FusionParameters | None = None, type_quantiles: bool = True):
         self.params = params or FusionParameters()
-        self.fusion = FrictionFusion(self.params)
+        self.fusion = FrictionFusion(self.params, type_quantiles)
         self.aligner = StampAligner(self.fusion.delay_ns,
                                     self.params.max_buffered_tyre)
         self.tyre_count = 0
@@ -647,7 +671,8 @@ class FusionPipeline:
                 self.lower_bound_count += 1
                 payload = ('bound', (stamp_ns, *bound))
         self.aligner.add_tyre(stamp_ns, payload)
-        return self._run(self.aligner.pop_ready())
+        events = self.aligner.pop_ready()
+        return self._run(events) if events else []
 
     def add_particles(self, fields: Mapping) -> list[dict]:
         """One ParticleSet; ValueError (and no state change) for a malformed one."""

@@ -135,29 +135,71 @@ class BelievedComponents(NamedTuple):
     shares: np.ndarray
 
 
+class BeliefLayout(NamedTuple):
+    """What :class:`BelievedComponents` takes from everything but the components' variances P
+    (which the random walk moves every step, while the rest changes only with an update): the
+    C components' parts laid out, ``part_means`` and ``part_floors`` of every part (the C first
+    parts, then the unfloored doubles, then the alternatives), ``doubled`` the components with a
+    double, ``alt_variances`` the alternatives' variances; ``share``, ``sources``, ``shares`` as
+    in :class:`BelievedComponents`; ``plain``: no component has a further part."""
+    plain: bool
+    part_means: np.ndarray
+    part_floors: np.ndarray
+    doubled: np.ndarray
+    alt_variances: np.ndarray
+    share: np.ndarray
+    sources: np.ndarray
+    shares: np.ndarray
+
+
+def belief_layout(means, floors, beliefs, alt_means=None, alt_variances=None, alt_weights=None) -> BeliefLayout:
+    """The :class:`BeliefLayout` of components with these (C,) parameters."""
+    doubled_cells = (floors > 0.0) & (beliefs < 1.0)
+    doubled = np.flatnonzero(doubled_cells)
+    alternative = np.zeros(0, dtype=np.int64) if alt_weights is None else np.flatnonzero(alt_weights > 0.0)
+    n = means.size
+    if doubled.size == 0 and alternative.size == 0:
+        return BeliefLayout(True, means, floors, doubled, np.zeros(0), np.ones(n),
+                            np.zeros(0, dtype=np.int64), np.zeros(0))
+    kept = np.ones(n) if alt_weights is None else 1.0 - alt_weights
+    share = kept * np.where(doubled_cells, beliefs, 1.0)
+    sources = np.concatenate([doubled, alternative])
+    if alternative.size:
+        part_means = np.concatenate([means, means[doubled], alt_means[alternative]])
+        shares = np.concatenate([kept[doubled] * (1.0 - beliefs[doubled]), alt_weights[alternative]])
+        alt_part_variances = alt_variances[alternative]
+    else:
+        part_means = np.concatenate([means, means[doubled]])
+        shares = kept[doubled] * (1.0 - beliefs[doubled])
+        alt_part_variances = np.zeros(0)
+    part_floors = np.concatenate([floors, np.zeros(sources.size)])
+    return BeliefLayout(False, part_means, part_floors, doubled, alt_part_variances, share, sources, shares)
+
+
+def believed_from_layout(layout: BeliefLayout, variances) -> BelievedComponents:
+    """The components of :class:`BelievedComponents` from their layout and (C,) variances."""
+    if layout.plain:
+        first = truncated_gaussians(layout.part_means, variances, layout.part_floors)
+        return BelievedComponents(first, first.mean, first.variance, layout.share, layout.sources, layout.shares)
+    n = variances.size
+    share, sources, shares = layout.share, layout.sources, layout.shares
+    # every part in one elementwise pass (the same floats as part by part), the doubles and the
+    # alternatives on [0, inf)
+    part_variances = np.concatenate([variances, variances[layout.doubled], layout.alt_variances])
+    parts = truncated_gaussians(layout.part_means, part_variances, layout.part_floors)
+    first_mean, first_variance = parts.mean[:n], parts.variance[:n]
+    further_mean = parts.mean[n:]
+    mean = share * first_mean + np.bincount(sources, weights=shares * further_mean, minlength=n)
+    second = (share * (first_variance + first_mean ** 2)
+              + np.bincount(sources, weights=shares * (parts.variance[n:] + further_mean ** 2), minlength=n))
+    return BelievedComponents(parts, mean, np.maximum(second - mean ** 2, 0.0), share, sources, shares)
+
+
 def believed_gaussians(means, variances, floors, beliefs, alt_means=None, alt_variances=None,
                        alt_weights=None) -> BelievedComponents:
     """The components of :class:`BelievedComponents` from their (C,) parameters."""
-    first = truncated_gaussians(means, variances, floors)
-    doubled = np.flatnonzero((floors > 0.0) & (beliefs < 1.0))
-    alternative = np.zeros(0, dtype=np.int64) if alt_weights is None else np.flatnonzero(alt_weights > 0.0)
-    if doubled.size == 0 and alternative.size == 0:
-        return BelievedComponents(first, first.mean, first.variance, np.ones(means.size),
-                                  np.zeros(0, dtype=np.int64), np.zeros(0))
-    kept = np.ones(means.size) if alt_weights is None else 1.0 - alt_weights
-    share = kept * np.where((floors > 0.0) & (beliefs < 1.0), beliefs, 1.0)
-    free = truncated_gaussians(means[doubled], variances[doubled], np.zeros(doubled.size))
-    alt = truncated_gaussians(alt_means[alternative], alt_variances[alternative], np.zeros(alternative.size)) \
-        if alternative.size else free._make(np.zeros(0) for _ in free)
-    sources = np.concatenate([doubled, alternative])
-    shares = np.concatenate([kept[doubled] * (1.0 - beliefs[doubled]), alt_weights[alternative]
-                             if alternative.size else np.zeros(0)])
-    parts = TruncatedGaussians(*(np.concatenate([a, b, c]) for a, b, c in zip(first, free, alt)))
-    mean = share * first.mean + np.bincount(sources, weights=shares * parts.mean[means.size:], minlength=means.size)
-    second = (share * (first.variance + first.mean ** 2)
-              + np.bincount(sources, weights=shares * (parts.variance[means.size:] + parts.mean[means.size:] ** 2),
-                            minlength=means.size))
-    return BelievedComponents(parts, mean, np.maximum(second - mean ** 2, 0.0), share, sources, shares)
+    return believed_from_layout(belief_layout(means, floors, beliefs, alt_means, alt_variances, alt_weights),
+                                variances)
 
 
 def believed_mixtures(believed: BelievedComponents, mixtures) -> list:
@@ -291,8 +333,10 @@ def component_quantiles(level: float, gaussians: TruncatedGaussians, mixtures,
     if not 0.0 < level < 1.0:
         raise ValueError(f'quantile level must be in (0, 1), got {level}')
     means, _, floors, stds, log_mass, mean_t, var_t = gaussians
-    # each component's own quantile, the answer for a mixture of one
-    alone = np.maximum(means + stds * -ndtri_exp(math.log1p(-level) + log_mass), floors).tolist()
+
+    def alone():
+        """each component's own quantile, the answer for a mixture of one"""
+        return np.maximum(means + stds * -ndtri_exp(math.log1p(-level) + log_mass), floors).tolist()
     lists = []                             # the components' values as lists, once a mixture needs them
 
     def solve(held, weights):
@@ -306,16 +350,28 @@ def component_quantiles(level: float, gaussians: TruncatedGaussians, mixtures,
     return _each_mixture(mixtures, alone, solve)
 
 
-def _each_mixture(mixtures, alone: list, solve) -> list[float]:
-    """Per (components, weights) of ``mixtures``: the one component's own quantile ``alone[c]``,
-    or ``solve(held, weights)`` for a mixture of several (``held``: its components of positive
-    weight)."""
+def _each_mixture(mixtures, alone, solve) -> list[float]:
+    """Per (components, weights) of ``mixtures``: the one component's own quantile ``alone()[c]``
+    (``alone()``: every component's, worked out on the first mixture of one), or ``solve(held,
+    weights)`` for a mixture of several (``held``: its components of positive weight)."""
     out = []
+    solved = {}             # (components, their weights) -> quantile: a mixture asked for twice
+    own = None
     for components, weights in mixtures:
         held = [c for c in components if weights[c] > 0.0]
         if not held:
             raise ValueError('mixture has no positive weight')
-        out.append(alone[held[0]] if len(held) == 1 else solve(held, weights))
+        if len(held) == 1:
+            if own is None:
+                own = alone()
+            out.append(own[held[0]])
+            continue
+        # e.g. every particle's own type is one type: the own-type mixture is that type's
+        key = (*held, *[weights[c] for c in held])
+        quantile = solved.get(key)
+        if quantile is None:
+            quantile = solved[key] = solve(held, weights)
+        out.append(quantile)
     return out
 
 
@@ -328,41 +384,75 @@ def _censored_quantile_of_one(level: float, w, m, s, f, tolerance: float, max_it
     # per component the factors each evaluation multiplies by, as the expressions
     # wi * 0.5 * erfc(..) and wi * exp(..) / (sqrt(2 pi) si) compute them (the same floats)
     terms = [(wi * 0.5, wi, mi, si, _SQRT2PI * si, fi) for wi, mi, si, fi in zip(w, m, s, f)]
-    erfc, exp = math.erfc, math.exp
+    erfc, exp, isfinite = math.erfc, math.exp, math.isfinite
 
-    def cdf_and_density(x):
-        cdf = density = 0.0
-        for half_w, wi, mi, si, scale, fi in terms:
+    def cdf_at(x):
+        cdf = 0.0
+        for half_w, _, mi, si, _, fi in terms:
             if x >= fi:
-                z = (x - mi) / si
-                cdf += half_w * erfc(-z / _SQRT2)
-                density += wi * exp(-0.5 * z * z) / scale
-        return cdf, density
+                cdf += half_w * erfc(-((x - mi) / si) / _SQRT2)
+        return cdf
 
     low = -math.inf
     for floor in sorted(set(f)) + [math.inf]:
-        if floor < math.inf and cdf_and_density(floor)[0] < level:
+        if floor < math.inf and cdf_at(floor) < level:
             low = floor
             continue
         # the quantile lies in (low, floor]: the CDF is continuous below floor, with the components
         # whose floors are <= low; it reaches level before floor unless the jump at floor does it
         if low == -math.inf:
             return floor                    # the lowest floor already holds level (f >= 0: never -inf)
-        active = [(wi, mi, si) for wi, mi, si, fi in zip(w, m, s, f) if fi <= low]
-        high = floor if floor < math.inf else max(mi + 10.0 * si for _, mi, si in active)
-        x_high = cdf_and_density(math.nextafter(floor, -math.inf))[0] if floor < math.inf else 1.0
+        high = floor if floor < math.inf else max(mi + 10.0 * si for _, _, mi, si, _, fi in terms if fi <= low)
+        x_high = cdf_at(math.nextafter(floor, -math.inf)) if floor < math.inf else 1.0
         if x_high < level:
             return floor
+        # on [low, floor) the CDF sums the components with fi <= low, in their order, and no other:
+        # an evaluation there skips the floor tests (same sums); outside it (never, but for a
+        # bracket shrunk to a float's width) every component is tested as above
+        held = [(half_w, wi, mi, si, scale) for half_w, wi, mi, si, scale, fi in terms if fi <= low]
+        start = low
         x = 0.5 * (low + high)
         for _ in range(max_iterations):
-            cdf, density = cdf_and_density(x)
-            low, high, newton = _shrunk_bracket(x, cdf - level, density, low, high)
-            step = newton - x if math.isfinite(newton) and low < newton < high else 0.5 * (low + high) - x
+            cdf = density = 0.0
+            if start <= x < floor:
+                for half_w, wi, mi, si, scale in held:
+                    z = (x - mi) / si
+                    cdf += half_w * erfc(-z / _SQRT2)
+                    density += wi * exp(-0.5 * z * z) / scale
+            else:
+                for half_w, wi, mi, si, scale, fi in terms:
+                    if x >= fi:
+                        z = (x - mi) / si
+                        cdf += half_w * erfc(-z / _SQRT2)
+                        density += wi * exp(-0.5 * z * z) / scale
+            # the bracket shrunk and the safeguarded Newton step, as _shrunk_bracket and the
+            # truncated solver take them
+            excess = cdf - level
+            if excess < 0.0:
+                low = x
+            else:
+                high = x
+            if density > 0.0:
+                newton = x - excess / density
+                step = newton - x if isfinite(newton) and low < newton < high else 0.5 * (low + high) - x
+            else:
+                step = 0.5 * (low + high) - x
             x += step
             if abs(step) <= tolerance or high - low <= tolerance:
                 break
         return x
     raise AssertionError('unreachable: the CDF reaches every level below 1')
+
+
+_NDTRI: dict = {}
+
+
+def _ndtri_of(level: float) -> float:
+    """float(ndtri(level)), worked out once per level (a step asks for one level every time)."""
+    z = _NDTRI.get(level)
+    if z is None:
+        z = _NDTRI[level] = float(ndtri(level))
+    return z
 
 
 def censored_component_quantiles(level: float, gaussians: TruncatedGaussians, mixtures,
@@ -379,7 +469,9 @@ def censored_component_quantiles(level: float, gaussians: TruncatedGaussians, mi
     if not 0.0 < level < 1.0:
         raise ValueError(f'quantile level must be in (0, 1), got {level}')
     means, floors, stds = gaussians.means, gaussians.floors, gaussians.stds
-    alone = np.maximum(means + stds * float(ndtri(level)), floors).tolist()
+
+    def alone():
+        return np.maximum(means + stds * _ndtri_of(level), floors).tolist()
     lists = []
 
     def solve(held, weights):
