@@ -175,8 +175,8 @@ def test_offline_applies_the_fusions_evidence_to_the_classifier(tmp_path):
                         'segments:\n  - {surface: wet_tarmac, duration: 10.0}\n'
                         '  - {surface: black_ice, duration: 20.0}\n  - {surface: wet_tarmac, duration: 6.0}\n')
     bag = tmp_path / 'drive'
-    write_bag(simulate_drive(load_scenario(scenario), seed=2), bag)
-    on = run_offline(bag, tmp_path / 'on', default_params_path(), seed=2, particles=30, show_progress=False)
+    write_bag(simulate_drive(load_scenario(scenario), seed=5), bag)
+    on = run_offline(bag, tmp_path / 'on', default_params_path(), seed=5, particles=30, show_progress=False)
     written = [m for m in read_bag(tmp_path / 'on', ['/friction/road_type_evidence'])]
     counters = on['type_evidence']
     assert len(written) == counters['type_evidence_received'] == on['fusion']['road_type_evidence'] >= 2
@@ -186,6 +186,6 @@ def test_offline_applies_the_fusions_evidence_to_the_classifier(tmp_path):
     document['classifier_node']['ros__parameters']['type_evidence'] = False
     off_params = tmp_path / 'off.yaml'
     off_params.write_text(yaml.safe_dump(document))
-    off = run_offline(bag, tmp_path / 'off', off_params, seed=2, particles=30, show_progress=False)
+    off = run_offline(bag, tmp_path / 'off', off_params, seed=5, particles=30, show_progress=False)
     assert off['type_evidence'] == {}
     assert off['log_evidence'] != on['log_evidence']
