@@ -52,34 +52,29 @@ class TypeEvidence:
         self.late = 0
         self.rejected = {reason: 0 for reason in REASONS}
 
-    @property
-    def step(self) -> int | None:
-        """The last step classified (None before the first)."""
-        return self._ancestry[-1][0] if self._ancestry else None
-
     def add(self, fields) -> str | None:
         """One RoadTypeEvidence (field dict: stamp_ns, run_id, step, log_likelihood). Kept for its
         step, or applied at once if that has passed; returns None, or the reason it was refused."""
         self.received += 1
-        reason = self._check(fields)
-        if reason is not None:
-            self.rejected[reason] += 1
-            return reason
-        log_factor = np.asarray(fields['log_likelihood'], dtype=float)
-        due_ns = int(fields['stamp_ns']) + self.delay_ns
-        heapq.heappush(self._pending, (due_ns, next(self._arrival), int(fields['step']), log_factor))
+        checked = self._check(fields)
+        if isinstance(checked, str):
+            self.rejected[checked] += 1
+            return checked
+        stamp_ns, step, log_factor = checked
+        due_ns = stamp_ns + self.delay_ns
+        heapq.heappush(self._pending, (due_ns, next(self._arrival), step, log_factor))
         if self.last_stamp_ns is not None and due_ns <= self.last_stamp_ns:
             self.late += 1
             self.apply_due(due_ns)
         return None
 
-    def _check(self, fields) -> str | None:
+    def _check(self, fields):
+        """(stamp_ns, step, log factor) of usable evidence, else the reason it is refused."""
         if self.run_id is not None and str(fields.get('run_id', '')) != self.run_id:
             return 'other_run'
         try:
             log_factor = np.asarray(fields['log_likelihood'], dtype=float).reshape(-1)
-            step = int(fields['step'])
-            int(fields['stamp_ns'])
+            step, stamp_ns = int(fields['step']), int(fields['stamp_ns'])
         except (KeyError, TypeError, ValueError):
             return 'bad_values'
         if log_factor.size != self.filter.n:
@@ -88,7 +83,7 @@ class TypeEvidence:
             return 'bad_values'
         if not self._ancestry or not self._ancestry[0][0] <= step <= self._ancestry[-1][0]:
             return 'unknown_step'
-        return None
+        return stamp_ns, step, log_factor
 
     def apply_due(self, stamp_ns: int) -> int:
         """Apply every pending factor due at or before ``stamp_ns`` (before that road measurement is

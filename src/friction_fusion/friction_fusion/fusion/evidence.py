@@ -50,7 +50,7 @@ standing one's weight then goes to the filter, which it most often resembles). T
 filter's parts and the alternative, each with its weight (:func:`.mixture.believed_gaussians`), so
 until the evidence settles it covers both readings. With eps_mu = h = 0 this is the plain Kalman
 update. The predictive log-likelihood of y under each particle's own cell (filter and
-alternative together) is kept (``FrictionFusion.mu_log_likelihood``): it is the road-type
+alternative together) is kept (``FrictionFusion.type_evidence``): it is the road-type
 evidence of the valid mu. A cell whose valid mu agreed neither with its filter nor with a
 standing alternative (weight below one half) is *in conflict* until a later mu agrees again.
 """
@@ -122,7 +122,7 @@ def robust_mu_update(state, rows: np.ndarray, cols: np.ndarray, prior_m: np.ndar
     alternative (alt_m, alt_P, alt_w: (N, T) arrays)."""
     m, P, floor, belief = state.m, state.P, state.floor, state.belief
     same_m, same_P = m[rows, cols], P[rows, cols]
-    log_same = _log_normal(y, mean, variance)
+    log_same = log_normal(y, mean, variance)
     f, pi = floor[rows, cols], belief[rows, cols]
     floored = f > 0.0
     if floored.any():
@@ -143,10 +143,10 @@ def robust_mu_update(state, rows: np.ndarray, cols: np.ndarray, prior_m: np.ndar
     # the filter's part: same or outlier (and, where no alternative stands, a change to open one)
     log_main = np.logaddexp(math.log(max(1.0 - eps - change, 1e-300)) + log_same, log_out)
     inflated = prior_P + change_variance
-    log_change = (math.log(change) + _log_normal(y, prior_m, inflated + r)) if change > 0.0 \
+    log_change = (math.log(change) + log_normal(y, prior_m, inflated + r)) if change > 0.0 \
         else np.full(rows.size, -np.inf)
     alt_m, alt_P = state.alt_m[rows, cols], state.alt_P[rows, cols]
-    log_alt_same = math.log(max(1.0 - eps, 1e-300)) + _log_normal(y, alt_m, np.where(standing, alt_P, 1.0) + r)
+    log_alt_same = math.log(max(1.0 - eps, 1e-300)) + log_normal(y, alt_m, np.where(standing, alt_P, 1.0) + r)
     log_alt = np.where(standing, np.logaddexp(log_alt_same, log_out), -np.inf)
     with np.errstate(divide='ignore'):
         log_keep, log_a = np.log1p(-a), np.log(a)
@@ -188,5 +188,6 @@ def robust_mu_update(state, rows: np.ndarray, cols: np.ndarray, prior_m: np.ndar
     return MuHypotheses(agreed, main_w * (1.0 - q), weight, total)
 
 
-def _log_normal(y: float, mean: np.ndarray, variance: np.ndarray) -> np.ndarray:
+def log_normal(y: float, mean: np.ndarray, variance: np.ndarray) -> np.ndarray:
+    """log N(y; mean, variance), elementwise."""
     return -0.5 * (y - mean) ** 2 / variance - 0.5 * np.log(variance) - _HALF_LOG_2PI

@@ -77,7 +77,6 @@ class FrictionFusion:
         self.alt_P: np.ndarray | None = None
         self.alt_w: np.ndarray | None = None
         self.conflict: np.ndarray | None = None   # (N, T) bool: the type's last valid mu contradicted it
-        self.mu_log_likelihood: np.ndarray | None = None   # (N,) of the last valid mu under each particle
         # (kind, (N,) log-likelihood) of the last valid mu or bound under each particle (type_evidence.py)
         self.type_evidence: tuple | None = None
         # which cells of m, P, floor are copies of each other (resampling): the estimate's components
@@ -163,16 +162,16 @@ class FrictionFusion:
         explanations of a valid mu (:func:`.evidence.robust_mu_update`); conflicts flagged and counted."""
         p = self.params
         # a particle the mu is not attributed to holds a road of no known type (type_evidence.py)
-        self.mu_log_likelihood = np.full(self.n_particles, unattributed_mu_log_likelihood(
+        log_likelihood = np.full(self.n_particles, unattributed_mu_log_likelihood(
             float(mu), float(r), p.born_prior_mu, p.born_prior_mu_variance))
-        self.type_evidence = (VALID_MU, self.mu_log_likelihood)
+        self.type_evidence = (VALID_MU, log_likelihood)
         if rows.size == 0:
             return
         hypotheses = robust_mu_update(self, rows, cols, prior_m[rows, cols], prior_P[rows, cols], mean, variance,
                                       float(mu), float(r), p.mu_outlier_probability,
                                       p.surface_change_probability, p.surface_change_variance,
                                       p.mu_outlier_range)
-        self.mu_log_likelihood[rows] = hypotheses.log_likelihood
+        log_likelihood[rows] = hypotheses.log_likelihood
         self.conflict[rows, cols] = hypotheses.same < 0.5
         # a floor whose belief is gone is no floor (one component fewer to carry)
         gone = self.belief[rows, cols] < 1e-9
@@ -315,7 +314,6 @@ class FrictionFusion:
         self.belief = np.tile(np.where(floor > 0.0, belief, 1.0), (n_particles, 1))
         self.alt_m, self.alt_P, self.alt_w = (np.zeros((n_particles, self.n_types)) for _ in range(3))
         self.conflict = np.zeros((n_particles, self.n_types), dtype=bool)
-        self.mu_log_likelihood = np.zeros(n_particles)
         self.labels = ComponentLabels(n_particles, self.n_types)
         self._particles = np.arange(n_particles)
         measured = np.arange(self.n_types) < len(self.params.type_names)
@@ -414,7 +412,6 @@ class FrictionFusion:
         self.belief = self.belief[ancestors]
         self.alt_m, self.alt_P, self.alt_w = self.alt_m[ancestors], self.alt_P[ancestors], self.alt_w[ancestors]
         self.conflict = self.conflict[ancestors]
-        self.mu_log_likelihood = self.mu_log_likelihood[ancestors]
         self.measured = self.measured[ancestors]
         self.road_type = self.road_type[ancestors]
         self.clutter_since = self.clutter_since[ancestors]

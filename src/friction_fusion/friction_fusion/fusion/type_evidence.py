@@ -22,21 +22,16 @@ measurement's own stamp, so live and offline apply each at the same step.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
-from scipy.special import log_ndtr
 
-from .evidence import probability_above
+from .evidence import log_normal, probability_above
 
 VALID_MU, LOWER_BOUND = 1, 2      # RoadTypeEvidence.kind
-_HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
 
 
 def unattributed_mu_log_likelihood(y: float, r: float, born_mu: float, born_variance: float) -> float:
     """log N(y; born_mu, born_variance + r): a valid mu on a road of no known type."""
-    variance = born_variance + r
-    return -0.5 * (y - born_mu) ** 2 / variance - 0.5 * math.log(variance) - _HALF_LOG_2PI
+    return float(log_normal(y, np.float64(born_mu), np.float64(born_variance + r)))
 
 
 def bound_log_likelihood(m: np.ndarray, P: np.ndarray, floor: np.ndarray, belief: np.ndarray,
@@ -44,19 +39,15 @@ def bound_log_likelihood(m: np.ndarray, P: np.ndarray, floor: np.ndarray, belief
                          born_mu: float, born_variance: float) -> np.ndarray:
     """(N,) log of (1 - eps) P(mu >= bound | particle i's cell) + eps, before the bound is fused:
     cell (i, columns[i]) of the (N, T) filters; columns[i] = -1 (not attributed) under the born
-    prior truncated at 0."""
+    prior truncated at 0 (a cell with no floor)."""
+    attributed = columns >= 0
+    rows, cols = np.flatnonzero(attributed), columns[attributed]
     n = columns.size
-    spread_extra = max(bound_variance, 0.0)
-    rows = np.flatnonzero(columns >= 0)
-    z = np.empty(n)
-    if rows.size:
-        cols = columns[rows]
-        z[rows] = probability_above(m[rows, cols], P[rows, cols], floor[rows, cols], belief[rows, cols],
-                                    bound, spread_extra)
-    free = columns < 0
-    if free.any():
-        above = float(log_ndtr((born_mu - bound) / math.sqrt(born_variance + spread_extra)))
-        z[free] = math.exp(min(above - float(log_ndtr(born_mu / math.sqrt(born_variance))), 0.0))
+    mean, variance = np.full(n, float(born_mu)), np.full(n, float(born_variance))
+    cell_floor, cell_belief = np.zeros(n), np.ones(n)
+    mean[rows], variance[rows] = m[rows, cols], P[rows, cols]
+    cell_floor[rows], cell_belief[rows] = floor[rows, cols], belief[rows, cols]
+    z = probability_above(mean, variance, cell_floor, cell_belief, bound, max(bound_variance, 0.0))
     return np.log((1.0 - eps) * z + eps)
 
 
