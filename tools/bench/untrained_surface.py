@@ -8,9 +8,13 @@ and the same drive without the two visits. Every run: the bundled parameters (tr
 bags/calibration, which never visits black ice) with their defaults, 100 particles, drive and
 classifier seed s. Printed, one JSON line each:
 
-1. ``classifier``: per seed, the classifier core's misclassified trained-type measurements
-   (filtered road_type, non-clutter) outside the black-ice visits, with and without the visits
-   (goal: ratio <= 1.5); the share of the second visit's non-clutter measurements given to its
+1. ``classifier``: per seed, the misclassified trained-type measurements (filtered road_type,
+   non-clutter) outside the black-ice visits, with and without the visits (goal: ratio <= 1.5).
+   "Without" is the same simulated drive with the visits cut out (:func:`cut_surface`: its
+   chassis and road samples removed, the later stamps moved back so the drive runs on), so both
+   runs see the same sensor noise and region drift on every trained segment; ``resimulated``
+   is the ratio against the scenario re-simulated without the visits (other noise and drift
+   draws: a comparison that the drift's realisation dominates at these counts). The share of the second visit's non-clutter measurements given to its
    most frequent type and whether that is a born one (goal >= 90 %, born); wet's region mean
    moved over the first visit (Mahalanobis under wet's trained R).
 2. ``no_birth``: confirmed births on the drives without a new surface (bags/paper,
@@ -45,7 +49,7 @@ TRAINED = (1, 2, 3, 4)
 
 
 def scenarios(tmp: Path) -> dict:
-    """'with' and 'without' (the visits cut out) scenario files."""
+    """'with' and 'without' scenario files (the latter re-simulated without the two visits)."""
     spec = yaml.safe_load(SCENARIO.read_text())
     without = dict(spec, segments=[s for s in spec['segments'] if s['surface'] != 'black_ice'],
                    description='the drive of untrained_near_wet.yaml without black ice')
@@ -65,15 +69,39 @@ def params_names(params_path: Path) -> list:
     return load_params(params_path)['type_names']
 
 
-def run_system(scenario: Path, seed: int, tmp: Path, params_path: Path, label: str) -> dict:
-    """The drive of ``scenario`` (seed) through ``friction_fusion offline`` (estimator, classifier,
-    fusion, and the fusion's road-type evidence back to the classifier, as on line): per road
-    measurement the truth, the filtered road type, wet's region mean and the lower quantile."""
+def cut_surface(drive, surface_id: int):
+    """``drive`` without its samples on surface ``surface_id``: whole road periods (a road sample
+    and its chassis samples) removed, the stamps after each cut moved back by its length, so the
+    drive runs on where the surface ended. Every other sample is the same draw."""
+    import dataclasses
+    from friction_fusion.sim.drive import CHASSIS_PERIOD_NS, ROAD_DECIMATION
+    if drive.faults:
+        raise ValueError('cut_surface: a drive with CAN faults (their sample indices would move)')
+    keep_road = drive.truth_road_type != surface_id
+    keep = np.repeat(keep_road, ROAD_DECIMATION)[:drive.chassis_stamp_ns.size]
+    n = int(keep.sum())
+    stamps = drive.chassis_stamp_ns[0] + CHASSIS_PERIOD_NS * np.arange(n, dtype=np.int64)
+    chassis = {name: getattr(drive, name)[keep] for name in (
+        'wheel_speed', 'driveshaft_torque', 'steering_angle', 'yaw_rate',
+        'longitudinal_acceleration', 'lateral_acceleration', 'brake_active')}
+    road = {name: getattr(drive, name)[keep_road] for name in (
+        'road_values', 'truth_road_type', 'truth_mu', 'truth_clutter', 'truth_region_mean')}
+    present = None if drive.chassis_present is None else drive.chassis_present[keep]
+    return dataclasses.replace(
+        drive, chassis_stamp_ns=stamps, road_stamp_ns=stamps[::ROAD_DECIMATION], **chassis, **road,
+        truth={name: values[keep] for name, values in drive.truth.items()}, chassis_present=present)
+
+
+def run_system(drive, seed: int, tmp: Path, params_path: Path, label: str) -> dict:
+    """``drive`` (a simulated Drive) through ``friction_fusion offline`` (estimator, classifier,
+    fusion, and the fusion's road-type evidence back to the classifier, as on line), seed
+    ``seed``: per road measurement the truth, the filtered road type, wet's region mean and the
+    lower quantile."""
     from friction_fusion.offline.pipeline import run_offline
-    from friction_fusion.sim import load_scenario, simulate_drive, write_bag
+    from friction_fusion.sim import write_bag
     from friction_io.bag import read_bag
     bag, out = tmp / f'drive_{label}_{seed}', tmp / f'out_{label}_{seed}'
-    write_bag(simulate_drive(load_scenario(scenario), seed=seed), bag)
+    write_bag(drive, bag)
     summary = run_offline(bag, out, params_path, seed=seed, particles=100, show_progress=False)
     truth, road, lower = {}, {}, {}
     for item in read_bag(out, ['/ground_truth/road', '/road/classification', '/friction/estimate']):
@@ -121,6 +149,7 @@ def classifier_figures(seed: int, runs: dict, params: dict) -> dict:
                         wet_region_shift_sigma=round(float(np.sqrt(shift @ R_wet_inv @ shift)), 3),
                         type_evidence_applied=run['type_evidence'].get('type_evidence_applied'))
     line['ratio'] = round(wrong['with'] / max(wrong['without'], 1), 3)
+    line['ratio_resimulated'] = round(wrong['with'] / max(wrong['resimulated'], 1), 3)
     return line
 
 
@@ -202,8 +231,14 @@ def main(argv=None) -> int:
         if 'classifier' in args.only or 'quantile' in args.only:
             files = scenarios(tmp)
             lines, quantiles = [], []
+            from friction_fusion.sim import load_scenario, simulate_drive
             for seed in args.seeds:
-                runs = {label: run_system(path, seed, tmp, params_path, label) for label, path in files.items()}
+                drive = simulate_drive(load_scenario(files['with']), seed=seed)
+                drives = {'with': drive}
+                if 'classifier' in args.only:
+                    drives['without'] = cut_surface(drive, NEW)
+                    drives['resimulated'] = simulate_drive(load_scenario(files['without']), seed=seed)
+                runs = {label: run_system(d, seed, tmp, params_path, label) for label, d in drives.items()}
                 if 'classifier' in args.only:
                     lines.append(classifier_figures(seed, runs, params))
                     print(json.dumps(lines[-1]), flush=True)
@@ -217,6 +252,9 @@ def main(argv=None) -> int:
                     'ratio_total': round(sum(line['trained_misclassified_with'] for line in lines)
                                          / max(1, sum(line['trained_misclassified_without']
                                                       for line in lines)), 3),
+                    'ratio_total_resimulated': round(
+                        sum(line['trained_misclassified_with'] for line in lines)
+                        / max(1, sum(line['trained_misclassified_resimulated'] for line in lines)), 3),
                     'second_visit_share_min': min(line['second_visit_share'] for line in lines),
                     'second_visit_born_all': all(line['second_visit_born'] for line in lines),
                     'wet_region_shift_sigma_max': max(line['wet_region_shift_sigma'] for line in lines)}),
