@@ -2,6 +2,7 @@
 prints figures, it asserts nothing).
 
     python tools/bench/system_regression.py [--reference-root WORKTREE] [--seeds 0 1 2 3 4]
+        [--drives paper calibration shifted five_surfaces]
 
 Drives: bags/paper and bags/calibration with the bundled parameters, test/scenarios/shifted.yaml
 (seed 1, bundled parameters) and five_surfaces.yaml (seed 1, a model trained by each revision's
@@ -27,6 +28,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / 'test' / 'scenarios'
 FIVE = 'dry_tarmac,wet_tarmac,snow,ice,gravel'
+DRIVES = ('paper', 'calibration', 'shifted', 'five_surfaces')
 
 
 def run(root: Path, *args) -> str:
@@ -90,6 +92,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--reference-root', type=Path, help='a built worktree of the revision to compare with')
     parser.add_argument('--seeds', type=int, nargs='+', default=[0, 1, 2, 3, 4])
+    parser.add_argument('--drives', nargs='+', default=list(DRIVES), choices=DRIVES)
     parser.add_argument('--quantiles', type=Path, help=argparse.SUPPRESS)    # one output bag's two figures
     args = parser.parse_args(argv)
     if args.quantiles:
@@ -104,8 +107,9 @@ def main(argv=None) -> int:
         bags = drives(tmp)
         for label, root in roots.items():
             five = tmp / f'five_{label}.yaml'
-            run(root, 'road_classifier', 'train', bags['five_calibration'], '-o', five, '--type-names', FIVE)
-            for drive in ('paper', 'calibration', 'shifted', 'five_surfaces'):
+            if 'five_surfaces' in args.drives:
+                run(root, 'road_classifier', 'train', bags['five_calibration'], '-o', five, '--type-names', FIVE)
+            for drive in args.drives:
                 params = five if drive == 'five_surfaces' else None
                 rows = [figures(root, bags[drive], params, seed, tmp / f'{label}_{drive}_{seed}')
                         for seed in args.seeds]
@@ -116,7 +120,7 @@ def main(argv=None) -> int:
                 results[(label, drive)] = line
                 print(json.dumps(line), flush=True)
     if 'reference' in roots:
-        for drive in ('paper', 'calibration', 'shifted', 'five_surfaces'):
+        for drive in args.drives:
             today, before = results[('today', drive)], results[('reference', drive)]
             print(json.dumps({'what': 'difference', 'drive': drive,
                               **{key: round(today[key] - before[key], 4) for key in
