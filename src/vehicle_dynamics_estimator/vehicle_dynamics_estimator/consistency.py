@@ -46,6 +46,7 @@ class SampleConsistency:
         self.force_tolerance = p['consistency_force_tolerance']
         self.sigmas = p['consistency_sigmas']
         self.min_speed = p['standstill_speed'] / wheel_radius     # [rad/s]: below it nothing is checked
+        self.noise_sigmas = self.sigmas * math.sqrt(2.0)          # of a difference of two wheels' noise
         self.bias_tolerance = p['consistency_bias_tolerance']
         self.last_residual = 0.0            # the last torque residual checked [utilisation]
         self.last_noise = 0.0               # its standard deviation from the signals' white noise
@@ -54,15 +55,14 @@ class SampleConsistency:
     def wheels(self, wheels, yaw_rate: float, wheel_noise: float) -> bool:
         """True when each axle's wheels agree (module doc); at crawling speed always."""
         fl, fr, rl, rr = wheels
-        geometry = self.track_over_radius * abs(yaw_rate)
-        noise = self.sigmas * math.sqrt(2.0) * wheel_noise
-        for left, right in ((fl, fr), (rl, rr)):
-            mean = 0.5 * (abs(left) + abs(right))
-            if mean < self.min_speed:
-                continue
-            if abs(left - right) > geometry + noise + self.wheel_relative * mean:
-                return False
-        return True
+        allowance = self.track_over_radius * abs(yaw_rate) + self.noise_sigmas * wheel_noise
+        min_speed, relative = self.min_speed, self.wheel_relative
+        # per axle (unrolled: this runs per 100 Hz sample)
+        mean = 0.5 * (abs(fl) + abs(fr))
+        if not mean < min_speed and abs(fl - fr) > allowance + relative * mean:
+            return False
+        mean = 0.5 * (abs(rl) + abs(rr))
+        return mean < min_speed or not abs(rl - rr) > allowance + relative * mean
 
     def torque(self, force: float, inertial_force: float, front_load: float, force_std: float,
                systematic_std: float = 0.0) -> bool:

@@ -98,7 +98,8 @@ class EffectiveMassFilter:
         else:
             self._standstill = 0.0
         if not eligible:
-            self._reset_block()
+            if self._n:                 # a block of no sample is already reset
+                self._reset_block()
             return
         self._n += 1
         self._time += dt if self._n > 1 else 0.0

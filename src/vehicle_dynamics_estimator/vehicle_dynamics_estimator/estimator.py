@@ -34,7 +34,7 @@ from .combined_slip import curve_geometry_slip, lateral_gate, lateral_utilisatio
 from .condition import ConditionClassifier
 from .consistency import CONSISTENCY_REASONS, SampleConsistency
 from .effective_mass import effective_mass_filter, mu_variance_with_mass
-from .identification import LoadTransfer, RadiusRatioFilter, SpeedAccelerationFilter, front_slip, normalized_force
+from .identification import LoadTransfer, RadiusRatioFilter, SpeedAccelerationFilter
 from .lateral import LateralEstimator
 from .lower_bound import ExcitationBound
 from .noise import NoiseMonitor
@@ -48,6 +48,9 @@ SOURCE_LATERAL = 1
 NAN = math.nan
 _CONDITION_COUNTERS = {c: f'condition_{name}' for c, name in cond.CONDITION_NAMES.items()}
 _REJECTION_COUNTERS = {r: f'rejected_{r}' for r in REJECTION_REASONS + CONSISTENCY_REASONS}
+# the conditions as module constants: the per-sample path compares them several times a sample
+STANDSTILL, FREE_ROLLING, TRACTION = cond.STANDSTILL, cond.FREE_ROLLING, cond.TRACTION
+CORNERING, WHEEL_SPIN = cond.CORNERING, cond.WHEEL_SPIN
 
 
 class VehicleDynamicsEstimator:
@@ -150,9 +153,10 @@ class VehicleDynamicsEstimator:
         p, counters = self.p, self.counters
         stamp_ns, wheels, torque, steer, yaw_rate, acc_sensor, lateral_acc = signals
         t = stamp_ns * 1e-9
-        dt = NAN if self.last_t is None else t - self.last_t
+        last_t = self.last_t
+        dt = NAN if last_t is None else t - last_t
         if not dt <= p['max_sample_gap']:
-            if self.last_t is not None:
+            if last_t is not None:
                 counters['filter_restarts'] += 1
             self._restart()
             dt = 0.0
@@ -175,63 +179,81 @@ class VehicleDynamicsEstimator:
             # braked rear wheels slip: their speed was no ground speed, start the filter afresh
             speed_filter.reset()
         self.rear_braked = braking
-        if math.isfinite(acc_sensor):
+        has_acc_sensor = math.isfinite(acc_sensor)
+        if has_acc_sensor:
             acc = acc_sensor
-            r_rear = r_input = loads.rear_radius(acc)
+            r_rear, load_front, r_front_unit = loads.at(acc)            # eq. 3 and the dynamic radii
+            r_input = r_rear
             speed_filter.update(0.5 * rear_sum * r_input, dt)
             speed_filter.update_acceleration(acc_sensor, self.acceleration_variance)
         else:
             r_input = loads.wheel_radius
             acc = speed_filter.update(0.5 * rear_sum * r_input, dt)[1]
             counters['acceleration_from_wheels'] += 1
-            r_rear = loads.rear_radius(acc)
+            r_rear, load_front, r_front_unit = loads.at(acc)
         speed_filtered = speed_filter.v
         rear_reference = 2.0 * speed_filtered / r_input        # filtered omega_RL + omega_RR
-        load_front = loads.front_load(acc)                               # eq. 3
-        r_front_unit = loads.front_radius(load_front)
-        r_front = self.ratio.rho * r_front_unit
-        load_front = self.effective_mass.axle_load(load_front)          # eq. 3 with the on-line effective mass
+        ratio = self.ratio
+        r_front = ratio.rho * r_front_unit
+        effective_mass = self.effective_mass
+        load_front = effective_mass.axle_load(load_front)          # eq. 3 with the on-line effective mass
         ground_speed = 0.5 * rear_sum * r_rear
-        force = normalized_force(torque, r_front, load_front)           # eq. 2
-        moving = ground_speed >= p['standstill_speed'] and speed_filtered >= 0.5 * p['standstill_speed']
-        slip = front_slip(front_sum, rear_reference, r_front, r_rear) if moving else NAN   # eq. 1
+        force = torque / (r_front * load_front)           # eq. 2 (identification.normalized_force)
+        standstill_speed = p['standstill_speed']
+        moving = ground_speed >= standstill_speed and speed_filtered >= 0.5 * standstill_speed
+        # eq. 1 (identification.front_slip)
+        slip = front_sum * r_front / (rear_reference * r_rear) - 1.0 if moving else NAN
 
         front_speed = 0.5 * front_sum * r_front
-        if dt > 0 and self.front_speed_prev == self.front_speed_prev:
+        front_speed_prev = self.front_speed_prev
+        if dt > 0 and front_speed_prev == front_speed_prev:
             alpha = dt / (0.05 + dt)
-            self.front_acc += alpha * ((front_speed - self.front_speed_prev) / dt - self.front_acc)
+            self.front_acc += alpha * ((front_speed - front_speed_prev) / dt - self.front_acc)
         self.front_speed_prev = front_speed
 
         condition = self.classifier.classify(t, dt, ground_speed, torque, brake, steer,
                                              yaw_rate, lateral_acc if math.isfinite(lateral_acc) else 0.0,
                                              slip, self.front_acc, acc)
-        checked = condition == cond.TRACTION or (condition == cond.CORNERING and torque > p['free_rolling_torque'])
-        if checked and not self._torque_agrees(torque, r_front, load_front, acc, acc_sensor, ground_speed):
-            return [self._reject('torque_acceleration', stamp_ns)]
-        consistency = self.consistency
-        self.sample_residual = ((consistency.last_residual, consistency.last_noise, consistency.last_systematic)
-                                if checked else (NAN, NAN, NAN))
+        traction = condition == TRACTION
+        checked = traction or (condition == CORNERING and torque > p['free_rolling_torque'])
+        if checked:
+            if not self._torque_agrees(torque, r_front, load_front, acc, has_acc_sensor, ground_speed):
+                return [self._reject('torque_acceleration', stamp_ns)]
+            consistency = self.consistency
+            self.sample_residual = (consistency.last_residual, consistency.last_noise, consistency.last_systematic)
+        else:
+            self.sample_residual = (NAN, NAN, NAN)
         counters[_CONDITION_COUNTERS[condition]] += 1
         torque_model_std = math.hypot(p['torque_noise_relative'] * torque, p['torque_noise_absolute'])   # configured
-        self._monitor_noise(dt, condition, braking, wheels, torque, torque_model_std, acc_sensor)
+        # the online noise measurement takes steady samples; when it recomputes its ratios, the
+        # noise figures that follow them are taken again (_apply_noise_scales)
+        steady = (condition == FREE_ROLLING or traction) and not braking
+        if self.noise.add(dt, steady, wheels, p['wheel_speed_noise'], torque, torque_model_std, acc_sensor,
+                          p['acceleration_noise']):
+            self._apply_noise_scales()
 
         # rolling-radius ratio: free rolling, steady speed
-        self.ratio.predict(dt)
-        if condition == cond.FREE_ROLLING and abs(acc) <= p['free_rolling_max_acceleration']:
-            self.ratio.update(front_sum, rear_sum, r_front_unit, r_rear)
+        ratio.predict(dt)
+        if condition == FREE_ROLLING and abs(acc) <= p['free_rolling_max_acceleration']:
+            ratio.update(front_sum, rear_sum, r_front_unit, r_rear)
 
-        slip_noise = (1.0 + slip) * self._relative_slip_noise(front_sum, speed_filtered) if moving else NAN
+        # relative noise of the front/rear speed ratio of eq. 1: raw front wheels over the filtered
+        # rear reference (its Kalman variance)
+        slip_noise = (1.0 + slip) * math.sqrt(self.wheel_sum_variance / front_sum ** 2
+                                              + speed_filter.p00 / max(speed_filtered, 0.1) ** 2) \
+            if moving else NAN
         force_noise = math.sqrt(self.force_noise_variance + (self.torque_relative * force) ** 2
                                 + (self.torque_absolute / (r_front * load_front)) ** 2)
 
         # slip stiffness on the low-slip line
-        self.stiffness.predict(dt)
+        stiffness = self.stiffness
+        stiffness.predict(dt)
         # (free rolling carries no slope, and its slip noise alone would pull C towards zero)
-        if condition == cond.TRACTION and p['low_slip_force_min'] <= force <= p['low_slip_force_max']:
-            self.stiffness.update(slip, force, force_noise ** 2, slip_noise ** 2)
+        if traction and p['low_slip_force_min'] <= force <= p['low_slip_force_max']:
+            stiffness.update(slip, force, force_noise ** 2, slip_noise ** 2)
 
         # filtered force and slip for the lower bound and the low-friction detection
-        if condition in (cond.TRACTION, cond.WHEEL_SPIN) and slip == slip:
+        if (traction or condition == WHEEL_SPIN) and slip == slip:
             if self.force_f != self.force_f:
                 self.force_f, self.slip_f = force, slip
             else:
@@ -240,45 +262,54 @@ class VehicleDynamicsEstimator:
                 self.slip_f += beta * (slip - self.slip_f)
         else:
             self.force_f = self.slip_f = NAN
-        lower_bound = self._lower_bound(t, condition)
-        low_friction = self._low_friction()
+        lower_bound = self._lower_bound(t, traction)
+        low_friction = self._low_friction() if self.force_f == self.force_f else False
 
         lateral_share = self._fit_lateral_share(t, condition, torque, lateral_acc, yaw_rate, ground_speed, slip_noise)
         mu_valid = self._collect_and_fit(stamp_ns, t, condition, slip, force, ground_speed, slip_noise,
                                          force_noise, lateral_share)
-        self._learn_mass(t, condition, torque, torque_model_std, r_front, acc_sensor, ground_speed)   # after: F_norm used M so far
+        # the effective-mass filter (effective_mass.py), after F_norm used M so far: T/r = M a_x +
+        # F_0 + D v^2 holds on a straight road in traction and free rolling; a_x must be the
+        # accelerometer's (grade); the torque noise is the configured one times the measured ratio
+        torque_std = self.noise.torque_scale * torque_model_std
+        effective_mass.step(t, condition == STANDSTILL, (traction or condition == FREE_ROLLING) and has_acc_sensor,
+                            torque / r_front, acc_sensor, ground_speed, (torque_std / r_front) ** 2,
+                            self.acceleration_variance)
         excitation_start_ns, excitation_end_ns = self.excitation_ns if mu_valid else (0, 0)
-        self._route_bound(self._episode_bound(t, dt, stamp_ns, condition, torque, force, lateral_acc,
-                                              load_front, force_noise,
-                                              self.consistency.last_residual if checked else 0.0))
-        bound_valid = bool(self.ready_bounds) and not mu_valid
+        episode = self._episode_bound(t, dt, stamp_ns, checked, force, lateral_acc, load_front, force_noise,
+                                      self.consistency.last_residual if checked else 0.0)
+        if episode is not None:
+            self._route_bound(episode)
+        ready_bounds = self.ready_bounds
+        bound_valid = bool(ready_bounds) and not mu_valid
         bound_variance = NAN
         if bound_valid:
-            episode = self.ready_bounds.popleft()
-            self.counters['lower_bounds'] += 1
+            episode = ready_bounds.popleft()
+            counters['lower_bounds'] += 1
             lower_bound, bound_variance = episode.bound, episode.variance
             excitation_start_ns, excitation_end_ns = episode.start_ns, episode.end_ns
 
         nominal = self.lateral.nominal_yaw_rate(ground_speed, steer) if moving else NAN
+        mu = self.mu
         out = {
             'stamp_ns': stamp_ns, 'source': SOURCE_LONGITUDINAL, 'slip': slip, 'normalized_force': force,
-            'slip_stiffness': self.stiffness.stiffness, 'slip_stiffness_variance': self.stiffness.stiffness_variance,
-            'mu_valid': mu_valid, 'mu': self.mu, 'mu_variance': self.mu_variance,
+            'slip_stiffness': stiffness.stiffness, 'slip_stiffness_variance': stiffness.p00,
+            'mu_valid': mu_valid, 'mu': mu, 'mu_variance': self.mu_variance,
             'excitation_start_ns': excitation_start_ns, 'excitation_end_ns': excitation_end_ns,
             'driving_condition': condition,
-            'utilization': abs(force) / self.mu if self.mu == self.mu else NAN,
+            'utilization': abs(force) / mu if mu == mu else NAN,
             'mu_lower_bound': lower_bound, 'mu_lower_bound_valid': bound_valid,
             'mu_lower_bound_variance': bound_variance,
             'low_friction_detected': low_friction,
             'ground_speed': ground_speed, 'longitudinal_acceleration_used': acc,
             'front_axle_load': load_front, 'longitudinal_force': torque / r_front,
-            'rolling_radius_ratio': self.ratio.rho, 'rolling_radius_ratio_variance': self.ratio.P,
-            'slip_offset': self.stiffness.slip_offset,
+            'rolling_radius_ratio': ratio.rho, 'rolling_radius_ratio_variance': ratio.P,
+            'slip_offset': stiffness.slip_offset,
             'yaw_rate_nominal': nominal, 'yaw_rate_error': yaw_rate - nominal,
-            'effective_mass': self.effective_mass.mass, 'effective_mass_std': self.effective_mass.std,
+            'effective_mass': effective_mass.mass, 'effective_mass_std': effective_mass.std,
         }
         outputs = [out]
-        if condition == cond.CORNERING and moving:
+        if condition == CORNERING and moving:
             lateral = self.lateral.step(stamp_ns, dt, ground_speed, steer, yaw_rate, lateral_acc)
             if lateral is not None:
                 self.counters['lateral_outputs'] += 1
@@ -290,32 +321,6 @@ class VehicleDynamicsEstimator:
         return outputs
 
     # -- blocks ---------------------------------------------------------------------------------
-    def _monitor_noise(self, dt: float, condition: int, braking: bool, wheels, torque: float,
-                       torque_model_std: float, acc_sensor: float) -> None:
-        """Feed the online noise measurement with steady samples; when it recomputes its ratios,
-        take the noise figures that follow them (:meth:`_apply_noise_scales`)."""
-        p = self.p
-        steady = condition in (cond.FREE_ROLLING, cond.TRACTION) and not braking
-        if self.noise.add(dt, steady, wheels, p['wheel_speed_noise'], torque, torque_model_std, acc_sensor,
-                          p['acceleration_noise']):
-            self._apply_noise_scales()
-
-    def _learn_mass(self, t: float, condition: int, torque: float, torque_model_std: float, r_front: float,
-                    acc_sensor: float, speed: float) -> None:
-        """Feed the effective-mass filter (effective_mass.py): T/r = M a_x + F_0 + D v^2 holds on a
-        straight road in traction and free rolling; a_x must be the accelerometer's (grade).
-        ``torque_model_std``: the configured torque noise at ``torque`` (before the measured ratio)."""
-        eligible = condition in (cond.TRACTION, cond.FREE_ROLLING) and math.isfinite(acc_sensor)
-        torque_std = self.noise.torque_scale * torque_model_std
-        self.effective_mass.step(t, condition == cond.STANDSTILL, eligible, torque / r_front, acc_sensor, speed,
-                                 (torque_std / r_front) ** 2, self.acceleration_variance)
-
-    def _relative_slip_noise(self, front_sum: float, speed_filtered: float) -> float:
-        """Relative noise of the front/rear speed ratio of eq. 1: raw front wheels over the
-        filtered rear reference (its Kalman variance)."""
-        return math.sqrt(self.wheel_sum_variance / front_sum ** 2
-                         + self.speed_filter.p00 / max(speed_filtered, 0.1) ** 2)
-
     def _fit_lateral_share(self, t: float, condition: int, torque: float, lateral_acc: float,
                            yaw_rate: float, speed: float, slip_noise: float) -> float:
         """The lateral utilisation f_y of a sample the fit may use (combined_slip.py), NaN
@@ -323,10 +328,10 @@ class VehicleDynamicsEstimator:
         branch sees the front axle saturate, the wheels spin or the torque is in a transient, or the
         curve's slip geometry exceeds the slip noise."""
         p = self.p
-        if condition in (cond.TRACTION, cond.FREE_ROLLING):
+        if condition == TRACTION or condition == FREE_ROLLING:
             share = lateral_utilisation(lateral_acc, self.vehicle.gravity)
             return share if share == share else 0.0
-        if condition != cond.CORNERING or torque <= p['free_rolling_torque'] or self.lateral.saturating \
+        if condition != CORNERING or torque <= p['free_rolling_torque'] or self.lateral.saturating \
                 or t <= self.classifier.spin_until or t <= self.classifier.transient_until \
                 or not curve_geometry_slip(yaw_rate, speed, self.vehicle.wheelbase) <= slip_noise:
             return NAN
@@ -349,7 +354,7 @@ class VehicleDynamicsEstimator:
         mu_valid = self.pending is not None and self.pending.due(stamp_ns) and self._apply_fit()
         if lateral_share == lateral_share and slip == slip and speed >= p['fit_min_speed']:
             window.append(((slip + 1.0) / self.ratio.rho, force, slip_noise, force_noise, stamp_ns,
-                           self.effective_mass.mass, lateral_share, condition == cond.CORNERING,
+                           self.effective_mass.mass, lateral_share, condition == CORNERING,
                            *self.sample_residual))
             if abs(force) > self.window_peak:
                 self.window_peak = abs(force)
@@ -467,27 +472,25 @@ class VehicleDynamicsEstimator:
         self.window.clear()
         self.window_peak = 0.0
 
-    def _torque_agrees(self, torque: float, r_front: float, load_front: float, acc: float, acc_sensor: float,
+    def _torque_agrees(self, torque: float, r_front: float, load_front: float, acc: float, has_acc_sensor: bool,
                        speed: float) -> bool:
         """The driveshaft force against the motion it should cause (consistency.py), with the
         effective-mass filter's M, F_0 and D; the accelerometer's noise, or the wheel-derived
         acceleration's (its Kalman variance), in the allowance."""
         em = self.effective_mass
         mass, rolling, drag = em.mass, em.rolling_force, em.drag
-        acc_variance = self.acceleration_variance if math.isfinite(acc_sensor) else self.speed_filter.p11
+        acc_variance = self.acceleration_variance if has_acc_sensor else self.speed_filter.p11
         torque_std = math.hypot(self.torque_relative * torque, self.torque_absolute) / r_front
         force_std = math.sqrt(torque_std * torque_std + mass * mass * acc_variance)
         return self.consistency.torque(torque / r_front, mass * acc + rolling + drag * speed * speed,
                                        load_front, force_std, em.std * abs(acc))
 
-    def _episode_bound(self, t: float, dt: float, stamp_ns: int, condition: int, torque: float, force: float,
+    def _episode_bound(self, t: float, dt: float, stamp_ns: int, usable: bool, force: float,
                        lateral_acc: float, load_front: float, force_noise: float, residual: float):
-        """Feed the episode tracker (lower_bound.py) with the filtered utilisation of usable samples
-        (traction, and cornering under engine torque: not wheel spin or a torque transient, whose
-        driveshaft torque also accelerates the wheels); return the episode that ended, if one did."""
+        """Feed the episode tracker (lower_bound.py) with the filtered utilisation of ``usable``
+        samples (traction, and cornering under engine torque: not wheel spin or a torque transient,
+        whose driveshaft torque also accelerates the wheels); return the episode that ended, if one did."""
         p, loads = self.p, self.loads
-        usable = (condition == cond.TRACTION
-                  or (condition == cond.CORNERING and torque > p['free_rolling_torque']))
         if usable and force == force:
             lateral = 0.0
             if math.isfinite(lateral_acc) and load_front > 0:
@@ -523,10 +526,10 @@ class VehicleDynamicsEstimator:
         else:
             self.ready_bounds.append(episode)
 
-    def _lower_bound(self, t: float, condition: int) -> float:
+    def _lower_bound(self, t: float, traction: bool) -> float:
         """mu_max >= the utilised friction: sliding max of the filtered |F_norm| in traction."""
         peaks = self.peaks
-        if condition == cond.TRACTION and self.force_f == self.force_f:
+        if traction and self.force_f == self.force_f:
             value = abs(self.force_f)
             while peaks and peaks[-1][1] <= value:
                 peaks.pop()

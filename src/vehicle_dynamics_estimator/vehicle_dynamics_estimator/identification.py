@@ -75,6 +75,17 @@ class LoadTransfer:
         """Dynamic radius of a front wheel (rolling-radius ratio 1) under ``front_load``."""
         return self.wheel_radius - self.half_sensitivity * (front_load - self.static_front)
 
+    def at(self, longitudinal_acceleration: float) -> tuple[float, float, float]:
+        """(:meth:`rear_radius`, :meth:`front_load`, :meth:`front_radius` of that load) at this
+        acceleration in one call, the same floats."""
+        a = longitudinal_acceleration
+        mass, wheelbase, cg_height, radius, half = (self.mass, self.wheelbase, self.cg_height, self.wheel_radius,
+                                                    self.half_sensitivity)
+        front_load = mass * (self.front_moment - a * cg_height) / wheelbase
+        rear_load = mass * (self.rear_moment + a * cg_height) / wheelbase
+        return (radius - half * (rear_load - self.static_rear), front_load,
+                radius - half * (front_load - self.static_front))
+
 
 class SpeedAccelerationFilter:
     """Kalman filter on [v, a_x] with white jerk, fed by the rear-wheel ground speed.
@@ -109,7 +120,12 @@ class SpeedAccelerationFilter:
         # predict, constant-acceleration model with white jerk
         v = self.v + dt * self.a
         a = self.a
-        q00, q01, q11 = self._process_noise(dt)
+        if dt != self._noise_dt:
+            # the white-jerk process noise over dt (q dt^3/3, q dt^2/2, q dt), kept for the next
+            # step of the same length
+            q = self.q
+            self._noise_dt, self._noise = dt, (q * dt ** 3 / 3, q * dt ** 2 / 2, q * dt)
+        q00, q01, q11 = self._noise
         p00, p01, p11 = (p00 + 2 * dt * p01 + dt * dt * p11 + q00,
                          p01 + dt * p11 + q01,
                          p11 + q11)
@@ -121,14 +137,6 @@ class SpeedAccelerationFilter:
         kept = 1 - k0
         self.p00, self.p01, self.p11 = kept * p00, kept * p01, p11 - k1 * p01
         return self.v, self.a
-
-    def _process_noise(self, dt: float) -> tuple[float, float, float]:
-        """The white-jerk process noise over ``dt`` (q dt^3/3, q dt^2/2, q dt), kept for the next
-        step of the same length."""
-        if dt != self._noise_dt:
-            q = self.q
-            self._noise_dt, self._noise = dt, (q * dt ** 3 / 3, q * dt ** 2 / 2, q * dt)
-        return self._noise
 
     def update_acceleration(self, acceleration: float, variance: float) -> None:
         """Fuse an accelerometer reading: the speed then follows torque steps without lag."""

@@ -35,7 +35,13 @@ class SignalValidator:
         floats; ``()`` for a malformed sample."""
         try:
             stamp = int(sample['stamp_ns'])
-            wheels = _floats(sample['wheel_speed'])
+            values = sample['wheel_speed']
+            # a float64 numpy array (what friction_io.cdr decodes) through tolist: the same floats
+            # as float() of each element, without a numpy scalar per element
+            if type(values) is np.ndarray and values.dtype is _FLOAT64 and values.ndim == 1:
+                wheels = tuple(values.tolist())
+            else:
+                wheels = tuple(map(float, values))
             torque = float(sample['driveshaft_torque'])
             steer = float(sample['steering_angle'])
             yaw = float(sample['yaw_rate'])
@@ -72,11 +78,3 @@ class SignalValidator:
 
 
 _FLOAT64 = np.dtype(np.float64)
-
-
-def _floats(values) -> tuple:
-    """``tuple(map(float, values))``; a float64 numpy array (what friction_io.cdr decodes) through
-    ``tolist``, which gives the same floats without a numpy scalar per element."""
-    if type(values) is np.ndarray and values.dtype is _FLOAT64 and values.ndim == 1:
-        return tuple(values.tolist())
-    return tuple(map(float, values))
