@@ -371,8 +371,8 @@ class FrictionFusion:
         n = int(weights.size)
         first = self.m is None
         consistent = (not first and run_id == self.run_id and self.step is not None
-                      and step == self.step + 1 and n == self.n_particles
-                      and int(_greatest(ancestors)) < self.n_particles)
+                      and step == self.step + 1 and n == self.weights.size
+                      and int(_greatest(ancestors)) < n)
         self._predict_to(stamp_ns)
         if consistent:
             # most steps keep every particle (the classifier resamples when its weights degenerate)

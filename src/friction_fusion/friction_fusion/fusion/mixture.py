@@ -317,7 +317,7 @@ def component_moments(weights, means, variances, bounds):
     eq. 17 per segment."""
     starts = bounds[:-1]
     mean = np.add.reduceat(weights * means, starts)
-    spread = means - np.repeat(mean, bounds[1:] - bounds[:-1])
+    spread = means - mean.repeat(bounds[1:] - bounds[:-1])      # the method: np.repeat's wrapper costs more
     return mean, np.add.reduceat(weights * (variances + spread * spread), starts)
 
 
