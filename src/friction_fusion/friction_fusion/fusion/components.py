@@ -135,7 +135,7 @@ class ComponentLabels:
             self._partition = self._partition_of_labels()
         rows, cols, bounds, cells, index, segments, flat = self._partition
         n_types = cells.shape[1]
-        summed = np.bincount(flat, weights=np.repeat(weights, n_types), minlength=rows.size)
+        summed = np.bincount(flat, weights=weights.repeat(n_types), minlength=rows.size)
         return Components(rows, cols, summed, bounds, cells, index, segments)
 
     def _partition_of_labels(self) -> _Partition:

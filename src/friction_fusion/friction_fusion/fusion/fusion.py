@@ -578,7 +578,7 @@ def check_particle_set(fields: Mapping, configured_names):
     unusable = 'particle set weights must be finite, non-negative, not all zero'
     if not (_least(weights) >= 0.0 and _greatest(weights) < math.inf):     # NaN fails both
         raise ValueError(unusable)
-    total = weights.sum()
+    total = np.add.reduce(weights)       # weights.sum() of a 1-D array, without its Python wrapper
     if total <= 0.0:
         raise ValueError(unusable)
     return stamp_ns, run_id, step, ancestors, associations, weights / total, type_names
