@@ -237,13 +237,16 @@ class VehicleDynamicsEstimator:
         if condition == FREE_ROLLING and abs(acc) <= p['free_rolling_max_acceleration']:
             ratio.update(front_sum, rear_sum, r_front_unit, r_rear)
 
-        # relative noise of the front/rear speed ratio of eq. 1: raw front wheels over the filtered
-        # rear reference (its Kalman variance)
-        slip_noise = (1.0 + slip) * math.sqrt(self.wheel_sum_variance / front_sum ** 2
-                                              + speed_filter.p00 / max(speed_filtered, 0.1) ** 2) \
-            if moving else NAN
-        force_noise = math.sqrt(self.force_noise_variance + (self.torque_relative * force) ** 2
-                                + (self.torque_absolute / (r_front * load_front)) ** 2)
+        if traction or condition == FREE_ROLLING or condition == CORNERING:
+            # relative noise of the front/rear speed ratio of eq. 1: raw front wheels over the
+            # filtered rear reference (its Kalman variance)
+            slip_noise = (1.0 + slip) * math.sqrt(self.wheel_sum_variance / front_sum ** 2
+                                                  + speed_filter.p00 / max(speed_filtered, 0.1) ** 2) \
+                if moving else NAN
+            force_noise = math.sqrt(self.force_noise_variance + (self.torque_relative * force) ** 2
+                                    + (self.torque_absolute / (r_front * load_front)) ** 2)
+        else:       # braking, standstill, wheel spin, a torque transient: no block below reads them
+            slip_noise = force_noise = NAN
 
         # slip stiffness on the low-slip line
         stiffness = self.stiffness
