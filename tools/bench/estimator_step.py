@@ -16,9 +16,17 @@ run (the core's dicts, or with --node the consumer's carried fields); ``--compar
 them against such a dump: every key, type and value equal (floats bit for bit, NaN equal to NaN),
 else the differences and the largest relative one are printed (exit 1).
 
+``--against DIR`` runs another revision's core (the ``vehicle_dynamics_estimator`` package folder
+of a checkout) in the same process: each sample goes to both estimators in turn (the first one
+alternating by sample), so that a machine whose load drifts slows both alike. The JSON line then
+holds both summaries (mean, median, p99 [us]), the ratios of the means and of the medians (this /
+against) and ``identical_outputs`` (every output of every run the same, as ``--compare`` checks;
+else the differences of the first run are printed and the exit is 1). Not with ``--node``.
+
 usage: source tools/env.sh
        python tools/bench/estimator_step.py BAG [--params P.yaml] [--node] [--runs N]
                                             [--perturb SEED] [--dump OUT.pkl] [--compare REF.pkl]
+                                            [--against DIR]
 The timer's own cost (two thread_time calls and the loop, measured on an empty step) is printed
 as ``timer_us`` and is included in every figure. One process at a time on a shared machine: the
 figures are only as quiet as the machine. A missing bag or file is one ``error:`` line, exit 2.
@@ -34,9 +42,11 @@ import random
 import statistics
 import struct
 import sys
+import tempfile
 import time
+from pathlib import Path
 
-from revisions import relative_difference   # tools/bench/revisions.py
+from revisions import load_revision, relative_difference   # tools/bench/revisions.py
 
 
 def load_samples(bag: str) -> list[dict]:
@@ -95,11 +105,14 @@ def perturb(samples: list[dict], seed: int) -> list[dict]:
     return out
 
 
-def core_runner(params_path: str | None):
-    """() -> (step(fields), outputs list) of a fresh estimator per run."""
+def core_runner(params_path: str | None, estimator_module=None):
+    """() -> (step(fields), outputs list) of a fresh estimator per run; ``estimator_module``: the
+    ``estimator`` module of another revision (default this tree's)."""
     from friction_io.params import node_parameters, read_parameter_document
-    from vehicle_dynamics_estimator.estimator import VehicleDynamicsEstimator
     from vehicle_dynamics_estimator.params import PARAMETERS
+    if estimator_module is None:
+        from vehicle_dynamics_estimator import estimator as estimator_module
+    VehicleDynamicsEstimator = estimator_module.VehicleDynamicsEstimator
     values = {}
     if params_path:
         document = read_parameter_document(params_path)     # a graph's file: its estimator_node and /** keys
@@ -195,6 +208,62 @@ def timer_cost(thread_time, samples: int = 20000) -> float:
     return total / samples
 
 
+def summary(seconds: list) -> dict:
+    """Mean, median and p99 [us] of per-sample times [s]."""
+    ordered = sorted(seconds)
+    n = len(ordered)
+    return {'mean_us': round(1e6 * statistics.fmean(ordered), 1), 'median_us': round(1e6 * ordered[n // 2], 1),
+            'p99_us': round(1e6 * ordered[min(n - 1, int(0.99 * n))], 1)}
+
+
+def paired(args, samples: list) -> int:
+    """``--against``: this tree's core and another revision's over the same samples, in turn."""
+    with tempfile.TemporaryDirectory(prefix='estimator_step_') as scratch:
+        (other,) = load_revision('vehicle_dynamics_estimator', args.against, 'estimator_against',
+                                 Path(scratch), ('estimator',))
+        fresh_this, _ = core_runner(args.params)
+        fresh_other, _ = core_runner(args.params, other)
+        thread_time = time.thread_time
+        seconds: dict = {'this': [], 'against': []}
+        identical, first = True, None
+        for run in range(args.runs):
+            (step_a, out_a), (step_b, out_b) = fresh_this(), fresh_other()
+            times_a, times_b = [0.0] * len(samples), [0.0] * len(samples)
+            gc.collect()
+            gc.freeze()
+            for k, fields in enumerate(samples):
+                if k & 1:
+                    start = thread_time()
+                    step_a(fields)
+                    middle = thread_time()
+                    step_b(fields)
+                    times_a[k], times_b[k] = middle - start, thread_time() - middle
+                else:
+                    start = thread_time()
+                    step_b(fields)
+                    middle = thread_time()
+                    step_a(fields)
+                    times_b[k], times_a[k] = middle - start, thread_time() - middle
+            gc.unfreeze()
+            seconds['this'] += times_a
+            seconds['against'] += times_b
+            identical = identical and same(out_a, out_b)
+            if first is None:
+                first = (out_a, out_b)
+            print(f'run {run + 1}: mean {1e6 * statistics.fmean(times_a):.1f} us per sample (against '
+                  f'{1e6 * statistics.fmean(times_b):.1f})', file=sys.stderr)
+    this, against = summary(seconds['this']), summary(seconds['against'])
+    print(json.dumps({
+        'bag': args.bag, 'timed': 'VehicleDynamicsEstimator.process', 'samples': len(samples), 'runs': args.runs,
+        'this': this, 'against': against,
+        'ratio_mean': round(this['mean_us'] / against['mean_us'], 3),
+        'ratio_median': round(this['median_us'] / against['median_us'], 3),
+        'timer_us': round(1e6 * timer_cost(thread_time), 1), 'identical_outputs': identical}))
+    if not identical:
+        compare(*first)
+    return 0 if identical else 1
+
+
 def main(argv=None) -> int:
     from friction_io.cli import UserError
     try:
@@ -214,9 +283,15 @@ def run(argv=None) -> int:
                         help='add rejected samples, gaps and lateral saturation to the bag\'s (seeded)')
     parser.add_argument('--dump', help='pickle the first run\'s outputs here')
     parser.add_argument('--compare', help='compare the first run\'s outputs with this dump')
+    parser.add_argument('--against', metavar='DIR',
+                        help='another revision\'s vehicle_dynamics_estimator package folder, run in turn with this one')
     args = parser.parse_args(argv)
     if args.runs < 1:
         parser.error('--runs must be at least 1')
+    if args.against and (args.node or args.dump or args.compare):
+        parser.error('--against times the core alone, without --node, --dump or --compare')
+    if args.against and not (Path(args.against) / 'estimator.py').is_file():
+        raise ValueError(f'{args.against} is not a vehicle_dynamics_estimator package folder (no estimator.py)')
 
     reference = None
     if args.compare:
@@ -228,6 +303,8 @@ def run(argv=None) -> int:
     samples = load_samples(args.bag)
     if args.perturb is not None:
         samples = perturb(samples, args.perturb)
+    if args.against:
+        return paired(args, samples)
     fresh, close = (node_runner if args.node else core_runner)(args.params)
     thread_time = time.thread_time
     per_sample: list[float] = []
