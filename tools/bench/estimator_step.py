@@ -17,8 +17,9 @@ them against such a dump: every key, type and value equal (floats bit for bit, N
 else the differences and the largest relative one are printed (exit 1).
 
 ``--against DIR`` runs another revision's core (the ``vehicle_dynamics_estimator`` package folder
-of a checkout) in the same process: each sample goes to both estimators in turn (the first one
-alternating by sample), so that a machine whose load drifts slows both alike. The JSON line then
+of a checkout) in the same process: each sample goes to both estimators in turn (which one first
+drawn per sample, seeded: the once-a-second noise recomputation and other periodic work do not
+always fall to the same one), so that a machine whose load drifts slows both alike. The JSON line then
 holds both summaries (mean, median, p99 [us]), the ratios of the means and of the medians (this /
 against) and ``identical_outputs`` (every output of every run the same, as ``--compare`` checks;
 else the differences of the first run are printed and the exit is 1). Not with ``--node``.
@@ -226,13 +227,14 @@ def paired(args, samples: list) -> int:
         thread_time = time.thread_time
         seconds: dict = {'this': [], 'against': []}
         identical, first = True, None
+        this_first = [bit == 1 for bit in random.Random(0).choices((0, 1), k=len(samples))]
         for run in range(args.runs):
             (step_a, out_a), (step_b, out_b) = fresh_this(), fresh_other()
             times_a, times_b = [0.0] * len(samples), [0.0] * len(samples)
             gc.collect()
             gc.freeze()
             for k, fields in enumerate(samples):
-                if k & 1:
+                if this_first[k]:
                     start = thread_time()
                     step_a(fields)
                     middle = thread_time()
