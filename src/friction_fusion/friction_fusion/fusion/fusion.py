@@ -371,8 +371,8 @@ class FrictionFusion:
         n = int(weights.size)
         first = self.m is None
         consistent = (not first and run_id == self.run_id and self.step is not None
-                      and step == self.step + 1 and n == self.n_particles
-                      and int(_greatest(ancestors)) < self.n_particles)
+                      and step == self.step + 1 and n == self.weights.size
+                      and int(_greatest(ancestors)) < n)
         self._predict_to(stamp_ns)
         if consistent:
             # most steps keep every particle (the classifier resamples when its weights degenerate)
@@ -578,7 +578,7 @@ def check_particle_set(fields: Mapping, configured_names):
     unusable = 'particle set weights must be finite, non-negative, not all zero'
     if not (_least(weights) >= 0.0 and _greatest(weights) < math.inf):     # NaN fails both
         raise ValueError(unusable)
-    total = weights.sum()
+    total = np.add.reduce(weights)       # weights.sum() of a 1-D array, without its Python wrapper
     if total <= 0.0:
         raise ValueError(unusable)
     return stamp_ns, run_id, step, ancestors, associations, weights / total, type_names
