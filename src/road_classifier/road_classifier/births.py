@@ -86,9 +86,12 @@ class Births:
         self._known_R_inv = np.linalg.inv(model.covariances)
         self._group_pending = (False, False, None)
         self._slot_choices = True               # birth_choices: some slot's choice may be > 0
-        # log_type_prior's (T+B, N) type-major prior and its exp: scratch of every step
+        # log_type_prior's (T+B, N) type-major prior and its exp, and the exp by particle rows
+        # (N, T+B), zero beyond the columns written (``_prior_columns``): scratch of every step
         self._prior = np.empty((self.T + self.B, n))
         self._prior_exp = np.empty((self.T + self.B, n))
+        self._prior_rows = np.zeros((n, self.T + self.B))
+        self._prior_columns = 0
         self.rejected_births = 0        # births refused because their region went singular
         p_c = model.clutter_probability
         self.log_keep = math.log1p(-p_c - probability) - math.log1p(-p_c)
@@ -101,6 +104,7 @@ class Births:
         self._known_whitening = whitening[:self.C]
         self._born_whitening = whitening[self.C]
         self._whitening_stack = self._known_whitening.reshape(-1, self.d)
+        self._whitening_products = np.empty((self.C, self.d, self.d))
         self._born_log_det_2pi = float(np.linalg.slogdet(2 * math.pi * self.born_R)[1])
         self.prior_variance = model.volume ** (2.0 / self.d) / 12.0
         self.indicator = None if np.array_equal(model.component_type, np.arange(1, self.T + 1)) \
@@ -119,6 +123,7 @@ class Births:
     def _changed(self) -> None:
         """The slots' state (birth_step, type_id) has changed: its summaries are stale."""
         self._summary = None
+        self._candidates = None     # whether some confirmed slot has no name (commit), unknown
 
     def _slots(self) -> '_SlotSummary':
         """What every step reads of the slots' state, recomputed only after it changed."""
@@ -147,33 +152,46 @@ class Births:
         """(N, T+B) association prior renormalised over each particle's active types and scaled
         by (1 - p_c - p_b) / (1 - p_c) (the filter applies 1 - p_c); free slots -inf."""
         # type-major (T+B, N): the maximum runs down whole particle rows; the sum runs along
-        # each particle's types in their order, as numpy sums a row (pairwise beyond 8)
-        prior = self._prior
-        np.copyto(prior, log_prior.T)
+        # each particle's T+B types in their order, as numpy sums a row (pairwise beyond 8), the
+        # types not in use 0
+        prior, T = self._prior, self.T
+        types = log_prior.T
         slots = self._slots()
         if slots.any_active:
-            np.copyto(prior[self.T:], -np.inf, where=slots.free.T)
-        else:
-            prior[self.T:] = -np.inf
-        top = np.maximum.reduce(prior, axis=0)
-        # the slots beyond those in use are free in every particle: -inf, exp 0
-        live = self.T + slots.in_use - self.C
-        norm = self._prior_exp
-        np.subtract(prior[:live], top, out=norm[:live])
-        np.exp(norm[:live], out=norm[:live])
-        norm[live:] = 0.0
-        norm = np.add.reduce(np.ascontiguousarray(norm.T), axis=1)
+            np.copyto(prior, types)
+            np.copyto(prior[T:], -np.inf, where=slots.free.T)
+            # the slots beyond those in use are free in every particle: -inf, exp 0
+            live = T + slots.in_use - self.C
+            rows = prior[:live]
+            top = np.maximum.reduce(prior, axis=0)
+        else:                   # every slot free in every particle: the trained types alone
+            prior[T:] = -np.inf
+            live = T
+            rows = types[:T]
+            top = np.maximum.reduce(rows, axis=0)
+        exp = self._prior_exp[:live]
+        np.subtract(rows, top, out=exp)
+        np.exp(exp, out=exp)
+        by_particle = self._prior_rows
+        if live < self._prior_columns:
+            by_particle[:, live:self._prior_columns] = 0.0
+        self._prior_columns = live
+        by_particle[:, :live] = exp.T
+        norm = np.add.reduce(by_particle, axis=1)
         np.log(norm, out=norm)
         norm += top
         norm -= self.log_keep
-        prior -= norm
+        np.subtract(rows, norm, out=prior[:live])       # the rows beyond stay -inf
         return prior.T                  # valid until the next call
 
     def group_test(self, y: np.ndarray, known_means: np.ndarray, scale: float) -> bool:
         """The group test of birth_gate.py on y (calibration coordinates of the weighted common
         mode) against the weighted trained regions ``known_means`` (C, d) and the born types,
         covariances R times the weighted sensor scale; kept for :meth:`commit`."""
-        whitened = np.einsum('kij,kj->ki', self._known_whitening, known_means)
+        # W_c m_c: the products summed along each row, left to right (two array operations)
+        products = np.multiply(self._known_whitening, known_means[:, None, :],
+                               out=self._whitening_products)
+        whitened = np.add.reduce(products, axis=2)
         stack = self._whitening_stack
         if self.names:
             born = np.array([mean for mean, _ in self._last_regions]) @ self._born_whitening.T
@@ -279,17 +297,29 @@ class Births:
         summary = self._slots()
         if summary.pending:
             pending = summary.pending_mask
-            age = k - self.birth_step
-            confirm = pending & (self.count >= self.M)
-            confirm &= age <= self.window
-            self.confirmed |= confirm
-            dead = age >= self.window
-            if np.logical_or.reduce(self.confirmed & pending, axis=None):
+            age = None
+            if rows is not None:
+                # a slot reaches M only on a step that counts it (and then within its window,
+                # since an unnamed slot dies at the window's end): on others there is none to confirm
+                age = k - self.birth_step
+                confirm = pending & (self.count >= self.M)
+                confirm &= age <= self.window
+                self.confirmed |= confirm
+                self._candidates = None
+            # whether some pending birth is S old, from the summary before any naming
+            dying = k - summary.first_pending_birth >= self.window
+            if self._candidates is None:    # confirmed births without a name
+                self._candidates = bool(np.logical_or.reduce(self.confirmed & pending, axis=None))
+            named = self._candidates
+            if named:
                 self._name(weights, regions)
-                dead &= self.type_id == 0              # a slot named at this step does not die
-            dead &= pending
-            if np.logical_or.reduce(dead, axis=None):
-                self._free(dead, regions, noise, noise_state)
+            if dying:
+                dead = (k - self.birth_step if age is None else age) >= self.window
+                if named:
+                    dead &= self.type_id == 0          # a slot named at this step does not die
+                dead &= pending
+                if np.logical_or.reduce(dead, axis=None):
+                    self._free(dead, regions, noise, noise_state)
         if rows is None:
             return types
         out = types.copy()
@@ -421,3 +451,12 @@ class _SlotSummary:
         self.in_use = C + min(B, last + 2)
         self.pending_mask = self.active & (type_id == 0)               # births not yet named
         self.pending = bool(self.pending_mask.any())
+        self._birth_step = birth_step
+        self._first_pending_birth = None
+
+    @property
+    def first_pending_birth(self) -> int:
+        """The earliest birth step of the births not yet named (there are some)."""
+        if self._first_pending_birth is None:
+            self._first_pending_birth = int(np.minimum.reduce(self._birth_step[self.pending_mask]))
+        return self._first_pending_birth
