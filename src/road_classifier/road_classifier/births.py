@@ -105,6 +105,7 @@ class Births:
         self._born_whitening = whitening[self.C]
         self._whitening_stack = self._known_whitening.reshape(-1, self.d)
         self._whitening_products = np.empty((self.C, self.d, self.d))
+        self._stack, self._stack_types = self._whitening_stack, 0     # _born_stack
         self._born_log_det_2pi = float(np.linalg.slogdet(2 * math.pi * self.born_R)[1])
         self.prior_variance = model.volume ** (2.0 / self.d) / 12.0
         self.indicator = None if np.array_equal(model.component_type, np.arange(1, self.T + 1)) \
@@ -196,7 +197,7 @@ class Births:
         if self.names:
             born = np.array([mean for mean, _ in self._last_regions]) @ self._born_whitening.T
             whitened = np.concatenate([whitened, born])
-            stack = np.concatenate([stack, np.tile(self._born_whitening, (len(self.names), 1))])
+            stack = self._born_stack()
         opened, keep = self.group.test(y, whitened, stack, scale)
         self._group_pending = (opened, keep, y)
         self._log_birth_group = None
@@ -209,6 +210,16 @@ class Births:
                 residual @ residual / inflation + self.d * math.log(inflation)
                 + self._born_log_det_2pi)
         return opened
+
+    def _born_stack(self) -> np.ndarray:
+        """The group test's whitening stack with the born types' W_b, made once per count of
+        born types."""
+        G = len(self.names)
+        if self._stack_types != G:
+            self._stack = np.concatenate([self._whitening_stack,
+                                          np.tile(self._born_whitening, (G, 1))])
+            self._stack_types = G
+        return self._stack
 
     def birth_choices(self, comp: np.ndarray, log_lik: np.ndarray,
                       group_open: bool = False) -> None:
