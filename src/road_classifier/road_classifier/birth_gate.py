@@ -24,36 +24,6 @@ from __future__ import annotations
 
 import numpy as np
 
-# a distance closer than this (relative) to the threshold is compared as the arrays sum it: the
-# order of a sum of d squares moves it by a few units in the last place
-CLOSE = 1e-12
-
-
-def _distances(projected: list, means: list, d: int) -> list:
-    """Σ_i (W_k x - W_k m_k)_i² of each region k: ``projected`` the K*d numbers W x (region
-    after region), ``means`` the K rows W_k m_k."""
-    out = []
-    for k, mean in enumerate(means):
-        total = 0.0
-        for value, centre in zip(projected[k * d:(k + 1) * d], mean):
-            residual = value - centre
-            total += residual * residual
-        out.append(total)
-    return out
-
-
-def _some_within(distances: list, factor: int, limit: float):
-    """Whether some distance times ``factor`` is at most ``limit`` (none is when one is NaN, as
-    the arrays' minimum propagates it); None when a NaN, an infinity or a distance within
-    ``CLOSE`` of the limit leaves it to the arrays' sum."""
-    within = False
-    for distance in distances:
-        scaled = distance * factor
-        if not abs(scaled - limit) > CLOSE * scaled:        # NaN and infinity included
-            return None
-        within = within or scaled <= limit
-    return within
-
 
 class GroupGate:
     """A filter-wide window of in-ellipsoid measurements and its group test (see the module)."""
@@ -80,21 +50,13 @@ class GroupGate:
         """(open, keep): whether the window ending with y is unexplained, and whether y enters
         the window (inside some region's ellipsoid). Region k's inverse covariance is
         W_kᵀ W_k / scale, ``whitening`` the (K*d, d) stack of the W_k, ``whitened_means``
-        (K, d) the W_k m_k. Reads the window only.
-
-        The distances of these few numbers are summed in Python floats (an array operation
-        costs more than all of them); where a distance lies so close to the threshold that the
-        order of its sum could decide the comparison, it is compared as the arrays sum it."""
+        (K, d) the W_k m_k. Reads the window only."""
         K, d = whitened_means.shape
         limit = self.gate * scale
-        means = whitened_means.tolist()
-        projected = whitening.dot(y)
-        keep = _some_within(_distances(projected.tolist(), means, d), 1, limit)
-        if keep is None:
-            residual = projected.reshape(K, d)
-            residual -= whitened_means
-            residual *= residual
-            keep = bool(np.minimum.reduce(np.add.reduce(residual, axis=1)) <= limit)
+        residual = whitening.dot(y).reshape(K, d)
+        residual -= whitened_means
+        residual *= residual
+        keep = bool(np.minimum.reduce(np.add.reduce(residual, axis=1)) <= limit)
         if not keep or self._filled < self.window - 1:
             return False, keep
         h, start = self.half, self._next
@@ -104,17 +66,11 @@ class GroupGate:
         newest = np.add.reduce(window[self._newest_start:], axis=0, out=halves[:, 1])
         newest += y
         halves /= h
-        projected = whitening.dot(halves)                                 # (K*d, 2)
-        oldest, latest = projected.T.tolist()
-        explained = _some_within(_distances(oldest, means, d) + _distances(latest, means, d),
-                                 h, limit)
-        if explained is None:
-            residual = projected.reshape(K, d, 2)
-            residual -= whitened_means[:, :, None]
-            residual *= residual
-            distance = np.add.reduce(residual, axis=1)                    # (K, 2)
-            return bool(np.minimum.reduce(distance, axis=None) * h > limit), keep
-        return not explained, keep
+        residual = whitening.dot(halves).reshape(K, d, 2)
+        residual -= whitened_means[:, :, None]
+        residual *= residual
+        distance = np.add.reduce(residual, axis=1)                        # (K, 2)
+        return bool(np.minimum.reduce(distance, axis=None) * h > limit), keep
 
     def centre(self) -> np.ndarray:
         """(d,) the mean of the window's measurements before the current one."""

@@ -140,7 +140,6 @@ class EigenRegions:
         self._work = (np.empty((d, C * n)), np.empty(C * n), np.empty(C * n))
         self._log_lik = _view(self._work[2], (C, n))
         self._proposed = None           # (columns, ỹ - m⁻, S) gathered by the last propose
-        self._mean_products = np.empty((C, d, d))       # weighted_means' scratch
         self._constant_cuts = {}
 
     def columns(self, particles: np.ndarray, components: np.ndarray) -> np.ndarray:
@@ -279,9 +278,7 @@ class EigenRegions:
         """(C, d) Σ_i w_i m_ic."""
         d, C = self.d, self.C
         rotated = self._rows[0].m2.dot(weights).reshape(d, C)
-        # U_c m̃_c: the products summed along each row, left to right (two array operations)
-        products = np.multiply(self.U, rotated.T[:, None, :], out=self._mean_products)
-        return np.add.reduce(products, axis=2)
+        return np.einsum('cij,jc->ci', self.U, rotated)
 
     @property
     def m(self) -> np.ndarray:
