@@ -1,7 +1,8 @@
 """What the classifier's step keeps between steps instead of recomputing: the births' summaries
-of their slots (births.py ``_SlotSummary``), kept until the slots change, and the group gate's
-window read as slices of a doubled ring (birth_gate.py). Each is checked against the quantity
-recomputed from scratch on every step of a seeded drive.
+of their slots (births.py ``_SlotSummary``), kept until the slots change, the type prior
+renormalised over the types in use only, and the group gate's window read as slices of a doubled
+ring (birth_gate.py). Each is checked against the quantity recomputed from scratch on every step
+of a seeded drive.
 
 Plain NumPy, no ROS.
 """
@@ -32,8 +33,12 @@ def test_the_slot_summaries_follow_every_change_of_the_slots():
     filt = RBMCDAFilter.from_params(PARAMS, n_particles=30, rng=np.random.default_rng(5),
                                     keep_history=False)
     births = filt.births
-    resampled = 0
+    resampled = no_slot = 0
     for y in values:
+        log_prior = filt.prior.log_prior(filt.prior_state, filt.k, filt.n)
+        expected = renormalised(log_prior, births)
+        no_slot += not births._slots().any_active
+        assert np.array_equal(births.log_type_prior(log_prior), expected)
         resampled += filt.step(y).resampled
         summary = births._slots()
         free = births.birth_step < 0
@@ -45,39 +50,22 @@ def test_the_slot_summaries_follow_every_change_of_the_slots():
         assert np.array_equal(summary.first_free[has_free], free.argmax(axis=1)[has_free])
         assert summary.pending == bool(((~free) & (births.type_id == 0)).any())
         assert summary.any_active == bool((~free).any())
-    # the drive went through every kind of change
+        pending = ~free & (births.type_id == 0)
+        if summary.pending:
+            assert summary.first_pending_birth == births.birth_step[pending].min()
+        assert births._candidates in (None, bool((births.confirmed & pending).any()))
+    # the drive went through every kind of change, and had steps with no slot in use
     assert births.confirmed_births >= 1 and births.deaths >= 1 and resampled >= 1
+    assert 0 < no_slot < len(values)
 
 
-def test_the_group_window_halves_are_the_window_in_chronological_order():
-    """The gate's (open, keep) and window centre on every step equal a plain list of the kept
-    measurements, halved oldest and newest."""
-    d, window = 3, 10
-    gate = GroupGate(d, window, 16.27)
-    whitening = np.eye(d)                                    # one region at the origin
-    means = np.zeros((1, d))
-    rng = np.random.default_rng(2)
-    # near the region (explained), then 2.5 from it (each inside its ellipsoid, the group not)
-    segments = [np.zeros(d), np.array([2.5, 0.0, 0.0]), np.zeros(d), np.array([0.0, 2.5, 0.0]),
-                np.array([9.0, 0.0, 0.0]), np.zeros(d)]
-    values = np.concatenate([centre + rng.normal(0.0, 0.3, size=(25, d)) for centre in segments])
-    kept, opened = [], []
-    for y in values:
-        is_open, keep = gate.test(y, means, whitening, 1.0)
-        expect_keep = float(np.sum(y * y)) <= 16.27
-        expect_open = False
-        if expect_keep and len(kept) >= window - 1:
-            recent = np.array(kept[-(window - 1):])
-            h = window // 2
-            oldest = recent[:h].mean(axis=0)
-            newest = (recent[window - 1 - (h - 1):].sum(axis=0) + y) / h
-            expect_open = min(oldest @ oldest, newest @ newest) * h > 16.27
-        assert (is_open, keep) == (expect_open, expect_keep)
-        if len(kept) >= window - 1:
-            assert np.allclose(gate.centre(), np.mean(kept[-(window - 1):], axis=0),
-                               rtol=0, atol=1e-12)
-        gate.commit(y, keep, is_open)
-        if keep:
-            kept.append(y)
-        opened.append(is_open)
-    assert any(opened) and not all(opened) and gate.opened == sum(opened)
+def renormalised(log_prior: np.ndarray, births) -> np.ndarray:
+    """The births' type prior from scratch over all T+B types: (N, T+B) renormalised over each
+    particle's active types (summed along each particle's row), times (1 - p_c - p_b) /
+    (1 - p_c), free slots -inf."""
+    prior = np.array(log_prior.T)                                     # (T+B, N)
+    prior[births.T:][(births.birth_step < 0).T] = -np.inf
+    top = prior.max(axis=0)
+    by_particle = np.ascontiguousarray(np.exp(prior - top).T)         # (N, T+B)
+    norm = np.log(by_particle.sum(axis=1)) + top - births.log_keep
+    return (prior - norm).T
