@@ -69,3 +69,37 @@ def renormalised(log_prior: np.ndarray, births) -> np.ndarray:
     by_particle = np.ascontiguousarray(np.exp(prior - top).T)         # (N, T+B)
     norm = np.log(by_particle.sum(axis=1)) + top - births.log_keep
     return (prior - norm).T
+
+
+def test_the_group_window_halves_are_the_window_in_chronological_order():
+    """The gate's (open, keep) and window centre on every step equal a plain list of the kept
+    measurements, halved oldest and newest."""
+    d, window = 3, 10
+    gate = GroupGate(d, window, 16.27)
+    whitening = np.eye(d)                                    # one region at the origin
+    means = np.zeros((1, d))
+    rng = np.random.default_rng(2)
+    # near the region (explained), then 2.5 from it (each inside its ellipsoid, the group not)
+    segments = [np.zeros(d), np.array([2.5, 0.0, 0.0]), np.zeros(d), np.array([0.0, 2.5, 0.0]),
+                np.array([9.0, 0.0, 0.0]), np.zeros(d)]
+    values = np.concatenate([centre + rng.normal(0.0, 0.3, size=(25, d)) for centre in segments])
+    kept, opened = [], []
+    for y in values:
+        is_open, keep = gate.test(y, means, whitening, 1.0)
+        expect_keep = float(np.sum(y * y)) <= 16.27
+        expect_open = False
+        if expect_keep and len(kept) >= window - 1:
+            recent = np.array(kept[-(window - 1):])
+            h = window // 2
+            oldest = recent[:h].mean(axis=0)
+            newest = (recent[window - 1 - (h - 1):].sum(axis=0) + y) / h
+            expect_open = min(oldest @ oldest, newest @ newest) * h > 16.27
+        assert (is_open, keep) == (expect_open, expect_keep)
+        if len(kept) >= window - 1:
+            assert np.allclose(gate.centre(), np.mean(kept[-(window - 1):], axis=0),
+                               rtol=0, atol=1e-12)
+        gate.commit(y, keep, is_open)
+        if keep:
+            kept.append(y)
+        opened.append(is_open)
+    assert any(opened) and not all(opened) and gate.opened == sum(opened)

@@ -311,7 +311,7 @@ class Births:
             age = None
             if rows is not None:
                 # a slot reaches M only on a step that counts it (and then within its window,
-                # since an unnamed slot dies at the window's end): on others there is none to confirm
+                # since an unnamed slot dies at the window's end): on others none is to confirm
                 age = k - self.birth_step
                 confirm = pending & (self.count >= self.M)
                 confirm &= age <= self.window
