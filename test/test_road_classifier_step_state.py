@@ -1,7 +1,8 @@
 """What the classifier's step keeps between steps instead of recomputing: the births' summaries
-of their slots (births.py ``_SlotSummary``), kept until the slots change, and the group gate's
-window read as slices of a doubled ring (birth_gate.py). Each is checked against the quantity
-recomputed from scratch on every step of a seeded drive.
+of their slots (births.py ``_SlotSummary``), kept until the slots change, the type prior
+renormalised over the types in use only, and the group gate's window read as slices of a doubled
+ring (birth_gate.py). Each is checked against the quantity recomputed from scratch on every step
+of a seeded drive.
 
 Plain NumPy, no ROS.
 """
@@ -32,8 +33,12 @@ def test_the_slot_summaries_follow_every_change_of_the_slots():
     filt = RBMCDAFilter.from_params(PARAMS, n_particles=30, rng=np.random.default_rng(5),
                                     keep_history=False)
     births = filt.births
-    resampled = 0
+    resampled = no_slot = 0
     for y in values:
+        log_prior = filt.prior.log_prior(filt.prior_state, filt.k, filt.n)
+        expected = renormalised(log_prior, births)
+        no_slot += not births._slots().any_active
+        assert np.array_equal(births.log_type_prior(log_prior), expected)
         resampled += filt.step(y).resampled
         summary = births._slots()
         free = births.birth_step < 0
@@ -45,8 +50,25 @@ def test_the_slot_summaries_follow_every_change_of_the_slots():
         assert np.array_equal(summary.first_free[has_free], free.argmax(axis=1)[has_free])
         assert summary.pending == bool(((~free) & (births.type_id == 0)).any())
         assert summary.any_active == bool((~free).any())
-    # the drive went through every kind of change
+        pending = ~free & (births.type_id == 0)
+        if summary.pending:
+            assert summary.first_pending_birth == births.birth_step[pending].min()
+        assert births._candidates in (None, bool((births.confirmed & pending).any()))
+    # the drive went through every kind of change, and had steps with no slot in use
     assert births.confirmed_births >= 1 and births.deaths >= 1 and resampled >= 1
+    assert 0 < no_slot < len(values)
+
+
+def renormalised(log_prior: np.ndarray, births) -> np.ndarray:
+    """The births' type prior from scratch over all T+B types: (N, T+B) renormalised over each
+    particle's active types (summed along each particle's row), times (1 - p_c - p_b) /
+    (1 - p_c), free slots -inf."""
+    prior = np.array(log_prior.T)                                     # (T+B, N)
+    prior[births.T:][(births.birth_step < 0).T] = -np.inf
+    top = prior.max(axis=0)
+    by_particle = np.ascontiguousarray(np.exp(prior - top).T)         # (N, T+B)
+    norm = np.log(by_particle.sum(axis=1)) + top - births.log_keep
+    return (prior - norm).T
 
 
 def test_the_group_window_halves_are_the_window_in_chronological_order():

@@ -43,6 +43,7 @@ class GroupGate:
         self._filled, self._next = 0, 0
         self._newest_start = size - (self.half - 1)
         self.opened = 0                    # steps on which the group test opened the gate
+        self._halves = np.empty((d, 2))     # the window halves' means, scratch of test
 
     def test(self, y: np.ndarray, whitened_means: np.ndarray, whitening: np.ndarray,
              scale: float):
@@ -60,7 +61,7 @@ class GroupGate:
             return False, keep
         h, start = self.half, self._next
         window = self._ring2[start:start + self._size]                    # oldest first
-        halves = np.empty((d, 2))
+        halves = self._halves
         np.add.reduce(window[:h], axis=0, out=halves[:, 0])
         newest = np.add.reduce(window[self._newest_start:], axis=0, out=halves[:, 1])
         newest += y
