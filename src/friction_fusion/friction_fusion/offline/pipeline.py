@@ -1,12 +1,14 @@
 """``friction_fusion offline IN_BAG -o OUT [--outputs tables|bag|bag:TOPIC,...] [--params FILE]
-[--seed S] [--particles N] [--storage mcap|sqlite3]``: the three cores chained over a bag, as the
-live graph runs them.
+[--seed S] [--particles N] [--storage mcap|sqlite3] [--jobs 1|2]``: the three cores chained over a
+bag, as the live graph runs them.
 
 The input's /vehicle/chassis and /road/surface are processed in stamp order: the estimator core
 turns each chassis sample into TyreFrictionMeasurements, the classifier core each road sample
 into a RoadClassification and a ParticleSet (through road_classifier.messages, as its node),
 and :class:`~.fusion.FusionPipeline` (the very object the fusion node runs) both into
-FrictionEstimates. Written: /friction/tyre, /road/classification (association marginal),
+FrictionEstimates. With ``--jobs 2`` (the default on two cores) the estimator runs ahead in a
+process of its own (:mod:`.estimator_process`): its outputs depend on the chassis samples alone,
+and they reach the fusion in the same order. Written: /friction/tyre, /road/classification (association marginal),
 /road/particles, /friction/estimate, /road/classification_smoothed (the fixed-lag marginal, as
 the classifier node publishes it; the last `fixed_lag` measurements from the final posterior),
 /road/classification_retrospective (the final best particle's history, the paper's figure) and a
@@ -28,8 +30,10 @@ the summary as ``ignored_parameters``).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
+from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +43,8 @@ from friction_io.params import read_parameter_document
 
 from ..fusion import FusionParameters, FusionPipeline
 from ..fusion.params import node_section
+from . import estimator_process
+from .estimator_process import EstimatorProcess, EstimatorProcessError
 from .outputs import BAG_TOPICS, NoBag, OutputSpec, TopicFilter, parse_outputs
 from .tables import DriveTables, partition
 
@@ -153,14 +159,15 @@ def open_outputs(out, outputs: OutputSpec, storage: str):
 def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, particles: int | None = None,
                 storage: str = 'mcap', show_progress: bool | None = None, save_model=None,
                 outputs: OutputSpec | None = None, tables_at: tuple | None = None,
-                evaluation: bool = False) -> dict:
+                evaluation: bool = False, jobs: int = 1) -> dict:
     """Run the chained cores over ``in_bag``; returns the summary dict.
 
     ``outputs`` (default: the whole bag) says what is written: the bag is ``out_bag``; the tables
     go under ``out_bag/tables`` (partition ``drive=NAME`` of the input's directory name) unless
     ``tables_at`` = (tables root, partition) says where. Without a bag, ``out_bag`` is created
     for the tables and must not exist. ``evaluation``: the summary gets ``evaluation``, the
-    figures ``evaluate`` would read from the bag, computed from the run itself."""
+    figures ``evaluate`` would read from the bag, computed from the run itself. ``jobs`` 2: the
+    estimator runs ahead in a process of its own (:mod:`.estimator_process`; same outputs)."""
     started = time.perf_counter()
     from road_classifier import type_evidence
     from road_classifier.intake import Intake
@@ -176,8 +183,13 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
             raise UserError(f'output {out_bag} exists; remove it or choose another name')
         if not Path(out_bag).resolve().parent.exists():
             raise UserError(f'output directory {Path(out_bag).parent} does not exist')
+    if jobs not in (1, 2):
+        raise UserError(f'--jobs {jobs}: 1 (one process) or 2 (the estimator in a process of its own)')
     events = load_inputs(in_bag)
     loaded = time.perf_counter()
+    ahead = None
+    if jobs == 2:
+        ahead = EstimatorProcess(estimator, [fields for _, _, topic, fields, _ in events if topic == CHASSIS])
     seconds = {'estimator': 0.0, 'classifier': 0.0, 'fusion': 0.0}
     counts = {'chassis': 0, 'road': 0, 'truth': 0, 'road_rejected': 0, 'chassis_rejected': 0}
     run_id = f'offline-seed{seed}'
@@ -196,7 +208,7 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
             writer.write('/road/classification_smoothed', fields, results[lagged[0]][0])
         smoothed[lagged[0]] = int(np.asarray(lagged[1]).argmax())
 
-    with open_outputs(out_bag, outputs, storage) as writer:
+    with ahead or nullcontext(), open_outputs(out_bag, outputs, storage) as writer:
         def pass_type_evidence():
             # each valid mu and bound fused is road-type evidence, as the fusion node publishes it
             for item in pipeline.take_type_evidence():
@@ -217,14 +229,20 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
         for stamp_ns, _, topic, fields, message in bar:
             if topic == CHASSIS:
                 counts['chassis'] += 1
-                tick = time.perf_counter()
-                try:
-                    outputs_of_sample = estimator.process(fields)
-                except ValueError:
-                    counts['chassis_rejected'] += 1
-                    continue
-                finally:
-                    seconds['estimator'] += time.perf_counter() - tick
+                if ahead is not None:
+                    outputs_of_sample = ahead.next()
+                    if outputs_of_sample is None:
+                        counts['chassis_rejected'] += 1
+                        continue
+                else:
+                    tick = time.perf_counter()
+                    try:
+                        outputs_of_sample = estimator.process(fields)
+                    except ValueError:
+                        counts['chassis_rejected'] += 1
+                        continue
+                    finally:
+                        seconds['estimator'] += time.perf_counter() - tick
                 for output in outputs_of_sample:
                     writer.write('/friction/tyre', output, output['stamp_ns'])
                     if output.get('mu_valid'):
@@ -301,6 +319,8 @@ def run_offline(in_bag, out_bag, params_path=None, seed: int | None = None, part
                     'particles': int(classifier.n)}
         rows = tables.write(tables_root, part, metadata)
         summary['tables'] = {'path': str(tables_root), 'partition': str(part), 'rows': rows}
+    if ahead is not None:              # the estimator's CPU time in its own process
+        seconds['estimator'] = ahead.seconds
     summary['seconds'] = {**{k: round(v, 3) for k, v in seconds.items()},
                           'read': round(loaded - started, 3), 'total': round(time.perf_counter() - started, 3)}
     summary['fusion_us_per_road_step'] = round(1e6 * seconds['fusion'] / max(len(results), 1), 1)
@@ -390,6 +410,10 @@ def main(argv=None) -> int:
     parser.add_argument('--save-model', metavar='FILE',
                         help='write the final road model (trained and born types, with the fusion\'s mu '
                              'of each) as a parameter file that --params and the nodes accept')
+    parser.add_argument('--jobs', type=int, choices=(1, 2), default=default_jobs(),
+                        help='2: the estimator in a process of its own, beside the classifier and the '
+                             'fusion (the same outputs; default 2 where the machine has two cores and '
+                             'can fork, else 1)')
     args = parser.parse_args(argv)
     if args.particles is not None and args.particles < 1:
         raise UserError('--particles must be at least 1')
@@ -399,9 +423,18 @@ def main(argv=None) -> int:
         outputs = parse_outputs(args.outputs or ['bag'])
     except ValueError as exc:
         raise UserError(str(exc)) from None
-    print_json_line(run_offline(args.bag, args.output, args.params, args.seed, args.particles, args.storage,
-                                save_model=args.save_model, outputs=outputs))
+    try:
+        summary = run_offline(args.bag, args.output, args.params, args.seed, args.particles, args.storage,
+                              save_model=args.save_model, outputs=outputs, jobs=args.jobs)
+    except EstimatorProcessError as exc:
+        raise UserError(f'{exc} (offline --jobs 1 runs it in this process)') from None
+    print_json_line(summary)
     return 0
+
+
+def default_jobs() -> int:
+    """2 where the estimator can run beside the other cores (two cores or more, fork), else 1."""
+    return 2 if estimator_process.available() and (os.cpu_count() or 1) >= 2 else 1
 
 
 def entry() -> None:
