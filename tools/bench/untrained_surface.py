@@ -4,7 +4,9 @@
 
 The drive: tools/bench/untrained_near_wet.yaml (black ice, mu 0.15, whose sensor region lies
 3.1 of wet's standard deviations from wet tarmac's region, between wet and ice; visited twice),
-and the same drive without the two visits. Every run: the bundled parameters (trained on
+and the same drive without the two visits; ``--scenario`` another such drive (its untrained
+surface named black_ice, id 5): untrained_near_dry.yaml (mu 0.5, 3.0 sigma from dry tarmac) and
+untrained_near_snow.yaml (mu 0.12, 3.0 sigma from snow). Every run: the bundled parameters (trained on
 bags/calibration, which never visits black ice) with their defaults, 100 particles, drive and
 classifier seed s. Printed, one JSON line each:
 
@@ -15,8 +17,9 @@ classifier seed s. Printed, one JSON line each:
    runs see the same sensor noise and region drift on every trained segment; ``resimulated``
    is the ratio against the scenario re-simulated without the visits (other noise and drift
    draws: a comparison that the drift's realisation dominates at these counts). The share of the second visit's non-clutter measurements given to its
-   most frequent type and whether that is a born one (goal >= 90 %, born); wet's region mean
-   moved over the first visit (Mahalanobis under wet's trained R).
+   most frequent type and whether that is a born one (goal >= 90 %, born); how far the region
+   mean of the trained type nearest the new surface moved over the first visit (Mahalanobis
+   under its trained R).
 2. ``no_birth``: confirmed births on the drives without a new surface (bags/paper,
    bags/calibration and shifted.yaml seed 1 with the bundled model, five_surfaces.yaml seed 1
    with a model trained on its calibration drive), seeds 0-4: 20 runs (goal: 0).
@@ -48,14 +51,14 @@ NEW = 5             # the simulator's id of black ice
 TRAINED = (1, 2, 3, 4)
 
 
-def scenarios(tmp: Path) -> dict:
+def scenarios(tmp: Path, scenario: Path = SCENARIO) -> dict:
     """'with' and 'without' scenario files (the latter re-simulated without the two visits)."""
-    spec = yaml.safe_load(SCENARIO.read_text())
+    spec = yaml.safe_load(scenario.read_text())
     without = dict(spec, segments=[s for s in spec['segments'] if s['surface'] != 'black_ice'],
-                   description='the drive of untrained_near_wet.yaml without black ice')
+                   description='the same drive without black ice')
     path = tmp / 'without.yaml'
     path.write_text(yaml.safe_dump(without))
-    return {'with': SCENARIO, 'without': path}
+    return {'with': scenario, 'without': path}
 
 
 def visits(mask: np.ndarray) -> list[np.ndarray]:
@@ -95,7 +98,7 @@ def cut_surface(drive, surface_id: int):
 def run_system(drive, seed: int, tmp: Path, params_path: Path, label: str) -> dict:
     """``drive`` (a simulated Drive) through ``friction_fusion offline`` (estimator, classifier,
     fusion, and the fusion's road-type evidence back to the classifier, as on line), seed
-    ``seed``: per road measurement the truth, the filtered road type, wet's region mean and the
+    ``seed``: per road measurement the truth, the filtered road type, the trained region means and the
     lower quantile."""
     from friction_fusion.offline.pipeline import run_offline
     from friction_fusion.sim import write_bag
@@ -110,23 +113,35 @@ def run_system(drive, seed: int, tmp: Path, params_path: Path, label: str) -> di
             truth[item.stamp_ns] = (int(msg.road_type), float(msg.mu_max), bool(msg.clutter))
         elif item.topic == '/road/classification':
             d = int(msg.dimension)
-            road[item.stamp_ns] = (int(msg.road_type), np.asarray(msg.region_means, dtype=float).reshape(-1, d)[1])
+            road[item.stamp_ns] = (int(msg.road_type), np.asarray(msg.region_means, dtype=float).reshape(-1, d)[:4])
         else:
             lower[item.stamp_ns] = float(msg.mu_lower_quantile)
     stamps = sorted(set(truth) & set(road) & set(lower))
     return {'truth': np.array([truth[s][0] for s in stamps]), 'mu': np.array([truth[s][1] for s in stamps]),
             'clutter': np.array([truth[s][2] for s in stamps]), 'types': np.array([road[s][0] for s in stamps]),
-            'wet': np.array([road[s][1] for s in stamps]), 'lower': np.array([lower[s] for s in stamps]),
+            'regions': np.array([road[s][1] for s in stamps]), 'lower': np.array([lower[s] for s in stamps]),
             'names': list(params_names(params_path)) + list(summary['born_types']), 'born': list(summary['born_types']),
             'type_evidence': summary.get('type_evidence', {})}
 
 
-def classifier_figures(seed: int, runs: dict, params: dict) -> dict:
+def nearest_trained(scenario: Path, params: dict) -> int:
+    """Index (0-based) of the trained region nearest (Mahalanobis under its R) to the untrained
+    surface's region mean in ``scenario``."""
+    mean = np.asarray(yaml.safe_load(scenario.read_text())['surfaces']['black_ice']['region']['mean'])
+    d = mean.size
+    means = np.asarray(params['region_means'], dtype=float).reshape(-1, d)
+    covariances = np.asarray(params['region_covariances'], dtype=float).reshape(-1, d, d)
+    return int(np.argmin([(mean - m) @ np.linalg.solve(R, mean - m) for m, R in zip(means, covariances)]))
+
+
+def classifier_figures(seed: int, runs: dict, params: dict, neighbour: int = 1) -> dict:
     """Misclassified trained-type measurements outside the new surface, with and without it; the
-    second visit's type; wet's region shift over the first visit."""
+    second visit's type; the region shift of the trained type nearest the new surface
+    (``neighbour``, 0-based) over the first visit."""
     line = {'what': 'classifier', 'seed': seed}
     wrong = {}
-    R_wet_inv = np.linalg.inv(np.asarray(params['region_covariances'])[1])
+    d = len(runs['with']['regions'][0][0])
+    R_inv = np.linalg.inv(np.asarray(params['region_covariances'], dtype=float).reshape(-1, d, d)[neighbour])
     for label, run in runs.items():
         truth, clutter, types = run['truth'], run['clutter'], run['types']
         trained = np.isin(truth, TRAINED) & ~clutter
@@ -139,14 +154,15 @@ def classifier_figures(seed: int, runs: dict, params: dict) -> dict:
             keep = second[~clutter[second]]
             ids, counts = np.unique(types[keep], return_counts=True)
             mode = int(ids[counts.argmax()])
-            wet = run['wet']
-            shift = wet[first[-1]] - wet[first[0] - 1]
+            region = run['regions'][:, neighbour]
+            shift = region[first[-1]] - region[first[0] - 1]
             line.update(born_types=run['born'], second_visit_type=(['clutter'] + list(names))[mode],
                         second_visit_share=round(float(counts.max() / len(keep)), 4),
                         second_visit_born=mode > len(TRAINED),
                         first_visit_share_born=round(float(np.mean(types[first[~clutter[first]]]
                                                                    > len(TRAINED))), 4),
-                        wet_region_shift_sigma=round(float(np.sqrt(shift @ R_wet_inv @ shift)), 3),
+                        neighbour=params['type_names'][neighbour],
+                        neighbour_region_shift_sigma=round(float(np.sqrt(shift @ R_inv @ shift)), 3),
                         type_evidence_applied=run['type_evidence'].get('type_evidence_applied'))
     line['ratio'] = round(wrong['with'] / max(wrong['without'], 1), 3)
     line['ratio_resimulated'] = round(wrong['with'] / max(wrong['resimulated'], 1), 3)
@@ -222,6 +238,10 @@ def main(argv=None) -> int:
                         choices=('classifier', 'no_birth', 'quantile', 'step_cost'))
     parser.add_argument('--before', help='src/road_classifier of the code to compare the step with')
     parser.add_argument('--params', help='classifier parameter file (default: the bundled one)')
+    parser.add_argument('--scenario', type=Path, default=SCENARIO,
+                        help='the drive with the untrained surface (its surface black_ice, id 5; '
+                             'default untrained_near_wet.yaml; also untrained_near_dry.yaml, '
+                             'untrained_near_snow.yaml)')
     args = parser.parse_args(argv)
     from road_classifier.params import default_params_path, load_params
     params_path = Path(args.params or default_params_path())
@@ -229,7 +249,8 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as name:
         tmp = Path(name)
         if 'classifier' in args.only or 'quantile' in args.only:
-            files = scenarios(tmp)
+            files = scenarios(tmp, args.scenario)
+            neighbour = nearest_trained(args.scenario, params)
             lines, quantiles = [], []
             from friction_fusion.sim import load_scenario, simulate_drive
             for seed in args.seeds:
@@ -240,7 +261,7 @@ def main(argv=None) -> int:
                     drives['resimulated'] = simulate_drive(load_scenario(files['without']), seed=seed)
                 runs = {label: run_system(d, seed, tmp, params_path, label) for label, d in drives.items()}
                 if 'classifier' in args.only:
-                    lines.append(classifier_figures(seed, runs, params))
+                    lines.append(classifier_figures(seed, runs, params, neighbour))
                     print(json.dumps(lines[-1]), flush=True)
                 if 'quantile' in args.only:
                     quantiles.append(quantile_figures(seed, runs['with']))
@@ -257,7 +278,8 @@ def main(argv=None) -> int:
                         / max(1, sum(line['trained_misclassified_resimulated'] for line in lines)), 3),
                     'second_visit_share_min': min(line['second_visit_share'] for line in lines),
                     'second_visit_born_all': all(line['second_visit_born'] for line in lines),
-                    'wet_region_shift_sigma_max': max(line['wet_region_shift_sigma'] for line in lines)}),
+                    'neighbour_region_shift_sigma_max': max(line['neighbour_region_shift_sigma']
+                                                            for line in lines)}),
                     flush=True)
             if quantiles:
                 print(json.dumps({'what': 'quantile_summary',
