@@ -44,6 +44,13 @@ class GroupGate:
         self._newest_start = size - (self.half - 1)
         self.opened = 0                    # steps on which the group test opened the gate
         self._halves = np.empty((d, 2))     # the window halves' means, scratch of test
+        self._halves_columns = (self._halves[:, 0], self._halves[:, 1])
+        # per position of the window's start in the doubled ring: its oldest h rows and its
+        # newest h - 1 (the current measurement completes the second half)
+        self._window_halves = [(self._ring2[start:start + self.half],
+                                self._ring2[start + self._newest_start:start + size])
+                               for start in range(size)]
+        self._scratches = {}
 
     def test(self, y: np.ndarray, whitened_means: np.ndarray, whitening: np.ndarray,
              scale: float):
@@ -53,24 +60,38 @@ class GroupGate:
         (K, d) the W_k m_k. Reads the window only."""
         K, d = whitened_means.shape
         limit = self.gate * scale
-        residual = whitening.dot(y).reshape(K, d)
-        residual -= whitened_means
-        residual *= residual
-        keep = bool(np.minimum.reduce(np.add.reduce(residual, axis=1)) <= limit)
+        single, single_flat, single_distance, pair, pair_flat, pair_distance = self._scratch(K)
+        np.dot(whitening, y, out=single_flat)
+        np.subtract(single, whitened_means, out=single)
+        np.multiply(single, single, out=single)
+        np.add.reduce(single, axis=1, out=single_distance)
+        keep = bool(np.minimum.reduce(single_distance) <= limit)
         if not keep or self._filled < self.window - 1:
             return False, keep
-        h, start = self.half, self._next
-        window = self._ring2[start:start + self._size]                    # oldest first
+        h = self.half
+        oldest, newest = self._window_halves[self._next]       # of the window, oldest first
         halves = self._halves
-        np.add.reduce(window[:h], axis=0, out=halves[:, 0])
-        newest = np.add.reduce(window[self._newest_start:], axis=0, out=halves[:, 1])
+        np.add.reduce(oldest, axis=0, out=self._halves_columns[0])
+        newest = np.add.reduce(newest, axis=0, out=self._halves_columns[1])
         newest += y
         halves /= h
-        residual = whitening.dot(halves).reshape(K, d, 2)
-        residual -= whitened_means[:, :, None]
-        residual *= residual
-        distance = np.add.reduce(residual, axis=1)                        # (K, 2)
-        return bool(np.minimum.reduce(distance, axis=None) * h > limit), keep
+        np.dot(whitening, halves, out=pair_flat)
+        np.subtract(pair, whitened_means[:, :, None], out=pair)
+        np.multiply(pair, pair, out=pair)
+        np.add.reduce(pair, axis=1, out=pair_distance)                     # (K, 2)
+        return bool(np.minimum.reduce(pair_distance, axis=None) * h > limit), keep
+
+    def _scratch(self, K: int) -> tuple:
+        """test's scratch for K regions: the residuals of y (K, d), as (K*d,), and their squared
+        norms (K,); those of the two halves' means (K, d, 2), as (K*d, 2), and theirs (K, 2);
+        made once per K."""
+        scratch = self._scratches.get(K)
+        if scratch is None:
+            d = self.d
+            single, pair = np.empty((K, d)), np.empty((K, d, 2))
+            scratch = self._scratches[K] = (single, single.reshape(K * d), np.empty(K),
+                                            pair, pair.reshape(K * d, 2), np.empty((K, 2)))
+        return scratch
 
     def centre(self) -> np.ndarray:
         """(d,) the mean of the window's measurements before the current one."""

@@ -83,6 +83,9 @@ class Births:
             model.covariances.mean(axis=0), (self.B, self.d, self.d))])
         log_peak = -0.5 * (np.linalg.slogdet(covariances)[1] + self.d * math.log(2 * math.pi))
         self._log_gate = (log_peak - 0.5 * self.gate)[:, None]          # (C+B, 1)
+        self._log_gate_known = self._log_gate[:self.C]
+        # birth_choices' scratch with every slot free: y inside each trained region, any
+        self._inside = (np.empty((self.C, n), dtype=bool), np.empty(n, dtype=bool))
         self._known_R_inv = np.linalg.inv(model.covariances)
         self._group_pending = (False, False, None)
         self._slot_choices = True               # birth_choices: some slot's choice may be > 0
@@ -92,6 +95,12 @@ class Births:
         self._prior_exp = np.empty((self.T + self.B, n))
         self._prior_rows = np.zeros((n, self.T + self.B))
         self._prior_columns = 0
+        self._prior_by_particle = self._prior.T
+        self._prior_top, self._prior_norm = np.empty(n), np.empty(n)
+        self._prior_tail_free = False           # whether the slot rows of _prior are all -inf
+        # the views of the step with every slot free: (T, N) exp, (N, T) columns, (T, N) prior
+        self._prior_trained_views = (self._prior_exp[:self.T], self._prior_rows[:, :self.T],
+                                     self._prior[:self.T])
         self.rejected_births = 0        # births refused because their region went singular
         p_c = model.clutter_probability
         self.log_keep = math.log1p(-p_c - probability) - math.log1p(-p_c)
@@ -105,6 +114,7 @@ class Births:
         self._born_whitening = whitening[self.C]
         self._whitening_stack = self._known_whitening.reshape(-1, self.d)
         self._whitening_products = np.empty((self.C, self.d, self.d))
+        self._whitened_means = np.empty((self.C, self.d))
         self._stack, self._stack_types = self._whitening_stack, 0     # _born_stack
         self._born_log_det_2pi = float(np.linalg.slogdet(2 * math.pi * self.born_R)[1])
         self.prior_variance = model.volume ** (2.0 / self.d) / 12.0
@@ -158,32 +168,37 @@ class Births:
         prior, T = self._prior, self.T
         types = log_prior.T
         slots = self._slots()
+        top, norm = self._prior_top, self._prior_norm
         if slots.any_active:
             np.copyto(prior, types)
             np.copyto(prior[T:], -np.inf, where=slots.free.T)
+            self._prior_tail_free = False
             # the slots beyond those in use are free in every particle: -inf, exp 0
             live = T + slots.in_use - self.C
             rows = prior[:live]
-            top = np.maximum.reduce(prior, axis=0)
+            np.maximum.reduce(prior, axis=0, out=top)
+            exp, columns, out = self._prior_exp[:live], self._prior_rows[:, :live], prior[:live]
         else:                   # every slot free in every particle: the trained types alone
-            prior[T:] = -np.inf
+            if not self._prior_tail_free:           # the slot rows: -inf until a slot is active
+                prior[T:] = -np.inf
+                self._prior_tail_free = True
             live = T
             rows = types[:T]
-            top = np.maximum.reduce(rows, axis=0)
-        exp = self._prior_exp[:live]
+            np.maximum.reduce(rows, axis=0, out=top)
+            exp, columns, out = self._prior_trained_views
         np.subtract(rows, top, out=exp)
         np.exp(exp, out=exp)
         by_particle = self._prior_rows
         if live < self._prior_columns:
             by_particle[:, live:self._prior_columns] = 0.0
         self._prior_columns = live
-        by_particle[:, :live] = exp.T
-        norm = np.add.reduce(by_particle, axis=1)
+        np.copyto(columns, exp.T)
+        np.add.reduce(by_particle, axis=1, out=norm)
         np.log(norm, out=norm)
         norm += top
         norm -= self.log_keep
-        np.subtract(rows, norm, out=prior[:live])       # the rows beyond stay -inf
-        return prior.T                  # valid until the next call
+        np.subtract(rows, norm, out=out)                # the rows beyond stay -inf
+        return self._prior_by_particle                  # prior.T, valid until the next call
 
     def group_test(self, y: np.ndarray, known_means: np.ndarray, scale: float) -> bool:
         """The group test of birth_gate.py on y (calibration coordinates of the weighted common
@@ -192,7 +207,7 @@ class Births:
         # W_c m_c: the products summed along each row, left to right (two array operations)
         products = np.multiply(self._known_whitening, known_means[:, None, :],
                                out=self._whitening_products)
-        whitened = np.add.reduce(products, axis=2)
+        whitened = np.add.reduce(products, axis=2, out=self._whitened_means)
         stack = self._whitening_stack
         if self.names:
             born = np.array([mean for mean, _ in self._last_regions]) @ self._born_whitening.T
@@ -250,8 +265,9 @@ class Births:
                 inside[self.C:] &= summary.active.T
                 inside = np.logical_or.reduce(inside, axis=0)
             else:                                       # no slot region to lie inside
-                inside = np.logical_or.reduce(
-                    np.greater_equal(log_lik[:self.C], self._log_gate[:self.C]), axis=0)
+                known_inside, inside = self._inside
+                np.greater_equal(log_lik[:self.C], self._log_gate_known, out=known_inside)
+                np.logical_or.reduce(known_inside, axis=0, out=inside)
             if summary.everywhere_free:
                 if np.logical_and.reduce(inside):
                     return
