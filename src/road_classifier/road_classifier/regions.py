@@ -150,9 +150,11 @@ class EigenRegions:
                        components: int | None = None) -> np.ndarray:
         """(C, N) log N(y; m⁻_c, P⁻_c + R_c (+ spread)) of every (component, particle) (into
         scratch); y (d,) or (d, N) per particle, ``spread`` (C_t, N) added to the first C_t
-        components' S. Only the first ``components`` are computed (the others -inf: born-type
-        slots no particle uses, births.py)."""
-        K = self.C if components is None else components
+        components' S. The components after the first ``components`` are -inf (born-type
+        slots no particle uses, births.py); every component is computed all the same, each
+        operation then running over whole contiguous rows (cheaper than over the first ones of
+        each row), the numbers of each component the same either way."""
+        K = self.C
         current, work = self._rows
         p, s = work.cut(K)[:2]
         r_plus_q = self._constant_cut(K)[0]
@@ -164,7 +166,7 @@ class EigenRegions:
             np.add(current.cut(K)[0], r_plus_q, out=s)
         self._predict_rest()
         self._add_spread(spread)
-        return self._log_likelihood_from_scratch(y, K)
+        return self._log_likelihood_from_scratch(y, K, components)
 
     def _constant_cut(self, K: int):
         """(r + c, c (d, K*N), the scratch of log N (d, K*N), (K*N,), (K*N,)) of the first K
@@ -197,9 +199,10 @@ class EigenRegions:
             trained = spread.size
             s[:, :trained] += spread.reshape(-1)
 
-    def _log_likelihood_from_scratch(self, y: np.ndarray, K: int) -> np.ndarray:
+    def _log_likelihood_from_scratch(self, y: np.ndarray, K: int,
+                                     components: int | None = None) -> np.ndarray:
         """log N(y; m⁻_c, S) of the first K components, m⁻ and S already in the step's buffer
-        (S diagonal)."""
+        (S diagonal); those after the first ``components`` (None: all) then -inf."""
         d, C = self.d, self.C
         _, s, residual, m, residual3 = self._rows[1].cut(K)
         y_rot = self._Ut_rows.dot(y).reshape(d, C, -1)[:, :K]         # (d, K, 1) or (d, K, N)
@@ -215,8 +218,8 @@ class EigenRegions:
         log_lik += total
         log_lik *= self._minus_half
         log_lik -= self._half_d_log2pi
-        if K < C:
-            self._work[2][K * self.n:] = -np.inf
+        if components is not None and components < K:
+            self._work[2][components * self.n:] = -np.inf
         return self._log_lik                    # (C, N), valid until the next call
 
     def propose(self, source: np.ndarray, particles: np.ndarray, components: np.ndarray, y,
@@ -468,7 +471,7 @@ class ScaledEigenRegions(EigenRegions):
         if not self.noise.learn_scale:                     # s = 1: the fixed R's numbers
             return super().log_likelihood(y, noise_state, spread, components)
         C = self.C
-        K = C if components is None else components
+        K = C                       # every component, as EigenRegions.log_likelihood
         r, scaled_r, scaled_r3 = self._scaled_cut(K)
         np.multiply(r, self.noise.scale(noise_state), out=scaled_r3)                # s_i r
         current, work = self._rows
@@ -485,7 +488,7 @@ class ScaledEigenRegions(EigenRegions):
         self._predict_rest()
         self._add_spread(spread)
         # the rest as a fixed R, with S = p⁻ + s_i r in the scratch
-        return self._log_likelihood_from_scratch(y, K)
+        return self._log_likelihood_from_scratch(y, K, components)
 
     def propose(self, source: np.ndarray, particles: np.ndarray, components: np.ndarray, y,
                 noise_state):
