@@ -37,6 +37,11 @@ import numpy as np
 
 from .linalg import LOG_2PI, cholesky_columns
 
+# numbers a step's log-likelihood may compute beyond the components in use, so that its operations
+# run over whole contiguous rows of the scratch: an operation on the first components of each row
+# (strided) costs about as much as one on 4096 more contiguous numbers
+CONTIGUOUS_EXTRA = 4096
+
 
 def _view(array: np.ndarray, shape: tuple) -> np.ndarray:
     """``array`` reshaped without copying (raises rather than silently copy)."""
@@ -151,10 +156,10 @@ class EigenRegions:
         """(C, N) log N(y; m⁻_c, P⁻_c + R_c (+ spread)) of every (component, particle) (into
         scratch); y (d,) or (d, N) per particle, ``spread`` (C_t, N) added to the first C_t
         components' S. The components after the first ``components`` are -inf (born-type
-        slots no particle uses, births.py); every component is computed all the same, each
-        operation then running over whole contiguous rows (cheaper than over the first ones of
-        each row), the numbers of each component the same either way."""
-        K = self.C
+        slots no particle uses, births.py); they are computed all the same when they are few
+        (:meth:`_extent`), each operation then running over whole contiguous rows, the numbers
+        of each component the same either way."""
+        K = self._extent(components)
         current, work = self._rows
         p, s = work.cut(K)[:2]
         r_plus_q = self._constant_cut(K)[0]
@@ -167,6 +172,13 @@ class EigenRegions:
         self._predict_rest()
         self._add_spread(spread)
         return self._log_likelihood_from_scratch(y, K, components)
+
+    def _extent(self, components: int | None) -> int:
+        """The components a log-likelihood computes: all of them (whole contiguous rows) unless
+        those after the first ``components`` hold more than ``CONTIGUOUS_EXTRA`` numbers."""
+        if components is None or (self.C - components) * self.n * self.d <= CONTIGUOUS_EXTRA:
+            return self.C
+        return components
 
     def _constant_cut(self, K: int):
         """(r + c, c (d, K*N), the scratch of log N (d, K*N), (K*N,), (K*N,)) of the first K
@@ -218,7 +230,7 @@ class EigenRegions:
         log_lik += total
         log_lik *= self._minus_half
         log_lik -= self._half_d_log2pi
-        if components is not None and components < K:
+        if components is not None and components < C:
             self._work[2][components * self.n:] = -np.inf
         return self._log_lik                    # (C, N), valid until the next call
 
@@ -471,7 +483,7 @@ class ScaledEigenRegions(EigenRegions):
         if not self.noise.learn_scale:                     # s = 1: the fixed R's numbers
             return super().log_likelihood(y, noise_state, spread, components)
         C = self.C
-        K = C                       # every component, as EigenRegions.log_likelihood
+        K = self._extent(components)
         r, scaled_r, scaled_r3 = self._scaled_cut(K)
         np.multiply(r, self.noise.scale(noise_state), out=scaled_r3)                # s_i r
         current, work = self._rows
