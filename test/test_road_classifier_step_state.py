@@ -2,7 +2,8 @@
 of their slots (births.py ``_SlotSummary``), kept until the slots change, the type prior
 renormalised over the types in use only, and the group gate's window read as slices of a doubled
 ring (birth_gate.py). Each is checked against the quantity recomputed from scratch on every step
-of a seeded drive.
+of a seeded drive; and the log-likelihood over whole rows (regions.py) against that of the
+components in use alone.
 
 Plain NumPy, no ROS.
 """
@@ -103,3 +104,42 @@ def test_the_group_window_halves_are_the_window_in_chronological_order():
             kept.append(y)
         opened.append(is_open)
     assert any(opened) and not all(opened) and gate.opened == sum(opened)
+
+
+def test_the_log_likelihood_over_whole_rows_equals_that_of_the_components_in_use():
+    """regions.py computes every component while those beyond the ones in use are few
+    (``CONTIGUOUS_EXTRA``): on every step of a drive with births the log-likelihood, S and the
+    innovation of the components in use, and the -inf after them, are those of the computation
+    over the components in use alone, for both noise models of the eigenbasis."""
+    from road_classifier import regions as regions_module
+    rng = np.random.default_rng(3)
+    far = np.array([0.15, 0.80, 0.95])
+    values = np.concatenate([rng.multivariate_normal(MEANS[1], COVS[1], size=40),
+                             rng.multivariate_normal(far, COVS[1], size=40),
+                             rng.multivariate_normal(MEANS[0], COVS[0], size=40)])
+    for noise in ('fixed', 'fixed+scale'):
+        filt = RBMCDAFilter.from_params(PARAMS, n_particles=30, rng=np.random.default_rng(3),
+                                        keep_history=False, noise_model=noise)
+        regions, n = filt.regions, filt.n
+        in_use_seen = set()
+        for y in values:
+            K = filt.births.components_in_use()
+            in_use_seen.add(K)
+            calibrated, _ = filt.common.calibrated(y)
+            spread = filt.common.spread()
+            results, saved = [], regions_module.CONTIGUOUS_EXTRA
+            for extra in (0, 1 << 30):              # the first K components, then whole rows
+                regions_module.CONTIGUOUS_EXTRA = extra
+                try:
+                    log_lik = regions.log_likelihood(calibrated, filt.noise_state, spread, K)
+                    work = regions._rows[1]
+                    results.append((log_lik.copy(), work.s[:, :K * n].copy(),
+                                    work.residual[:, :K * n].copy(),
+                                    work.state.copy()))
+                finally:
+                    regions_module.CONTIGUOUS_EXTRA = saved
+            for first, second in zip(*results):
+                assert np.array_equal(first, second)
+            assert np.all(np.isneginf(results[0][0][K:]))
+            filt.step(y)
+        assert len(in_use_seen) > 1, noise      # some steps with a slot in use
