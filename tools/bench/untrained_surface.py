@@ -5,8 +5,9 @@
 The drive: tools/bench/untrained_near_wet.yaml (black ice, mu 0.15, whose sensor region lies
 3.1 of wet's standard deviations from wet tarmac's region, between wet and ice; visited twice),
 and the same drive without the two visits; ``--scenario`` another such drive (its untrained
-surface named black_ice, id 5): untrained_near_dry.yaml (mu 0.5, 3.0 sigma from dry tarmac) and
-untrained_near_snow.yaml (mu 0.12, 3.0 sigma from snow). Every run: the bundled parameters (trained on
+surface named black_ice, id 5): untrained_near_dry.yaml (mu 0.5, 3.0 sigma from dry tarmac),
+untrained_near_snow.yaml (mu 0.12, 3.0 sigma from snow) and untrained_inside_wet.yaml (mu 0.15,
+1.0 sigma from wet: a surface the road sensor cannot tell from wet tarmac). Every run: the bundled parameters (trained on
 bags/calibration, which never visits black ice) with their defaults, 100 particles, drive and
 classifier seed s. Printed, one JSON line each:
 
@@ -241,7 +242,7 @@ def main(argv=None) -> int:
     parser.add_argument('--scenario', type=Path, default=SCENARIO,
                         help='the drive with the untrained surface (its surface black_ice, id 5; '
                              'default untrained_near_wet.yaml; also untrained_near_dry.yaml, '
-                             'untrained_near_snow.yaml)')
+                             'untrained_near_snow.yaml, untrained_inside_wet.yaml)')
     args = parser.parse_args(argv)
     from road_classifier.params import default_params_path, load_params
     params_path = Path(args.params or default_params_path())
