@@ -76,7 +76,6 @@ class _Rows:
                                    self.residual[:, :cols], self.m3[:, :K],
                                    self.residual3[:, :K])
         return cut
-        self.residual2 = _view(self.residual, (d * C, n))
 
 
 class Dynamics:

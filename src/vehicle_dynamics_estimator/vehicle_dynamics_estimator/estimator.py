@@ -34,7 +34,7 @@ from .combined_slip import curve_geometry_slip, lateral_gate, lateral_utilisatio
 from .condition import ConditionClassifier
 from .consistency import CONSISTENCY_REASONS, SampleConsistency
 from .effective_mass import effective_mass_filter, mu_variance_with_mass
-from .identification import LoadTransfer, RadiusRatioFilter, SpeedAccelerationFilter
+from .identification import LoadTransfer, RadiusRatioFilter, SpeedAccelerationFilter, front_slip, normalized_force
 from .lateral import LateralEstimator
 from .lower_bound import ExcitationBound
 from .noise import NoiseMonitor
@@ -182,27 +182,27 @@ class VehicleDynamicsEstimator:
         has_acc_sensor = math.isfinite(acc_sensor)
         if has_acc_sensor:
             acc = acc_sensor
-            r_rear, load_front, r_front_unit = loads.at(acc)            # eq. 3 and the dynamic radii
-            r_input = r_rear
+            r_rear = r_input = loads.rear_radius(acc)
             speed_filter.update(0.5 * rear_sum * r_input, dt)
             speed_filter.update_acceleration(acc_sensor, self.acceleration_variance)
         else:
             r_input = loads.wheel_radius
             acc = speed_filter.update(0.5 * rear_sum * r_input, dt)[1]
             counters['acceleration_from_wheels'] += 1
-            r_rear, load_front, r_front_unit = loads.at(acc)
+            r_rear = loads.rear_radius(acc)
         speed_filtered = speed_filter.v
         rear_reference = 2.0 * speed_filtered / r_input        # filtered omega_RL + omega_RR
+        load_front = loads.front_load(acc)                               # eq. 3
+        r_front_unit = loads.front_radius(load_front)
         ratio = self.ratio
         r_front = ratio.rho * r_front_unit
         effective_mass = self.effective_mass
         load_front = effective_mass.axle_load(load_front)          # eq. 3 with the on-line effective mass
         ground_speed = 0.5 * rear_sum * r_rear
-        force = torque / (r_front * load_front)           # eq. 2 (identification.normalized_force)
+        force = normalized_force(torque, r_front, load_front)           # eq. 2
         standstill_speed = p['standstill_speed']
         moving = ground_speed >= standstill_speed and speed_filtered >= 0.5 * standstill_speed
-        # eq. 1 (identification.front_slip)
-        slip = front_sum * r_front / (rear_reference * r_rear) - 1.0 if moving else NAN
+        slip = front_slip(front_sum, rear_reference, r_front, r_rear) if moving else NAN   # eq. 1
 
         front_speed = 0.5 * front_sum * r_front
         front_speed_prev = self.front_speed_prev
@@ -225,12 +225,8 @@ class VehicleDynamicsEstimator:
             self.sample_residual = (NAN, NAN, NAN)
         counters[_CONDITION_COUNTERS[condition]] += 1
         torque_model_std = math.hypot(p['torque_noise_relative'] * torque, p['torque_noise_absolute'])   # configured
-        # the online noise measurement takes steady samples; when it recomputes its ratios, the
-        # noise figures that follow them are taken again (_apply_noise_scales)
-        steady = (condition == FREE_ROLLING or traction) and not braking
-        if self.noise.add(dt, steady, wheels, p['wheel_speed_noise'], torque, torque_model_std, acc_sensor,
-                          p['acceleration_noise']):
-            self._apply_noise_scales()
+        self._monitor_noise(dt, (condition == FREE_ROLLING or traction) and not braking, wheels, torque,
+                            torque_model_std, acc_sensor)
 
         # rolling-radius ratio: free rolling, steady speed
         ratio.predict(dt)
@@ -238,11 +234,7 @@ class VehicleDynamicsEstimator:
             ratio.update(front_sum, rear_sum, r_front_unit, r_rear)
 
         if traction or condition == FREE_ROLLING or condition == CORNERING:
-            # relative noise of the front/rear speed ratio of eq. 1: raw front wheels over the
-            # filtered rear reference (its Kalman variance)
-            slip_noise = (1.0 + slip) * math.sqrt(self.wheel_sum_variance / front_sum ** 2
-                                                  + speed_filter.p00 / max(speed_filtered, 0.1) ** 2) \
-                if moving else NAN
+            slip_noise = (1.0 + slip) * self._relative_slip_noise(front_sum, speed_filtered) if moving else NAN
             force_noise = math.sqrt(self.force_noise_variance + (self.torque_relative * force) ** 2
                                     + (self.torque_absolute / (r_front * load_front)) ** 2)
         else:       # braking, standstill, wheel spin, a torque transient: no block below reads them
@@ -271,13 +263,9 @@ class VehicleDynamicsEstimator:
         lateral_share = self._fit_lateral_share(t, condition, torque, lateral_acc, yaw_rate, ground_speed, slip_noise)
         mu_valid = self._collect_and_fit(stamp_ns, t, condition, slip, force, ground_speed, slip_noise,
                                          force_noise, lateral_share)
-        # the effective-mass filter (effective_mass.py), after F_norm used M so far: T/r = M a_x +
-        # F_0 + D v^2 holds on a straight road in traction and free rolling; a_x must be the
-        # accelerometer's (grade); the torque noise is the configured one times the measured ratio
-        torque_std = self.noise.torque_scale * torque_model_std
-        effective_mass.step(t, condition == STANDSTILL, (traction or condition == FREE_ROLLING) and has_acc_sensor,
-                            torque / r_front, acc_sensor, ground_speed, (torque_std / r_front) ** 2,
-                            self.acceleration_variance)
+        # the effective-mass filter after F_norm used M so far
+        self._learn_mass(t, condition, (traction or condition == FREE_ROLLING) and has_acc_sensor, torque,
+                         torque_model_std, r_front, acc_sensor, ground_speed)
         excitation_start_ns, excitation_end_ns = self.excitation_ns if mu_valid else (0, 0)
         episode = self._episode_bound(t, dt, stamp_ns, checked, force, lateral_acc, load_front, force_noise,
                                       self.consistency.last_residual if checked else 0.0)
@@ -324,6 +312,32 @@ class VehicleDynamicsEstimator:
         return outputs
 
     # -- blocks ---------------------------------------------------------------------------------
+    def _monitor_noise(self, dt: float, steady: bool, wheels, torque: float, torque_model_std: float,
+                       acc_sensor: float) -> None:
+        """Feed the online noise measurement with ``steady`` samples (free rolling or traction, not
+        braking); when it recomputes its ratios, take the noise figures that follow them
+        (:meth:`_apply_noise_scales`)."""
+        p = self.p
+        if self.noise.add(dt, steady, wheels, p['wheel_speed_noise'], torque, torque_model_std, acc_sensor,
+                          p['acceleration_noise']):
+            self._apply_noise_scales()
+
+    def _learn_mass(self, t: float, condition: int, eligible: bool, torque: float, torque_model_std: float,
+                    r_front: float, acc_sensor: float, speed: float) -> None:
+        """Feed the effective-mass filter (effective_mass.py): T/r = M a_x + F_0 + D v^2 holds on a
+        straight road in traction and free rolling (``eligible``, with an accelerometer: a_x must be
+        its reading, grade included). ``torque_model_std``: the configured torque noise at
+        ``torque`` (before the measured ratio)."""
+        torque_std = self.noise.torque_scale * torque_model_std
+        self.effective_mass.step(t, condition == STANDSTILL, eligible, torque / r_front, acc_sensor, speed,
+                                 (torque_std / r_front) ** 2, self.acceleration_variance)
+
+    def _relative_slip_noise(self, front_sum: float, speed_filtered: float) -> float:
+        """Relative noise of the front/rear speed ratio of eq. 1: raw front wheels over the
+        filtered rear reference (its Kalman variance)."""
+        return math.sqrt(self.wheel_sum_variance / front_sum ** 2
+                         + self.speed_filter.p00 / max(speed_filtered, 0.1) ** 2)
+
     def _fit_lateral_share(self, t: float, condition: int, torque: float, lateral_acc: float,
                            yaw_rate: float, speed: float, slip_noise: float) -> float:
         """The lateral utilisation f_y of a sample the fit may use (combined_slip.py), NaN

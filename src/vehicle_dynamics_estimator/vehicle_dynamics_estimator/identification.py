@@ -75,17 +75,6 @@ class LoadTransfer:
         """Dynamic radius of a front wheel (rolling-radius ratio 1) under ``front_load``."""
         return self.wheel_radius - self.half_sensitivity * (front_load - self.static_front)
 
-    def at(self, longitudinal_acceleration: float) -> tuple[float, float, float]:
-        """(:meth:`rear_radius`, :meth:`front_load`, :meth:`front_radius` of that load) at this
-        acceleration in one call, the same floats."""
-        a = longitudinal_acceleration
-        mass, wheelbase, cg_height, radius, half = (self.mass, self.wheelbase, self.cg_height, self.wheel_radius,
-                                                    self.half_sensitivity)
-        front_load = mass * (self.front_moment - a * cg_height) / wheelbase
-        rear_load = mass * (self.rear_moment + a * cg_height) / wheelbase
-        return (radius - half * (rear_load - self.static_rear), front_load,
-                radius - half * (front_load - self.static_front))
-
 
 class SpeedAccelerationFilter:
     """Kalman filter on [v, a_x] with white jerk, fed by the rear-wheel ground speed.
