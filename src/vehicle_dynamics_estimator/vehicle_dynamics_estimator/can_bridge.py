@@ -127,13 +127,13 @@ class CanBridgeNode(Node):
         not read is counted and goes no further. Samples due before the last frame are published."""
         now = self.clock_ns()
         now_s, low_s = now * 1e-9, (now - CLOCK_TOLERANCE_NS) * 1e-9     # NaN, inf: not this clock
-        known = self.known_ids
+        known, key = self.known_ids, self.mapping.message_key
         frame = self.grid.frame
         due = []
         unknown = 0
         with self.lock:
             for msg in batch:
-                if (msg.arbitration_id | (msg.is_extended_id << 31)) not in known and not msg.is_error_frame:
+                if key(msg.arbitration_id, msg.is_extended_id) not in known and not msg.is_error_frame:
                     unknown += 1
                     continue
                 stamp = msg.timestamp
